@@ -1,0 +1,1 @@
+"""Plants: the simulated Quanser 2 DOF helicopter and the contract every plant meets."""
