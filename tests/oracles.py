@@ -4,3 +4,454 @@ Each oracle follows the documented equations line by line, with no vectorisation
 """
 
 from __future__ import annotations
+
+# --- evoctl.models._kernels -------------------------------------------------------------------
+
+
+def zoh_discretize_oracle(models, ts):
+    """Ad (P, 4, 4), Bd (P, 4, 2) of each model row by the definition of the zero-order hold.
+
+    Per axis ``q'' = -a q' + k u``: ``expm([[0, 1, 0], [0, -a, 1], [0, 0, 0]] ts)`` holds the
+    axis block of Ad and, in its last column, Bd for a unit gain (one axis at a time, because
+    scipy's expm is accurate relative to the norm of its argument, not to each entry).
+    """
+    import numpy as np
+    from scipy.linalg import expm
+
+    ads, bds = [], []
+    for k11, k12, k21, k22, a_p, a_y in models:
+        ad = np.zeros((4, 4))
+        bd = np.zeros((4, 2))
+        for angle, rate, a, gains in ((0, 2, a_p, (k11, k12)), (1, 3, a_y, (k21, k22))):
+            e = expm(np.array([[0.0, 1.0, 0.0], [0.0, -a, 1.0], [0.0, 0.0, 0.0]]) * ts)
+            ad[angle, angle], ad[angle, rate] = e[0, 0], e[0, 1]
+            ad[rate, angle], ad[rate, rate] = e[1, 0], e[1, 1]
+            for j, k in enumerate(gains):
+                bd[angle, j] = e[0, 2] * k
+                bd[rate, j] = e[1, 2] * k
+        ads.append(ad)
+        bds.append(bd)
+    return np.array(ads).reshape(-1, 4, 4), np.array(bds).reshape(-1, 4, 2)
+
+
+def step_angles_oracle(model, t, input_index, amplitude):
+    """Angles (n, 2) after a voltage step from rest: the zero-order hold over each time t[i]."""
+    import numpy as np
+
+    out = np.zeros((len(t), 2))
+    for i, ti in enumerate(t):
+        _, bd = zoh_discretize_oracle([model], ti)
+        out[i, 0] = bd[0, 0, input_index] * amplitude
+        out[i, 1] = bd[0, 1, input_index] * amplitude
+    return out
+
+
+# --- evoctl.control._kernels ------------------------------------------------------------------
+
+
+def pid_step_oracle(state, kp, ki, kd, e, T, u_min, u_max, tf, u_ff):
+    """One sample of eq. 6-8 with limits, conditional integration and a derivative filter.
+
+    ``state`` is the list-like [z, e_prev, d_filt, u_last, primed] of the kernel, updated in place.
+    A non-finite e or u_ff, a non-finite derivative or a NaN output holds u_last and only clears
+    ``primed``.
+    """
+    import math
+
+    z, e_prev, d_prev, u_last, primed = (float(v) for v in state[:5])
+    if not (math.isfinite(e) and math.isfinite(u_ff)):
+        state[4] = 0.0
+        return u_last
+    raw = (e - e_prev) / T if primed != 0.0 else 0.0
+    d = (tf * d_prev + T * raw) / (tf + T) if tf > 0.0 else raw
+    v = kp * (e + ki * z + kd * d) + u_ff  # eq. 6
+    if math.isnan(v) or not math.isfinite(d):
+        state[4] = 0.0
+        return u_last
+    u = min(max(v, u_min), u_max)
+    g = kp * ki
+    z_new = z
+    if g != 0.0:
+        pushing_up = v > u_max and g * e > 0.0
+        pushing_down = v < u_min and g * e < 0.0
+        if not (pushing_up or pushing_down):
+            z_new = z + T * e  # eq. 8
+            lo, hi = sorted((u_min / g, u_max / g))
+            z_new = min(max(z_new, lo), hi)
+            if not math.isfinite(z_new):
+                z_new = z
+    state[0], state[1], state[2], state[3], state[4] = z_new, e, d, u, 1.0
+    return u
+
+
+def pid_retune_oracle(state, old, new, e, T, u_min, u_max, tf, u_ff):
+    """Set state[0] (z) so that the new gains' output at error e equals the old gains' output.
+
+    ``old`` and ``new`` are (kp, ki, kd). Returns False (nothing changed) on a faulty sample.
+    """
+    import math
+
+    if not (math.isfinite(e) and math.isfinite(u_ff)):
+        return False
+    z, e_prev, d_prev, _, primed = (float(v) for v in state[:5])
+    raw = (e - e_prev) / T if primed != 0.0 else 0.0
+    d = (tf * d_prev + T * raw) / (tf + T) if tf > 0.0 else raw
+    kp0, ki0, kd0 = old
+    kp1, ki1, kd1 = new
+    v_old = kp0 * (e + ki0 * z + kd0 * d) + u_ff
+    if math.isnan(v_old) or not math.isfinite(d):
+        return False
+    u_old = min(max(v_old, u_min), u_max)
+    g = kp1 * ki1
+    if g == 0.0:
+        return True
+    z_new = (u_old - u_ff - kp1 * (e + kd1 * d)) / g
+    lo, hi = sorted((u_min / g, u_max / g))
+    z_new = min(max(z_new, lo), hi)
+    if math.isfinite(z_new):
+        state[0] = z_new
+    return True
+
+
+# --- evoctl.ga._kernels -----------------------------------------------------------------------
+# The GA oracles take the same uniforms as the kernels (layout in the _kernels docstring).
+
+
+def ga_reflect_oracle(x, low, high):
+    """Mirror x at whichever bound it is beyond, again and again, until it is inside."""
+    while x < low or x > high:
+        x = 2.0 * low - x if x < low else 2.0 * high - x
+    return x
+
+
+def ga_tournament_oracle(fitness, u):
+    """Binary tournaments: contestants int(u * P); the first wins ties."""
+    n = len(fitness)
+    winners = []
+    for u0, u1 in u:
+        i, j = min(int(u0 * n), n - 1), min(int(u1 * n), n - 1)
+        winners.append(i if fitness[i] <= fitness[j] else j)
+    return winners
+
+
+def ga_blend_pair_oracle(a, b, low, high, alpha, u):
+    """BLX-alpha children of genes a, b: gamma on [-alpha, 1 + alpha], then reflection."""
+    gamma = -alpha + u * (1.0 + 2.0 * alpha)
+    child_a = (1.0 - gamma) * a + gamma * b
+    child_b = gamma * a + (1.0 - gamma) * b
+    return ga_reflect_oracle(child_a, low, high), ga_reflect_oracle(child_b, low, high)
+
+
+def ga_mutate_oracle(x, low, high, rate, u):
+    """Uniform mutation of one gene: redrawn as low + (u / rate)(high - low) when u < rate."""
+    return min(low + (u / rate) * (high - low), high) if u < rate else x
+
+
+def ga_elite_oracle(fitness, n_elite):
+    """The n_elite lowest fitness values, best first, lower index first among ties."""
+    return sorted(range(len(fitness)), key=lambda i: (fitness[i], i))[:n_elite]
+
+
+def ga_generation_step_oracle(population, fitness, bounds, n_elite, pc, pm, alpha, u):
+    """One generation: elite, then pairs of tournament winners, BLX-alpha, uniform mutation.
+
+    Returns (new population as a list of rows, new fitness list with NaN for offspring).
+    """
+    n, n_genes = len(population), len(bounds)
+    new_pop, new_fit = [], []
+    for i in ga_elite_oracle(fitness, n_elite):
+        new_pop.append([float(v) for v in population[i]])
+        new_fit.append(float(fitness[i]))
+    stride = 5 + 3 * n_genes
+    p = 0
+    while len(new_pop) < n:
+        w = u[p * stride : (p + 1) * stride]
+        ia, ib = ga_tournament_oracle(fitness, [(w[0], w[1]), (w[2], w[3])])
+        children = [[float(v) for v in population[ia]], [float(v) for v in population[ib]]]
+        if w[4] < pc:
+            for g in range(n_genes):
+                low, high = bounds[g]
+                children[0][g], children[1][g] = ga_blend_pair_oracle(
+                    children[0][g], children[1][g], low, high, alpha, w[5 + g]
+                )
+        for c in range(2):
+            for g in range(n_genes):
+                low, high = bounds[g]
+                children[c][g] = ga_mutate_oracle(
+                    children[c][g], low, high, pm, w[5 + (1 + c) * n_genes + g]
+                )
+        for child in children:
+            if len(new_pop) < n:
+                new_pop.append(child)
+                new_fit.append(float("nan"))
+        p += 1
+    return new_pop, new_fit
+
+
+def ga_store_fitness_oracle(fitness, start, values):
+    """fitness[start:] = values with NaN as +inf; returns (fitness, best index, best, mean).
+
+    The mean is over the finite entries (NaN if none).
+    """
+    import math
+
+    f = [float(v) for v in fitness]
+    for i, v in enumerate(values):
+        f[start + i] = math.inf if math.isnan(v) else float(v)
+    best = min(range(len(f)), key=lambda i: (f[i], i))
+    finite = [v for v in f if math.isfinite(v)]
+    mean = sum(finite) / len(finite) if finite else math.nan
+    return f, best, f[best], mean
+
+
+# --- evoctl.plants._kernels -------------------------------------------------------------------
+
+
+def heli_rhs_oracle(x, u, params, tau=(0.0, 0.0)):
+    """[theta', psi', theta'', psi''] of PLANT.md's equations of motion, term by term."""
+    import math
+
+    theta, _psi, theta_dot, psi_dot = (float(v) for v in x)
+    v_p, v_y = (float(v) for v in u)
+    tau_p, tau_y = (float(v) for v in tau)
+    P = params
+    m, arm, g = P.m_heli, P.l_cm, P.g
+    j_tp = P.J_eq_p + m * arm**2
+    j_ty = P.J_eq_y + m * arm**2 * math.cos(theta) ** 2
+    pitch_torque = (
+        P.K_pp * v_p
+        + P.K_py * v_y
+        - P.B_p * theta_dot
+        - m * g * arm * math.cos(theta)
+        - m * arm**2 * math.sin(theta) * math.cos(theta) * psi_dot**2
+        + tau_p
+    )
+    yaw_torque = (
+        P.K_yp * v_p
+        + P.K_yy * v_y
+        - P.B_y * psi_dot
+        + 2.0 * m * arm**2 * math.sin(theta) * math.cos(theta) * theta_dot * psi_dot
+        + tau_y
+    )
+    return [theta_dot, psi_dot, pitch_torque / j_tp, yaw_torque / j_ty]
+
+
+def heli_simulate_oracle(
+    params_list, p_index, t, u, tau, dt, lag_tau, x0, theta_min, theta_max, v_max
+):
+    """Plain-Python replay: the documented hold, amplifier, stops and RK4 of the simulator.
+
+    Returns (states (n, 4) at t[k] before u[k] acts, applied voltages (n, 2), #non-finite).
+    Each interval t[k] -> t[k+1] is cut into ceil(h / dt) equal RK4 steps on the state
+    [theta, psi, theta', psi', vm_p, vm_y] (vm: motor voltages, lagged when lag_tau > 0). In a
+    stage at a stop with the rate into it, the rate counts as zero and an acceleration into the
+    stop as zero; after each step a pitch beyond a stop is put on it, its rate into it zeroed.
+    """
+    import math
+
+    def rhs(s, vc, params, tq):
+        th, _ps, thd, psd, vmp, vmy = s
+        if lag_tau > 0.0:
+            volts = (vmp, vmy)
+            dvm = ((vc[0] - vmp) / lag_tau, (vc[1] - vmy) / lag_tau)
+        else:
+            volts = vc
+            dvm = (0.0, 0.0)
+        into_low = th <= theta_min and thd <= 0.0
+        into_high = th >= theta_max and thd >= 0.0
+        rate = 0.0 if (into_low or into_high) else thd
+        _, _, thdd, psdd = heli_rhs_oracle([th, 0.0, rate, psd], volts, params, tq)
+        if into_low:
+            thdd = max(thdd, 0.0)
+        if into_high:
+            thdd = min(thdd, 0.0)
+        return [rate, psd, thdd, psdd, dvm[0], dvm[1]]
+
+    def amplifier(v, limit):
+        if not math.isfinite(v):
+            return 0.0, 1
+        return min(max(v, -limit), limit), 0
+
+    s = [float(v) for v in x0] + [0.0, 0.0]
+    states, applied, bad = [], [], 0
+    n = len(t)
+    for k in range(n):
+        states.append(s[:4])
+        vp, bp = amplifier(float(u[k][0]), v_max[0])
+        vy, by = amplifier(float(u[k][1]), v_max[1])
+        bad += bp + by
+        applied.append([vp, vy])
+        if k + 1 == n:
+            break
+        span = float(t[k + 1]) - float(t[k])
+        n_sub = max(1, math.ceil(span / dt - 1e-9))
+        h = span / n_sub
+        params = params_list[p_index[k]]
+        tq = (float(tau[k][0]), float(tau[k][1]))
+        for _ in range(n_sub):
+            k1 = rhs(s, (vp, vy), params, tq)
+            k2 = rhs([a + 0.5 * h * b for a, b in zip(s, k1, strict=True)], (vp, vy), params, tq)
+            k3 = rhs([a + 0.5 * h * b for a, b in zip(s, k2, strict=True)], (vp, vy), params, tq)
+            k4 = rhs([a + h * b for a, b in zip(s, k3, strict=True)], (vp, vy), params, tq)
+            s = [
+                a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
+            ]
+            if s[0] <= theta_min:
+                s[0], s[2] = theta_min, max(s[2], 0.0)
+            elif s[0] >= theta_max:
+                s[0], s[2] = theta_max, min(s[2], 0.0)
+        if lag_tau <= 0.0:
+            s[4], s[5] = vp, vy
+    return states, applied, bad
+
+
+def encoder_oracle(angle, ref, counts_per_rev):
+    """Whole encoder counts from ref: ref + res floor((angle - ref) / res), res = 2 pi / counts."""
+    import math
+
+    res = 2.0 * math.pi / counts_per_rev
+    return ref + res * math.floor((angle - ref) / res)
+
+
+def velocity_filter_oracle(x, b, a):
+    """Direct form I difference equation of H(z) = b(z^-1) / a(z^-1) from rest, x given in order."""
+    y = []
+    x1 = x2 = y1 = y2 = 0.0
+    for xn in x:
+        yn = (b[0] * xn + b[1] * x1 + b[2] * x2 - a[1] * y1 - a[2] * y2) / a[0]
+        y.append(yn)
+        x2, x1 = x1, xn
+        y2, y1 = y1, yn
+    return y
+
+
+# --- evoctl.ident._kernels --------------------------------------------------------------------
+
+
+def ident_zoh_oracle(a, ts):
+    """(phi12, phi22, gam1, gam2) of ``1 / (s (s + a))``, state [angle, rate], by Van Loan."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    e = expm(np.array([[0.0, 1.0, 0.0], [0.0, -a, 1.0], [0.0, 0.0, 0.0]]) * ts)
+    return e[0, 1], e[1, 1], e[0, 2], e[1, 2]
+
+
+def ident_simulate_oracle(a, ts, u, x0=(0.0, 0.0)):
+    """Angle of ``1 / (s (s + a))`` driven by ``u`` from state ``x0``: y[k] before u[k] acts."""
+    phi12, phi22, gam1, gam2 = ident_zoh_oracle(a, ts)
+    x1, x2 = x0
+    out = []
+    for uk in u:
+        out.append(x1)
+        x1, x2 = x1 + phi12 * x2 + gam1 * uk, phi22 * x2 + gam2 * uk
+    return out
+
+
+def ident_sosfilt_oracle(sos, x):
+    """Cascade of biquads ``y = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) x`` from rest,
+    by the difference equation (direct form I), one section after the other."""
+    y = [float(v) for v in x]
+    for b0, b1, b2, _, a1, a2 in sos:
+        xin = y
+        y = []
+        for k in range(len(xin)):
+            acc = b0 * xin[k]
+            if k >= 1:
+                acc += b1 * xin[k - 1] - a1 * y[k - 1]
+            if k >= 2:
+                acc += b2 * xin[k - 2] - a2 * y[k - 2]
+            y.append(acc)
+    return y
+
+
+def ident_criterion_oracle(u, y, ts, sos, model):
+    """Eq. 5 with the initial state and trim estimated, from raw data, the obvious way.
+
+    Subtract the first samples; filter inputs and outputs; simulate each output of the model
+    from zero state on the filtered inputs; per output, regress the error on the filtered free
+    responses (unit initial angle, unit initial rate, unit constant input) by least squares and
+    keep the residual; return ``log det`` of the residuals' covariance (det floored at 1e-300).
+    """
+    import math
+
+    import numpy as np
+
+    k11, k12, k21, k22, a_p, a_y = (float(v) for v in model)
+    n = len(u)
+    uf = [ident_sosfilt_oracle(sos, [u[k][j] - u[0][j] for k in range(n)]) for j in range(2)]
+    yf = [ident_sosfilt_oracle(sos, [y[k][j] - y[0][j] for k in range(n)]) for j in range(2)]
+    errors = []
+    for ch, (a, ka, kb) in enumerate(((a_p, k11, k12), (a_y, k21, k22))):
+        drive = [ka * uf[0][k] + kb * uf[1][k] for k in range(n)]
+        pred = ident_simulate_oracle(a, ts, drive)
+        e = np.array([yf[ch][k] - pred[k] for k in range(n)])
+        basis = [
+            ident_simulate_oracle(a, ts, [0.0] * n, x0=(1.0, 0.0)),
+            ident_simulate_oracle(a, ts, [0.0] * n, x0=(0.0, 1.0)),
+            ident_simulate_oracle(a, ts, [1.0] * n),
+        ]
+        z = np.column_stack([ident_sosfilt_oracle(sos, b) for b in basis])
+        coef, *_ = np.linalg.lstsq(z, e, rcond=None)
+        errors.append(e - z @ coef)
+    e = np.column_stack(errors)
+    det = float(np.linalg.det(e.T @ e / n))
+    return math.log(max(det, 1e-300))
+
+
+def ident_decode_oracle(genes, columns, log, fixed):
+    """Models (rows of six) from genes: ``fixed`` with each gene in its column, exp() if log."""
+    import math
+
+    out = []
+    for row in genes:
+        m = [float(v) for v in fixed]
+        for g, col in enumerate(columns):
+            m[int(col)] = math.exp(row[g]) if log[g] else float(row[g])
+        out.append(m)
+    return out
+
+
+# --- evoctl.control._closed_loop_kernels ------------------------------------------------------
+
+
+def closed_loop_itae_oracle(
+    gains, model, ts, n_steps, ref, limits, tf, weights, bounds, check_every, k_dist, dist
+):
+    """ITAE of one gain set (eq. 9) on the linear model, by plain loops over the 4x4 ZOH model.
+
+    From a settled hover at zero (a primed PID with e(-1) = 0) the references step to ``ref`` at
+    sample 0; each sample: e = ref - angle (eq. 7), the PID law of ``pid_step_oracle`` per axis
+    (limits ``limits`` = [lo_p, hi_p, lo_y, hi_y]), the input disturbance ``dist`` added from
+    sample ``k_dist`` on, x <- Ad x + Bd u. ITAE = sum_k k ts (w_p |e_p| + w_y |e_y|) ts. Every
+    ``check_every`` samples: an |e| beyond ``bounds`` (or NaN) ends the run with the fitness
+    1e9 (2 - k / n_steps), k the samples simulated.
+    """
+    import math
+
+    ad, bd = zoh_discretize_oracle([list(model)], ts)
+    ad, bd = ad[0], bd[0]
+    x = [0.0, 0.0, 0.0, 0.0]
+    pid = [[0.0, 0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0, 1.0]]  # primed, e(-1) = 0
+    acc = 0.0
+    for k in range(n_steps):
+        e = [ref[0] - x[0], ref[1] - x[1]]
+        u = [
+            pid_step_oracle(pid[a], *gains[3 * a : 3 * a + 3], e[a], ts, limits[2 * a],
+                            limits[2 * a + 1], tf[a], 0.0)
+            for a in range(2)
+        ]  # fmt: skip
+        if k >= k_dist:
+            u = [u[0] + dist[0], u[1] + dist[1]]
+        x = [
+            sum(ad[i][j] * x[j] for j in range(4)) + sum(bd[i][j] * u[j] for j in range(2))
+            for i in range(4)
+        ]
+        acc += k * ts * (weights[0] * abs(e[0]) + weights[1] * abs(e[1]))
+        done = k + 1
+        if done % check_every == 0 or done == n_steps:
+            ep, ey = abs(ref[0] - x[0]), abs(ref[1] - x[1])
+            if not (ep <= bounds[0] and ey <= bounds[1]) or math.isnan(ep + ey):
+                return 1e9 * (2.0 - done / n_steps)
+    return acc * ts

@@ -1,0 +1,159 @@
+"""Read and write the PID gains JSON file (DESIGN.md, CONTRACT: files).
+
+Format: ``{"form": "ideal", "pitch": {"kp", "ki", "kd"}, "yaw": {"kp", "ki", "kd"}}`` with the
+gains of the paper's eq. 6, ``u = kp (e + ki z + kd (e(k) - e(k-1)) / T)``. Unknown keys are
+ignored on reading, so that files written by later versions with extra fields still load.
+
+References
+----------
+Tan, Cheong and Peng, "A Genetic Approach for Real-Time Identification and Control of a Helicopter
+System", eq. 6.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from evoctl.control.pid import DecoupledGains, PIDGains, validate_gains
+from evoctl.errors import ConfigError, DataFileError
+
+FORM = "ideal"
+"""The only gains form: the ideal form of eq. 6."""
+
+_AXES = ("pitch", "yaw")
+
+
+def gains_from_dict(obj: Any) -> DecoupledGains:
+    """Parse the decoded JSON object of a gains file.
+
+    Parameters
+    ----------
+    obj : Any
+        The decoded JSON value.
+
+    Returns
+    -------
+    DecoupledGains
+
+    Raises
+    ------
+    DataFileError
+        Naming the offending field (``form``, ``pitch.kp`` and so on) and what is allowed.
+    """
+    if not isinstance(obj, dict):
+        raise DataFileError(f"gains file must hold a JSON object, got {type(obj).__name__}")
+    if "form" not in obj:
+        raise DataFileError(f"gains file: missing field 'form' (allowed: {FORM!r})")
+    if obj["form"] != FORM:
+        raise DataFileError(f"gains file: field 'form' must be {FORM!r}, got {obj['form']!r}")
+    axes: list[PIDGains] = []
+    for axis in _AXES:
+        if axis not in obj:
+            raise DataFileError(f"gains file: missing field {axis!r} (an object with kp, ki, kd)")
+        sub = obj[axis]
+        if not isinstance(sub, dict):
+            raise DataFileError(
+                f"gains file: field {axis!r} must be an object with kp, ki, kd, "
+                f"got {type(sub).__name__}"
+            )
+        values: list[float] = []
+        for name in PIDGains._fields:
+            if name not in sub:
+                raise DataFileError(f"gains file: missing field '{axis}.{name}'")
+            value = sub[name]
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise DataFileError(
+                    f"gains file: field '{axis}.{name}' must be a finite number, got {value!r}"
+                )
+            if not math.isfinite(value):
+                raise DataFileError(
+                    f"gains file: field '{axis}.{name}' must be a finite number, got {value!r}"
+                )
+            values.append(float(value))
+        axes.append(PIDGains(*values))
+    return DecoupledGains(axes[0], axes[1])
+
+
+def gains_to_dict(gains: DecoupledGains) -> dict[str, Any]:
+    """Return the JSON object of a gains file for ``gains``.
+
+    Parameters
+    ----------
+    gains : DecoupledGains
+        Finite gains.
+
+    Returns
+    -------
+    dict
+        ``{"form": "ideal", "pitch": {...}, "yaw": {...}}``.
+
+    Raises
+    ------
+    ConfigError
+        If a gain is not finite.
+    """
+    if not isinstance(gains, DecoupledGains):
+        raise ConfigError(f"gains must be DecoupledGains(pitch, yaw), got {type(gains).__name__}")
+    out: dict[str, Any] = {"form": FORM}
+    for axis, g in zip(_AXES, gains, strict=True):
+        out[axis] = validate_gains(g, axis)._asdict()
+    return out
+
+
+def read_gains(path: str | os.PathLike[str]) -> DecoupledGains:
+    """Read a PID gains JSON file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        File to read.
+
+    Returns
+    -------
+    DecoupledGains
+
+    Raises
+    ------
+    DataFileError
+        If the file cannot be read, is not JSON, or a field is missing or invalid.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataFileError(f"cannot read gains file {str(p)!r}: {exc.strerror}") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataFileError(f"gains file {str(p)!r} is not valid JSON: {exc}") from None
+    return gains_from_dict(obj)
+
+
+def write_gains(path: str | os.PathLike[str], gains: DecoupledGains) -> None:
+    """Write a PID gains JSON file atomically (a reader never sees a half-written file).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        File to write (replaced if present).
+    gains : DecoupledGains
+        Finite gains.
+    """
+    text = json.dumps(gains_to_dict(gains), indent=2) + "\n"
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+__all__ = ["FORM", "gains_from_dict", "gains_to_dict", "read_gains", "write_gains"]

@@ -1,0 +1,636 @@
+"""Genetic tuning of the decoupled PID gains on the evolved model (paper section 3.3).
+
+One tuning instance (Table 1: population 30, 20 generations, crossover 0.8, mutation 0.02, one
+elite) evolves the six gains ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]`` of eq. 6 within bounds to
+minimise the ITAE of eq. 9 in the reference scenario of :mod:`evoctl.control.closed_loop`, then
+validates the best gain set (:mod:`evoctl.control.validate`).
+
+Guarantee policy (Lennon and Passino): the running ("live") gains and a known-good fallback
+(:data:`FALLBACK_GAINS`, hand-picked, stable on the nominal model and on the nonlinear plant) are
+put into the initial population; with elitism the result is never worse than them on the model.
+Gains outside the bounds cannot be injected; the result says so.
+
+Representation: a gene is a gain, but the genes range :data:`BOUND_MARGIN` beyond the bounds
+and a gene beyond a bound means the bound itself, because the ITAE optimum lies on bounds.
+
+Speed: one instance is one compiled call that runs the engine's own breeding and bookkeeping
+kernels (:mod:`evoctl.ga._kernels`) in the order of :class:`evoctl.ga.GeneticAlgorithm`'s
+ask/tell cycle, with the same random draws, so that it gives the engine's result (the tests
+check it bit for bit). The fitness is static within an instance: the elite is not rated again,
+and offspring whose gains equal a parent's (a pair that did not cross over and did not mutate)
+take the parent's fitness instead of being simulated (``memo``). The ITAE kernel simulates each
+generation at once, vectorised across candidates.
+
+References
+----------
+Tan, Cheong and Peng, "A Genetic Approach for Real-Time Identification and Control of a Helicopter
+System", section 3.3-3.4, eq. 9 and Table 1. Lennon and Passino, "Genetic adaptive identification
+and control", Engineering Applications of Artificial Intelligence 12(2), 1999 (guarantee policy).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import numpy.typing as npt
+
+from evoctl._jit import njit
+from evoctl.control import _closed_loop_kernels as _k
+from evoctl.control.closed_loop import (
+    GENE_NAMES,
+    REFERENCE_SCENARIO,
+    ModelRun,
+    ReferenceScenario,
+    _kernel_args,
+    _KernelArgs,
+    gains_to_row,
+    row_to_gains,
+    simulate_closed_loop,
+)
+from evoctl.control.pid import DecoupledGains, PIDGains
+from evoctl.control.validate import (
+    DEFAULT_VALIDATION,
+    Validation,
+    ValidationConfig,
+    validate_candidate,
+)
+from evoctl.errors import ConfigError
+from evoctl.ga import History
+from evoctl.ga._kernels import (
+    generation_step_kernel,
+    n_generation_uniforms,
+    store_fitness_kernel,
+)
+from evoctl.ga.operators import _check_alpha, _check_rate, as_bounds, initial_population
+from evoctl.models.linear import LinearModel, check_model
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_BOUNDS: tuple[tuple[float, float], ...] = (
+    (0.0, 300.0),
+    (0.0, 5.0),
+    (0.0, 1.0),
+    (0.0, 300.0),
+    (0.0, 5.0),
+    (0.0, 1.0),
+)
+"""Default search bounds ``(low, high)`` of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``.
+
+kp up to 300 V/rad, ki up to 5 1/s, kd up to 1 s. On the noise-free model the ITAE keeps
+improving with kp (the loop nears bang-bang control within the voltage limits), so the optimum
+sits on the kp bound and the bound is a design choice. With 300 V/rad the tuned loops stay under
+20 % overshoot on the nonlinear plant in our runs (100 V/rad gives up to 35 %: the saturated
+rise then brakes late), while one encoder count (0.088 deg) moves the proportional term by
+0.46 V. Set ``bounds`` to change it.
+"""
+
+_WARM_MODEL = LinearModel(1.0, 0.0, 0.0, 1.0, 1.0, 1.0)
+
+BOUND_MARGIN = 0.2
+"""How far the genes range beyond the gain bounds, as a fraction of each range.
+
+A gene beyond a bound means the bound itself (gain = clip(gene)). The ITAE optimum lies on bounds
+(the highest kp, often ki = 0 on an axis), where the engine's reflecting operators rarely put an
+individual exactly; with the margin about 14 % of each gene's draws land on a bound.
+"""
+
+FALLBACK_GAINS = DecoupledGains(PIDGains(20.0, 0.4, 0.4), PIDGains(20.0, 0.4, 0.6))
+"""Hand-picked gains that are stable on the nominal model and on the nonlinear plant.
+
+Close to the diagonal of Quanser's LQR+I gain in the ideal form (pitch 18.9 V/rad, ki 0.37 1/s,
+kd 0.40 s; yaw 19.5 V/rad, 0.36 1/s, 0.61 s), rounded.
+"""
+
+
+@dataclass(frozen=True, eq=False)
+class TuneResult:
+    """Outcome of one tuning instance.
+
+    Attributes
+    ----------
+    gains : DecoupledGains
+        The best gain set found (ideal form, eq. 6).
+    itae : float
+        Its ITAE in the reference scenario.
+    T_C : float
+        Wall time of the genetic loop (s), the paper's T_C (eq. 10).
+    validation : Validation
+        Whether ``gains`` may go live, and why not.
+    run : ModelRun
+        ``gains`` run through the reference scenario on the model (trajectory, step metrics).
+    history : History
+        Best and mean fitness per generation (initial population first).
+    nfev : int
+        Gain sets simulated (copies of a parent and the elite are not simulated again).
+    nit : int
+        Generations bred.
+    population : ndarray, shape (P, 6)
+        Final population of genes (gains: clipped into the bounds).
+    population_fitness : ndarray, shape (P,)
+        Its fitness.
+    initial_fitness : ndarray, shape (P,)
+        Fitness of the initial population; rows ``0 .. n_injected - 1`` were injected.
+    n_injected : int
+        Known gain sets injected into the initial population (live, fallback).
+    live_itae : float or None
+        ITAE of the live gains on this model, None when none were given.
+    fallback_itae : float or None
+        ITAE of the fallback gains, None when there was no fallback.
+    notes : tuple of str
+        Remarks, e.g. live gains outside the bounds that could not be injected.
+    """
+
+    gains: DecoupledGains
+    itae: float
+    T_C: float
+    validation: Validation
+    run: ModelRun
+    history: History
+    nfev: int
+    nit: int
+    population: FloatArray
+    population_fitness: FloatArray
+    initial_fitness: FloatArray
+    n_injected: int
+    live_itae: float | None
+    fallback_itae: float | None
+    notes: tuple[str, ...]
+
+
+@njit
+def _to_gains(genes: np.ndarray, gain_bounds: np.ndarray, out: np.ndarray) -> None:
+    # Genes beyond a bound mean the bound itself (see the module docstring).
+    n, g = genes.shape
+    for i in range(n):
+        for c in range(g):
+            x = genes[i, c]
+            lo = gain_bounds[c, 0]
+            hi = gain_bounds[c, 1]
+            out[i, c] = lo if x < lo else (hi if x > hi else x)
+
+
+@njit
+def _rate_offspring(
+    gains: np.ndarray,
+    parent_gains: np.ndarray,
+    parent_fitness: np.ndarray,
+    memo: bool,
+    buf: np.ndarray,
+    buf_out: np.ndarray,
+    plant: np.ndarray,
+    scen: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    # With memo, gain sets equal to a parent's take its fitness (the fitness is static within an
+    # instance); the others are simulated in one batch. Returns how many were simulated.
+    n, g = gains.shape
+    todo = np.empty(n, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        found = -1
+        if memo:
+            for j in range(parent_gains.shape[0]):
+                same = True
+                for c in range(g):
+                    if gains[i, c] != parent_gains[j, c]:
+                        same = False
+                        break
+                if same:
+                    found = j
+                    break
+        if found >= 0:
+            out[i] = parent_fitness[found]
+        else:
+            for c in range(g):
+                buf[m, c] = gains[i, c]
+            todo[m] = i
+            m += 1
+    if m > 0:
+        _k.itae_batch_kernel(buf[:m], plant, scen, buf_out[:m])
+        for r in range(m):
+            out[todo[r]] = buf_out[r]
+    return m
+
+
+@njit
+def _evolve_kernel(
+    population: np.ndarray,
+    gene_bounds: np.ndarray,
+    gain_bounds: np.ndarray,
+    n_elite: int,
+    crossover_rate: float,
+    mutation_rate: float,
+    alpha: float,
+    uniforms: np.ndarray,
+    memo: bool,
+    plant: np.ndarray,
+    scen: np.ndarray,
+    fitness: np.ndarray,
+    initial_fitness: np.ndarray,
+    hist_best: np.ndarray,
+    hist_mean: np.ndarray,
+) -> tuple[int, int]:
+    # One instance of the engine's cycle X = ask(); tell(f(X)) with a static fitness, compiled:
+    # the same kernels in the same order as GeneticAlgorithm.ask/tell, so that a run here equals
+    # a run of the engine with the same generator (the tests check it). `population` (P, G)
+    # holds the initial genes on entry and the final ones on exit, `fitness` (P,) their
+    # fitness; `uniforms` (generations, n) are the engine's per-generation draws.
+    # Returns (index of the best, gain sets simulated).
+    n, g = population.shape
+    cur_pop = population.copy()
+    nxt_pop = np.empty_like(cur_pop)
+    cur_gain = np.empty_like(cur_pop)
+    nxt_gain = np.empty_like(cur_pop)
+    cur_fit = np.empty(n)
+    nxt_fit = np.empty(n)
+    elite = np.empty(n_elite, dtype=np.int64)
+    buf = np.empty((n, g))
+    buf_out = np.empty(n)
+    vals = np.empty(n)
+    _to_gains(cur_pop, gain_bounds, cur_gain)
+    _k.itae_batch_kernel(cur_gain, plant, scen, vals)
+    nfev = n
+    initial_fitness[:] = vals
+    best, fun, mean = store_fitness_kernel(cur_fit, 0, vals)
+    hist_best[0] = fun
+    hist_mean[0] = mean
+    m = n - n_elite
+    for gen in range(uniforms.shape[0]):
+        generation_step_kernel(
+            cur_pop, cur_fit, gene_bounds, crossover_rate, mutation_rate, alpha, uniforms[gen],
+            nxt_pop, nxt_fit, elite,
+        )  # fmt: skip
+        _to_gains(nxt_pop, gain_bounds, nxt_gain)
+        nfev += _rate_offspring(
+            nxt_gain[n_elite:], cur_gain, cur_fit, memo, buf, buf_out, plant, scen, vals[:m]
+        )
+        best, fun, mean = store_fitness_kernel(nxt_fit, n_elite, vals[:m])
+        hist_best[gen + 1] = fun
+        hist_mean[gen + 1] = mean
+        cur_pop, nxt_pop = nxt_pop, cur_pop
+        cur_gain, nxt_gain = nxt_gain, cur_gain
+        cur_fit, nxt_fit = nxt_fit, cur_fit
+    population[:, :] = cur_pop
+    fitness[:] = cur_fit
+    return best, nfev
+
+
+def check_bounds(bounds: npt.ArrayLike) -> FloatArray:
+    """Return gain bounds as an array (6, 2), or raise :class:`ConfigError`.
+
+    Parameters
+    ----------
+    bounds : array_like, shape (6, 2)
+        ``(low, high)`` of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``, finite, low < high.
+
+    Returns
+    -------
+    ndarray, shape (6, 2)
+    """
+    b = as_bounds(bounds)
+    if b.shape != (len(GENE_NAMES), 2):
+        raise ConfigError(
+            f"bounds must give (low, high) for the 6 gains {list(GENE_NAMES)}, got shape {b.shape}"
+        )
+    return b
+
+
+def _within(row: FloatArray, bounds: FloatArray) -> bool:
+    return bool(np.all((bounds[:, 0] <= row) & (row <= bounds[:, 1])))
+
+
+class TuningLoop:
+    """The control-tuning loop of the paper, one instance per call of :meth:`run`.
+
+    The loop keeps its random generator and its last population from one instance to the next:
+    on line, each instance starts from the previous population (the gains evolved so far) plus
+    the live gains and the fallback, and rates them all on the new model.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The only source of randomness.
+    population_size : int
+        P (Table 1: 30).
+    generations : int
+        Generations per instance (Table 1: 20).
+    bounds : array_like, shape (6, 2)
+        Search bounds (:data:`DEFAULT_BOUNDS`).
+    fallback : DecoupledGains or None
+        Known-good gains injected into every instance (:data:`FALLBACK_GAINS`); None for none.
+    scenario : ReferenceScenario
+        The reference scenario of the fitness; its ``trim`` is replaced per instance when
+        :meth:`run` is given one.
+    validation : ValidationConfig
+        Thresholds of the go-live checks.
+    crossover_rate, mutation_rate : float
+        Table 1: 0.8 and 0.02.
+    n_elite : int
+        Individuals kept unchanged each generation (the paper: 1).
+    blend_alpha : float
+        BLX-alpha extension of the crossover (the engine's default 0.5).
+    bound_margin : float
+        The genes range beyond each bound by this fraction of the range and map onto the bound
+        (:data:`BOUND_MARGIN`); 0 makes the genes the gains.
+    memo : bool
+        Take a parent's fitness for an offspring that is an exact copy of it (default True; the
+        result is identical either way, only faster).
+    clock : callable
+        Clock (s) for ``T_C``.
+    """
+
+    def __init__(
+        self,
+        *,
+        rng: np.random.Generator,
+        population_size: int = 30,
+        generations: int = 20,
+        bounds: npt.ArrayLike = DEFAULT_BOUNDS,
+        fallback: DecoupledGains | None = FALLBACK_GAINS,
+        scenario: ReferenceScenario = REFERENCE_SCENARIO,
+        validation: ValidationConfig = DEFAULT_VALIDATION,
+        crossover_rate: float = 0.8,
+        mutation_rate: float = 0.02,
+        n_elite: int = 1,
+        blend_alpha: float = 0.5,
+        bound_margin: float = BOUND_MARGIN,
+        memo: bool = True,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(f"rng must be a numpy.random.Generator, got {rng!r}")
+        for name, value, low in (
+            ("population_size", population_size, 2),
+            ("generations", generations, 0),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+                raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not isinstance(scenario, ReferenceScenario):
+            raise ConfigError(f"scenario must be a ReferenceScenario, got {scenario!r}")
+        if not isinstance(validation, ValidationConfig):
+            raise ConfigError(f"validation must be a ValidationConfig, got {validation!r}")
+        self._bounds = check_bounds(bounds)
+        if (
+            isinstance(bound_margin, bool)
+            or not isinstance(bound_margin, int | float)
+            or not 0.0 <= bound_margin <= 1.0
+        ):
+            raise ConfigError(f"bound_margin must be a number in [0, 1], got {bound_margin!r}")
+        width = self._bounds[:, 1] - self._bounds[:, 0]
+        self._gene_bounds = np.column_stack(
+            [self._bounds[:, 0] - bound_margin * width, self._bounds[:, 1] + bound_margin * width]
+        )
+        self._fallback: FloatArray | None = None
+        if fallback is not None:
+            self._fallback = gains_to_row(fallback)
+        self._rng = rng
+        self._size = int(population_size)
+        self._generations = int(generations)
+        self._scenario = scenario
+        self._validation = validation
+        self._pc = _check_rate(crossover_rate, "crossover_rate")
+        self._pm = _check_rate(mutation_rate, "mutation_rate")
+        if (
+            isinstance(n_elite, bool)
+            or not isinstance(n_elite, int | np.integer)
+            or not 1 <= n_elite < self._size
+        ):
+            raise ConfigError(
+                f"n_elite must be an integer in [1, population_size), got {n_elite!r}"
+            )
+        self._n_elite = int(n_elite)
+        self._alpha = _check_alpha(blend_alpha)
+        self._memo = bool(memo)
+        self._clock = clock
+        self._population: FloatArray | None = None
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        # Load (or compile) the kernels of run() for their argument types before any T_C is
+        # timed: the first call of a cached numba kernel in a process reads it from disk.
+        args = _kernel_args(_WARM_MODEL, self._scenario)
+        pop = self._gene_bounds[:, 0][None, :].repeat(2, axis=0)
+        n_u = n_generation_uniforms(2, len(GENE_NAMES), 1)
+        out = np.empty(2)
+        _evolve_kernel(
+            pop, self._gene_bounds, self._bounds, 1, self._pc, self._pm, self._alpha,
+            np.empty((0, n_u)), self._memo, *args, out, np.empty(2), np.empty(1), np.empty(1),
+        )  # fmt: skip
+
+    @property
+    def population(self) -> FloatArray | None:
+        """The last population (P, 6), a copy; None before the first instance."""
+        return None if self._population is None else self._population.copy()
+
+    @property
+    def bounds(self) -> FloatArray:
+        """Search bounds (6, 2), a copy."""
+        return self._bounds.copy()
+
+    def run(
+        self,
+        model: LinearModel,
+        *,
+        live: DecoupledGains | None = None,
+        trim: tuple[float, float] | None = None,
+    ) -> TuneResult:
+        """Run one tuning instance on ``model`` and validate its best gain set.
+
+        Parameters
+        ----------
+        model : LinearModel
+            The evolved linear model.
+        live : DecoupledGains, optional
+            The gains running now: injected (guarantee policy) and the reference of the
+            hysteresis check.
+        trim : tuple of float, optional
+            Trim voltages ``(Vp, Vy)`` (V) around which the model holds, e.g. the mean voltages
+            of the data window; the scenario's trim by default.
+
+        Returns
+        -------
+        TuneResult
+        """
+        model = check_model(model)
+        scenario = self._scenario
+        if trim is not None:
+            scenario = _replace_trim(scenario, trim)
+        args = _kernel_args(model, scenario)
+        notes: list[str] = []
+        injected: list[FloatArray] = []
+        live_row = None if live is None else gains_to_row(live)
+        if live_row is not None:
+            if _within(live_row, self._bounds):
+                injected.append(live_row)
+            else:
+                notes.append("live gains lie outside the search bounds: not injected")
+        if self._fallback is not None:
+            if _within(self._fallback, self._bounds):
+                injected.append(self._fallback)
+            else:
+                notes.append("fallback gains lie outside the search bounds: not injected")
+        rows = list(injected)
+        if self._population is not None:
+            room = self._size - len(rows)
+            rows.extend(self._population[:room])
+        initial = np.array(rows) if rows else None
+
+        t0 = self._clock()
+        pop = initial_population(self._gene_bounds, self._size, self._rng, initial=initial)
+        n_u = n_generation_uniforms(self._size, len(GENE_NAMES), self._n_elite)
+        uniforms = self._rng.random((self._generations, n_u))
+        fit = np.empty(self._size)
+        init_fit = np.empty(self._size)
+        hist_best = np.empty(self._generations + 1)
+        hist_mean = np.empty(self._generations + 1)
+        best, nfev = _evolve_kernel(
+            pop, self._gene_bounds, self._bounds, self._n_elite,
+            self._pc, self._pm, self._alpha, uniforms, self._memo, *args, fit, init_fit,
+            hist_best, hist_mean,
+        )  # fmt: skip
+        t_c = self._clock() - t0
+
+        self._population = pop.copy()
+        best_x = np.clip(pop[best], self._bounds[:, 0], self._bounds[:, 1])
+        best_fun = float(fit[best])
+        gains = row_to_gains(best_x)
+        live_itae = None
+        if live_row is not None:
+            live_itae = float(_evaluate(live_row[None, :], args)[0])
+        fallback_itae = None
+        if self._fallback is not None:
+            fallback_itae = float(_evaluate(self._fallback[None, :], args)[0])
+        validation = validate_candidate(
+            best_x,
+            best_fun,
+            model,
+            ts=scenario.ts,
+            bounds=self._bounds,
+            tf=scenario.tf,
+            live_itae=live_itae,
+            config=self._validation,
+        )
+        return TuneResult(
+            gains=gains,
+            itae=best_fun,
+            T_C=float(t_c),
+            validation=validation,
+            run=simulate_closed_loop(gains, model, scenario),
+            history=History(hist_best, hist_mean),
+            nfev=int(nfev),
+            nit=self._generations,
+            population=pop,
+            population_fitness=fit,
+            initial_fitness=init_fit,
+            n_injected=len(injected),
+            live_itae=live_itae,
+            fallback_itae=fallback_itae,
+            notes=tuple(notes),
+        )
+
+
+def _evaluate(x: FloatArray, args: _KernelArgs) -> FloatArray:
+    out = np.empty(x.shape[0])
+    _k.itae_batch_kernel(np.ascontiguousarray(x), args.plant, args.scen, out)
+    return out
+
+
+def _replace_trim(scenario: ReferenceScenario, trim: tuple[float, float]) -> ReferenceScenario:
+    return replace(scenario, trim=trim)
+
+
+def tune(
+    model: LinearModel,
+    *,
+    rng: np.random.Generator,
+    population_size: int = 30,
+    generations: int = 20,
+    bounds: npt.ArrayLike = DEFAULT_BOUNDS,
+    live: DecoupledGains | None = None,
+    fallback: DecoupledGains | None = FALLBACK_GAINS,
+    scenario: ReferenceScenario = REFERENCE_SCENARIO,
+    validation: ValidationConfig = DEFAULT_VALIDATION,
+    trim: tuple[float, float] | None = None,
+    crossover_rate: float = 0.8,
+    mutation_rate: float = 0.02,
+    n_elite: int = 1,
+) -> TuneResult:
+    """Tune the decoupled PID gains on a linear model with the genetic algorithm (one instance).
+
+    Parameters
+    ----------
+    model : LinearModel
+        The (evolved) linear model.
+    rng : numpy.random.Generator
+        The only source of randomness.
+    population_size, generations : int
+        Table 1: 30 and 20.
+    bounds : array_like, shape (6, 2)
+        Search bounds of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]`` (:data:`DEFAULT_BOUNDS`).
+    live : DecoupledGains, optional
+        Gains running now (injected; reference of the hysteresis check).
+    fallback : DecoupledGains or None
+        Known-good gains injected too (:data:`FALLBACK_GAINS`).
+    scenario : ReferenceScenario
+        The reference scenario of the fitness (:mod:`evoctl.control.closed_loop`).
+    validation : ValidationConfig
+        Thresholds of the go-live checks.
+    trim : tuple of float, optional
+        Trim voltages (V) replacing the scenario's.
+    crossover_rate, mutation_rate : float
+        Table 1: 0.8 and 0.02.
+    n_elite : int
+        Elitism (the paper: 1).
+
+    Returns
+    -------
+    TuneResult
+        Best gains, ITAE, ``T_C``, validation, step metrics on the model, history.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from evoctl.models import from_params
+    >>> from evoctl.plants.heli2dof import HeliParams
+    >>> res = tune(from_params(HeliParams()), rng=np.random.default_rng(0))
+    >>> bool(res.itae < res.fallback_itae)
+    True
+    """
+    loop = TuningLoop(
+        rng=rng,
+        population_size=population_size,
+        generations=generations,
+        bounds=bounds,
+        fallback=fallback,
+        scenario=scenario,
+        validation=validation,
+        crossover_rate=crossover_rate,
+        mutation_rate=mutation_rate,
+        n_elite=n_elite,
+    )
+    return loop.run(model, live=live, trim=trim)
+
+
+def tuning_instance(model: LinearModel, rng: np.random.Generator) -> float:
+    """Run one tuning instance at the paper's setting and return its wall time T_C (s).
+
+    Table 1 (population 30, 20 generations, crossover 0.8, mutation 0.02), the reference
+    scenario (N = 1000 samples), default bounds and fallback. For benchmarks: the validation and
+    the step metrics after the loop are not part of T_C.
+    """
+    return tune(model, rng=rng).T_C
+
+
+__all__ = [
+    "BOUND_MARGIN",
+    "DEFAULT_BOUNDS",
+    "FALLBACK_GAINS",
+    "TuneResult",
+    "TuningLoop",
+    "check_bounds",
+    "tune",
+    "tuning_instance",
+]

@@ -1,0 +1,567 @@
+"""Numba kernels of the genetic identification (njit only; validation lives in the callers).
+
+Model per output (PLANT.md, linear model): ``angle = k . u / (s (s + a))`` with state
+``[angle, rate]``, zero-order-hold discretised at ``ts`` in closed form. The kernels work on
+windows that are already freed of their initial values and band-pass filtered (causally, from
+zero state, the second-order sections ``sos`` of :class:`evoctl.ident.BandPass`).
+
+The nuisance basis of one output (free responses to an initial angle, an initial rate and a
+constant trim input) spans ``{1, t, p^k}`` with ``p = exp(-a ts)``; filtered, the first two do
+not depend on ``a`` (:func:`_fixed_basis`, once per filter and length) and the third is a
+first-order recursion on the filter's impulse response (:func:`_rate_basis`). It is projected
+out of each output's prediction error by least squares, like MATLAB's
+``InitialState='estimate'``.
+
+Internal scratch arrays are signal-major (n_signals, n) so that the inner loops run over
+contiguous memory; public inputs and outputs stay time-major (n, n_signals).
+
+References
+----------
+Tan, Cheong, Peng, eq. 3-5 (prediction error and det criterion); Quanser ``HELI_2D_ABCD_eqns.m``
+(structure of A and B); Giraud, Langou, Rozloznik, "The loss of orthogonality in the Gram-Schmidt
+orthogonalization process", Comput. Math. Appl. 50, 2005 (reorthogonalisation, "twice is
+enough").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from evoctl._jit import njit
+
+_SERIES_X = 1.0e-2
+"""Below this ``a ts`` the ZOH coefficients use their Taylor series (avoids cancellation)."""
+
+_RANK_TOL = 1.0e-12
+"""A column whose residual norm after orthogonalisation is below this fraction of its norm is
+treated as dependent (dropped), so that rank-deficient data give a finite criterion."""
+
+DET_FLOOR = 1.0e-300
+"""Smallest determinant used in the log (a perfect fit still gets a finite criterion)."""
+
+BAD_CRITERION = 1.0e6
+"""Criterion of a candidate whose prediction is not finite (worse than any finite log-det)."""
+
+
+@njit
+def _zoh_coeffs(a: float, ts: float) -> tuple[float, float, float, float]:
+    """ZOH coefficients of ``1 / (s (s + a))`` with state ``[angle, rate]``.
+
+    Returns ``(phi12, phi22, gam1, gam2)`` of ``x+ = [[1, phi12], [0, phi22]] x + [gam1, gam2] u``.
+    """
+    x = a * ts
+    if abs(x) < _SERIES_X:
+        # (1 - e^-x) / x and (x - 1 + e^-x) / x^2 by series: both lose digits by cancellation.
+        f = 1.0 + x * (
+            -1.0 / 2
+            + x * (1.0 / 6 + x * (-1.0 / 24 + x * (1.0 / 120 + x * (-1.0 / 720 + x / 5040))))
+        )
+        h = 0.5 + x * (
+            -1.0 / 6
+            + x * (1.0 / 24 + x * (-1.0 / 120 + x * (1.0 / 720 + x * (-1.0 / 5040 + x / 40320))))
+        )
+    else:
+        f = -math.expm1(-x) / x
+        h = (x + math.expm1(-x)) / (x * x)
+    phi12 = ts * f
+    phi22 = math.exp(-x)
+    gam1 = ts * ts * h
+    gam2 = ts * f
+    return phi12, phi22, gam1, gam2
+
+
+@njit
+def _simulate(a: float, ts: float, u: np.ndarray, out: np.ndarray) -> None:
+    """Angle of ``1 / (s (s + a))`` driven by ``u`` (n,) from zero state, into ``out`` (n,).
+
+    ``out[k]`` is the angle at sample ``k``; ``u[k]`` is held over ``[k ts, (k + 1) ts)``, so it
+    first shows in ``out[k + 1]``.
+    """
+    phi12, phi22, gam1, gam2 = _zoh_coeffs(a, ts)
+    x1 = 0.0
+    x2 = 0.0
+    for k in range(u.shape[0]):
+        out[k] = x1
+        uk = u[k]
+        x1, x2 = x1 + phi12 * x2 + gam1 * uk, phi22 * x2 + gam2 * uk
+
+
+@njit
+def _simulate4(
+    a_p: float, a_y: float, ts: float, u0: np.ndarray, u1: np.ndarray, out: np.ndarray
+) -> None:
+    """Simulate the four regressors at once into ``out`` (6, n).
+
+    Rows 0, 1 get ``G_p u0``, ``G_p u1``; rows 3, 4 get ``G_y u0``, ``G_y u1`` (four independent
+    recursions in one loop overlap in the processor's pipeline).
+    """
+    p12, p22, g1, g2 = _zoh_coeffs(a_p, ts)
+    y12, y22, h1, h2 = _zoh_coeffs(a_y, ts)
+    xa1 = xa2 = xb1 = xb2 = xc1 = xc2 = xd1 = xd2 = 0.0
+    for k in range(u0.shape[0]):
+        out[0, k] = xa1
+        out[1, k] = xb1
+        out[3, k] = xc1
+        out[4, k] = xd1
+        v0 = u0[k]
+        v1 = u1[k]
+        xa1, xa2 = xa1 + p12 * xa2 + g1 * v0, p22 * xa2 + g2 * v0
+        xb1, xb2 = xb1 + p12 * xb2 + g1 * v1, p22 * xb2 + g2 * v1
+        xc1, xc2 = xc1 + y12 * xc2 + h1 * v0, y22 * xc2 + h2 * v0
+        xd1, xd2 = xd1 + y12 * xd2 + h1 * v1, y22 * xd2 + h2 * v1
+
+
+@njit
+def _sosfilt_rows(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Causal zero-state filtering of every row of ``x`` (m, n); returns a new (m, n) array.
+
+    The arithmetic of ``scipy.signal.sosfilt`` with ``zi = 0`` (transposed direct form II, rows
+    of ``sos`` are ``[b0, b1, b2, 1, a1, a2]``), one section after the other. Rows are filtered
+    four at a time with their states in scalars: four independent recursions overlap in the
+    processor's pipeline, where one alone would be bound by the latency of its multiply-adds.
+    """
+    m, n = x.shape
+    out = x.copy()
+    for s in range(sos.shape[0]):
+        b0 = sos[s, 0]
+        b1 = sos[s, 1]
+        b2 = sos[s, 2]
+        a1 = sos[s, 4]
+        a2 = sos[s, 5]
+        j = 0
+        while j + 4 <= m:
+            r0 = out[j]
+            r1 = out[j + 1]
+            r2 = out[j + 2]
+            r3 = out[j + 3]
+            p0 = p1 = p2 = p3 = 0.0  # z1 of each row
+            q0 = q1 = q2 = q3 = 0.0  # z2 of each row
+            for k in range(n):
+                v0 = r0[k]
+                v1 = r1[k]
+                v2 = r2[k]
+                v3 = r3[k]
+                y0 = b0 * v0 + p0
+                y1 = b0 * v1 + p1
+                y2 = b0 * v2 + p2
+                y3 = b0 * v3 + p3
+                p0 = b1 * v0 - a1 * y0 + q0
+                p1 = b1 * v1 - a1 * y1 + q1
+                p2 = b1 * v2 - a1 * y2 + q2
+                p3 = b1 * v3 - a1 * y3 + q3
+                q0 = b2 * v0 - a2 * y0
+                q1 = b2 * v1 - a2 * y1
+                q2 = b2 * v2 - a2 * y2
+                q3 = b2 * v3 - a2 * y3
+                r0[k] = y0
+                r1[k] = y1
+                r2[k] = y2
+                r3[k] = y3
+            j += 4
+        while j < m:
+            r = out[j]
+            z1 = 0.0
+            z2 = 0.0
+            for k in range(n):
+                v = r[k]
+                yk = b0 * v + z1
+                z1 = b1 * v - a1 * yk + z2
+                z2 = b2 * v - a2 * yk
+                r[k] = yk
+            j += 1
+    return out
+
+
+@njit
+def _filter_window(u: np.ndarray, y: np.ndarray, sos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Remove the initial values, then band-pass: ``F (u - u[0])``, ``F (y - y[0])``, (n, 2).
+
+    Removing the first sample makes the filtered signals start at zero (a smaller filter
+    transient); what is left of the trim and the initial state is projected out later.
+    """
+    n = u.shape[0]
+    x = np.empty((4, n))
+    for k in range(n):
+        x[0, k] = u[k, 0] - u[0, 0]
+        x[1, k] = u[k, 1] - u[0, 1]
+        x[2, k] = y[k, 0] - y[0, 0]
+        x[3, k] = y[k, 1] - y[0, 1]
+    f = _sosfilt_rows(sos, x)
+    uf = np.empty((n, 2))
+    yf = np.empty((n, 2))
+    for k in range(n):
+        uf[k, 0] = f[0, k]
+        uf[k, 1] = f[1, k]
+        yf[k, 0] = f[2, k]
+        yf[k, 1] = f[3, k]
+    return uf, yf
+
+
+@njit
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """Inner product of two vectors, with four partial sums.
+
+    Strict IEEE order forbids the compiler to split a single sum, which would leave the loop
+    bound by the latency of one addition.
+    """
+    n = a.shape[0]
+    m = n - n % 4
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    for k in range(0, m, 4):
+        s0 += a[k] * b[k]
+        s1 += a[k + 1] * b[k + 1]
+        s2 += a[k + 2] * b[k + 2]
+        s3 += a[k + 3] * b[k + 3]
+    for k in range(m, n):
+        s0 += a[k] * b[k]
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit
+def _axpy(alpha: float, x: np.ndarray, y: np.ndarray) -> None:
+    """``y += alpha x`` in place."""
+    for k in range(y.shape[0]):
+        y[k] += alpha * x[k]
+
+
+@njit
+def _normalise_or_zero(x: np.ndarray, norm0: float) -> float:
+    """Scale ``x`` to unit norm and return its norm; zero it (return 0) if it is negligible."""
+    norm = math.sqrt(_dot(x, x))
+    if norm == 0.0 or norm <= _RANK_TOL * norm0:
+        for k in range(x.shape[0]):
+            x[k] = 0.0
+        return 0.0
+    for k in range(x.shape[0]):
+        x[k] /= norm
+    return norm
+
+
+@njit
+def _fixed_basis(sos: np.ndarray, ts: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Build the part of the nuisance basis that does not depend on the damping rate.
+
+    The free responses of ``1 / (s (s + a))`` (unit initial angle, unit initial rate) and its
+    response to a constant input span ``{1, t, p^k}`` with ``t = k ts`` and ``p = e^{-a ts}``
+    (for ``a > 0``). Filtered, ``F 1`` and ``F t`` are the same for every ``a``; ``F p^k`` is a
+    first-order recursion on the filter's impulse response ``h`` (see :func:`_rate_basis`).
+
+    Returns
+    -------
+    q0 : ndarray, shape (2, n)
+        Orthonormal basis of ``{F 1, F t}`` (rows).
+    h : ndarray, shape (n,)
+        Impulse response of the filter.
+    """
+    x = np.zeros((3, n))
+    for k in range(n):
+        x[0, k] = 1.0
+        x[1, k] = k * ts
+    x[2, 0] = 1.0
+    f = _sosfilt_rows(sos, x)
+    q0 = np.empty((2, n))
+    for k in range(n):
+        q0[0, k] = f[0, k]
+        q0[1, k] = f[1, k]
+    _normalise_or_zero(q0[0], math.sqrt(_dot(q0[0], q0[0])))
+    norm0 = math.sqrt(_dot(q0[1], q0[1]))
+    for _ in range(2):  # "twice is enough" for orthogonality to working precision
+        _axpy(-_dot(q0[0], q0[1]), q0[0], q0[1])
+    _normalise_or_zero(q0[1], norm0)
+    return q0, f[2].copy()
+
+
+@njit
+def _rate_basis(a: float, ts: float, q0: np.ndarray, h: np.ndarray, out: np.ndarray) -> None:
+    """Third nuisance vector for damping rate ``a``: ``F p^k`` orthonormalised against ``q0``.
+
+    ``F p^k = sum_j h_j p^(k-j)`` obeys ``g_k = p g_(k-1) + h_k``. A vector that ``q0`` already
+    spans (``a`` near 0, where ``p^k`` tends to ``1 - a t``) becomes zero.
+    """
+    p = math.exp(-a * ts)
+    g = 0.0
+    for k in range(h.shape[0]):
+        g = p * g + h[k]
+        out[k] = g
+    norm0 = math.sqrt(_dot(out, out))
+    for _ in range(2):
+        for i in range(q0.shape[0]):
+            _axpy(-_dot(q0[i], out), q0[i], out)
+    _normalise_or_zero(out, norm0)
+
+
+@njit
+def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
+    """Remove from ``x`` (n,) its components along ``q0[0]``, ``q0[1]`` and ``q3``, in place.
+
+    Classical Gram-Schmidt with one reorthogonalisation when the first pass cancelled more than
+    half of the norm (Kahan and Parlett's criterion, "twice is enough"): data that start in
+    motion are mostly nuisance, and then the second pass restores orthogonality.
+    """
+    n = x.shape[0]
+    a = q0[0]
+    b = q0[1]
+    before = _dot(x, x)
+    for _ in range(2):
+        da = _dot(a, x)
+        db = _dot(b, x)
+        dc = _dot(q3, x)
+        for k in range(n):
+            x[k] -= da * a[k] + db * b[k] + dc * q3[k]
+        after = _dot(x, x)
+        if after >= 0.5 * before:
+            break
+        before = after
+
+
+@njit
+def _log_det2(s11: float, s22: float, s12: float) -> float:
+    """``log(s11 s22 - s12^2)`` with a floor; ``BAD_CRITERION`` if it is not finite."""
+    det = s11 * s22 - s12 * s12
+    if not math.isfinite(det):
+        return BAD_CRITERION
+    if det < DET_FLOOR:
+        det = DET_FLOOR
+    return math.log(det)
+
+
+@njit
+def _errors_one(
+    uf0: np.ndarray,
+    uf1: np.ndarray,
+    yf0: np.ndarray,
+    yf1: np.ndarray,
+    ts: float,
+    q0: np.ndarray,
+    h: np.ndarray,
+    params: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """Projected prediction errors of one candidate into ``work[3]`` (pitch), ``work[4]`` (yaw).
+
+    ``work`` is scratch (5, n): rows 0-2 are overwritten.
+    """
+    n = uf0.shape[0]
+    k11, k12, k21, k22, a_p, a_y = params[0], params[1], params[2], params[3], params[4], params[5]
+    drive = work[0]
+    qp = work[1]
+    qy = work[2]
+    ep = work[3]
+    ey = work[4]
+    _rate_basis(a_p, ts, q0, h, qp)
+    _rate_basis(a_y, ts, q0, h, qy)
+    for k in range(n):
+        drive[k] = k11 * uf0[k] + k12 * uf1[k]
+    _simulate(a_p, ts, drive, ep)
+    for k in range(n):
+        ep[k] = yf0[k] - ep[k]
+        drive[k] = k21 * uf0[k] + k22 * uf1[k]
+    _simulate(a_y, ts, drive, ey)
+    for k in range(n):
+        ey[k] = yf1[k] - ey[k]
+    _project_out(q0, qp, ep)
+    _project_out(q0, qy, ey)
+
+
+@njit
+def _columns(uf: np.ndarray, yf: np.ndarray) -> np.ndarray:
+    """``[uf0, uf1, yf0, yf1]`` as contiguous rows (4, n)."""
+    n = uf.shape[0]
+    c = np.empty((4, n))
+    for k in range(n):
+        c[0, k] = uf[k, 0]
+        c[1, k] = uf[k, 1]
+        c[2, k] = yf[k, 0]
+        c[3, k] = yf[k, 1]
+    return c
+
+
+@njit
+def _criterion_batch_sim(
+    uf: np.ndarray,
+    yf: np.ndarray,
+    ts: float,
+    q0: np.ndarray,
+    h: np.ndarray,
+    params: np.ndarray,
+) -> np.ndarray:
+    """Eq. 5 for a population by simulating each candidate (both structures).
+
+    Parameters
+    ----------
+    uf, yf : ndarray, shape (n, 2)
+        Filtered inputs [V_p, V_y] (V) and outputs [pitch, yaw] (rad).
+    ts : float
+        Sampling period (s).
+    q0, h : ndarray, shapes (2, n) and (n,)
+        From :func:`_fixed_basis` for the filter that made ``uf`` and ``yf``.
+    params : ndarray, shape (n_individuals, 6)
+        Columns ``k11, k12, k21, k22, a_p, a_y``.
+
+    Returns
+    -------
+    ndarray, shape (n_individuals,)
+        ``log det`` of the covariance of the projected prediction error.
+    """
+    n = uf.shape[0]
+    n_ind = params.shape[0]
+    out = np.empty(n_ind)
+    c = _columns(uf, yf)
+    work = np.empty((5, n))
+    for i in range(n_ind):
+        ok = True
+        for j in range(6):
+            if not math.isfinite(params[i, j]):
+                ok = False
+        if not ok:
+            out[i] = BAD_CRITERION
+            continue
+        _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, params[i], work)
+        ep = work[3]
+        ey = work[4]
+        out[i] = _log_det2(_dot(ep, ep) / n, _dot(ey, ey) / n, _dot(ep, ey) / n)
+    return out
+
+
+@njit
+def _residuals_one(
+    uf: np.ndarray, yf: np.ndarray, ts: float, q0: np.ndarray, h: np.ndarray, params: np.ndarray
+) -> np.ndarray:
+    """Projected prediction error (n, 2) of one candidate ``params`` (6,), for fit and plots."""
+    n = uf.shape[0]
+    c = _columns(uf, yf)
+    work = np.empty((5, n))
+    _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, params, work)
+    e = np.empty((n, 2))
+    for k in range(n):
+        e[k, 0] = work[3, k]
+        e[k, 1] = work[4, k]
+    return e
+
+
+@njit
+def _window_factor(
+    uf: np.ndarray,
+    yf: np.ndarray,
+    ts: float,
+    q0: np.ndarray,
+    h: np.ndarray,
+    a_p: float,
+    a_y: float,
+) -> np.ndarray:
+    """Triangular factor (6, 6) of the projected regressors for fixed ``a_p``, ``a_y``.
+
+    With ``S_p1 = G_p uf[:, 0]``, ``S_p2 = G_p uf[:, 1]`` (pitch channel) and ``S_y1``, ``S_y2``
+    (yaw channel), every candidate's projected prediction errors are ``e_p = W c_p`` and
+    ``e_y = W c_y`` with ``W = [P_p S_p1, P_p S_p2, P_p yf_p, P_y S_y1, P_y S_y2, P_y yf_y]``,
+    ``c_p = [-k11, -k12, 1, 0, 0, 0]`` and ``c_y = [0, 0, 0, -k21, -k22, 1]``; ``P`` projects out
+    the nuisance basis. The returned ``R`` has ``W = Q R`` with orthonormal ``Q``, so that
+    ``||e||^2 = ||R c||^2`` without forming the ill-conditioned Gram matrix ``W^T W``.
+    """
+    n = uf.shape[0]
+    c = _columns(uf, yf)
+    qp = np.empty(n)
+    qy = np.empty(n)
+    _rate_basis(a_p, ts, q0, h, qp)
+    _rate_basis(a_y, ts, q0, h, qy)
+    w = np.empty((6, n))
+    _simulate4(a_p, a_y, ts, c[0], c[1], w)
+    w[2, :] = c[2]
+    w[5, :] = c[3]
+    for j in range(3):
+        _project_out(q0, qp, w[j])
+        _project_out(q0, qy, w[3 + j])
+    # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass
+    # cancelled more than half of the norm (as in _project_out): the data column of each
+    # output is mostly explained by its regressors.
+    r = np.zeros((6, 6))
+    for j in range(6):
+        before = _dot(w[j], w[j])
+        norm0 = math.sqrt(before)
+        for _ in range(2):
+            for i in range(j):
+                d = _dot(w[i], w[j])
+                r[i, j] += d
+                _axpy(-d, w[i], w[j])
+            after = _dot(w[j], w[j])
+            if after >= 0.5 * before:
+                break
+            before = after
+        # A dependent column (e.g. a silent input) gets a zero Q row and R diagonal: W = Q R
+        # still holds to working precision, so R c still gives the error norms.
+        r[j, j] = _normalise_or_zero(w[j], norm0)
+    scale = 1.0 / math.sqrt(n)
+    for i in range(6):
+        for j in range(6):
+            r[i, j] *= scale
+    return r
+
+
+@njit
+def _criterion_batch_factor(r: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Eq. 5 for a population from the window factor: O(1) per candidate.
+
+    Parameters
+    ----------
+    r : ndarray, shape (6, 6)
+        Output of :func:`_window_factor` (already scaled by ``1 / sqrt(n)``).
+    k : ndarray, shape (n_individuals, >= 4)
+        Columns ``k11, k12, k21, k22`` (further columns are ignored).
+
+    Returns
+    -------
+    ndarray, shape (n_individuals,)
+
+    Notes
+    -----
+    With ``p = R c_p`` and ``q = R c_y`` the covariance is ``[[p.p, p.q], [p.q, q.q]]`` and its
+    determinant is, by Lagrange's identity, ``sum_{i<j} (p_i q_j - p_j q_i)^2``: a sum of
+    squares, never negative and free of the cancellation of ``p.p q.q - (p.q)^2``.
+    """
+    n_ind = k.shape[0]
+    out = np.empty(n_ind)
+    p = np.empty(6)
+    q = np.empty(6)
+    for i in range(n_ind):
+        cp0 = -k[i, 0]
+        cp1 = -k[i, 1]
+        cy3 = -k[i, 2]
+        cy4 = -k[i, 3]
+        for row in range(6):
+            p[row] = r[row, 0] * cp0 + r[row, 1] * cp1 + r[row, 2]
+            q[row] = r[row, 3] * cy3 + r[row, 4] * cy4 + r[row, 5]
+        det = 0.0
+        for a in range(6):
+            for b in range(a + 1, 6):
+                t = p[a] * q[b] - p[b] * q[a]
+                det += t * t
+        if not math.isfinite(det):
+            out[i] = BAD_CRITERION
+        else:
+            out[i] = math.log(max(det, DET_FLOOR))
+    return out
+
+
+@njit
+def _decode(
+    genes: np.ndarray, columns: np.ndarray, log: np.ndarray, fixed: np.ndarray
+) -> np.ndarray:
+    """Decode genes (P, G) into models (P, 6).
+
+    Each row is ``fixed`` with gene ``g`` in column ``columns[g]``, exponentiated where
+    ``log[g]`` (parameters evolved as logarithms).
+    """
+    n_ind, n_genes = genes.shape
+    out = np.empty((n_ind, 6))
+    for i in range(n_ind):
+        for j in range(6):
+            out[i, j] = fixed[j]
+        for g in range(n_genes):
+            v = genes[i, g]
+            out[i, columns[g]] = math.exp(v) if log[g] else v
+    return out

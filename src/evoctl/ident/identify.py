@@ -1,0 +1,639 @@
+"""Genetic identification of the helicopter's linear model (paper section 3.2).
+
+Two entry points over the same criterion (:mod:`evoctl.ident.criterion`, eq. 5):
+
+- :func:`identify`: offline, from a whole record: preprocess, evolve, report the model, the
+  criterion, the fit per output (MATLAB ``compare``'s NRMSE) and the wall time T_M of the genetic
+  loop. Its default budget (population 60, 150 generations) is larger than the paper's on-line
+  instance because an offline run starts from nothing but the search bounds.
+- :class:`IdentificationLoop`: on-line, one optimisation instance per data window with the
+  paper's Table 1 budget (population 10, 5 generations, crossover 0.8, mutation 0.02); the GA
+  population persists across windows, the running model is injected into it every window (the
+  guarantee policy of Lennon and Passino), and every generation is re-evaluated on the current
+  window (the data move between instances, so an old fitness is stale).
+
+Genes: for the structure ``paper`` the genes are ``k11, k12, k21, k22`` with ``a_p``, ``a_y``
+fixed (nominal or given); ``extended`` evolves ``a_p`` and ``a_y`` too. Parameters whose bounds
+are positive (by default ``k11``, ``k22``, ``a_p``, ``a_y``) are evolved as logarithms: the
+default bounds span two to three decades, to cover real units whose constants are several times
+smaller than the nominal ones (PLANT.md), and on a linear scale a uniform initial population and
+BLX crossover would almost never sample the lowest decade. ``k12`` and ``k21`` may have either
+sign and stay linear.
+
+Speed: with the damping rates fixed, the projected prediction errors are linear in the gains, so
+a window is reduced once to a 6 x 6 factor (O(N)) and each candidate costs O(1)
+(:func:`evoctl.ident.criterion_fixed_batch`); a whole paper-sized instance (N = 1000, 60
+evaluations) takes about a tenth of a millisecond. The extended structure simulates each
+candidate (O(N) each).
+
+References
+----------
+Tan, Cheong, Peng, sections 3.2 and 3.4, Table 1; W. K. Lennon and K. M. Passino, "Genetic
+adaptive identification and control", Eng. Appl. of AI 12(2), 1999.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
+from typing import Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from evoctl.errors import ConfigError, DataFileError
+from evoctl.ga.engine import GeneticAlgorithm
+from evoctl.ga.result import History
+from evoctl.ident import _kernels
+from evoctl.ident.criterion import (
+    NuisanceBasis,
+    Window,
+    prepare_window,
+)
+from evoctl.ident.fit import FitPercent, fit_percent
+from evoctl.ident.preprocess import BandPass
+from evoctl.models.discretize import check_sample_time
+from evoctl.models.linear import LinearModel, check_model, from_params
+from evoctl.models.structures import Structure, get_structure
+from evoctl.plants.heli2dof import get_params
+
+FloatArray = npt.NDArray[np.float64]
+
+DEFAULT_BOUNDS: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        "k11": (0.05, 20.0),
+        "k12": (-2.0, 2.0),
+        "k21": (-5.0, 5.0),
+        "k22": (0.05, 10.0),
+        "a_p": (0.1, 50.0),
+        "a_y": (0.05, 30.0),
+    }
+)
+"""Default search bounds (rad s^-2 V^-1 for the gains, 1/s for the damping rates): a factor of
+about 40 below and 8 above the nominal values, for rigs far from the ``quanser-2006`` numbers."""
+
+ONLINE_POPULATION = 10
+"""Population of one on-line instance (Table 1)."""
+ONLINE_GENERATIONS = 5
+"""Generations of one on-line instance (Table 1, "Evaluation")."""
+OFFLINE_POPULATION = 60
+"""Default population of :func:`identify` (offline, from the bounds alone)."""
+OFFLINE_GENERATIONS = 150
+"""Default generations of :func:`identify`."""
+CROSSOVER_RATE = 0.8
+"""Table 1."""
+MUTATION_RATE = 0.02
+"""Table 1."""
+
+_FIELDS = LinearModel._fields
+
+
+class IdentResult(NamedTuple):
+    """Outcome of :func:`identify`."""
+
+    model: LinearModel
+    """Identified model (the fixed damping rates included for the ``paper`` structure)."""
+    structure: str
+    """Name of the structure evolved."""
+    criterion: float
+    """Eq. 5 at the model: log det of the prediction-error covariance (log rad^4)."""
+    fit_percent: FitPercent
+    """NRMSE fit per output on the preprocessed data (%)."""
+    T_M: float
+    """Wall time of the genetic loop (s): preprocessing, window reduction and evolution (the
+    one-time loading of the compiled kernels excluded)."""
+    nfev: int
+    """Criterion evaluations."""
+    nit: int
+    """Generations bred."""
+    history: History
+    """Best and mean criterion per generation."""
+    polished: bool
+    """Whether a local search refined the GA's best (off by default)."""
+    n_samples: int
+    """Samples in the window."""
+    ts: float
+    """Sampling period (s)."""
+
+
+class IdentStep(NamedTuple):
+    """Outcome of one on-line instance (:meth:`IdentificationLoop.step`)."""
+
+    model: LinearModel
+    """Best model of the population on this window."""
+    criterion: float
+    """Its eq. 5 value on this window."""
+    current_criterion: float
+    """Eq. 5 of the injected running model on this window (NaN if none was given)."""
+    T_M: float
+    """Wall time of the instance (s), preprocessing included."""
+    nfev: int
+    """Criterion evaluations in the instance."""
+
+
+class _Coding(NamedTuple):
+    """How genes map to model fields: bounds in gene space and which genes are logarithms."""
+
+    structure: Structure
+    columns: npt.NDArray[np.int64]  # model column of each gene
+    log: npt.NDArray[np.bool_]
+    bounds: FloatArray  # (G, 2) in gene space
+    fixed: FloatArray  # (6,) model used for the non-evolved fields
+
+
+def _check_bounds(
+    bounds: Mapping[str, tuple[float, float]] | None,
+) -> dict[str, tuple[float, float]]:
+    out = dict(DEFAULT_BOUNDS)
+    if bounds is not None:
+        if not isinstance(bounds, Mapping):
+            raise ConfigError(
+                f"bounds must be a mapping of field name to (low, high), got {bounds!r}"
+            )
+        for name, pair in bounds.items():
+            if name not in _FIELDS:
+                raise ConfigError(f"bounds: unknown parameter {name!r}; allowed: {list(_FIELDS)}")
+            try:
+                lo, hi = (float(v) for v in pair)
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"bounds[{name!r}] must be a pair (low, high), got {pair!r}"
+                ) from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ConfigError(f"bounds[{name!r}] must be finite with low < high, got {pair!r}")
+            if name in ("a_p", "a_y") and lo <= 0.0:
+                raise ConfigError(f"bounds[{name!r}]: damping rates must stay > 0, got low {lo}")
+            out[name] = (lo, hi)
+    return out
+
+
+def _coding(
+    structure: str | Structure,
+    bounds: Mapping[str, tuple[float, float]] | None,
+    fixed: LinearModel,
+    log_genes: bool,
+) -> _Coding:
+    s = get_structure(structure)
+    b = _check_bounds(bounds)
+    cols = np.array(s.columns, dtype=np.int64)
+    gene_bounds = np.empty((s.n_genes, 2))
+    log = np.zeros(s.n_genes, dtype=np.bool_)
+    for g, name in enumerate(s.genes):
+        lo, hi = b[name]
+        if log_genes and lo > 0.0:
+            log[g] = True
+            gene_bounds[g] = (math.log(lo), math.log(hi))
+        else:
+            gene_bounds[g] = (lo, hi)
+    f = np.array(check_model(fixed), dtype=np.float64)
+    for name in ("a_p", "a_y"):
+        if name not in s.genes and not f[_FIELDS.index(name)] > 0.0:
+            raise ConfigError(f"fixed {name} must be > 0 (1/s), got {f[_FIELDS.index(name)]}")
+    return _Coding(s, cols, log, gene_bounds, f)
+
+
+def _models(coding: _Coding, genes: FloatArray) -> FloatArray:
+    """Decode a population of genes (P, G) into models (P, 6)."""
+    return _kernels._decode(genes, coding.columns, coding.log, coding.fixed)
+
+
+def _genes(coding: _Coding, model: LinearModel) -> FloatArray:
+    """Genes (G,) of a model, clipped into the bounds (an injected model may lie outside)."""
+    m = check_model(model)
+    b = coding.bounds
+    g = np.empty(coding.columns.shape[0])
+    for i, (col, is_log) in enumerate(
+        zip(coding.columns.tolist(), coding.log.tolist(), strict=True)
+    ):
+        v = m[col]
+        if is_log:
+            v = math.log(v) if v > 0.0 else b[i, 0]  # a sign the bounds exclude: the lowest
+        g[i] = min(max(v, b[i, 0]), b[i, 1])
+    return g
+
+
+def _fast(coding: _Coding) -> bool:
+    """Tell whether the damping rates are fixed, so that the O(1) factor path applies."""
+    return not ({"a_p", "a_y"} & set(coding.structure.genes))
+
+
+def _fitness(coding: _Coding, window: Window) -> Callable[[FloatArray], FloatArray]:
+    """Batch fitness genes (P, G) -> eq. 5 (P,) on one window."""
+    if _fast(coding):
+        ap = float(coding.fixed[4])
+        ay = float(coding.fixed[5])
+        factor = _kernels._window_factor(
+            window.uf, window.yf, window.ts, window.basis.q0, window.basis.h, ap, ay
+        )
+
+        def fast(genes: FloatArray) -> FloatArray:
+            return _kernels._criterion_batch_factor(factor, _models(coding, genes))
+
+        return fast
+
+    def sim(genes: FloatArray) -> FloatArray:
+        return _kernels._criterion_batch_sim(
+            window.uf, window.yf, window.ts, window.basis.q0, window.basis.h, _models(coding, genes)
+        )
+
+    return sim
+
+
+def _check_int(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _fixed_model(fixed: LinearModel | None) -> LinearModel:
+    return from_params(get_params()) if fixed is None else check_model(fixed)
+
+
+def identify(
+    u: npt.ArrayLike,
+    y: npt.ArrayLike,
+    ts: float,
+    *,
+    rng: np.random.Generator,
+    structure: str | Structure = "paper",
+    population_size: int = OFFLINE_POPULATION,
+    generations: int = OFFLINE_GENERATIONS,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    fixed: LinearModel | None = None,
+    band: BandPass | None = None,
+    initial: LinearModel | None = None,
+    log_genes: bool = True,
+    polish: bool = False,
+    crossover_rate: float = CROSSOVER_RATE,
+    mutation_rate: float = MUTATION_RATE,
+    callback: Callable[[int, float], Any] | None = None,
+) -> IdentResult:
+    """Identify the linear helicopter model from a record by the genetic algorithm.
+
+    Parameters
+    ----------
+    u : array_like, shape (N, 2)
+        Motor voltages ``[V_p, V_y]`` (V), held over each sample.
+    y : array_like, shape (N, 2)
+        Angles ``[pitch, yaw]`` (rad) at the sample times.
+    ts : float
+        Sampling period (s).
+    rng : numpy.random.Generator
+        The GA's only source of randomness.
+    structure : {"paper", "extended"} or Structure
+        ``paper``: evolve ``k11..k22`` with ``a_p``, ``a_y`` taken from ``fixed``;
+        ``extended``: evolve all six.
+    population_size, generations : int
+        GA budget; offline defaults 60 and 150 (the paper's on-line instance is 10 and 5).
+    bounds : mapping of str to (float, float), optional
+        Search bounds per parameter name, overriding :data:`DEFAULT_BOUNDS`.
+    fixed : LinearModel, optional
+        Values of the parameters not evolved; default the nominal ``quanser-2006`` model.
+    band : BandPass, optional
+        Preprocessing band-pass; 0.3-5 Hz, 4th order by default.
+    initial : LinearModel, optional
+        A model put into the initial population (e.g. the previous identification).
+    log_genes : bool
+        Evolve parameters with positive bounds as logarithms (default True).
+    polish : bool
+        Refine the GA's best with a Nelder-Mead search on the same criterion (default False:
+        the result is the GA's).
+    crossover_rate, mutation_rate : float
+        Table 1's 0.8 and 0.02 by default.
+    callback : callable(generation, best_criterion), optional
+        Called after every evaluated generation (e.g. a progress bar).
+
+    Returns
+    -------
+    IdentResult
+
+    Raises
+    ------
+    ConfigError
+        For bad data shapes, values, window length, bounds or options.
+    """
+    pop = _check_int(population_size, "population_size", 2)
+    gens = _check_int(generations, "generations", 0)
+    coding = _coding(structure, bounds, _fixed_model(fixed), bool(log_genes))
+    if band is None:
+        band = BandPass(Ts=check_sample_time(ts))
+    window = prepare_window(u, y, ts, band=band)
+    _warm_up(coding, window, pop)  # also designs the filter once: band caches its sections
+    t0 = time.perf_counter()
+    window = prepare_window(u, y, ts, band=band, basis=window.basis)
+    fitness = _fitness(coding, window)
+    init = None if initial is None else _genes(coding, initial)[None, :]
+    ga = GeneticAlgorithm(
+        coding.bounds,
+        population_size=pop,
+        rng=rng,
+        crossover_rate=crossover_rate,
+        mutation_rate=mutation_rate,
+        initial=init,
+    )
+    for gen in range(gens + 1):
+        x = ga.ask()
+        ga.tell(fitness(np.asarray(x)))
+        if callback is not None:
+            callback(gen, ga.best.fun)
+    best = ga.best
+    x_best = best.x
+    fun = best.fun
+    polished = False
+    if polish:
+        x_best, fun = _polish(fitness, coding, x_best, fun)
+        polished = True
+    t_m = time.perf_counter() - t0
+    model = LinearModel(*(float(v) for v in _models(coding, x_best[None, :])[0]))
+    return IdentResult(
+        model=model,
+        structure=coding.structure.name,
+        criterion=float(fun),
+        fit_percent=fit_percent(window, model),
+        T_M=t_m,
+        nfev=ga.nfev,
+        nit=ga.nit,
+        history=ga.history,
+        polished=polished,
+        n_samples=int(window.uf.shape[0]),
+        ts=float(window.ts),
+    )
+
+
+def _warm_up(coding: _Coding, window: Window, population_size: int) -> None:
+    """Load the compiled kernels (from numba's cache) before the clock of T_M starts.
+
+    The first call of each kernel in a process costs milliseconds of loading; T_M is meant to
+    measure the genetic loop, as it runs on line where the kernels are loaded once.
+    """
+    fitness = _fitness(coding, window)
+    ga = GeneticAlgorithm(
+        coding.bounds, population_size=population_size, rng=np.random.default_rng(0)
+    )
+    ga.tell(fitness(np.asarray(ga.ask())))
+    ga.tell(fitness(np.asarray(ga.ask())))
+
+
+def _polish(
+    fitness: Callable[[FloatArray], FloatArray], coding: _Coding, x0: FloatArray, f0: float
+) -> tuple[FloatArray, float]:
+    """Nelder-Mead from the GA's best in gene space, kept within the bounds."""
+    import scipy.optimize
+
+    lo = coding.bounds[:, 0]
+    hi = coding.bounds[:, 1]
+
+    def f(x: FloatArray) -> float:
+        return float(fitness(np.clip(x, lo, hi)[None, :])[0])
+
+    res = scipy.optimize.minimize(
+        f, x0, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-12, "maxfev": 4000}
+    )
+    x = np.clip(res.x, lo, hi)
+    fx = f(x)
+    return (x, fx) if fx < f0 else (x0, f0)
+
+
+def uniform_sample_time(t: npt.ArrayLike, *, source: str = "data") -> float:
+    """Return the sampling period (s) of strictly increasing times ``t``, which must be uniform.
+
+    Raises
+    ------
+    DataFileError
+        If fewer than two samples are given or a step differs from the median by more than 1 %.
+    """
+    ta = np.asarray(t, dtype=np.float64)
+    if ta.ndim != 1 or ta.shape[0] < 2:
+        raise DataFileError(f"{source}: column 't' needs at least two samples")
+    d = np.diff(ta)
+    ts = float(np.median(d))
+    bad = np.abs(d - ts) > 0.01 * ts
+    if not ts > 0 or np.any(bad):
+        k = int(np.argmax(bad))
+        raise DataFileError(
+            f"{source}: column 't' must be uniformly sampled (identification assumes one period "
+            f"Ts); step {k + 1} is {d[k]!r} s against a median of {ts!r} s"
+        )
+    return ts
+
+
+class IdentificationLoop:
+    """The on-line genetic identification loop: one optimisation instance per data window.
+
+    Parameters
+    ----------
+    ts : float
+        Sampling period (s).
+    rng : numpy.random.Generator
+        The only source of randomness; the loop owns it from now on.
+    structure : {"paper", "extended"} or Structure
+    fixed : LinearModel, optional
+        Parameters not evolved (the damping rates for ``paper``); default nominal.
+    population_size, generations : int
+        Table 1: 10 and 5.
+    bounds : mapping, optional
+        Search bounds per parameter (see :data:`DEFAULT_BOUNDS`).
+    band : BandPass, optional
+        Preprocessing band-pass.
+    log_genes : bool
+        Positive parameters evolved as logarithms.
+    crossover_rate, mutation_rate : float
+        Table 1: 0.8, 0.02.
+    immigrants : int
+        Offspring of each instance's first generation replaced by *local immigrants*: the best
+        genome plus Gaussian steps of ``immigrant_spread`` times each gene's range (default 2;
+        0 gives the plain GA of the paper). The population of 10 loses its diversity within a
+        few instances, after which BLX crossover barely moves; the immigrants keep it searching
+        near the best, which lets the loop follow a plant that differs from the initial model
+        (measured in docs/identification.md). The evaluation count per instance is unchanged.
+    immigrant_spread : float
+        Standard deviation of the immigrants' steps as a fraction of the gene ranges (default
+        0.01, about 6 % of a parameter for the default log-scaled bounds).
+
+    Notes
+    -----
+    Each :meth:`step` preprocesses the window, reduces it (paper structure) and runs
+    ``generations`` generations; the first one is bred with the fitness of the previous window
+    and all of them are evaluated on this one. The running model, when given, replaces one
+    offspring of the first generation. The state persists between windows and survives
+    :meth:`get_state` / :meth:`from_state` (e.g. across processes).
+    """
+
+    def __init__(
+        self,
+        ts: float,
+        *,
+        rng: np.random.Generator,
+        structure: str | Structure = "paper",
+        fixed: LinearModel | None = None,
+        population_size: int = ONLINE_POPULATION,
+        generations: int = ONLINE_GENERATIONS,
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        band: BandPass | None = None,
+        log_genes: bool = True,
+        crossover_rate: float = CROSSOVER_RATE,
+        mutation_rate: float = MUTATION_RATE,
+        immigrants: int = 2,
+        immigrant_spread: float = 0.01,
+    ) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(f"rng must be a numpy.random.Generator, got {rng!r}")
+        self._ts = check_sample_time(ts)
+        if band is None:
+            band = BandPass(Ts=self._ts)
+        elif not isinstance(band, BandPass) or not math.isclose(band.Ts, self._ts, rel_tol=1e-12):
+            raise ConfigError(f"band must be a BandPass made for Ts = {self._ts} s, got {band!r}")
+        self._band = band
+        self._coding = _coding(structure, bounds, _fixed_model(fixed), bool(log_genes))
+        self._generations = _check_int(generations, "generations", 0)
+        size = _check_int(population_size, "population_size", 2)
+        self._immigrants = _check_int(immigrants, "immigrants", 0)
+        if self._immigrants > size - 2:
+            raise ConfigError(
+                f"immigrants must be <= population_size - 2 = {size - 2}, got {immigrants!r}"
+            )
+        spread = float(immigrant_spread)
+        if not (math.isfinite(spread) and spread > 0.0):
+            raise ConfigError(
+                f"immigrant_spread must be a finite number > 0, got {immigrant_spread!r}"
+            )
+        self._spread = spread
+        # Two independent streams: the engine owns one, the immigrants draw from the other.
+        ga_rng, self._imm_rng = rng.spawn(2)
+        self._ga = GeneticAlgorithm(
+            self._coding.bounds,
+            population_size=size,
+            rng=ga_rng,
+            crossover_rate=crossover_rate,
+            mutation_rate=mutation_rate,
+            dynamic_fitness=True,
+        )
+        self._basis: NuisanceBasis | None = None
+        self._bounds_arg = None if bounds is None else dict(bounds)
+        self._log = bool(log_genes)
+
+    @property
+    def structure(self) -> str:
+        """Name of the structure evolved."""
+        return self._coding.structure.name
+
+    @property
+    def ga(self) -> GeneticAlgorithm:
+        """The engine (for inspection; stepping it directly bypasses the window handling)."""
+        return self._ga
+
+    def step(
+        self, u: npt.ArrayLike, y: npt.ArrayLike, current: LinearModel | None = None
+    ) -> IdentStep:
+        """Run one optimisation instance on a window of data.
+
+        Parameters
+        ----------
+        u : array_like, shape (N, 2)
+            Voltages ``[V_p, V_y]`` (V) of the window.
+        y : array_like, shape (N, 2)
+            Angles ``[pitch, yaw]`` (rad) of the window.
+        current : LinearModel, optional
+            The model in use; injected into the population and rated on this window.
+
+        Returns
+        -------
+        IdentStep
+        """
+        t0 = time.perf_counter()
+        window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
+        self._basis = window.basis
+        fitness = _fitness(self._coding, window)
+        ga = self._ga
+        cur_fit = math.nan
+        newcomers = []
+        if current is not None:
+            g = _genes(self._coding, current)[None, :]
+            cur_fit = float(fitness(g)[0])
+            newcomers.append(g)
+        nfev0 = ga.nfev
+        if self._immigrants and ga.nfev:
+            b = self._coding.bounds
+            step = self._spread * (b[:, 1] - b[:, 0])
+            z = self._imm_rng.standard_normal((self._immigrants, b.shape[0]))
+            newcomers.append(np.clip(ga.best.x + step * z, b[:, 0], b[:, 1]))
+        if newcomers:
+            ga.inject(np.concatenate(newcomers) if len(newcomers) > 1 else newcomers[0])
+        # A fresh engine first rates its initial population; later instances breed at once.
+        for _ in range(self._generations + (0 if ga.nfev else 1)):
+            x = ga.ask()
+            ga.tell(fitness(np.asarray(x)))
+        best = ga.best
+        model = LinearModel(*(float(v) for v in _models(self._coding, best.x[None, :])[0]))
+        return IdentStep(
+            model=model,
+            criterion=float(best.fun),
+            current_criterion=cur_fit,
+            T_M=time.perf_counter() - t0,
+            nfev=ga.nfev - nfev0 + (0 if current is None else 1),
+        )
+
+    def get_state(self) -> dict[str, Any]:
+        """Picklable state (GA state included) for :meth:`from_state`."""
+        c = self._coding
+        return {
+            "ts": self._ts,
+            "band": (self._band.low_hz, self._band.high_hz, self._band.order),
+            "structure": c.structure.name,
+            "structure_genes": c.structure.genes,
+            "fixed": c.fixed.copy(),
+            "generations": self._generations,
+            "bounds": self._bounds_arg,
+            "log_genes": self._log,
+            "immigrants": self._immigrants,
+            "immigrant_spread": self._spread,
+            "immigrant_rng": copy.deepcopy(self._imm_rng.bit_generator.state),
+            "ga": self._ga.get_state(),
+        }
+
+    @classmethod
+    def from_state(cls, state: Mapping[str, Any]) -> IdentificationLoop:
+        """Rebuild a loop from :meth:`get_state`; it continues exactly as the original would."""
+        try:
+            self = cls.__new__(cls)
+            self._ts = float(state["ts"])
+            lo, hi, order = state["band"]
+            self._band = BandPass(low_hz=lo, high_hz=hi, order=order, Ts=self._ts)
+            s = Structure(str(state["structure"]), tuple(state["structure_genes"]))
+            fixed = LinearModel(*(float(v) for v in state["fixed"]))
+            self._bounds_arg = state["bounds"]
+            self._log = bool(state["log_genes"])
+            self._coding = _coding(s, self._bounds_arg, fixed, self._log)
+            self._generations = int(state["generations"])
+            self._ga = GeneticAlgorithm.from_state(state["ga"])
+            self._immigrants = int(state["immigrants"])
+            self._spread = float(state["immigrant_spread"])
+            rng_state = state["immigrant_rng"]
+            bit_generator = getattr(np.random, rng_state["bit_generator"])()
+            bit_generator.state = rng_state
+            self._imm_rng = np.random.Generator(bit_generator)
+            self._basis = None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"identification loop state is incomplete or malformed: {exc!r}"
+            ) from None
+        return self
+
+
+__all__ = [
+    "CROSSOVER_RATE",
+    "DEFAULT_BOUNDS",
+    "MUTATION_RATE",
+    "OFFLINE_GENERATIONS",
+    "OFFLINE_POPULATION",
+    "ONLINE_GENERATIONS",
+    "ONLINE_POPULATION",
+    "IdentResult",
+    "IdentStep",
+    "IdentificationLoop",
+    "identify",
+    "uniform_sample_time",
+]

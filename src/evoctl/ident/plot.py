@@ -1,0 +1,98 @@
+"""Bode figure of an identified model against the empirical frequency response of the data.
+
+Like the paper's Figure 6: magnitude and phase of the four channels (pitch and yaw from the pitch
+and yaw motors). Drawn with matplotlib's Agg backend into a file; never shown on screen.
+
+References
+----------
+Tan, Cheong, Peng, Figure 6 (frequency response of the identified model vs. the real plant).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from evoctl.ident.fit import FrequencyResponseEstimate
+from evoctl.ident.preprocess import BandPass
+from evoctl.models.linear import LinearModel
+from evoctl.models.response import frequency_response
+
+_CHANNELS = (
+    (0, 0, "pitch / V_p"),
+    (0, 1, "pitch / V_y"),
+    (1, 0, "yaw / V_p"),
+    (1, 1, "yaw / V_y"),
+)
+
+
+def _phase_deg(g: np.ndarray) -> np.ndarray:
+    """Phase in degrees, wrapped into [-360, 0): the double integrator's phase lies below 0."""
+    return np.asarray(np.mod(np.degrees(np.angle(g)), 360.0) - 360.0)
+
+
+def plot_bode(
+    path: str | os.PathLike[str],
+    model: LinearModel,
+    estimate: FrequencyResponseEstimate,
+    *,
+    ts: float,
+    band: BandPass | None = None,
+    f_range: tuple[float, float] = (0.1, 10.0),
+    title: str = "Identified model vs. empirical frequency response",
+) -> None:
+    """Write the Bode magnitude (dB) and phase (deg) of ``model`` and ``estimate`` to ``path``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Output image file (the format follows the suffix, e.g. ``.png``).
+    model : LinearModel
+        Identified model, drawn as its ZOH equivalent at ``ts`` (what the sampled data see).
+    estimate : FrequencyResponseEstimate
+        From :func:`evoctl.ident.empirical_frequency_response`.
+    ts : float
+        Sampling period (s).
+    band : BandPass, optional
+        Shaded as the band of the fit.
+    f_range : tuple of float
+        Frequency axis limits (Hz).
+    title : str
+        Figure title.
+    """
+    # The object-oriented API with the Agg canvas: no pyplot state, no window, any thread.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    f_model = np.geomspace(f_range[0], min(f_range[1], 0.499 / ts), 400)
+    g_model = frequency_response(model, 2.0 * np.pi * f_model, ts=ts)
+    sel = (estimate.f >= f_range[0]) & (estimate.f <= f_range[1])
+    f_emp = estimate.f[sel]
+    g_emp = estimate.g[sel]
+    fig = Figure(figsize=(15, 6.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 4, sharex=True)
+    for col, (i, j, name) in enumerate(_CHANNELS):
+        ax_m = axes[0, col]
+        ax_p = axes[1, col]
+        ax_m.semilogx(f_emp, 20 * np.log10(np.abs(g_emp[:, i, j])), ".", ms=4, label="data (H1)")
+        ax_m.semilogx(f_model, 20 * np.log10(np.abs(g_model[:, i, j])), "-", label="model")
+        ax_p.semilogx(f_emp, _phase_deg(g_emp[:, i, j]), ".", ms=4)
+        ax_p.semilogx(f_model, _phase_deg(g_model[:, i, j]), "-")
+        ax_m.set_title(name)
+        ax_m.set_ylabel("magnitude (dB, rad/V)")
+        ax_p.set_ylabel("phase (deg)")
+        ax_p.set_xlabel("frequency (Hz)")
+        ax_p.set_ylim(-370, 10)
+        ax_p.set_yticks([-360, -270, -180, -90, 0])
+        for ax in (ax_m, ax_p):
+            ax.grid(True, which="both", alpha=0.3)
+            if band is not None:
+                ax.axvspan(band.low_hz, band.high_hz, color="0.9", zorder=0)
+    axes[0, 0].legend(loc="lower left")
+    fig.suptitle(title)
+    fig.savefig(os.fspath(path), dpi=110)
+
+
+__all__ = ["plot_bode"]

@@ -1,0 +1,40 @@
+"""Plant I/O: the one seam between the control loop and a helicopter, simulated or remote.
+
+- :mod:`evoctl.io.base`: the :class:`PlantIO` protocol, :class:`Sample`, the shared state
+  machine and command validation (:class:`PlantIOBase`), the :func:`check_plant_io` contract;
+- :mod:`evoctl.io.simulated`: :class:`SimulatedIO`, the in-process simulator on a clock;
+- :mod:`evoctl.io.protocol`: the UDP datagrams of the network HIL interface;
+- :mod:`evoctl.io.network`: :class:`NetworkIO`, the UDP client;
+- :mod:`evoctl.io.server`: :class:`PlantServer`, the simulated plant as a HIL server with a
+  watchdog (``evoctl plant-server``);
+- :mod:`evoctl.io.replay`: :class:`ReplayIO`, a recorded data file played back.
+"""
+
+from evoctl.io.base import (
+    VOLTAGE_LIMITS,
+    IOState,
+    PlantIO,
+    PlantIOBase,
+    PlantIOContractError,
+    Sample,
+    check_plant_io,
+)
+from evoctl.io.network import NetworkIO, parse_udp_url
+from evoctl.io.replay import ReplayIO
+from evoctl.io.server import PlantServer
+from evoctl.io.simulated import SimulatedIO
+
+__all__ = [
+    "VOLTAGE_LIMITS",
+    "IOState",
+    "NetworkIO",
+    "PlantIO",
+    "PlantIOBase",
+    "PlantIOContractError",
+    "PlantServer",
+    "ReplayIO",
+    "Sample",
+    "SimulatedIO",
+    "check_plant_io",
+    "parse_udp_url",
+]

@@ -1,0 +1,182 @@
+"""Read and write the linear model JSON file (CONTRACT: files, "Linear model JSON").
+
+The file is one JSON object::
+
+    {"structure": "paper", "k11": 2.3613, "k12": 0.07871, "k21": 0.24015, "k22": 0.78955,
+     "a_p": 9.2602, "a_y": 3.4872, "Ts": 0.01}
+
+``structure`` is a name of :data:`evoctl.models.structures.STRUCTURES`; the six model values are
+finite numbers; ``Ts`` (s) is the sample time the model is meant for, finite and positive. Other
+keys are allowed and ignored on reading, so that files can carry extra information compatibly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from evoctl.errors import ConfigError, DataFileError
+from evoctl.models.discretize import check_sample_time
+from evoctl.models.linear import LinearModel, check_model
+from evoctl.models.structures import STRUCTURES
+
+
+class ModelRecord(NamedTuple):
+    """The content of a linear model file."""
+
+    structure: str
+    """Name of the structure that produced the model, a key of ``STRUCTURES``."""
+    model: LinearModel
+    """The model's six values."""
+    Ts: float
+    """Sample time (s) the model was identified at or is meant for."""
+
+
+def model_to_dict(record: ModelRecord) -> dict[str, Any]:
+    """Return the JSON object of a model file, keys in CONTRACT order.
+
+    Parameters
+    ----------
+    record : ModelRecord
+
+    Returns
+    -------
+    dict
+        ``{"structure", "k11", "k12", "k21", "k22", "a_p", "a_y", "Ts"}``.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown structure, a model value that is not finite, or a bad sample time.
+    """
+    if record.structure not in STRUCTURES:
+        raise ConfigError(
+            f"unknown model structure {record.structure!r}; allowed: {sorted(STRUCTURES)}"
+        )
+    model = check_model(record.model)
+    ts = check_sample_time(record.Ts)
+    return {"structure": record.structure, **model._asdict(), "Ts": ts}
+
+
+def _number(data: Mapping[str, Any], field: str, source: str, allowed: str) -> float:
+    if field not in data:
+        raise DataFileError(f"{source}: missing field {field!r} ({allowed})")
+    value = data[field]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise DataFileError(f"{source}: field {field!r} must be {allowed}, got {value!r}")
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the float range
+        number = math.inf
+    if not math.isfinite(number):
+        raise DataFileError(f"{source}: field {field!r} must be {allowed}, got {value!r}")
+    return number
+
+
+def model_from_dict(data: Any, *, source: str = "linear model") -> ModelRecord:
+    """Check a decoded JSON object and return its :class:`ModelRecord`.
+
+    Parameters
+    ----------
+    data : Any
+        The decoded JSON value; it must be an object with the CONTRACT fields.
+    source : str, optional
+        Name of the origin (e.g. the file path) for error messages.
+
+    Returns
+    -------
+    ModelRecord
+
+    Raises
+    ------
+    DataFileError
+        Naming the field and its allowed values, for a missing or bad field.
+    """
+    if not isinstance(data, Mapping):
+        raise DataFileError(
+            f"{source}: a linear model must be a JSON object with fields "
+            f"['structure', {', '.join(repr(f) for f in LinearModel._fields)}, 'Ts'], "
+            f"got {type(data).__name__}"
+        )
+    allowed = sorted(STRUCTURES)
+    if "structure" not in data:
+        raise DataFileError(f"{source}: missing field 'structure' (one of {allowed})")
+    structure = data["structure"]
+    if not isinstance(structure, str) or structure not in STRUCTURES:
+        raise DataFileError(
+            f"{source}: field 'structure' must be one of {allowed}, got {structure!r}"
+        )
+    values = [_number(data, f, source, "a finite number") for f in LinearModel._fields]
+    ts = _number(data, "Ts", source, "a finite positive number of seconds")
+    if ts <= 0.0:
+        raise DataFileError(
+            f"{source}: field 'Ts' must be a finite positive number of seconds, got {ts!r}"
+        )
+    return ModelRecord(structure=structure, model=LinearModel(*values), Ts=ts)
+
+
+def read_model(path: str | os.PathLike[str]) -> ModelRecord:
+    """Read a linear model JSON file.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    ModelRecord
+
+    Raises
+    ------
+    DataFileError
+        If the file cannot be read, is not JSON, or a field is missing or bad.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataFileError(f"{p}: cannot read the linear model file: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise DataFileError(f"{p}: a linear model file must be UTF-8 JSON text") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataFileError(
+            f"{p}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
+        ) from None
+    return model_from_dict(data, source=str(p))
+
+
+def write_model(path: str | os.PathLike[str], record: ModelRecord) -> None:
+    """Write a linear model JSON file, atomically (a failed write leaves no partial file).
+
+    Parameters
+    ----------
+    path : str or path-like
+    record : ModelRecord
+
+    Raises
+    ------
+    ConfigError
+        If ``record`` holds an unknown structure or a bad value (nothing is written).
+    DataFileError
+        If the file cannot be written.
+    """
+    data = model_to_dict(record)
+    p = Path(path)
+    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    # Write beside the target and rename over it, so that readers never see a partial file.
+    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, p)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DataFileError(f"{p}: cannot write the linear model file: {exc.strerror}") from None
+
+
+__all__ = ["ModelRecord", "model_from_dict", "model_to_dict", "read_model", "write_model"]

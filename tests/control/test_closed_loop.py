@@ -1,0 +1,247 @@
+"""The ITAE fitness of eq. 9 on the linear model: batch kernel, oracle, pid_step loop, scenario."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evoctl.control import _closed_loop_kernels as K
+from evoctl.control.closed_loop import (
+    DIVERGED,
+    REFERENCE_SCENARIO,
+    ReferenceScenario,
+    batch_fitness,
+    check_population,
+    gains_to_row,
+    itae,
+    plant_coefficients,
+    row_to_gains,
+    scenario_array,
+    simulate_closed_loop,
+)
+from evoctl.control.pid import DecoupledGains, PIDGains
+from evoctl.control.tune import FALLBACK_GAINS
+from evoctl.errors import ConfigError
+from evoctl.models.discretize import discretize
+from evoctl.models.linear import LinearModel, from_params
+from evoctl.plants.heli2dof import HeliParams, hover_voltages
+from tests.oracles import closed_loop_itae_oracle
+
+MODEL = from_params(HeliParams())
+HIGH = np.array([300.0, 5.0, 1.0, 300.0, 5.0, 1.0])
+
+
+def _oracle(gains, model, sc):
+    arr = scenario_array(sc)
+    return closed_loop_itae_oracle(
+        [float(g) for g in gains],
+        tuple(model),
+        sc.ts,
+        sc.n_steps,
+        (sc.pitch_step, sc.yaw_step),
+        sc.deviation_limits,
+        sc.tf,
+        sc.weights,
+        (arr[K.S_BOUND_P], arr[K.S_BOUND_Y]),
+        sc.check_every,
+        int(arr[K.S_K_DIST]),
+        sc.disturbance,
+    )
+
+
+def _population(rng, n):
+    # Random gains in the search box, plus rows that diverge (negative gains) and an axis
+    # without integral action, so that every branch of the law is exercised.
+    pop = rng.uniform(0.0, 1.0, size=(n, 6)) * HIGH
+    pop[0] = gains_to_row(FALLBACK_GAINS)
+    pop[1] = [-50.0, 1.0, 0.1, 50.0, 1.0, 0.2]  # pitch pushes the wrong way: diverges
+    pop[2] = [80.0, 0.0, 0.05, 80.0, 1.0, 0.1]  # no integral on pitch
+    pop[3] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # no control at all
+    return pop
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        REFERENCE_SCENARIO,
+        ReferenceScenario(tf=(0.02, 0.0)),
+        ReferenceScenario(disturbance=(0.0, 0.0), trim=(10.0, 2.0), n_steps=600),
+    ],
+    ids=["reference", "filter", "no-disturbance"],
+)
+def test_batch_kernel_agrees_with_oracle(rng, scenario):
+    pop = _population(rng, 10)
+    got = itae(pop, MODEL, scenario)
+    for i, row in enumerate(pop):
+        want = _oracle(row, MODEL, scenario)
+        assert got[i] == pytest.approx(want, rel=1e-9), i
+    assert got[1] >= DIVERGED  # the wrong-signed pitch loop is charged as diverged
+    assert np.all(got[[0, 2, 3]] < DIVERGED)
+
+
+@pytest.mark.parametrize("n", [1, 5, 31, 32, 33, 70])
+@pytest.mark.parametrize("tf", [(0.0, 0.0), (0.0, 0.03)])
+def test_batch_kernel_equals_pid_step_loop_to_the_bit(rng, n, tf):
+    # The batch kernel inlines pid_step's law; simulate_closed_loop calls pid_step itself.
+    scenario = ReferenceScenario(tf=tf)
+    pop = _population(rng, max(n, 4))[:n]
+    got = itae(pop, MODEL, scenario)
+    for i, row in enumerate(pop):
+        if got[i] >= DIVERGED:
+            continue
+        assert got[i] == simulate_closed_loop(row, MODEL, scenario).itae
+
+
+def test_order_of_the_population_does_not_matter(rng):
+    # Diverged candidates are moved out of their lanes; the others must not notice.
+    pop = _population(rng, 45)
+    pop[10:20, 0] *= -1.0  # more diverging rows, spread over the population
+    f = itae(pop, MODEL)
+    perm = rng.permutation(pop.shape[0])
+    np.testing.assert_array_equal(itae(pop[perm], MODEL), f[perm])
+    for i in (5, 12, 44):
+        assert itae(pop[i], MODEL)[0] == f[i]
+
+
+def test_unstable_candidates_get_finite_bad_fitness_never_nan():
+    pop = np.array(
+        [
+            [-300.0, 5.0, 1.0, -300.0, 5.0, 1.0],
+            [1e300, 1e300, 1e300, 1e300, 1e300, 1e300],
+            [-1e300, 1e-300, -1e300, 1e-300, 1e300, -1e300],
+            [300.0, 5.0, -1.0, 300.0, 5.0, -1.0],  # negative derivative gain: oscillates away
+        ]
+    )
+    f = itae(pop, MODEL)
+    assert np.all(np.isfinite(f)) and np.all(f <= 2 * DIVERGED)
+    assert f[0] >= DIVERGED and f[3] >= DIVERGED  # unstable loops are stopped and charged
+    # Absurd gains saturate every sample: a relay loop that stays bounded but is very bad.
+    good = itae(gains_to_row(FALLBACK_GAINS), MODEL)[0]
+    assert np.all(f[1:3] > 10 * good)
+
+
+def test_diverged_fitness_ranks_by_survival():
+    n = REFERENCE_SCENARIO.n_steps
+    assert K.diverged_fitness(50, n) > K.diverged_fitness(500, n) > DIVERGED
+    # A slowly diverging candidate is found later than a fast one, so it ranks better.
+    fast = itae([-300.0, 0.0, 0.0, 10.0, 0.0, 0.5], MODEL)[0]
+    slow = itae([-2.0, 0.0, 0.0, 10.0, 0.0, 0.5], MODEL)[0]
+    assert DIVERGED <= slow < fast
+
+
+def test_an_open_loop_unstable_model_stays_finite():
+    model = LinearModel(2.0, 0.1, 0.2, 0.8, -2000.0, -1500.0)  # negative damping, violently
+    f = itae(_population(np.random.default_rng(3), 8), model)
+    assert np.all(np.isfinite(f)) and np.all(f >= DIVERGED)
+
+
+def test_fallback_gains_track_the_reference_scenario():
+    run = simulate_closed_loop(FALLBACK_GAINS, MODEL)
+    assert run.itae < 20.0
+    assert abs(run.states[-1, 0] - REFERENCE_SCENARIO.pitch_step) < math.radians(0.5)
+    assert abs(run.states[-1, 1] - REFERENCE_SCENARIO.yaw_step) < math.radians(0.5)
+    assert 0.0 < run.pitch.overshoot < 40.0 and 0.0 < run.yaw.overshoot < 40.0
+    # Voltages are absolute: the trim plus the deviation, within the amplifier limits.
+    assert np.all(run.voltages[:, 0] <= 24.0 + 1e-12) and np.all(run.voltages[:, 0] >= -24.0)
+    assert np.all(np.abs(run.voltages[:, 1]) <= 15.0 + 1e-12)
+    assert run.voltages[0, 0] == pytest.approx(24.0)  # the derivative kick of the step saturates
+
+
+def test_itae_definition_on_a_trajectory():
+    # ITAE = sum_k t_k (|e_p| / 10 deg + |e_y| / 30 deg) Ts, from the run's own trajectory.
+    run = simulate_closed_loop(FALLBACK_GAINS, MODEL)
+    sc = REFERENCE_SCENARIO
+    e = np.abs(run.reference[:, :2] - run.states[:, :2]) / [sc.pitch_step, sc.yaw_step]
+    want = float(np.sum(run.t * e.sum(axis=1)) * sc.ts)
+    assert run.itae == pytest.approx(want, rel=1e-12)
+
+
+def test_the_disturbance_needs_integral_action():
+    with_i = np.array([300.0, 3.0, 0.04, 300.0, 3.0, 0.08])  # gains like the tuned ones
+    without_i = with_i.copy()
+    without_i[[1, 4]] = 0.0
+    quiet = ReferenceScenario(disturbance=(0.0, 0.0))
+    # Without the load step the integral only costs on the (integrating) model ...
+    assert itae(without_i, MODEL, quiet)[0] < itae(with_i, MODEL, quiet)[0]
+    # ... with it, a loop without integral keeps an offset that the time weight punishes.
+    assert itae(without_i, MODEL)[0] > 5 * itae(with_i, MODEL)[0]
+
+
+def test_plant_coefficients_are_the_zoh_matrices():
+    ad, bd = discretize(MODEL, 0.01)
+    c = plant_coefficients(MODEL, 0.01)
+    want = [ad[0, 2], ad[2, 2], bd[0, 0], bd[0, 1], bd[2, 0], bd[2, 1]]
+    want += [ad[1, 3], ad[3, 3], bd[1, 0], bd[1, 1], bd[3, 0], bd[3, 1]]
+    np.testing.assert_array_equal(c, want)
+
+
+def test_scenario_defaults_and_deviation_limits():
+    sc = REFERENCE_SCENARIO
+    hv = hover_voltages(HeliParams())
+    assert sc.n_steps == 1000 and sc.ts == 0.01 and sc.duration == pytest.approx(10.0)
+    assert sc.pitch_step == pytest.approx(math.radians(10)) and sc.yaw_step == math.radians(30)
+    lo_p, hi_p, lo_y, hi_y = sc.deviation_limits
+    assert (lo_p, hi_p) == pytest.approx((-24 - hv.v_pitch, 24 - hv.v_pitch))
+    assert (lo_y, hi_y) == pytest.approx((-15 - hv.v_yaw, 15 - hv.v_yaw))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sc.n_steps = 10  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"n_steps": 0}, "n_steps"),
+        ({"ts": -0.01}, "Ts"),
+        ({"pitch_step": 0.0}, "pitch_step"),
+        ({"yaw_step": float("nan")}, "yaw_step"),
+        ({"trim": (30.0, 0.0)}, "trim"),
+        ({"pitch_limits": (5.0, -5.0)}, "pitch_limits"),
+        ({"tf": (-0.1, 0.0)}, "tf"),
+        ({"divergence_factor": 1.0}, "divergence_factor"),
+        ({"disturbance_time": -1.0}, "disturbance_time"),
+        ({"check_every": 0}, "check_every"),
+    ],
+)
+def test_bad_scenarios_are_rejected(kwargs, field):
+    with pytest.raises(ConfigError, match=field):
+        ReferenceScenario(**kwargs)
+
+
+def test_bad_populations_are_rejected():
+    with pytest.raises(ConfigError, match="shape"):
+        check_population(np.zeros((3, 5)))
+    with pytest.raises(ConfigError, match="yaw.ki"):
+        check_population([[1.0, 1.0, 1.0, 1.0, np.nan, 1.0]])
+    with pytest.raises(ConfigError, match="shape"):
+        batch_fitness(MODEL)(np.zeros(6))
+    with pytest.raises(ConfigError, match="single gain set"):
+        row_to_gains(np.zeros((2, 6)))
+
+
+def test_gains_rows_round_trip():
+    g = DecoupledGains(PIDGains(1.0, 2.0, 3.0), PIDGains(4.0, 5.0, 6.0))
+    assert row_to_gains(gains_to_row(g)) == g
+    np.testing.assert_array_equal(gains_to_row(g), [1, 2, 3, 4, 5, 6])
+
+
+def test_batch_fitness_equals_itae(rng):
+    pop = _population(rng, 12)
+    np.testing.assert_array_equal(batch_fitness(MODEL)(pop), itae(pop, MODEL))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False),
+        min_size=6,
+        max_size=6,
+    )
+)
+def test_any_finite_gains_give_a_finite_non_negative_fitness(values):
+    f = itae(np.array(values), MODEL, ReferenceScenario(n_steps=200))
+    assert f.shape == (1,) and math.isfinite(f[0]) and f[0] >= 0.0

@@ -1,0 +1,186 @@
+"""Genetic PID tuning (paper section 3.3): quality, guarantee policy, engine equivalence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from evoctl.control.closed_loop import REFERENCE_SCENARIO, gains_to_row, itae
+from evoctl.control.pid import DecoupledGains, PIDGains
+from evoctl.control.tune import (
+    BOUND_MARGIN,
+    DEFAULT_BOUNDS,
+    FALLBACK_GAINS,
+    TuningLoop,
+    tune,
+    tuning_instance,
+)
+from evoctl.errors import ConfigError
+from evoctl.ga import GeneticAlgorithm
+from evoctl.models.linear import LinearModel, from_params
+from evoctl.plants.heli2dof import HeliParams, get_params
+
+MODEL = from_params(HeliParams())
+BOUNDS = np.array(DEFAULT_BOUNDS)
+
+
+@pytest.fixture(scope="module")
+def results():
+    return [tune(MODEL, rng=np.random.default_rng(seed)) for seed in range(5)]
+
+
+def test_defaults_are_table_1(results):
+    r = results[0]
+    assert r.population.shape == (30, 6) and r.nit == 20
+    assert r.history.best.shape == (21,)
+    assert r.n_injected == 1 and r.fallback_itae == pytest.approx(
+        itae(gains_to_row(FALLBACK_GAINS), MODEL)[0]
+    )
+    assert r.T_C > 0.0 and 30 < r.nfev <= 30 + 20 * 29
+
+
+def test_tuned_gains_beat_the_initial_population_and_the_fallback(results):
+    for r in results:
+        best_random = float(np.min(r.initial_fitness[r.n_injected :]))
+        assert r.itae < 0.6 * best_random
+        assert r.itae < 0.1 * r.fallback_itae
+        assert r.validation.passed, r.validation.reasons
+        # The reported ITAE is the gains' own (the history's last best and a fresh evaluation).
+        assert r.itae == r.history.best[-1] == itae(gains_to_row(r.gains), MODEL)[0]
+        assert np.all(np.diff(r.history.best) <= 0.0)  # elitism: never worse
+
+
+def test_tuned_gains_lie_within_the_bounds_and_behave_on_the_model(results):
+    for r in results:
+        row = gains_to_row(r.gains)
+        assert np.all(row >= BOUNDS[:, 0]) and np.all(row <= BOUNDS[:, 1])
+        assert r.run.pitch.overshoot < 25.0 and r.run.yaw.overshoot < 25.0
+        assert r.run.pitch.settling_time < 2.0 and r.run.yaw.settling_time < 2.0
+
+
+def _engine_run(seed, memo_bounds, generations=20):
+    # The same instance through the engine's ask/tell cycle: genes within the widened bounds,
+    # the fitness of their clipped gains.
+    lo, hi = BOUNDS[:, 0], BOUNDS[:, 1]
+    ga = GeneticAlgorithm(
+        memo_bounds, population_size=30, rng=np.random.default_rng(seed),
+        initial=gains_to_row(FALLBACK_GAINS)[None, :],
+    )  # fmt: skip
+    for _ in range(generations + 1):
+        x = ga.ask()
+        ga.tell(itae(np.clip(x, lo, hi), MODEL))
+    return ga
+
+
+@pytest.mark.parametrize("memo", [True, False])
+def test_compiled_instance_equals_the_engine_ask_tell_cycle(memo):
+    width = BOUNDS[:, 1] - BOUNDS[:, 0]
+    gene_bounds = np.column_stack(
+        [BOUNDS[:, 0] - BOUND_MARGIN * width, BOUNDS[:, 1] + BOUND_MARGIN * width]
+    )
+    ga = _engine_run(7, gene_bounds)
+    r = TuningLoop(rng=np.random.default_rng(7), memo=memo).run(MODEL)
+    np.testing.assert_array_equal(r.population, ga.population)
+    np.testing.assert_array_equal(r.population_fitness, ga.fitness)
+    np.testing.assert_array_equal(r.history.best, ga.history.best)
+    assert r.itae == ga.best.fun
+    np.testing.assert_array_equal(gains_to_row(r.gains), np.clip(ga.best.x, *BOUNDS.T))
+
+
+def test_memo_skips_copies_without_changing_the_result():
+    a = TuningLoop(rng=np.random.default_rng(3), memo=True).run(MODEL)
+    b = TuningLoop(rng=np.random.default_rng(3), memo=False).run(MODEL)
+    assert a.gains == b.gains and a.itae == b.itae
+    assert b.nfev == 30 + 20 * 29 and a.nfev < b.nfev
+
+
+def test_same_seed_same_result_and_zero_margin_works():
+    a = tune(MODEL, rng=np.random.default_rng(11))
+    b = tune(MODEL, rng=np.random.default_rng(11))
+    assert a.gains == b.gains and a.itae == b.itae
+    c = TuningLoop(rng=np.random.default_rng(11), bound_margin=0.0).run(MODEL)
+    assert np.all(c.population >= BOUNDS[:, 0]) and np.all(c.population <= BOUNDS[:, 1])
+
+
+def test_live_gains_are_injected_and_set_the_hysteresis():
+    first = tune(MODEL, rng=np.random.default_rng(0))
+    again = tune(MODEL, rng=np.random.default_rng(1), live=first.gains)
+    assert again.n_injected == 2 and again.live_itae == pytest.approx(first.itae)
+    assert again.itae <= first.itae  # guarantee policy: never worse than the live gains
+    assert again.validation.live_itae == again.live_itae
+    if again.itae > 0.95 * first.itae:
+        assert not again.validation.passed  # not a clear improvement: keep the live gains
+
+
+def test_live_gains_outside_the_bounds_are_not_injected():
+    live = DecoupledGains(PIDGains(500.0, 1.0, 0.1), PIDGains(20.0, 0.4, 0.6))
+    r = tune(MODEL, rng=np.random.default_rng(0), live=live, generations=2)
+    assert r.n_injected == 1 and any("outside" in n for n in r.notes)
+    assert r.live_itae is not None  # still the reference of the hysteresis check
+
+
+def test_the_loop_carries_its_population_across_instances():
+    loop = TuningLoop(rng=np.random.default_rng(5), generations=5)
+    first = loop.run(MODEL)
+    assert np.array_equal(loop.population, first.population)
+    # A changed plant (re-identified, weaker thrust): the next instance starts from the evolved
+    # population, rated again on the new model.
+    weak = from_params(get_params("reidentified"))
+    second = loop.run(weak, live=first.gains)
+    carried = first.population[: 30 - second.n_injected]
+    assert second.n_injected == 2
+    np.testing.assert_array_equal(
+        second.initial_fitness[second.n_injected :], itae(np.clip(carried, *BOUNDS.T), weak)
+    )
+
+
+def test_the_trim_moves_the_voltage_limits():
+    # A trim close to the upper pitch limit leaves little room to pitch up: a worse ITAE.
+    nominal = tune(MODEL, rng=np.random.default_rng(2), generations=5)
+    tight = tune(MODEL, rng=np.random.default_rng(2), generations=5, trim=(22.0, 0.0))
+    assert tight.itae > nominal.itae
+    with pytest.raises(ConfigError, match="trim"):
+        tune(MODEL, rng=np.random.default_rng(2), trim=(30.0, 0.0))
+
+
+def test_user_bounds_are_respected():
+    b = BOUNDS.copy()
+    b[0] = (0.0, 50.0)
+    b[3] = (0.0, 50.0)
+    r = tune(MODEL, rng=np.random.default_rng(4), bounds=b, generations=5)
+    assert r.gains.pitch.kp <= 50.0 and r.gains.yaw.kp <= 50.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"bounds": np.zeros((5, 2))}, "bounds"),
+        ({"bounds": [(1.0, 0.0)] * 6}, "bound"),
+        ({"population_size": 1}, "population_size"),
+        ({"generations": -1}, "generations"),
+        ({"n_elite": 30}, "n_elite"),
+        ({"bound_margin": 2.0}, "bound_margin"),
+        ({"mutation_rate": 1.5}, "mutation_rate"),
+    ],
+)
+def test_bad_settings_are_rejected(kwargs, field):
+    with pytest.raises(ConfigError, match=field):
+        TuningLoop(rng=np.random.default_rng(0), **kwargs)
+
+
+def test_rng_must_be_a_generator():
+    with pytest.raises(ConfigError, match="rng"):
+        tune(MODEL, rng=0)  # type: ignore[arg-type]
+
+
+def test_tuning_instance_times_one_instance():
+    t = tuning_instance(MODEL, np.random.default_rng(0))
+    assert isinstance(t, float) and t > 0.0
+
+
+def test_a_strange_model_still_gives_finite_results():
+    model = LinearModel(0.3, 0.2, 0.5, 0.1, 0.0, 20.0)  # strong cross-coupling, no pitch damping
+    r = tune(model, rng=np.random.default_rng(0), generations=5)
+    assert np.all(np.isfinite(r.population_fitness)) and np.isfinite(r.itae)
+    assert r.itae <= r.fallback_itae
+    assert REFERENCE_SCENARIO.n_steps == r.run.t.shape[0]

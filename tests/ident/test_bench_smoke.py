@@ -1,0 +1,33 @@
+"""The identification benchmark runs in its smoke mode, so that it cannot rot."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_ident.py"
+
+
+def _load():
+    sys.path.insert(0, str(BENCH.parent))  # for its _harness import
+    try:
+        spec = importlib.util.spec_from_file_location("bench_ident", BENCH)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCH.parent))
+    return module
+
+
+def test_bench_ident_smoke(capsys: pytest.CaptureFixture[str]) -> None:
+    report = _load().main(["--smoke", "--json"])
+    assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(report))
+    assert report["setting"] == {"population": 10, "generations": 5, "N": 1000, "Ts": 0.01}
+    for timing in report["T_M"].values():
+        assert timing["median_s"] > 0
+    assert "evoctl loop (on-line instance)" in report["T_M"]

@@ -1,0 +1,147 @@
+"""``evoctl identify DATA``: output, JSON keys, the figure, and clear errors for bad files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.io
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evoctl.cli import _parse_bounds, main
+from evoctl.datafile import DataTable, write_data
+from evoctl.errors import ConfigError
+from evoctl.ident import closed_loop_data
+
+KEYS = ("k11", "k12", "k21", "k22", "a_p", "a_y", "criterion", "fit_percent", "T_M")
+
+
+@pytest.fixture(scope="module")
+def record():
+    return closed_loop_data(rng=np.random.default_rng(0), noise_std=(1e-3, 1e-3))
+
+
+@pytest.fixture(scope="module")
+def csv_file(tmp_path_factory, record):
+    path = tmp_path_factory.mktemp("data") / "hover.csv"
+    d = record
+    write_data(
+        path, DataTable(t=d.t, v_pitch=d.u[:, 0], v_yaw=d.u[:, 1], pitch=d.y[:, 0], yaw=d.y[:, 1])
+    )
+    return path
+
+
+def _json(capsys, argv):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_json_has_the_contract_keys(capsys, csv_file, record):
+    out = _json(capsys, ["identify", str(csv_file), "--json", "--seed", "1"])
+    for key in KEYS:
+        assert key in out
+    assert set(out["fit_percent"]) == {"pitch", "yaw"}
+    assert out["structure"] == "paper" and out["population"] == 60
+    assert abs(out["k11"] / record.true_model.k11 - 1) < 0.05
+    assert out["T_M"] > 0
+
+
+def test_extended_with_small_budget_and_plot(capsys, csv_file, tmp_path):
+    png = tmp_path / "bode.png"
+    out = _json(
+        capsys,
+        [
+            "identify",
+            str(csv_file),
+            "--structure",
+            "extended",
+            "--json",
+            "--population",
+            "10",
+            "--generations",
+            "5",
+            "--plot",
+            str(png),
+        ],
+    )
+    assert out["structure"] == "extended" and out["nfev"] == 10 + 5 * 9  # the elite kept
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_text_output_and_bounds(capsys, csv_file):
+    assert main(["identify", str(csv_file), "--generations", "5", "--bound", "k11=1:3"]) == 0
+    text = capsys.readouterr().out
+    for word in ("k11", "criterion", "fit", "T_M"):
+        assert word in text
+
+
+def test_mat_file(capsys, tmp_path, record):
+    path = tmp_path / "hover.mat"
+    d = record
+    scipy.io.savemat(
+        path,
+        {"t": d.t, "v_pitch": d.u[:, 0], "v_yaw": d.u[:, 1], "pitch": d.y[:, 0], "yaw": d.y[:, 1]},
+    )
+    out = _json(capsys, ["identify", str(path), "--json", "--generations", "20"])
+    assert abs(out["k22"] / record.true_model.k22 - 1) < 0.1
+
+
+def _write(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("t,v_pitch,v_yaw,pitch\n0,1,2,0\n0.01,1,2,0\n", "yaw"),
+        ("t,v_pitch,v_yaw,pitch,yaw\n0,1,2,0,x\n0.01,1,2,0,0\n", "yaw"),
+        (
+            "".join(["t,v_pitch,v_yaw,pitch,yaw\n"] + [f"{k * 0.01},1,2,0,0\n" for k in range(20)]),
+            "too short",
+        ),
+        (
+            "".join(
+                ["t,v_pitch,v_yaw,pitch,yaw\n"]
+                + [f"{k * 0.01 + (0.003 if k > 200 else 0)},1,2,0,0\n" for k in range(500)]
+            ),
+            "uniformly sampled",
+        ),
+    ],
+)
+def test_bad_files_give_one_line_errors(capsys, tmp_path, content, message):
+    path = _write(tmp_path / "bad.csv", content)
+    assert main(["identify", path, "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert message in captured.err
+    assert "Traceback" not in captured.err
+
+
+def test_missing_file_and_bad_options(capsys, tmp_path, csv_file):
+    assert main(["identify", str(tmp_path / "nope.csv")]) == 2
+    assert "no such data file" in capsys.readouterr().err
+    assert main(["identify", str(csv_file), "--structure", "full"]) == 2
+    assert "paper or extended" in capsys.readouterr().err
+    assert main(["identify", str(csv_file), "--bound", "k11"]) == 2
+    assert "NAME=LOW:HIGH" in capsys.readouterr().err
+    assert main(["identify", str(csv_file), "--plot", str(tmp_path / "no" / "x.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    name=st.sampled_from(["k11", "k12", "k21", "k22", "a_p", "a_y"]),
+    lo=st.floats(-1e6, 1e6, allow_nan=False),
+    hi=st.floats(-1e6, 1e6, allow_nan=False),
+)
+def test_bound_option_parser_round_trip(name, lo, hi):
+    assert _parse_bounds([f"{name}={lo!r}:{hi!r}"]) == {name: (lo, hi)}
+
+
+@given(st.text(max_size=20).filter(lambda s: "=" not in s or ":" not in s))
+def test_bound_option_parser_rejects_malformed(spec):
+    with pytest.raises(ConfigError, match="NAME=LOW:HIGH"):
+        _parse_bounds([spec])
