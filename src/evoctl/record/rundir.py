@@ -1,0 +1,419 @@
+"""The run directory (DESIGN.md, CONTRACT: files): write it during a run, read it back afterwards.
+
+Layout::
+
+    RUN_DIR/
+      meta.json       config, seed, Ts, columns, versions (evoctl, numpy, numba, pyarrow, python)
+      samples.arrows  append-only sample log: Arrow IPC *stream* format, one record batch per
+                      <= 1 s of samples (``flush_s``), each written straight to the OS
+      events.jsonl    one JSON object per line {"t", "kind", "reason", "details"}, flushed per line
+      summary.json    written at the end of the run (absent if the run was cut short)
+
+Why an Arrow IPC stream: it has no footer, so a log whose writer died (SIGKILL, power cut of the
+process) is readable up to its last complete record batch, i.e. up to at most ``flush_s``
+before the crash; tests/record kill a writer with SIGKILL and read the log back. Each batch
+is handed to the OS with one unbuffered write, so a crash of the process loses only the batch
+being filled; an OS crash or power loss may lose more (no fsync per batch, which would stall
+the loop). Parquet, whose footer is written at close, is for export only.
+
+Sample columns (:data:`SAMPLE_COLUMNS`): ``t`` (s, from the first release), ``v_pitch``,
+``v_yaw`` (V, the voltages written), ``pitch``, ``yaw`` (rad, measured), ``pitch_ref``,
+``yaw_ref`` (rad), ``tau_p``, ``tau_y`` (N m, disturbance torques applied), ``gains_version``
+(int, identifier of the gain set in use), ``controller`` (``"pid"`` or ``"fallback"``),
+``overrun`` (int, cycles missed just before this sample).
+
+References
+----------
+reliability.md section 4 (ULog, MCAP, Parquet footer, Arrow IPC) and goal G15.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from numpy.typing import ArrayLike, NDArray
+
+from evoctl.errors import ConfigError, DataFileError
+
+__all__ = [
+    "COLUMN_INDEX",
+    "CONTROLLER_CODES",
+    "CONTROLLER_FALLBACK",
+    "CONTROLLER_PID",
+    "EVENTS_FILE",
+    "META_FILE",
+    "Run",
+    "RunWriter",
+    "SAMPLES_FILE",
+    "SAMPLE_COLUMNS",
+    "SUMMARY_FILE",
+    "read_run",
+]
+
+SAMPLE_COLUMNS = (
+    "t",
+    "v_pitch",
+    "v_yaw",
+    "pitch",
+    "yaw",
+    "pitch_ref",
+    "yaw_ref",
+    "tau_p",
+    "tau_y",
+    "gains_version",
+    "controller",
+    "overrun",
+)
+"""Columns of a sample row, in order (a row is a float64 array of this length in the loop)."""
+
+COLUMN_INDEX = {name: i for i, name in enumerate(SAMPLE_COLUMNS)}
+"""Position of each column in a sample row."""
+
+CONTROLLER_PID = 0
+"""Row code of the ``controller`` column: the (tuned) PID."""
+CONTROLLER_FALLBACK = 1
+"""Row code of the ``controller`` column: the fallback controller."""
+CONTROLLER_CODES = ("pid", "fallback")
+"""Names of the controller codes, by code."""
+
+META_FILE = "meta.json"
+SAMPLES_FILE = "samples.arrows"
+EVENTS_FILE = "events.jsonl"
+SUMMARY_FILE = "summary.json"
+
+_FLOAT_COLS = SAMPLE_COLUMNS[:9]
+_SCHEMA = pa.schema(
+    [pa.field(c, pa.float64()) for c in _FLOAT_COLS]
+    + [
+        pa.field("gains_version", pa.int64()),
+        pa.field("controller", pa.string()),
+        pa.field("overrun", pa.int64()),
+    ]
+)
+_CONTROLLER_NAMES = np.array(CONTROLLER_CODES, dtype=object)
+
+
+def _versions() -> dict[str, str]:
+    import numba
+
+    import evoctl
+
+    return {
+        "evoctl": evoctl.__version__,
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "pyarrow": pa.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def _write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON to a temporary file, fsync, rename over ``path``, fsync the directory."""
+    text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=True, default=_json_default)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    if hasattr(obj, "_asdict"):
+        return obj._asdict()
+    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
+
+
+class RunWriter:
+    """Write a run directory while the run goes on.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory; created (with parents). It must not hold a run already.
+    config : dict
+        The run's configuration (JSON-serialisable), stored in ``meta.json``.
+    Ts : float
+        Sample period (s), > 0; sets how many rows make one flushed batch.
+    seed : int, optional
+        Seed of the run, stored in ``meta.json``.
+    flush_s : float, optional
+        Samples per record batch, in seconds of samples (0 < flush_s <= 1 by default 1 s).
+
+    Notes
+    -----
+    :meth:`append` copies a row into a preallocated batch and, once per ``flush_s`` of samples,
+    writes one record batch (a few hundred microseconds at 100 rows). Use as a context manager
+    or call :meth:`close`; a writer that is never closed leaves a readable log without
+    ``summary.json``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        config: dict[str, Any],
+        Ts: float,
+        seed: int | None = None,
+        flush_s: float = 1.0,
+    ) -> None:
+        if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
+            raise ConfigError(f"Ts must be a period > 0 s, got {Ts!r}")
+        if not (isinstance(flush_s, int | float) and 0 < flush_s <= 1.0):
+            raise ConfigError(f"flush_s must be in (0, 1] s, got {flush_s!r}")
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        if (self.path / META_FILE).exists() or (self.path / SAMPLES_FILE).exists():
+            raise ConfigError(f"run directory {str(self.path)!r} already holds a run")
+        self._rows = max(1, int(math.floor(flush_s / Ts + 1e-9)))
+        self._buf = np.zeros((self._rows, len(SAMPLE_COLUMNS)))
+        self._n = 0
+        self._total = 0
+        meta = {
+            "format": "evoctl-run/1",
+            "created": datetime.now(UTC).isoformat(),
+            "config": config,
+            "seed": seed,
+            "Ts": float(Ts),
+            "flush_s": float(flush_s),
+            "columns": list(SAMPLE_COLUMNS),
+            "samples_file": SAMPLES_FILE,
+            "versions": _versions(),
+        }
+        _write_json_atomic(self.path / META_FILE, meta)
+        self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
+        self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
+        self._sink.flush()
+        self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
+        self._closed = False
+
+    @property
+    def rows_written(self) -> int:
+        """Rows appended so far (flushed or buffered)."""
+        return self._total + self._n
+
+    def append(self, row: ArrayLike) -> None:
+        """Append one sample row (float64, in :data:`SAMPLE_COLUMNS` order).
+
+        Usable directly as the control loop's ``hook``.
+        """
+        self._buf[self._n] = row
+        self._n += 1
+        if self._n == self._rows:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the buffered rows as one record batch (no-op when empty)."""
+        n = self._n
+        if n == 0 or self._closed:
+            return
+        b = self._buf[:n]
+        arrays: list[pa.Array] = [pa.array(b[:, i].copy()) for i in range(len(_FLOAT_COLS))]
+        codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
+        arrays.append(pa.array(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
+        arrays.append(pa.array(_CONTROLLER_NAMES[codes].tolist(), type=pa.string()))
+        arrays.append(pa.array(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
+        self._writer.write_batch(pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA))
+        self._sink.flush()
+        self._total += n
+        self._n = 0
+
+    def event(
+        self, t: float, kind: str, reason: str = "", details: dict[str, Any] | None = None
+    ) -> None:
+        """Append one event line to ``events.jsonl`` and flush it.
+
+        Parameters
+        ----------
+        t : float
+            Time of the event (s, the samples' time scale).
+        kind : str
+            What happened, e.g. ``"gain_swap"``, ``"model_replacement"``, ``"fault"``.
+        reason : str, optional
+            Why, in words.
+        details : dict, optional
+            JSON-serialisable extra data.
+        """
+        obj = {"t": float(t), "kind": str(kind), "reason": str(reason), "details": details or {}}
+        self._events.write(json.dumps(obj, default=_json_default) + "\n")
+        self._events.flush()
+
+    def close(self, summary: dict[str, Any] | None = None) -> None:
+        """Flush the samples, end the stream and write ``summary.json`` (when given). Idempotent."""
+        if self._closed:
+            return
+        self.flush()
+        self._closed = True
+        self._writer.close()
+        self._sink.close()
+        self._events.close()
+        if summary is not None:
+            _write_json_atomic(self.path / SUMMARY_FILE, summary)
+
+    def __enter__(self) -> RunWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run directory read back."""
+
+    path: Path
+    """The directory."""
+    meta: dict[str, Any]
+    """Contents of ``meta.json``."""
+    samples: dict[str, NDArray[Any]]
+    """Column name -> array of shape (n_samples,); ``controller`` holds str objects."""
+    events: list[dict[str, Any]] = field(default_factory=list)
+    """Events in file order."""
+    summary: dict[str, Any] | None = None
+    """Contents of ``summary.json``, or ``None`` if the run did not finish."""
+    complete: bool = True
+    """False when the run was cut short (no summary, truncated log or events)."""
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples read."""
+        return int(self.samples["t"].shape[0])
+
+
+def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
+    batches: list[pa.RecordBatch] = []
+    intact = True
+    try:
+        with pa.memory_map(str(path), "r") as src:
+            try:
+                reader = pa.ipc.open_stream(src)
+            except (pa.ArrowInvalid, OSError):
+                reader = None
+                intact = False
+            if reader is not None:
+                while True:
+                    try:
+                        batches.append(reader.read_next_batch())
+                    except StopIteration:
+                        break
+                    except (pa.ArrowInvalid, OSError):
+                        intact = False
+                        break
+    except FileNotFoundError:
+        intact = False
+    if batches:
+        table = pa.Table.from_batches(batches, schema=_SCHEMA)
+    else:
+        table = _SCHEMA.empty_table()
+    out: dict[str, NDArray[Any]] = {}
+    for name in SAMPLE_COLUMNS:
+        col = table.column(name)
+        if name == "controller":
+            out[name] = np.array(col.to_pylist(), dtype=object)
+        else:
+            out[name] = col.to_numpy()
+    return out, intact
+
+
+def read_run(path: str | os.PathLike[str]) -> Run:
+    """Read a run directory, also one whose writer died.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory.
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    DataFileError
+        If the directory or its ``meta.json`` is missing or unreadable.
+
+    Warns
+    -----
+    UserWarning
+        When the run was cut short: no ``summary.json``, a truncated sample log or a partial
+        last event line. What the files hold is returned.
+    """
+    p = Path(path)
+    meta_path = p / META_FILE
+    if not meta_path.is_file():
+        raise DataFileError(f"{str(p)!r} is not a run directory: {META_FILE} is missing")
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataFileError(f"cannot read {str(meta_path)!r}: {exc}") from None
+    samples, intact = _read_samples(p / meta.get("samples_file", SAMPLES_FILE))
+    problems: list[str] = []
+    if not intact:
+        problems.append(
+            f"the sample log ends in a partial record ({samples['t'].shape[0]} samples read)"
+        )
+    events: list[dict[str, Any]] = []
+    ev_path = p / EVENTS_FILE
+    if ev_path.is_file():
+        for i, line in enumerate(ev_path.read_text(encoding="utf-8").splitlines()):
+            if not line.strip():
+                continue
+            try:
+                events.append(json.loads(line))
+            except json.JSONDecodeError:
+                problems.append(f"events.jsonl line {i + 1} is incomplete and was skipped")
+    summary = None
+    sum_path = p / SUMMARY_FILE
+    if sum_path.is_file():
+        try:
+            summary = json.loads(sum_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            problems.append("summary.json is unreadable")
+    else:
+        problems.append("summary.json is missing")
+    if problems:
+        warnings.warn(
+            f"run {str(p)!r} was cut short: " + "; ".join(problems) + ". Returning what it holds.",
+            UserWarning,
+            stacklevel=2,
+        )
+    return Run(
+        path=p,
+        meta=meta,
+        samples=samples,
+        events=events,
+        summary=summary,
+        complete=not problems,
+    )

@@ -1,0 +1,470 @@
+"""Scenarios: what happens to the helicopter during a run (DESIGN.md, CONTRACT: Scenario TOML).
+
+A scenario TOML document::
+
+    duration = 40.0                  # s, > 0
+    description = "optional text"
+
+    [plant]                          # optional
+    params = "quanser-2006"          # preset name (evoctl.plants.heli2dof.PRESETS)
+    K_pp = 0.204                     # any HeliParams field overrides the preset
+
+    [[events]]                       # any number, any order (sorted by t)
+    t = 0.0                          # s, 0 <= t <= duration
+    set = { pitch_ref_deg = 0.0, yaw_ref_deg = 0.0 }   # either or both
+
+    [[events]]
+    t = 10.0
+    disturbance = { axis = "pitch", torque = 0.4, duration = 0.5 }   # N m, s
+
+    [[events]]
+    t = 20.0
+    plant = { K_pp_scale = 0.7, B_y_scale = 1.5 }     # factors on the *initial* values
+
+    [excitation]                     # optional; identification excitation on the voltages
+    kind = "prbs"                    # "prbs" (default), "multisine" or "none"
+    amplitude_pitch = 0.5            # V, in [0, 3]
+    amplitude_yaw = 0.5              # V, in [0, 3]
+    clock = 10                       # prbs: samples per bit (>= 1)
+    f_low = 0.3                      # multisine: band (Hz)
+    f_high = 3.0
+
+Each event table holds ``t`` and exactly one of ``set``, ``disturbance``, ``plant``. Unknown keys
+are rejected with a :class:`~evoctl.errors.ConfigError` that names the key and the allowed ones.
+Set points are in degrees in the file (the UI) and in radians in :class:`Scenario`. Several
+``plant`` events do not compound: each factor scales the value at the start of the run.
+
+The excitation is on by default and small (PRBS, 0.5 V per axis, bits of 0.1 s at 100 Hz): it
+gives the identification persistent excitation from about 0.1 to 4 Hz without spoiling tracking
+(the hover voltage is about 12.5 V); see :mod:`evoctl.signals`.
+
+Built-in scenarios (:data:`BUILTIN_SCENARIOS`, files in ``evoctl/data/scenarios``): ``takeoff``,
+``setpoints`` (the paper's Figure 9), ``disturbances`` (Figure 8), ``plant-change`` and ``paper``
+(all of them in 120 s).
+
+References
+----------
+Tan, Cheong and Peng, section 4, Figures 8 and 9; PLANT.md (parameters, limits).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from evoctl import signals
+from evoctl.errors import ConfigError
+from evoctl.plants.heli2dof import (
+    DEFAULT_PRESET,
+    PRESETS,
+    THETA_MAX,
+    THETA_MIN,
+    HeliParams,
+    get_params,
+)
+
+__all__ = [
+    "BUILTIN_SCENARIOS",
+    "DisturbanceEvent",
+    "Event",
+    "Excitation",
+    "PlantEvent",
+    "Scenario",
+    "SetEvent",
+    "load_scenario",
+    "parse_scenario",
+]
+
+BUILTIN_SCENARIOS = ("takeoff", "setpoints", "disturbances", "plant-change", "paper")
+"""Names of the scenarios shipped with evoctl."""
+
+MAX_TORQUE = 5.0
+"""Largest disturbance torque accepted (N m), about twice the gravity torque on pitch."""
+MAX_EXCITATION_V = 3.0
+"""Largest excitation amplitude accepted (V)."""
+MAX_YAW_REF_DEG = 360.0
+"""Largest yaw set point accepted (deg)."""
+
+_TOP_KEYS = ("duration", "description", "plant", "events", "excitation")
+_EVENT_KINDS = ("set", "disturbance", "plant")
+_SET_KEYS = ("pitch_ref_deg", "yaw_ref_deg")
+_DIST_KEYS = ("axis", "torque", "duration")
+_AXES = ("pitch", "yaw")
+_EXC_KINDS = ("prbs", "multisine", "none")
+_EXC_KEYS = ("kind", "amplitude_pitch", "amplitude_yaw", "clock", "f_low", "f_high")
+_SCALE_KEYS = tuple(f"{name}_scale" for name in HeliParams._fields)
+
+
+@dataclass(frozen=True)
+class SetEvent:
+    """New set points from time ``t`` on (``None``: keep that axis's set point)."""
+
+    t: float
+    """Time (s)."""
+    pitch_ref: float | None
+    """Pitch set point (rad)."""
+    yaw_ref: float | None
+    """Yaw set point (rad)."""
+
+
+@dataclass(frozen=True)
+class DisturbanceEvent:
+    """An external torque push on one axis during ``[t, t + duration)``."""
+
+    t: float
+    """Start (s)."""
+    axis: Literal["pitch", "yaw"]
+    """Axis pushed."""
+    torque: float
+    """Torque (N m), either sign."""
+    duration: float
+    """How long it lasts (s), > 0."""
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    """A change of the plant: parameter ``name`` becomes ``factor`` times its initial value."""
+
+    t: float
+    """Time (s)."""
+    scales: tuple[tuple[str, float], ...]
+    """(HeliParams field, factor > 0) pairs."""
+
+
+Event = SetEvent | DisturbanceEvent | PlantEvent
+"""Any scenario event."""
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """Identification excitation added to the control voltages.
+
+    Attributes
+    ----------
+    kind : {"prbs", "multisine", "none"}
+        Signal type; "none" switches it off.
+    amplitude : tuple of float
+        Amplitudes (pitch, yaw) (V).
+    clock : int
+        PRBS samples per bit.
+    f_low, f_high : float
+        Multisine band (Hz).
+    """
+
+    kind: Literal["prbs", "multisine", "none"] = "prbs"
+    amplitude: tuple[float, float] = (0.5, 0.5)
+    clock: int = 10
+    f_low: float = 0.3
+    f_high: float = 3.0
+
+    def signal(self, n: int, Ts: float, rng: np.random.Generator) -> NDArray[np.float64]:
+        """Return the excitation voltages, shape (n, 2) [V_p, V_y] (V), for the loop.
+
+        Parameters
+        ----------
+        n : int
+            Number of samples (the loop repeats the signal cyclically), >= 1.
+        Ts : float
+            Sample period (s).
+        rng : numpy.random.Generator
+            Draws the PRBS phases (independent per axis, so the inputs are uncorrelated).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 2), float64
+        """
+        out = np.zeros((n, 2))
+        if self.kind == "none":
+            return out
+        for j, amp in enumerate(self.amplitude):
+            if self.kind == "prbs":
+                out[:, j] = signals.prbs(n, amplitude=amp, rng=rng, clock=self.clock)
+            else:
+                s = signals.multisine(n, Ts, f_low=self.f_low, f_high=self.f_high, amplitude=amp)
+                out[:, j] = np.roll(s, j * (n // 2))  # shifted copy: little cross-correlation
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; build it with :func:`load_scenario` or :func:`parse_scenario`."""
+
+    name: str
+    """Built-in name or file stem."""
+    duration: float
+    """Length of the run (s)."""
+    params_name: str = DEFAULT_PRESET
+    """Plant parameter preset."""
+    overrides: tuple[tuple[str, float], ...] = ()
+    """Parameter overrides of the preset."""
+    events: tuple[Event, ...] = ()
+    """Events sorted by time (stable for equal times)."""
+    excitation: Excitation = field(default_factory=Excitation)
+    """Identification excitation."""
+    description: str = ""
+    """Free text."""
+
+    def params(self) -> HeliParams:
+        """Return the plant parameters at the start of the run."""
+        return get_params(self.params_name, **dict(self.overrides))
+
+    def events_between(self, t0: float, t1: float) -> tuple[Event, ...]:
+        """Return the events with ``t0 <= t < t1`` (s), in time order."""
+        return tuple(e for e in self.events if t0 <= e.t < t1)
+
+    def reference_at(self, t: float) -> tuple[float, float]:
+        """Return the set points ``(pitch_ref, yaw_ref)`` (rad) in force at time ``t`` (s).
+
+        Both are 0 before the first ``set`` event.
+        """
+        p = 0.0
+        y = 0.0
+        for e in self.events:
+            if e.t > t:
+                break
+            if isinstance(e, SetEvent):
+                if e.pitch_ref is not None:
+                    p = e.pitch_ref
+                if e.yaw_ref is not None:
+                    y = e.yaw_ref
+        return (p, y)
+
+    def disturbance_at(self, t: float) -> tuple[float, float]:
+        """Return the disturbance torques ``(tau_p, tau_y)`` (N m) acting at time ``t`` (s)."""
+        tau = [0.0, 0.0]
+        for e in self.events:
+            if e.t > t:
+                break
+            if isinstance(e, DisturbanceEvent) and t < e.t + e.duration:
+                tau[0 if e.axis == "pitch" else 1] += e.torque
+        return (tau[0], tau[1])
+
+    def params_at(self, t: float) -> HeliParams:
+        """Return the plant parameters in force at time ``t`` (s), after any plant events."""
+        base = self.params()
+        scales: dict[str, float] = {}
+        for e in self.events:
+            if e.t > t:
+                break
+            if isinstance(e, PlantEvent):
+                scales.update(dict(e.scales))
+        if not scales:
+            return base
+        return base._replace(**{k: getattr(base, k) * f for k, f in scales.items()})
+
+
+def _where(path: str) -> str:
+    return f"scenario {path}" if path else "scenario"
+
+
+def _check_keys(obj: Any, allowed: tuple[str, ...], path: str) -> dict[str, Any]:
+    if not isinstance(obj, dict):
+        raise ConfigError(f"{_where(path)} must be a table, got {type(obj).__name__}")
+    for key in obj:
+        if key not in allowed:
+            raise ConfigError(f"{_where(path)}: unknown key {key!r}; allowed: {', '.join(allowed)}")
+    return obj
+
+
+def _number(obj: dict[str, Any], key: str, path: str, lo: float, hi: float) -> float:
+    value = obj[key]
+    name = f"{path}.{key}" if path else key
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"scenario key {name!r} must be a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise ConfigError(f"scenario key {name!r} must be in [{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+def _parse_event(ev: Any, i: int, duration: float) -> Event:
+    path = f"events[{i}]"
+    ev = _check_keys(ev, ("t", *_EVENT_KINDS), path)
+    if "t" not in ev:
+        raise ConfigError(f"scenario {path}: missing key 't' (time in s)")
+    t = _number(ev, "t", path, 0.0, duration)
+    kinds = [k for k in _EVENT_KINDS if k in ev]
+    if len(kinds) != 1:
+        raise ConfigError(
+            f"scenario {path}: needs exactly one of {', '.join(_EVENT_KINDS)}, "
+            f"got {kinds or 'none'}"
+        )
+    kind = kinds[0]
+    sub_path = f"{path}.{kind}"
+    if kind == "set":
+        sub = _check_keys(ev["set"], _SET_KEYS, sub_path)
+        if not sub:
+            raise ConfigError(f"scenario {sub_path}: give pitch_ref_deg and/or yaw_ref_deg")
+        p = y = None
+        if "pitch_ref_deg" in sub:
+            lo, hi = math.degrees(THETA_MIN), math.degrees(THETA_MAX)
+            p = math.radians(_number(sub, "pitch_ref_deg", sub_path, lo, hi))
+        if "yaw_ref_deg" in sub:
+            m = MAX_YAW_REF_DEG
+            y = math.radians(_number(sub, "yaw_ref_deg", sub_path, -m, m))
+        return SetEvent(t, p, y)
+    if kind == "disturbance":
+        sub = _check_keys(ev["disturbance"], _DIST_KEYS, sub_path)
+        for key in _DIST_KEYS:
+            if key not in sub:
+                raise ConfigError(f"scenario {sub_path}: missing key {key!r}")
+        axis = sub["axis"]
+        if axis not in _AXES:
+            raise ConfigError(
+                f"scenario key '{sub_path}.axis' must be one of {', '.join(_AXES)}, got {axis!r}"
+            )
+        torque = _number(sub, "torque", sub_path, -MAX_TORQUE, MAX_TORQUE)
+        dur = _number(sub, "duration", sub_path, 0.0, math.inf)
+        if dur <= 0.0:
+            raise ConfigError(f"scenario key '{sub_path}.duration' must be > 0 s, got {dur!r}")
+        return DisturbanceEvent(t, axis, torque, dur)
+    sub = _check_keys(ev["plant"], _SCALE_KEYS, sub_path)
+    if not sub:
+        raise ConfigError(f"scenario {sub_path}: give at least one NAME_scale factor")
+    scales = []
+    for key in sub:
+        f = _number(sub, key, sub_path, 0.0, 100.0)
+        if f <= 0.0:
+            raise ConfigError(f"scenario key '{sub_path}.{key}' must be > 0, got {f!r}")
+        scales.append((key.removesuffix("_scale"), f))
+    return PlantEvent(t, tuple(scales))
+
+
+def _parse_excitation(obj: Any) -> Excitation:
+    path = "excitation"
+    sub = _check_keys(obj, _EXC_KEYS, path)
+    kind = sub.get("kind", "prbs")
+    if kind not in _EXC_KINDS:
+        raise ConfigError(
+            f"scenario key 'excitation.kind' must be one of {', '.join(_EXC_KINDS)}, got {kind!r}"
+        )
+    d = Excitation()
+    amp = [d.amplitude[0], d.amplitude[1]]
+    for j, key in enumerate(("amplitude_pitch", "amplitude_yaw")):
+        if key in sub:
+            amp[j] = _number(sub, key, path, 0.0, MAX_EXCITATION_V)
+    clock = d.clock
+    if "clock" in sub:
+        c = sub["clock"]
+        if isinstance(c, bool) or not isinstance(c, int) or not 1 <= c <= 10_000:
+            raise ConfigError(
+                f"scenario key 'excitation.clock' must be an int in [1, 10000], got {c!r}"
+            )
+        clock = c
+    f_low = _number(sub, "f_low", path, 0.0, 1e4) if "f_low" in sub else d.f_low
+    f_high = _number(sub, "f_high", path, 0.0, 1e4) if "f_high" in sub else d.f_high
+    if not 0.0 < f_low < f_high:
+        raise ConfigError(
+            f"scenario keys 'excitation.f_low' and 'f_high' need 0 < f_low < f_high, "
+            f"got {f_low!r}, {f_high!r}"
+        )
+    return Excitation(kind, (amp[0], amp[1]), clock, f_low, f_high)
+
+
+def parse_scenario(doc: dict[str, Any], name: str = "scenario") -> Scenario:
+    """Validate a decoded scenario TOML document.
+
+    Parameters
+    ----------
+    doc : dict
+        The document as :func:`tomllib.loads` returns it.
+    name : str, optional
+        Name of the scenario.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        Naming the offending key and what is allowed.
+    """
+    doc = _check_keys(doc, _TOP_KEYS, "")
+    if "duration" not in doc:
+        raise ConfigError("scenario: missing key 'duration' (length of the run in s)")
+    duration = _number(doc, "duration", "", 0.0, 1e6)
+    if duration <= 0.0:
+        raise ConfigError(f"scenario key 'duration' must be > 0 s, got {duration!r}")
+    description = doc.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(f"scenario key 'description' must be a string, got {description!r}")
+    params_name = DEFAULT_PRESET
+    overrides: list[tuple[str, float]] = []
+    if "plant" in doc:
+        plant = _check_keys(doc["plant"], ("params", *HeliParams._fields), "plant")
+        params_name = plant.get("params", DEFAULT_PRESET)
+        if params_name not in PRESETS:
+            raise ConfigError(
+                f"scenario key 'plant.params' must be one of {', '.join(sorted(PRESETS))}, "
+                f"got {params_name!r}"
+            )
+        for key in HeliParams._fields:
+            if key in plant:
+                overrides.append((key, _number(plant, key, "plant", -math.inf, math.inf)))
+        try:
+            get_params(params_name, **dict(overrides))
+        except ConfigError as exc:
+            raise ConfigError(f"scenario [plant]: {exc}") from None
+    events_raw = doc.get("events", [])
+    if not isinstance(events_raw, list):
+        raise ConfigError("scenario key 'events' must be an array of tables ([[events]])")
+    events = [_parse_event(ev, i, duration) for i, ev in enumerate(events_raw)]
+    events.sort(key=lambda e: e.t)
+    excitation = _parse_excitation(doc["excitation"]) if "excitation" in doc else Excitation()
+    return Scenario(
+        name=name,
+        duration=duration,
+        params_name=params_name,
+        overrides=tuple(overrides),
+        events=tuple(events),
+        excitation=excitation,
+        description=description,
+    )
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name, or a scenario TOML file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        One of :data:`BUILTIN_SCENARIOS`, or the path of a ``.toml`` file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name, an unreadable file, invalid TOML or an invalid document.
+    """
+    key = str(name_or_path)
+    if key in BUILTIN_SCENARIOS:
+        res = resources.files("evoctl").joinpath("data", "scenarios", f"{key}.toml")
+        text = res.read_text(encoding="utf-8")
+        name = key
+    else:
+        path = Path(key)
+        if path.suffix != ".toml" or not path.is_file():
+            raise ConfigError(
+                f"unknown scenario {key!r}: give one of {', '.join(BUILTIN_SCENARIOS)} "
+                "or the path of a .toml file"
+            )
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"cannot read scenario file {key!r}: {exc}") from None
+        name = path.stem
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"scenario {key!r} is not valid TOML: {exc}") from None
+    return parse_scenario(doc, name)

@@ -1,0 +1,188 @@
+"""The sample window: a shared-memory ring buffer of the last N samples, for a learner process.
+
+The control loop pushes one row per sample (:meth:`SharedWindow.push`, a few microseconds
+of copying, no lock, no allocation); a learner process attached by name takes a consistent,
+time-ordered :meth:`SharedWindow.snapshot` of the last rows whenever it starts an optimisation.
+
+Row columns (:data:`WINDOW_COLUMNS`): ``t`` (s), ``v_pitch``, ``v_yaw`` (V), ``pitch``, ``yaw``,
+``pitch_ref``, ``yaw_ref`` (rad), the data-file columns of DESIGN.md.
+
+Consistency without locks (a seqlock per slot, the sequence being the row index): to push row
+i the writer first announces ``started = i + 1``, copies the row into slot ``i mod N``, then
+publishes ``count = i + 1``. The reader reads ``count`` (``c1``), copies the ring, then reads
+``started`` (``s2``). Rows ``c1 - N .. c1 - 1`` were complete at ``c1``; during the copy the
+writer may have overwritten, or be writing, the slots of rows ``< s2 - N``. So rows
+``max(c1 - N, s2 - N, 0) .. c1 - 1`` are exactly consistent. The reader
+never waits for the writer, and a slow reader gets a slightly shorter window instead of
+retrying forever; a writer killed mid-row leaves the window readable.
+
+Layout of the shared block::
+
+    [0:8]    uint64 count of rows pushed so far (complete)
+    [8:16]   uint64 capacity N
+    [16:24]  uint64 started: rows whose write has begun
+    [24:32]  uint64 reserved
+    [32:]    float64 ring[N, 7]
+
+References
+----------
+Lameter, "Effective synchronization on Linux/NUMA systems" (seqlocks), 2005; DESIGN.md,
+"Layers and processes" (the learner's sliding window, N = 1000 by default).
+"""
+
+from __future__ import annotations
+
+from multiprocessing import shared_memory
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from evoctl.errors import ConfigError
+from evoctl.record.rundir import COLUMN_INDEX
+from evoctl.runtime.mailbox import _untrack
+
+__all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot"]
+
+WINDOW_COLUMNS = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
+"""Columns of a window row, in order."""
+
+DEFAULT_CAPACITY = 1000
+"""Default window length N (samples): the paper's 10 s at Ts = 0.01 s."""
+
+_HEADER_BYTES = 32
+_NCOL = len(WINDOW_COLUMNS)
+_FROM_ROW = np.array([COLUMN_INDEX[c] for c in WINDOW_COLUMNS])
+
+
+class WindowSnapshot(NamedTuple):
+    """A consistent copy of the newest rows of a :class:`SharedWindow`."""
+
+    first: int
+    """Index (number since the start of the run) of the first row."""
+    data: NDArray[np.float64]
+    """Rows, shape (n, 7), oldest first, columns :data:`WINDOW_COLUMNS`."""
+
+
+class SharedWindow:
+    """Ring buffer of the last ``capacity`` samples in shared memory; one writer, any readers.
+
+    Use :meth:`create` in the loop's process and :meth:`attach` (by :attr:`name`) in a learner.
+
+    Parameters
+    ----------
+    shm : multiprocessing.shared_memory.SharedMemory
+        The block.
+    owner : bool
+        Whether this object created it.
+    """
+
+    def __init__(self, shm: shared_memory.SharedMemory, *, owner: bool) -> None:
+        self._shm = shm
+        self._owner = owner
+        self._hdr = np.ndarray((4,), dtype=np.uint64, buffer=shm.buf, offset=0)
+        cap = int(self._hdr[1])
+        if cap < 1 or shm.size < _HEADER_BYTES + 8 * _NCOL * cap:
+            raise ConfigError(f"shared block {shm.name!r} is not a sample window")
+        self._cap = cap
+        self._ring = np.ndarray(
+            (cap, _NCOL), dtype=np.float64, buffer=shm.buf, offset=_HEADER_BYTES
+        )
+        self._copy = np.empty((cap, _NCOL), dtype=np.float64)
+
+    @classmethod
+    def create(cls, capacity: int = DEFAULT_CAPACITY, *, name: str | None = None) -> SharedWindow:
+        """Create a window of ``capacity`` rows (1 <= capacity <= 10**7)."""
+        if not (isinstance(capacity, int) and 1 <= capacity <= 10**7):
+            raise ConfigError(f"window capacity must be an int in [1, 1e7], got {capacity!r}")
+        size = _HEADER_BYTES + 8 * _NCOL * capacity
+        shm = shared_memory.SharedMemory(name=name, create=True, size=size)
+        hdr = np.ndarray((4,), dtype=np.uint64, buffer=shm.buf)
+        hdr[:] = 0
+        hdr[1] = capacity
+        del hdr
+        return cls(shm, owner=True)
+
+    @classmethod
+    def attach(cls, name: str, *, untrack: bool = False) -> SharedWindow:
+        """Attach to a window made by :meth:`create` in another process.
+
+        ``untrack`` as in :meth:`evoctl.runtime.mailbox.SharedMailbox.attach`.
+        """
+        shm = shared_memory.SharedMemory(name=name, create=False)
+        if untrack:
+            _untrack(shm)
+        return cls(shm, owner=False)
+
+    @property
+    def name(self) -> str:
+        """Name of the shared block, for :meth:`attach`."""
+        return self._shm.name
+
+    @property
+    def capacity(self) -> int:
+        """Rows kept (N)."""
+        return self._cap
+
+    @property
+    def count(self) -> int:
+        """Rows pushed since creation."""
+        return int(self._hdr[0])
+
+    def push(self, values: ArrayLike) -> None:
+        """Append one row of 7 values (:data:`WINDOW_COLUMNS`); the single writer only."""
+        hdr = self._hdr
+        c = int(hdr[0])
+        hdr[2] = c + 1  # announce: readers drop the row this slot held
+        self._ring[c % self._cap] = values
+        hdr[0] = c + 1  # publish only after the row is complete
+
+    def push_sample_row(self, row: NDArray[np.float64]) -> None:
+        """Append the window columns of a full sample row (the control loop's ``row``)."""
+        hdr = self._hdr
+        c = int(hdr[0])
+        hdr[2] = c + 1
+        np.take(row, _FROM_ROW, out=self._ring[c % self._cap])  # no temporary array
+        hdr[0] = c + 1
+
+    def snapshot(self, max_rows: int | None = None, *, attempts: int = 16) -> WindowSnapshot:
+        """Return a consistent copy of the newest rows, oldest first. Never blocks.
+
+        Parameters
+        ----------
+        max_rows : int, optional
+            At most this many rows (the newest); all available by default.
+        attempts : int, optional
+            Copies tried when the writer overran the whole ring during a copy (only possible
+            for a reader far slower than the writer).
+
+        Returns
+        -------
+        WindowSnapshot
+            Possibly fewer rows than the capacity (start of the run, or rows the writer
+            overwrote during the copy); empty if every attempt was overrun.
+        """
+        cap = self._cap
+        hdr = self._hdr
+        ring = self._ring
+        buf = self._copy
+        for _ in range(attempts):
+            c1 = int(hdr[0])
+            buf[:] = ring
+            s2 = int(hdr[2])
+            lo = max(c1 - cap, s2 - cap, 0)
+            if max_rows is not None:
+                lo = max(lo, c1 - max_rows)
+            if lo < c1 or c1 == 0:
+                idx = np.arange(lo, c1) % cap
+                return WindowSnapshot(lo, buf[idx])
+        return WindowSnapshot(int(hdr[0]), np.empty((0, _NCOL)))
+
+    def close(self) -> None:
+        """Detach from the block."""
+        del self._hdr, self._ring
+        self._shm.close()
+
+    def unlink(self) -> None:
+        """Remove the block (the creator, once every user has closed)."""
+        self._shm.unlink()

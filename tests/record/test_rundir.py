@@ -1,0 +1,152 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import warnings
+
+import numpy as np
+import pytest
+
+from evoctl.errors import ConfigError, DataFileError
+from evoctl.record.rundir import (
+    COLUMN_INDEX,
+    CONTROLLER_FALLBACK,
+    SAMPLE_COLUMNS,
+    RunWriter,
+    read_run,
+)
+
+
+def _rows(n: int, rng: np.random.Generator) -> np.ndarray:
+    r = rng.normal(size=(n, len(SAMPLE_COLUMNS)))
+    r[:, COLUMN_INDEX["t"]] = np.arange(n) * 0.01
+    r[:, COLUMN_INDEX["gains_version"]] = np.arange(n) // 50
+    r[:, COLUMN_INDEX["controller"]] = (np.arange(n) % 7 == 0) * CONTROLLER_FALLBACK
+    r[:, COLUMN_INDEX["overrun"]] = np.arange(n) % 3
+    return r
+
+
+def test_round_trip(tmp_path, rng):
+    rows = _rows(537, rng)
+    d = tmp_path / "run"
+    with RunWriter(d, config={"scenario": "paper", "Ts": 0.01}, Ts=0.01, seed=5) as w:
+        for r in rows:
+            w.append(r)
+        w.event(1.5, "gain_swap", "better ITAE", {"version": 2})
+        w.event(2.0, "fault", "")
+        assert w.rows_written == 537
+    w.close({"loop": {"overruns": 0}})  # idempotent: the summary is not written twice
+    # closed by the context manager without a summary (the second close() does nothing)
+    with pytest.warns(UserWarning, match="summary.json is missing"):
+        run = read_run(d)
+    assert run.summary is None and run.n_samples == 537 and len(run.events) == 2
+    d2 = tmp_path / "run2"
+    w2 = RunWriter(d2, config={}, Ts=0.01)
+    for r in rows:
+        w2.append(r)
+    w2.event(0.5, "model_replacement", "det improved", {"k11": 1.0})
+    w2.close({"loop": {"overruns": 0}, "wall_time_s": 1.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        run = read_run(d2)
+    assert run.complete and run.summary == {"loop": {"overruns": 0}, "wall_time_s": 1.0}
+    assert run.n_samples == 537
+    for name in SAMPLE_COLUMNS[:9]:
+        np.testing.assert_array_equal(run.samples[name], rows[:, COLUMN_INDEX[name]])
+    np.testing.assert_array_equal(run.samples["gains_version"], np.arange(537) // 50)
+    assert set(run.samples["controller"]) == {"pid", "fallback"}
+    assert run.samples["controller"][0] == "fallback"
+    np.testing.assert_array_equal(run.samples["overrun"], np.arange(537) % 3)
+    assert run.events == [
+        {"t": 0.5, "kind": "model_replacement", "reason": "det improved", "details": {"k11": 1.0}}
+    ]
+    meta = json.loads((d2 / "meta.json").read_text())
+    assert meta["Ts"] == 0.01 and meta["columns"] == list(SAMPLE_COLUMNS)
+    assert {"evoctl", "numpy", "numba", "python"} <= set(meta["versions"])
+    assert run.meta["seed"] is None
+    with pytest.warns(UserWarning):
+        assert read_run(d).meta["seed"] == 5
+
+
+def test_refuses_existing_run_and_bad_args(tmp_path):
+    RunWriter(tmp_path / "a", config={}, Ts=0.01).close()
+    with pytest.raises(ConfigError, match="already holds a run"):
+        RunWriter(tmp_path / "a", config={}, Ts=0.01)
+    with pytest.raises(ConfigError, match="flush_s"):
+        RunWriter(tmp_path / "b", config={}, Ts=0.01, flush_s=2.0)
+    with pytest.raises(DataFileError, match="meta.json"):
+        read_run(tmp_path / "nothing")
+
+
+def test_unclosed_writer_warns_and_returns_flushed_batches(tmp_path, rng):
+    d = tmp_path / "r"
+    w = RunWriter(d, config={}, Ts=0.01)
+    for r in _rows(250, rng):  # 2 full batches of 100 rows flushed, 50 rows buffered
+        w.append(r)
+    with pytest.warns(UserWarning, match="cut short.*summary.json is missing"):
+        run = read_run(d)
+    assert run.n_samples == 200 and not run.complete
+    w.close()
+
+
+def test_truncated_log_and_partial_event_line(tmp_path, rng):
+    d = tmp_path / "r"
+    w = RunWriter(d, config={}, Ts=0.01)
+    for r in _rows(300, rng):
+        w.append(r)
+    w.event(1.0, "x")
+    w.close({"ok": True})
+    log = d / "samples.arrows"
+    data = log.read_bytes()
+    log.write_bytes(data[: len(data) - 500])  # cut into the last batch
+    with (d / "events.jsonl").open("a") as f:
+        f.write('{"t": 2.0, "ki')
+    with pytest.warns(UserWarning, match="partial record.*events.jsonl line 2"):
+        run = read_run(d)
+    assert run.n_samples == 200 and len(run.events) == 1
+
+
+WRITER = textwrap.dedent(
+    """
+    import sys, numpy as np
+    from evoctl.record.rundir import RunWriter, SAMPLE_COLUMNS
+    w = RunWriter(sys.argv[1], config={}, Ts=0.01)
+    row = np.zeros(len(SAMPLE_COLUMNS))
+    k = 0
+    while True:
+        row[0] = k * 0.01
+        row[1] = k
+        w.append(row)
+        if k % 100 == 99:
+            w.event(row[0], "tick", "", {"k": k})
+        k += 1
+        if k == 1234:
+            print("ready", flush=True)
+    """
+)
+
+
+def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
+    d = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(d)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "ready"  # >= 1234 rows appended
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    with pytest.warns(UserWarning, match="cut short"):
+        run = read_run(d)
+    n = run.n_samples
+    # everything but at most the one batch (1 s of samples) being filled is there, in order
+    assert n >= 1200 and n % 100 == 0
+    np.testing.assert_array_equal(run.samples["v_pitch"], np.arange(n))
+    np.testing.assert_allclose(run.samples["t"], np.arange(n) * 0.01)
+    assert len(run.events) >= 12
+    assert [e["details"]["k"] for e in run.events] == list(range(99, 100 * len(run.events), 100))
