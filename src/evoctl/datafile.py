@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import os
-import tempfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.io
 
+from evoctl._atomic import atomic_path
 from evoctl.errors import ConfigError, DataFileError
 
 FloatArray = npt.NDArray[np.float64]
@@ -355,25 +355,19 @@ def write_data(path: str | os.PathLike[str], data: DataTable) -> None:
     if not directory.is_dir():
         raise DataFileError(f"{p}: directory {str(directory)!r} does not exist")
     columns = data.as_dict()
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=directory)
     try:
-        if suffix == ".csv":
-            with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-                fh.write(",".join(columns) + "\n")
-                rows = zip(*(arr.tolist() for arr in columns.values()), strict=True)
-                fh.writelines(",".join(map(repr, r)) + "\n" for r in rows)
-        else:
-            os.close(fd)
-            scipy.io.savemat(
-                tmp_name, {k: v.reshape(-1, 1) for k, v in columns.items()}, do_compression=True
-            )
-        os.replace(tmp_name, p)
+        with atomic_path(p) as tmp:
+            if suffix == ".csv":
+                with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                    fh.write(",".join(columns) + "\n")
+                    rows = zip(*(arr.tolist() for arr in columns.values()), strict=True)
+                    fh.writelines(",".join(map(repr, r)) + "\n" for r in rows)
+            else:
+                scipy.io.savemat(
+                    str(tmp), {k: v.reshape(-1, 1) for k, v in columns.items()}, do_compression=True
+                )
     except OSError as exc:
-        Path(tmp_name).unlink(missing_ok=True)
         raise DataFileError(f"{p}: cannot write the data file ({exc})") from None
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
 
 
 __all__ = [

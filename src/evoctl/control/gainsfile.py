@@ -15,10 +15,10 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from evoctl._atomic import write_text_atomic
 from evoctl.control.pid import DecoupledGains, PIDGains, validate_gains
 from evoctl.errors import ConfigError, DataFileError
 
@@ -145,15 +145,7 @@ def write_gains(path: str | os.PathLike[str], gains: DecoupledGains) -> None:
         Finite gains.
     """
     text = json.dumps(gains_to_dict(gains), indent=2) + "\n"
-    p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(Path(path), text)
 
 
 __all__ = ["FORM", "gains_from_dict", "gains_to_dict", "read_gains", "write_gains"]

@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from evoctl._atomic import write_text_atomic
 from evoctl.errors import ConfigError, DataFileError
 from evoctl.models.discretize import check_sample_time
 from evoctl.models.linear import LinearModel, check_model
@@ -169,13 +170,9 @@ def write_model(path: str | os.PathLike[str], record: ModelRecord) -> None:
     data = model_to_dict(record)
     p = Path(path)
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
-    # Write beside the target and rename over it, so that readers never see a partial file.
-    tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
     try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, p)
+        write_text_atomic(p, text)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise DataFileError(f"{p}: cannot write the linear model file: {exc.strerror}") from None
 
 

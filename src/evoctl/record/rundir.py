@@ -33,7 +33,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -45,6 +44,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import ArrayLike, NDArray
 
+from evoctl._atomic import write_text_atomic
 from evoctl.errors import ConfigError, DataFileError
 
 __all__ = [
@@ -122,16 +122,7 @@ def _versions() -> dict[str, str]:
 def _write_json_atomic(path: Path, obj: Any) -> None:
     """Write JSON to a temporary file, fsync, rename over ``path``, fsync the directory."""
     text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=True, default=_json_default)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, text + "\n", fsync=True)
     dir_fd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(dir_fd)
