@@ -37,6 +37,7 @@ actuator; a lost link latches a safe state); DESIGN.md, "Layers and processes".
 
 from __future__ import annotations
 
+import abc
 import enum
 import math
 from collections.abc import Callable, Sequence
@@ -166,7 +167,7 @@ def validate_command(u: Sequence[float] | npt.NDArray[np.float64]) -> tuple[floa
     return c_p, c_y, clipped
 
 
-class PlantIOBase:
+class PlantIOBase(abc.ABC):
     """The state machine and command validation shared by every :class:`PlantIO`.
 
     Subclasses implement the private hooks ``_open() -> Sample``, ``_read() -> Sample``,
@@ -291,17 +292,21 @@ class PlantIOBase:
         self.close()
 
     # Hooks for the implementations.
+    @abc.abstractmethod
     def _open(self) -> Sample:
-        raise NotImplementedError
+        """Arm the plant and return its first reading."""
 
+    @abc.abstractmethod
     def _read(self) -> Sample:
-        raise NotImplementedError
+        """Return the latest reading."""
 
+    @abc.abstractmethod
     def _write(self, v_pitch: float, v_yaw: float) -> None:
-        raise NotImplementedError
+        """Apply a validated, finite command within the limits (V)."""
 
+    @abc.abstractmethod
     def _close(self) -> None:
-        raise NotImplementedError
+        """Zero the motors and release the plant."""
 
     def _safe_stop(self) -> None:
         """Put the plant in its safe state after a fault: 0 V (override to also disarm)."""
