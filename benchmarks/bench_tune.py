@@ -21,7 +21,8 @@ per-gene uniform reset of probability 0.02 (no elitism; a hall of fame keeps the
 runs tournament selection (K = 2), one elite, single-point crossover 0.8 and random mutation by
 replacement 0.02; both run through :mod:`evoctl.peers`. Every case includes its set-up.
 
-Quality: the median ITAE of ``tune`` over 30 seeds against the best that long
+Quality: the median ITAE of ``tune`` (fallback and gains designed on the model injected; the
+peers and ask/tell inject the fallback only) over 30 seeds against the best that long
 ``scipy.optimize.differential_evolution`` runs find on the same fitness. Plant: the tuned gains
 (seeds 0-4) and Quanser's LQR+I on the nonlinear plant, 10 deg pitch and 30 deg yaw steps from a
 settled hover.
@@ -60,6 +61,7 @@ from evoctl.control.tune import (  # noqa: E402
     BOUND_MARGIN,
     DEFAULT_BOUNDS,
     FALLBACK_GAINS,
+    design_gains,
     tune,
     tuning_instance,
 )
@@ -293,6 +295,7 @@ def quality(quick: bool) -> dict[str, Any]:
         "de_best_gains": None if best_x is None else [float(v) for v in best_x],
         "median_over_de_best": med / best,
         "fallback_itae": float(batch_fitness(FALLBACK[None, :])[0]),
+        "design_itae": float(batch_fitness(np.asarray(design_gains(MODEL))[None, :])[0]),
     }
 
 
@@ -381,7 +384,8 @@ def main(argv: list[str] | None = None) -> int:
         f"quality over {q['n_seeds']} seeds: median ITAE {q['median_itae']:.4g} "
         f"(p10 {q['p10_itae']:.4g}, p90 {q['p90_itae']:.4g}); "
         f"long DE best {q['de_best_itae']:.4g}; median / DE best = "
-        f"{q['median_over_de_best']:.3f}; fallback {q['fallback_itae']:.4g}"
+        f"{q['median_over_de_best']:.3f}; fallback {q['fallback_itae']:.4g}; "
+        f"designed {q['design_itae']:.4g}"
     )
     keys = ("itae", "pitch_overshoot", "pitch_settling", "yaw_overshoot", "yaw_settling")
     prow = [

@@ -9,13 +9,14 @@ without a traceback and without writing any output file.
 from __future__ import annotations
 
 import json
+import math
 import sys
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 from rich.console import Console
 
-from evoctl.errors import EvoctlError
+from evoctl.errors import ConfigError, EvoctlError
 
 app = typer.Typer(
     name="evoctl",
@@ -674,3 +675,149 @@ def _format_seconds(seconds: float) -> str:
     if seconds < 1.0:
         return f"{seconds * 1e3:.3f} ms"
     return f"{seconds:.3f} s"
+
+
+def _status_table(status: Any) -> Any:
+    from rich.table import Table
+
+    deg = math.degrees
+    model = status.model
+    gains = status.gains
+    table = Table.grid(padding=(0, 2))
+    table.add_column(justify="right", style="bold")
+    table.add_column()
+    table.add_row(
+        "time",
+        f"{status.t:6.1f} / {status.duration:.0f} s simulated, {status.wall:6.1f} s wall",
+    )
+    table.add_row(
+        "pitch",
+        f"{deg(status.pitch):+7.2f} deg (ref {deg(status.pitch_ref):+6.1f})",
+    )
+    table.add_row("yaw", f"{deg(status.yaw):+7.2f} deg (ref {deg(status.yaw_ref):+6.1f})")
+    table.add_row(
+        "model",
+        f"k11 {model.k11:.4g}  k12 {model.k12:.3g}  k21 {model.k21:.4g}  k22 {model.k22:.4g}  "
+        f"a_p {model.a_p:.4g}  a_y {model.a_y:.4g}",
+    )
+    table.add_row(
+        f"gains v{status.gains_version}",
+        f"pitch kp {gains.pitch.kp:.3g} ki {gains.pitch.ki:.3g} kd {gains.pitch.kd:.3g}  "
+        f"yaw kp {gains.yaw.kp:.3g} ki {gains.yaw.ki:.3g} kd {gains.yaw.kd:.3g}",
+    )
+    state = "fallback (LQR+I)" if status.fallback else "PID"
+    state += ", evolving" if status.evolving else ", halted"
+    table.add_row(
+        "learning",
+        f"{status.instances} instances, {status.model_replacements} model replacements, "
+        f"{status.retunes} retunes; {state}",
+    )
+    table.add_row(
+        "loop", f"{status.overruns} overruns, jitter p99 {status.jitter_p99 * 1e6:.0f} us"
+    )
+    return table
+
+
+@app.command("run")
+def run_command(
+    scenario: str = typer.Option(
+        "paper", "--scenario", help="Built-in scenario name or a scenario TOML file."
+    ),
+    fast: bool = typer.Option(False, "--fast", help="Simulated clock (default with --plant sim)."),
+    realtime: bool = typer.Option(
+        False, "--realtime", help="Wall clock (default with a network plant)."
+    ),
+    duration: float | None = typer.Option(None, "--duration", help="Run length (s)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of noise, excitation and the GAs."),
+    out: str | None = typer.Option(None, "--out", help="Run directory (default runs/NAME-SEED)."),
+    plant: str = typer.Option("sim", "--plant", help="sim or udp://HOST:PORT."),
+    budget: float = typer.Option(
+        1.0, "--budget", help="Scale of the GA budgets of Table 1 (populations, generations)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+) -> None:
+    """Run the real-time genetic identification and control experiment."""
+    from pathlib import Path
+
+    from rich.live import Live
+
+    from evoctl.runtime.learner import LearnerConfig
+    from evoctl.runtime.run import RunOptions, run_experiment
+    from evoctl.runtime.scenario import load_scenario
+
+    if fast and realtime:
+        raise ConfigError("--fast and --realtime exclude each other")
+    mode: Literal["fast", "realtime"] = (
+        "realtime" if realtime or (not fast and plant != "sim") else "fast"
+    )
+    if not (math.isfinite(budget) and budget > 0):
+        raise ConfigError(f"--budget must be a factor > 0, got {budget!r}")
+    spec = load_scenario(scenario)
+    run_dir = Path(out) if out is not None else Path("runs") / f"{spec.name}-{seed}"
+    options = RunOptions(
+        scenario=spec,
+        out=run_dir,
+        mode=mode,
+        plant=plant,
+        seed=seed,
+        duration=duration,
+        learner=LearnerConfig(budget_scale=budget),
+    )
+    if as_json:
+        summary = run_experiment(options)
+        print_json(summary)
+        return
+    # Rendered only when the run hands over a status (in the loop's slack), never by a thread
+    # of its own that would compete with the loop for the interpreter.
+    with Live(console=console, auto_refresh=False, transient=False) as live:
+        summary = run_experiment(
+            options, on_status=lambda s: live.update(_status_table(s), refresh=True)
+        )
+    loop = summary["loop"]
+    console.print(
+        f"wrote {run_dir}: {len(summary['instances'])} instances, "
+        f"{summary['model_replacements']} model replacements, {summary['retunes']} retunes, "
+        f"{loop['overruns']} overruns; adaptation latency "
+        f"{', '.join(f'{x:.1f} s' for x in summary['adaptation_latency_s']) or 'n/a'}; "
+        f"wall time {summary['wall_time_s']:.2f} s"
+    )
+
+
+# --- report, export: figures, HTML page and file exports of a run directory --------------------
+
+
+@app.command("report")
+def report_command(
+    run_dir: str = typer.Argument(..., help="The run directory (meta.json, samples.arrows, ...)."),
+    out: str | None = typer.Option(
+        None, "--out", help="Output directory; RUN_DIR/report by default."
+    ),
+) -> None:
+    """Write the figures and a self-contained report.html of a run."""
+    from evoctl.report import build_report
+
+    result = build_report(run_dir, out)
+    for w in result.warnings:
+        err_console.print(f"warning: {w}", style="yellow", markup=False, soft_wrap=True)
+    for path in result.files:
+        console.print(str(path), markup=False, soft_wrap=True)
+
+
+@app.command("export")
+def export_command(
+    run_dir: str = typer.Argument(..., help="The run directory (meta.json, samples.arrows, ...)."),
+    format: str = typer.Option(..., "--format", help="File format: csv, mat or parquet."),
+    out: str | None = typer.Option(None, "--out", help="Output directory; RUN_DIR by default."),
+) -> None:
+    """Write the samples and events of a run as csv, mat (MATLAB/Octave) or parquet files."""
+    import warnings
+
+    from evoctl.record.export import export_run
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        files = export_run(run_dir, format, out)
+    for w in caught:
+        err_console.print(f"warning: {w.message}", style="yellow", markup=False, soft_wrap=True)
+    for path in files:
+        console.print(str(path), markup=False, soft_wrap=True)

@@ -10,8 +10,10 @@ from evoctl.control.pid import DecoupledGains, PIDGains
 from evoctl.control.tune import (
     BOUND_MARGIN,
     DEFAULT_BOUNDS,
+    DESIGN_DAMPING,
     FALLBACK_GAINS,
     TuningLoop,
+    design_gains,
     tune,
     tuning_instance,
 )
@@ -33,9 +35,10 @@ def test_defaults_are_table_1(results):
     r = results[0]
     assert r.population.shape == (30, 6) and r.nit == 20
     assert r.history.best.shape == (21,)
-    assert r.n_injected == 1 and r.fallback_itae == pytest.approx(
+    assert r.n_injected == 2 and r.fallback_itae == pytest.approx(
         itae(gains_to_row(FALLBACK_GAINS), MODEL)[0]
     )
+    assert r.design_itae == itae(design_gains(MODEL), MODEL)[0]
     assert r.T_C > 0.0 and 30 < r.nfev <= 30 + 20 * 29
 
 
@@ -44,6 +47,7 @@ def test_tuned_gains_beat_the_initial_population_and_the_fallback(results):
         best_random = float(np.min(r.initial_fitness[r.n_injected :]))
         assert r.itae < 0.6 * best_random
         assert r.itae < 0.1 * r.fallback_itae
+        assert r.itae <= r.design_itae  # guarantee policy: never worse than an injected set
         assert r.validation.passed, r.validation.reasons
         # The reported ITAE is the gains' own (the history's last best and a fresh evaluation).
         assert r.itae == r.history.best[-1] == itae(gains_to_row(r.gains), MODEL)[0]
@@ -64,7 +68,7 @@ def _engine_run(seed, memo_bounds, generations=20):
     lo, hi = BOUNDS[:, 0], BOUNDS[:, 1]
     ga = GeneticAlgorithm(
         memo_bounds, population_size=30, rng=np.random.default_rng(seed),
-        initial=gains_to_row(FALLBACK_GAINS)[None, :],
+        initial=np.array([gains_to_row(FALLBACK_GAINS), design_gains(MODEL)]),
     )  # fmt: skip
     for _ in range(generations + 1):
         x = ga.ask()
@@ -105,7 +109,7 @@ def test_same_seed_same_result_and_zero_margin_works():
 def test_live_gains_are_injected_and_set_the_hysteresis():
     first = tune(MODEL, rng=np.random.default_rng(0))
     again = tune(MODEL, rng=np.random.default_rng(1), live=first.gains)
-    assert again.n_injected == 2 and again.live_itae == pytest.approx(first.itae)
+    assert again.n_injected == 3 and again.live_itae == pytest.approx(first.itae)
     assert again.itae <= first.itae  # guarantee policy: never worse than the live gains
     assert again.validation.live_itae == again.live_itae
     if again.itae > 0.95 * first.itae:
@@ -115,7 +119,7 @@ def test_live_gains_are_injected_and_set_the_hysteresis():
 def test_live_gains_outside_the_bounds_are_not_injected():
     live = DecoupledGains(PIDGains(500.0, 1.0, 0.1), PIDGains(20.0, 0.4, 0.6))
     r = tune(MODEL, rng=np.random.default_rng(0), live=live, generations=2)
-    assert r.n_injected == 1 and any("outside" in n for n in r.notes)
+    assert r.n_injected == 2 and any("outside" in n for n in r.notes)
     assert r.live_itae is not None  # still the reference of the hysteresis check
 
 
@@ -128,10 +132,40 @@ def test_the_loop_carries_its_population_across_instances():
     weak = from_params(get_params("reidentified"))
     second = loop.run(weak, live=first.gains)
     carried = first.population[: 30 - second.n_injected]
-    assert second.n_injected == 2
+    assert second.n_injected == 3
     np.testing.assert_array_equal(
         second.initial_fitness[second.n_injected :], itae(np.clip(carried, *BOUNDS.T), weak)
     )
+
+
+def test_designed_gains_place_the_poles_of_each_axis():
+    g = design_gains(MODEL)
+    assert g is not None
+    for axis, (k, a) in enumerate(((MODEL.k11, MODEL.a_p), (MODEL.k22, MODEL.a_y))):
+        kp, ki, kd = g[3 * axis : 3 * axis + 3]
+        assert kp == BOUNDS[3 * axis, 1]  # the fastest loop the bounds allow
+        # PD loop on k / (s (s + a)): s^2 + (a + k kp kd) s + k kp.
+        poles = np.roots([1.0, a + k * kp * kd, k * kp])
+        wn = np.sqrt(k * kp)
+        np.testing.assert_allclose(np.abs(poles), wn, rtol=1e-9)
+        np.testing.assert_allclose(-poles.real / np.abs(poles), DESIGN_DAMPING, rtol=1e-9)
+        # Ziegler-Nichols: Ti = 4 Td, clipped into the ki bound (pitch: 6.2 1/s -> 5 1/s).
+        assert ki == pytest.approx(min(1.0 / (4.0 * kd), BOUNDS[3 * axis + 1, 1]))
+    assert itae(g, MODEL)[0] < 0.1 * itae(gains_to_row(FALLBACK_GAINS), MODEL)[0]
+
+
+def test_designed_gains_respect_the_bounds_and_degenerate_models():
+    b = BOUNDS.copy()
+    b[:, 1] = (50.0, 0.5, 0.01, 50.0, 0.5, 0.01)
+    g = design_gains(MODEL, b)
+    assert g is not None and np.all(g >= b[:, 0]) and np.all(g <= b[:, 1])
+    b[0] = (-10.0, 0.0)  # no positive pitch kp allowed: nothing to design on
+    assert design_gains(MODEL, b) is None
+    r = tune(MODEL, rng=np.random.default_rng(0), bounds=b, generations=1)
+    # Neither the fallback (kp 20 V/rad) nor a designed set lies within these bounds.
+    assert r.n_injected == 0 and r.design_itae is None and any("designed" in n for n in r.notes)
+    off = tune(MODEL, rng=np.random.default_rng(0), design=False, generations=1)
+    assert off.n_injected == 1 and off.design_itae is None
 
 
 def test_the_trim_moves_the_voltage_limits():

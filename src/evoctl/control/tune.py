@@ -8,7 +8,10 @@ validates the best gain set (:mod:`evoctl.control.validate`).
 Guarantee policy (Lennon and Passino): the running ("live") gains and a known-good fallback
 (:data:`FALLBACK_GAINS`, hand-picked, stable on the nominal model and on the nonlinear plant) are
 put into the initial population; with elitism the result is never worse than them on the model.
-Gains outside the bounds cannot be injected; the result says so.
+Gains outside the bounds cannot be injected; the result says so. A third known gain set is designed
+on each instance's model by pole placement (:func:`design_gains`: kp at its upper bound, kd for a
+damping ratio of 1/sqrt(2), Ziegler-Nichols' Ti = 4 Td); it starts the search close to the ITAE
+optimum, which at the paper's 20 generations the random population alone rarely reaches.
 
 Representation: a gene is a gain, but the genes range :data:`BOUND_MARGIN` beyond the bounds
 and a gene beyond a bound means the bound itself, because the ITAE optimum lies on bounds.
@@ -30,6 +33,7 @@ and control", Engineering Applications of Artificial Intelligence 12(2), 1999 (g
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -97,12 +101,64 @@ A gene beyond a bound means the bound itself (gain = clip(gene)). The ITAE optim
 individual exactly; with the margin about 14 % of each gene's draws land on a bound.
 """
 
+DESIGN_DAMPING = 1.0 / math.sqrt(2.0)
+"""Damping ratio of the closed-loop pole pair that :func:`design_gains` places."""
+
+DESIGN_TI_OVER_TD = 4.0
+"""Ratio Ti / Td of the designed gains (Ziegler and Nichols' ratio): ki = 1 / (4 kd)."""
+
 FALLBACK_GAINS = DecoupledGains(PIDGains(20.0, 0.4, 0.4), PIDGains(20.0, 0.4, 0.6))
 """Hand-picked gains that are stable on the nominal model and on the nonlinear plant.
 
 Close to the diagonal of Quanser's LQR+I gain in the ideal form (pitch 18.9 V/rad, ki 0.37 1/s,
 kd 0.40 s; yaw 19.5 V/rad, 0.36 1/s, 0.61 s), rounded.
 """
+
+
+def design_gains(model: LinearModel, bounds: npt.ArrayLike = DEFAULT_BOUNDS) -> FloatArray | None:
+    """Design decoupled PID gains on the linear model by pole placement, within the bounds.
+
+    Each axis alone is ``k / (s (s + a))`` (pitch: ``k11``, ``a_p``; yaw: ``k22``, ``a_y``;
+    the cross-coupling is left out). With ``kp`` at its upper bound (on the noise-free model the
+    ITAE keeps improving with kp, see :data:`DEFAULT_BOUNDS`), the PD part places the poles of
+    ``s^2 + (a + k kp kd) s + k kp`` at the natural frequency ``wn = sqrt(k kp)`` (rad/s) and
+    the damping ratio :data:`DESIGN_DAMPING`: ``kd = (2 zeta wn - a) / (k kp)`` (s, at least 0).
+    The integral time follows Ziegler and Nichols' ratio ``Ti = 4 Td``, with ``Td`` at least
+    ``1 / wn`` so that an axis damped enough without derivative still gets a finite ``ki``:
+    ``ki = 1 / (4 max(kd, 1 / wn))`` (1/s). Every gain is then clipped into its bounds.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The (evolved) linear model.
+    bounds : array_like, shape (6, 2)
+        Search bounds of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``.
+
+    Returns
+    -------
+    ndarray, shape (6,) or None
+        The gain set, or None when an axis cannot be designed (input gain ``k * kp <= 0`` or not
+        finite, e.g. an upper kp bound of 0).
+
+    References
+    ----------
+    Astrom and Hagglund, *Advanced PID Control* (2006), sections 6.2 (pole placement) and 6.3
+    (Ziegler-Nichols: Ti = 4 Td). Tan, Cheong and Peng, eq. 6 (the ideal form).
+    """
+    m = check_model(model)
+    b = check_bounds(bounds)
+    row = np.empty(len(GENE_NAMES))
+    for axis, (k, a) in enumerate(((m.k11, m.a_p), (m.k22, m.a_y))):
+        kp = float(b[3 * axis, 1])
+        gain = k * kp
+        if not (math.isfinite(gain) and gain > 0.0):
+            return None
+        wn = math.sqrt(gain)
+        kd = max((2.0 * DESIGN_DAMPING * wn - a) / gain, 0.0)
+        ki = 1.0 / (DESIGN_TI_OVER_TD * max(kd, 1.0 / wn))
+        row[3 * axis : 3 * axis + 3] = (kp, ki, kd)
+    out = np.clip(row, b[:, 0], b[:, 1])
+    return out if bool(np.all(np.isfinite(out))) else None
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,13 +190,16 @@ class TuneResult:
     initial_fitness : ndarray, shape (P,)
         Fitness of the initial population; rows ``0 .. n_injected - 1`` were injected.
     n_injected : int
-        Known gain sets injected into the initial population (live, fallback).
+        Known gain sets injected into the initial population (live, fallback, designed; in
+        this order).
     live_itae : float or None
         ITAE of the live gains on this model, None when none were given.
     fallback_itae : float or None
         ITAE of the fallback gains, None when there was no fallback.
     notes : tuple of str
         Remarks, e.g. live gains outside the bounds that could not be injected.
+    design_itae : float or None
+        ITAE of the gains designed on the model (:func:`design_gains`), None when none were.
     """
 
     gains: DecoupledGains
@@ -158,6 +217,7 @@ class TuneResult:
     live_itae: float | None
     fallback_itae: float | None
     notes: tuple[str, ...]
+    design_itae: float | None = None
 
 
 @njit
@@ -321,6 +381,8 @@ class TuningLoop:
         Search bounds (:data:`DEFAULT_BOUNDS`).
     fallback : DecoupledGains or None
         Known-good gains injected into every instance (:data:`FALLBACK_GAINS`); None for none.
+    design : bool
+        Inject the gains designed on each instance's model (:func:`design_gains`, default True).
     scenario : ReferenceScenario
         The reference scenario of the fitness; its ``trim`` is replaced per instance when
         :meth:`run` is given one.
@@ -350,6 +412,7 @@ class TuningLoop:
         generations: int = 20,
         bounds: npt.ArrayLike = DEFAULT_BOUNDS,
         fallback: DecoupledGains | None = FALLBACK_GAINS,
+        design: bool = True,
         scenario: ReferenceScenario = REFERENCE_SCENARIO,
         validation: ValidationConfig = DEFAULT_VALIDATION,
         crossover_rate: float = 0.8,
@@ -386,6 +449,7 @@ class TuningLoop:
         self._fallback: FloatArray | None = None
         if fallback is not None:
             self._fallback = gains_to_row(fallback)
+        self._design = bool(design)
         self._rng = rng
         self._size = int(population_size)
         self._generations = int(generations)
@@ -472,6 +536,12 @@ class TuningLoop:
                 injected.append(self._fallback)
             else:
                 notes.append("fallback gains lie outside the search bounds: not injected")
+        design_row = design_gains(model, self._bounds) if self._design else None
+        if design_row is not None:
+            injected.append(design_row)
+        elif self._design:
+            notes.append("no gains could be designed on the model (input gain <= 0): none injected")
+        injected = injected[: self._size]
         rows = list(injected)
         if self._population is not None:
             room = self._size - len(rows)
@@ -503,6 +573,9 @@ class TuningLoop:
         fallback_itae = None
         if self._fallback is not None:
             fallback_itae = float(_evaluate(self._fallback[None, :], args)[0])
+        design_itae = None
+        if design_row is not None:
+            design_itae = float(_evaluate(design_row[None, :], args)[0])
         validation = validate_candidate(
             best_x,
             best_fun,
@@ -529,6 +602,7 @@ class TuningLoop:
             live_itae=live_itae,
             fallback_itae=fallback_itae,
             notes=tuple(notes),
+            design_itae=design_itae,
         )
 
 
@@ -551,6 +625,7 @@ def tune(
     bounds: npt.ArrayLike = DEFAULT_BOUNDS,
     live: DecoupledGains | None = None,
     fallback: DecoupledGains | None = FALLBACK_GAINS,
+    design: bool = True,
     scenario: ReferenceScenario = REFERENCE_SCENARIO,
     validation: ValidationConfig = DEFAULT_VALIDATION,
     trim: tuple[float, float] | None = None,
@@ -574,6 +649,8 @@ def tune(
         Gains running now (injected; reference of the hysteresis check).
     fallback : DecoupledGains or None
         Known-good gains injected too (:data:`FALLBACK_GAINS`).
+    design : bool
+        Inject the gains designed on the model too (:func:`design_gains`).
     scenario : ReferenceScenario
         The reference scenario of the fitness (:mod:`evoctl.control.closed_loop`).
     validation : ValidationConfig
@@ -605,6 +682,7 @@ def tune(
         generations=generations,
         bounds=bounds,
         fallback=fallback,
+        design=design,
         scenario=scenario,
         validation=validation,
         crossover_rate=crossover_rate,
@@ -627,10 +705,13 @@ def tuning_instance(model: LinearModel, rng: np.random.Generator) -> float:
 __all__ = [
     "BOUND_MARGIN",
     "DEFAULT_BOUNDS",
+    "DESIGN_DAMPING",
+    "DESIGN_TI_OVER_TD",
     "FALLBACK_GAINS",
     "TuneResult",
     "TuningLoop",
     "check_bounds",
+    "design_gains",
     "tune",
     "tuning_instance",
 ]

@@ -78,6 +78,16 @@ class SampleLike(Protocol):
         ...
 
     @property
+    def pitch_rate(self) -> float:
+        """Estimated pitch rate (rad/s)."""
+        ...
+
+    @property
+    def yaw_rate(self) -> float:
+        """Estimated yaw rate (rad/s)."""
+        ...
+
+    @property
     def seq(self) -> int:
         """Sequence number, new for every fresh measurement."""
         ...
@@ -299,7 +309,8 @@ class ControlLoop:
         self._last_good = np.zeros(2)
         self._zero = np.zeros(2)
         self._u = np.zeros(2)
-        self._meas = [0.0, 0.0]
+        # [pitch, yaw, pitch_rate, yaw_rate]: a PID reads the angles, the LQR+I fallback all four.
+        self._meas = [0.0, 0.0, 0.0, 0.0]
         self._ref = np.zeros(2)
         # Preallocated statistics (ring buffers over the last `stats_capacity` steps).
         self._release = np.zeros(stats_capacity)
@@ -452,6 +463,8 @@ class ControlLoop:
         meas = self._meas
         meas[0] = pitch
         meas[1] = yaw
+        meas[2] = sample.pitch_rate
+        meas[3] = sample.yaw_rate
         out = self.controller.step(ref, meas)
         u = self._u
         u0 = float(out[0])

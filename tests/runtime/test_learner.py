@@ -1,0 +1,191 @@
+"""Tests of the learning layer: the in-process Learner and the LearnerProcess worker."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from evoctl.control.tune import FALLBACK_GAINS
+from evoctl.errors import ConfigError
+from evoctl.ident import closed_loop_data
+from evoctl.models.linear import from_params
+from evoctl.plants.heli2dof import HeliParams, get_params
+from evoctl.runtime.learner import InstanceResult, Learner, LearnerConfig, LearnerProcess
+from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
+from evoctl.runtime.window import SharedWindow
+
+NOMINAL = get_params()
+MODEL0 = from_params(NOMINAL)
+
+
+def _rows(duration: float, seed: int, params: HeliParams = NOMINAL) -> np.ndarray:
+    d = closed_loop_data(params, rng=np.random.default_rng(seed), duration=duration)
+    return np.column_stack([d.t, d.u, d.y, d.ref])
+
+
+@pytest.fixture(scope="module")
+def data() -> np.ndarray:
+    return _rows(12.0, 3)
+
+
+def test_config_scaling() -> None:
+    c = LearnerConfig(budget_scale=0.5).scaled()
+    assert (c.ident_population, c.ident_generations) == (5, 2)  # round(2.5) = 2 (even rounding)
+    assert (c.tune_population, c.tune_generations) == (15, 10)
+    assert c.budget_scale == 1.0
+    tiny = LearnerConfig(budget_scale=0.01).scaled()
+    assert (tiny.ident_population, tiny.ident_generations) == (2, 1)
+    assert (tiny.tune_population, tiny.tune_generations) == (2, 1)
+    assert LearnerConfig().scaled() == LearnerConfig()
+    with pytest.raises(ConfigError, match="budget_scale"):
+        LearnerConfig(budget_scale=0.0)
+    with pytest.raises(ConfigError, match="structure"):
+        LearnerConfig(structure="full")
+
+
+def test_instance_reports_eq10_times(data: np.ndarray) -> None:
+    learner = Learner(LearnerConfig(), rng=np.random.default_rng(0))
+    res = learner.instance(data[:1000], model=MODEL0, live_gains=FALLBACK_GAINS, tune=True)
+    assert res.t == data[999, 0] and res.window == (data[0, 0], data[999, 0])
+    assert res.tune is not None and res.tune_history is not None
+    assert res.tuned_model == MODEL0  # the first instance cannot beat the model by 0.5 nat
+    assert res.ident_history is not None and res.ident_history.best.shape == (6,)
+    assert res.T_M == res.ident.T_M > 0 and res.T_C == res.tune.T_C > 0
+    assert res.T(1000, 0.01) == pytest.approx(10.0 + res.T_M + res.T_C)
+    assert res.tune.live_itae is not None
+    no_tune = learner.instance(data[1:1001], model=MODEL0, live_gains=None, tune=False)
+    assert no_tune.tune is None and no_tune.T_C == 0.0 and no_tune.tune_history is None
+    with pytest.raises(ConfigError, match="shape"):
+        learner.instance(data[:100, :5], model=MODEL0, live_gains=None, tune=False)
+
+
+def _same(a: InstanceResult, b: InstanceResult) -> None:
+    assert a.ident.model == b.ident.model
+    assert a.ident.criterion == b.ident.criterion
+    assert a.ident.current_criterion == b.ident.current_criterion
+    assert (a.tune is None) == (b.tune is None)
+    if a.tune is not None and b.tune is not None:
+        assert a.tune.gains == b.tune.gains and a.tune.itae == b.tune.itae
+        assert a.tune.validation.passed == b.tune.validation.passed
+
+
+def test_learner_is_deterministic_and_its_state_round_trips(data: np.ndarray) -> None:
+    cfg = LearnerConfig()
+    a = Learner(cfg, rng=np.random.default_rng(7))
+    b = Learner(cfg, rng=np.random.default_rng(7))
+    wins = [data[k : k + 1000] for k in (0, 50, 100, 150)]
+    for w in wins[:2]:
+        _same(
+            a.instance(w, model=MODEL0, live_gains=FALLBACK_GAINS, tune=True),
+            b.instance(w, model=MODEL0, live_gains=FALLBACK_GAINS, tune=True),
+        )
+    # Through pickle, as the worker process sends it.
+    c = Learner.from_state(pickle.loads(pickle.dumps(a.get_state())))
+    assert c.instances == a.instances == 2
+    for w in wins[2:]:
+        ra = a.instance(w, model=MODEL0, live_gains=FALLBACK_GAINS, tune=True)
+        rc = c.instance(w, model=MODEL0, live_gains=FALLBACK_GAINS, tune=True)
+        _same(ra, rc)
+    other = Learner(cfg, rng=np.random.default_rng(8))
+    ro = other.instance(wins[0], model=MODEL0, live_gains=FALLBACK_GAINS, tune=False)
+    assert ro.ident.criterion != a.instance(wins[0], model=MODEL0, live_gains=None, tune=False)
+    with pytest.raises(ConfigError, match="learner state"):
+        Learner.from_state({"format": "evoctl-learner/1"})
+
+
+def test_learner_follows_a_30_percent_drop_of_kpp() -> None:
+    # Closed-loop data from the changed plant; the model in use starts at the nominal one and
+    # changes only when the supervisor replaces it (0.5 nat margin), as in a run.
+    changed = NOMINAL._replace(K_pp=0.7 * NOMINAL.K_pp)
+    true_k11 = from_params(changed).k11
+    rows = _rows(15.0, 11, changed)
+    learner = Learner(LearnerConfig(), rng=np.random.default_rng(1))
+    sup = Supervisor(SupervisorConfig(), model=MODEL0, gains=FALLBACK_GAINS)
+    limit = 300  # 3 s of data at one instance per 10 ms: well within 15 s (1500)
+    reached = None
+    for i in range(limit):
+        s = (i * 5) % (rows.shape[0] - 1000)  # the window slides 50 ms per instance
+        step = learner.identify(rows[s : s + 1000], model=sup.model)
+        sup.on_identification(float(i), step)
+        if abs(sup.model.k11 / true_k11 - 1.0) < 0.10:
+            reached = i + 1
+            break
+    assert reached is not None, f"k11 = {sup.model.k11:.3f}, true {true_k11:.3f}"
+    print(f"k11 within 10 % after {reached} instances")  # noqa: T201 (shown with -s)
+
+
+def test_learner_process_returns_results_and_survives_a_kill(data: np.ndarray) -> None:
+    win = SharedWindow.create(1000)
+    try:
+        for row in data[:1000]:
+            win.push(row)
+        proc = LearnerProcess(LearnerConfig(), window_name=win.name, seed=5, hang_timeout=2.0)
+        proc.start()
+        try:
+            # In process, the same seed on the same window gives the same instance.
+            ref = Learner(LearnerConfig(), rng=np.random.default_rng(5))
+            expected = ref.instance(data[:1000], model=MODEL0, live_gains=FALLBACK_GAINS, tune=True)
+            proc.request(model=MODEL0, live_gains=FALLBACK_GAINS, tune=True)
+            res = _wait(proc)
+            _same(res, expected)
+            assert proc.check(0.0) is None
+            with pytest.raises(ConfigError, match="pending"):
+                proc.request(model=MODEL0, live_gains=None, tune=False)
+                proc.request(model=MODEL0, live_gains=None, tune=False)
+            _wait(proc)
+
+            old_pid = proc.pid
+            proc.request(model=MODEL0, live_gains=FALLBACK_GAINS, tune=False)
+            proc.kill()
+            assert proc.check(1.0) == "crashed"
+            assert proc.restarts == 1 and proc.pid != old_pid
+            res = _wait(proc)  # the request in flight was sent again
+            assert res.ident.criterion < 0
+            # The restarted worker continued from the state of the last result.
+            state = proc.state
+            assert state is not None and state["instances"] == 3
+        finally:
+            proc.stop()
+        assert proc.pid is None
+    finally:
+        win.close()
+        win.unlink()
+
+
+def test_learner_process_restarts_a_hung_worker(data: np.ndarray) -> None:
+    win = SharedWindow.create(1000)
+    try:
+        for row in data[:1000]:
+            win.push(row)
+        proc = LearnerProcess(LearnerConfig(), window_name=win.name, seed=1, hang_timeout=2.0)
+        proc.start()
+        try:
+            pid = proc.pid
+            assert pid is not None
+            os.kill(pid, signal.SIGSTOP)
+            assert proc.check(10.0) is None  # first look at the (frozen) heartbeat
+            assert proc.check(11.5) is None  # frozen for 1.5 s < 2 s
+            assert proc.check(12.5) == "hung"
+            proc.request(model=MODEL0, live_gains=None, tune=False)
+            assert _wait(proc).tune is None
+        finally:
+            proc.stop()
+    finally:
+        win.close()
+        win.unlink()
+
+
+def _wait(proc: LearnerProcess, polls: int = 2000) -> InstanceResult:
+    """Poll (bounded count, 10 ms apart) until the pending request's result arrives."""
+    for _ in range(polls):
+        res = proc.poll()
+        if res is not None:
+            return res
+        assert proc.last_error is None, proc.last_error
+        time.sleep(0.01)
+    raise AssertionError("no result from the learner process")

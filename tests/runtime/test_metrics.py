@@ -1,0 +1,66 @@
+"""Per-segment tracking metrics and adaptation latency of a recorded run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
+from evoctl.runtime.scenario import load_scenario, parse_scenario
+
+
+def _scenario():
+    return parse_scenario(
+        {
+            "duration": 30.0,
+            "events": [
+                {"t": 0.0, "set": {"pitch_ref_deg": 0.0, "yaw_ref_deg": 0.0}},
+                {"t": 10.0, "plant": {"K_pp_scale": 0.7}},
+                {"t": 20.0, "set": {"pitch_ref_deg": 5.0}},
+            ],
+        },
+        "test",
+    )
+
+
+def test_segments_cover_the_run_and_are_named_by_their_event():
+    parts = segments(_scenario(), 30.0)
+    assert [(p.t0, p.t1) for p in parts] == [(0.0, 10.0), (10.0, 20.0), (20.0, 30.0)]
+    assert parts[0].name.startswith("takeoff")
+    assert "K_pp x0.7" in parts[1].name and "pitch 5 deg" in parts[2].name
+
+
+def test_every_builtin_scenario_splits_into_contiguous_segments():
+    for name in ("takeoff", "setpoints", "disturbances", "plant-change", "paper"):
+        sc = load_scenario(name)
+        parts = segments(sc, sc.duration)
+        assert parts[0].t0 == 0.0 and parts[-1].t1 == sc.duration
+        assert all(a.t1 == b.t0 for a, b in zip(parts, parts[1:], strict=False))
+
+
+def test_segment_metrics_match_a_hand_computed_itae():
+    t = np.arange(0.0, 30.0, 0.01)
+    error = np.zeros((t.size, 2))
+    error[(t >= 10.0) & (t < 20.0), 0] = math.radians(2.0)  # 2 deg pitch error in segment 2
+    rows = segment_metrics(t, error, segments(_scenario(), 30.0))
+    assert rows[0]["itae_pitch"] == 0.0 and rows[2]["max_abs_error_pitch_deg"] == 0.0
+    # integral of tau * e over 10 s: e * 10^2 / 2
+    assert rows[1]["itae_pitch"] == pytest.approx(math.radians(2.0) * 50.0, rel=2e-3)
+    assert rows[1]["max_abs_error_pitch_deg"] == pytest.approx(2.0)
+
+
+def test_adaptation_latency_is_the_time_the_error_stays_raised():
+    t = np.arange(0.0, 30.0, 0.01)
+    error = np.full((t.size, 2), math.radians(0.05))
+    raised = (t >= 10.0) & (t < 14.0)
+    error[raised, 0] = math.radians(3.0)
+    (latency,) = adaptation_latencies(t, error, _scenario())
+    assert 4.0 <= latency <= 4.6  # 4 s raised, plus the 0.5 s causal smoothing
+
+
+def test_no_latency_when_the_change_does_not_show():
+    t = np.arange(0.0, 30.0, 0.01)
+    error = np.full((t.size, 2), math.radians(0.05))
+    assert adaptation_latencies(t, error, _scenario()) == [0.0]

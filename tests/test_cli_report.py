@@ -1,0 +1,58 @@
+"""``evoctl report`` and ``evoctl export`` end to end through evoctl.cli.main."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import scipy.io
+
+from evoctl.cli import main
+from evoctl.report import FIGURE_FILES
+from tests.report.rundata import make_run
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_run(tmp_path_factory.mktemp("cli") / "run", duration=10.0)
+
+
+def test_report_writes_figures_and_page(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["report", str(run_dir), "--out", str(tmp_path / "rep")]) == 0
+    out = capsys.readouterr().out
+    for name in (*FIGURE_FILES, "report.html"):
+        assert (tmp_path / "rep" / name).is_file()
+        assert name in out
+
+
+def test_export_all_formats(run_dir: Path, tmp_path: Path) -> None:
+    for fmt in ("csv", "mat", "parquet"):
+        assert main(["export", str(run_dir), "--format", fmt, "--out", str(tmp_path)]) == 0
+    n = len(pd.read_csv(tmp_path / "samples.csv"))
+    assert n == len(pd.read_parquet(tmp_path / "samples.parquet")) > 0
+    assert scipy.io.loadmat(tmp_path / "run.mat")["t"].shape == (n, 1)
+
+
+def test_cut_short_run_warns_on_stderr(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = make_run(tmp_path / "run", duration=6.0, cut_short=True)
+    assert main(["report", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "cut short" in err
+    assert (run / "report" / "report.html").is_file()
+
+
+def test_bad_run_dir_exits_2_naming_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "nope"
+    assert main(["report", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "nope" in err and "meta.json" in err
+    assert main(["export", str(bad), "--format", "csv"]) == 2
+    assert "meta.json" in capsys.readouterr().err
+
+
+def test_bad_format_exits_2(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["export", str(run_dir), "--format", "xlsx"]) == 2
+    assert "csv, mat, parquet" in capsys.readouterr().err
