@@ -729,7 +729,9 @@ def run_command(
     ),
     duration: float | None = typer.Option(None, "--duration", help="Run length (s)."),
     seed: int = typer.Option(0, "--seed", help="Seed of noise, excitation and the GAs."),
-    out: str | None = typer.Option(None, "--out", help="Run directory (default runs/NAME-SEED)."),
+    out: str | None = typer.Option(
+        None, "--out", help="Run directory (default: runs/NAME-SEED, or the next free name)."
+    ),
     plant: str = typer.Option("sim", "--plant", help="sim or udp://HOST:PORT."),
     budget: float = typer.Option(
         1.0, "--budget", help="Scale of the GA budgets of Table 1 (populations, generations)."
@@ -753,7 +755,15 @@ def run_command(
     if not (math.isfinite(budget) and budget > 0):
         raise ConfigError(f"--budget must be a factor > 0, got {budget!r}")
     spec = load_scenario(scenario)
-    run_dir = Path(out) if out is not None else Path("runs") / f"{spec.name}-{seed}"
+    if out is not None:
+        run_dir = Path(out)
+    else:  # the first free name, so that running the same command again just works
+        base = Path("runs") / f"{spec.name}-{seed}"
+        run_dir = base
+        n = 1
+        while run_dir.exists():
+            n += 1
+            run_dir = base.with_name(f"{base.name}.{n}")
     options = RunOptions(
         scenario=spec,
         out=run_dir,

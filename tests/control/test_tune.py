@@ -14,6 +14,7 @@ from evoctl.control.tune import (
     FALLBACK_GAINS,
     TuningLoop,
     design_gains,
+    kp_scale,
     tune,
     tuning_instance,
 )
@@ -131,11 +132,24 @@ def test_the_loop_carries_its_population_across_instances():
     # population, rated again on the new model.
     weak = from_params(get_params("reidentified"))
     second = loop.run(weak, live=first.gains)
-    carried = first.population[: 30 - second.n_injected]
+    # The kp bounds (and the carried kp genes) widen with the weaker input gain.
+    scale = kp_scale(weak)
+    assert scale[0] > 1.0 and scale[3] > 1.0 and np.all(scale[[1, 2, 4, 5]] == 1.0)
+    carried = first.population[: 30 - second.n_injected] * scale
+    bounds = BOUNDS * scale[:, None]
     assert second.n_injected == 3
     np.testing.assert_array_equal(
-        second.initial_fitness[second.n_injected :], itae(np.clip(carried, *BOUNDS.T), weak)
+        second.initial_fitness[second.n_injected :], itae(np.clip(carried, *bounds.T), weak)
     )
+    assert second.gains.pitch.kp <= bounds[0, 1]
+
+
+def test_kp_bounds_scale_with_the_input_gain():
+    np.testing.assert_array_equal(kp_scale(MODEL), np.ones(6))
+    half = MODEL._replace(k11=MODEL.k11 / 2, k22=MODEL.k22 * 2)
+    np.testing.assert_allclose(kp_scale(half), [2.0, 1, 1, 0.5, 1, 1])
+    assert kp_scale(MODEL._replace(k11=-1.0))[0] == 1.0  # nothing to scale by
+    assert kp_scale(MODEL._replace(k11=MODEL.k11 / 100))[0] == 4.0  # clipped
 
 
 def test_designed_gains_place_the_poles_of_each_axis():

@@ -77,11 +77,10 @@ def test_plant_change_is_reidentified_and_retuned(plant_change):
     t_new = after[0]["t"]
     tuned = [e for e in _events(run, "instance") if t_new <= e["t"] and e["details"]["T_C"] > 0]
     assert tuned and tuned[0]["t"] < 45.0
-    # The loop holds the helicopter through the change (the error stays within a couple of
-    # degrees) and the latency is measured; its 15 s goal is not met on every seed yet (kp sits
-    # on its bound, so the retuned loop cannot quite win back the 30 % of lost loop gain).
+    # The tracking error is back at its pre-change level within 15 s (seeds 0-5 measured
+    # 0.7-10.4 s), and the loop holds the helicopter through the change meanwhile.
     (latency,) = summary["adaptation_latency_s"]
-    assert 0.0 <= latency < 20.0
+    assert 0.0 <= latency < 15.0
     plant_segment = next(s for s in summary["segments"] if s["name"].startswith("plant"))
     assert plant_segment["max_abs_error_pitch_deg"] < 2.0
 

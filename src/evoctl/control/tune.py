@@ -69,7 +69,8 @@ from evoctl.ga._kernels import (
     store_fitness_kernel,
 )
 from evoctl.ga.operators import _check_alpha, _check_rate, as_bounds, initial_population
-from evoctl.models.linear import LinearModel, check_model
+from evoctl.models.linear import LinearModel, check_model, from_params
+from evoctl.plants.heli2dof import HeliParams
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -88,7 +89,8 @@ improving with kp (the loop nears bang-bang control within the voltage limits), 
 sits on the kp bound and the bound is a design choice. With 300 V/rad the tuned loops stay under
 20 % overshoot on the nonlinear plant in our runs (100 V/rad gives up to 35 %: the saturated
 rise then brakes late), while one encoder count (0.088 deg) moves the proportional term by
-0.46 V. Set ``bounds`` to change it.
+0.46 V. Set ``bounds`` to change it. The kp bounds are for the nominal input gains: on another
+model they scale with :func:`kp_scale`, so they bound the loop gains kp k11 and kp k22.
 """
 
 _WARM_MODEL = LinearModel(1.0, 0.0, 0.0, 1.0, 1.0, 1.0)
@@ -338,6 +340,32 @@ def _evolve_kernel(
     return best, nfev
 
 
+_NOMINAL_MODEL = from_params(HeliParams())
+
+
+def kp_scale(model: LinearModel) -> FloatArray:
+    """Factors on the gain bounds for ``model``: the kp bounds scale with 1 / input gain.
+
+    Parameters
+    ----------
+    model : LinearModel
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        ``[k11_nom / k11, 1, 1, k22_nom / k22, 1, 1]`` with each ratio clipped to [0.25, 4]
+        (1 where the model's input gain is not positive), the nominal gains being those of the
+        ``quanser-2006`` preset. With these the bounds limit the loop gains ``kp k11`` and
+        ``kp k22`` rather than kp itself.
+    """
+    out = np.ones(len(GENE_NAMES))
+    pairs = ((0, model.k11, _NOMINAL_MODEL.k11), (3, model.k22, _NOMINAL_MODEL.k22))
+    for column, gain, nominal in pairs:
+        if gain > 0.0:
+            out[column] = min(max(nominal / gain, 0.25), 4.0)
+    return out
+
+
 def check_bounds(bounds: npt.ArrayLike) -> FloatArray:
     """Return gain bounds as an array (6, 2), or raise :class:`ConfigError`.
 
@@ -523,20 +551,26 @@ class TuningLoop:
         if trim is not None:
             scenario = _replace_trim(scenario, trim)
         args = _kernel_args(model, scenario)
+        # The kp bounds hold for the nominal input gains; on a model whose thrust gain is lower
+        # they widen in proportion, so that a retune can win back the lost loop gain. The
+        # population is kept in nominal units between instances.
+        scale = kp_scale(model)
+        bounds = self._bounds * scale[:, None]
+        gene_bounds = self._gene_bounds * scale[:, None]
         notes: list[str] = []
         injected: list[FloatArray] = []
         live_row = None if live is None else gains_to_row(live)
         if live_row is not None:
-            if _within(live_row, self._bounds):
+            if _within(live_row, bounds):
                 injected.append(live_row)
             else:
                 notes.append("live gains lie outside the search bounds: not injected")
         if self._fallback is not None:
-            if _within(self._fallback, self._bounds):
+            if _within(self._fallback, bounds):
                 injected.append(self._fallback)
             else:
                 notes.append("fallback gains lie outside the search bounds: not injected")
-        design_row = design_gains(model, self._bounds) if self._design else None
+        design_row = design_gains(model, bounds) if self._design else None
         if design_row is not None:
             injected.append(design_row)
         elif self._design:
@@ -545,11 +579,11 @@ class TuningLoop:
         rows = list(injected)
         if self._population is not None:
             room = self._size - len(rows)
-            rows.extend(self._population[:room])
+            rows.extend(self._population[:room] * scale)
         initial = np.array(rows) if rows else None
 
         t0 = self._clock()
-        pop = initial_population(self._gene_bounds, self._size, self._rng, initial=initial)
+        pop = initial_population(gene_bounds, self._size, self._rng, initial=initial)
         n_u = n_generation_uniforms(self._size, len(GENE_NAMES), self._n_elite)
         uniforms = self._rng.random((self._generations, n_u))
         fit = np.empty(self._size)
@@ -557,14 +591,14 @@ class TuningLoop:
         hist_best = np.empty(self._generations + 1)
         hist_mean = np.empty(self._generations + 1)
         best, nfev = _evolve_kernel(
-            pop, self._gene_bounds, self._bounds, self._n_elite,
+            pop, gene_bounds, bounds, self._n_elite,
             self._pc, self._pm, self._alpha, uniforms, self._memo, *args, fit, init_fit,
             hist_best, hist_mean,
         )  # fmt: skip
         t_c = self._clock() - t0
 
-        self._population = pop.copy()
-        best_x = np.clip(pop[best], self._bounds[:, 0], self._bounds[:, 1])
+        self._population = pop / scale
+        best_x = np.clip(pop[best], bounds[:, 0], bounds[:, 1])
         best_fun = float(fit[best])
         gains = row_to_gains(best_x)
         live_itae = None
@@ -581,7 +615,7 @@ class TuningLoop:
             best_fun,
             model,
             ts=scenario.ts,
-            bounds=self._bounds,
+            bounds=bounds,
             tf=scenario.tf,
             live_itae=live_itae,
             config=self._validation,
@@ -704,6 +738,7 @@ def tuning_instance(model: LinearModel, rng: np.random.Generator) -> float:
 
 __all__ = [
     "BOUND_MARGIN",
+    "kp_scale",
     "DEFAULT_BOUNDS",
     "DESIGN_DAMPING",
     "DESIGN_TI_OVER_TD",
