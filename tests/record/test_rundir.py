@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import warnings
 
 import numpy as np
@@ -85,6 +86,9 @@ def test_unclosed_writer_warns_and_returns_flushed_batches(tmp_path, rng):
     w = RunWriter(d, config={}, Ts=0.01)
     for r in _rows(250, rng):  # 2 full batches of 100 rows flushed, 50 rows buffered
         w.append(r)
+    done = threading.Event()  # wait for the recorder thread, not for the buffered rows
+    w._queue.put(("sync", done))
+    done.wait()
     with pytest.warns(UserWarning, match="cut short.*summary.json is missing"):
         run = read_run(d)
     assert run.n_samples == 200 and not run.complete
@@ -123,6 +127,8 @@ WRITER = textwrap.dedent(
             w.event(row[0], "tick", "", {"k": k})
         k += 1
         if k == 1234:
+            while w.rows_on_disk < 1200:  # the recorder thread writes what was flushed
+                pass
             print("ready", flush=True)
     """
 )
@@ -135,7 +141,7 @@ def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
     )
     try:
         assert proc.stdout is not None
-        assert proc.stdout.readline().strip() == "ready"  # >= 1234 rows appended
+        assert proc.stdout.readline().strip() == "ready"  # >= 1200 rows on disk
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     finally:

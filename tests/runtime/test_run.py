@@ -10,7 +10,7 @@ import pytest
 from evoctl.models import from_params
 from evoctl.record import read_run
 from evoctl.runtime.run import RunOptions, run_experiment
-from evoctl.runtime.scenario import load_scenario
+from evoctl.runtime.scenario import load_scenario, parse_scenario
 
 REQUIRED_SUMMARY = {
     "instances",
@@ -130,3 +130,52 @@ def test_realtime_run_reports_deadline_statistics(tmp_path):
     assert loop["steps"] + loop["overruns"] >= 295
     assert 0.005 < loop["period_p50"] < 0.02
     assert 0.0 <= loop["jitter_p99"] <= loop["jitter_max"]
+
+
+def test_a_push_beyond_the_envelope_hands_over_to_the_fallback_and_back(tmp_path):
+    scenario = parse_scenario(
+        {
+            "duration": 30.0,
+            "events": [
+                {"t": 0.0, "set": {"pitch_ref_deg": 0.0, "yaw_ref_deg": 0.0}},
+                {"t": 14.0, "disturbance": {"axis": "yaw", "torque": 3.0, "duration": 1.0}},
+            ],
+        },
+        "push",
+    )
+    out = tmp_path / "push"
+    run_experiment(RunOptions(scenario=scenario, out=out, seed=0))
+    run = read_run(out)
+    (engaged,) = _events(run, "fallback_engaged")
+    assert 14.0 < engaged["t"] < 16.0
+    released = _events(run, "fallback_released")
+    assert released and released[0]["t"] > engaged["t"]
+    controller = run.samples["controller"]
+    assert "fallback" in set(controller) and controller[-1] == "pid"
+    pitch = np.degrees(run.samples["pitch"][run.samples["t"] > 10.0])
+    assert np.max(np.abs(pitch)) < 38.0  # never driven onto a stop
+
+
+def test_a_learner_killed_mid_run_is_restarted_and_the_loop_goes_on(tmp_path):
+    import multiprocessing
+
+    killed: list[int] = []
+
+    def kill_the_learner_once(status):
+        if not killed and status.t > 1.0:
+            for child in multiprocessing.active_children():
+                child.kill()
+                killed.append(child.pid)
+
+    out = tmp_path / "kill"
+    summary = run_experiment(
+        RunOptions(scenario=load_scenario("takeoff"), out=out, mode="realtime", duration=6.0),
+        on_status=kill_the_learner_once,
+    )
+    run = read_run(out)
+    assert killed, "no learner process to kill"
+    assert _events(run, "learner_restarted")
+    assert not summary["loop"]["details"]["faulted"]
+    assert summary["loop"]["steps"] + summary["loop"]["overruns"] >= 590
+    # The restart does not hold the loop up while the new worker starts (about 2 s here).
+    assert summary["loop"]["overruns"] < 100

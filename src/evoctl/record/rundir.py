@@ -33,6 +33,8 @@ import json
 import math
 import os
 import platform
+import queue
+import threading
 import warnings
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -142,6 +144,16 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"cannot write {type(obj).__name__} to JSON")
 
 
+def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
+    """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`."""
+    arrays: list[pa.Array] = [pa.array(b[:, i].copy()) for i in range(len(_FLOAT_COLS))]
+    codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
+    arrays.append(pa.array(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
+    arrays.append(pa.array(_CONTROLLER_NAMES[codes].tolist(), type=pa.string()))
+    arrays.append(pa.array(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
+    return pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA)
+
+
 class RunWriter:
     """Write a run directory while the run goes on.
 
@@ -204,6 +216,21 @@ class RunWriter:
         self._sink.flush()
         self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
         self._closed = False
+        # File writes can stall for tens of milliseconds: a thread does them, in order, so that
+        # the control loop only copies rows into a queue (pyarrow releases the interpreter lock
+        # while it writes).
+        self._queue: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
+        self._on_disk = 0
+        self._thread = threading.Thread(target=self._drain, name="evoctl-recorder", daemon=True)
+        self._thread.start()
+        # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
+        # first flush inside a running control loop.
+        _record_batch(self._buf[:1])
+
+    @property
+    def rows_on_disk(self) -> int:
+        """Rows handed to the operating system so far (what a crash of this process keeps)."""
+        return self._on_disk
 
     @property
     def rows_written(self) -> int:
@@ -225,16 +252,31 @@ class RunWriter:
         n = self._n
         if n == 0 or self._closed:
             return
-        b = self._buf[:n]
-        arrays: list[pa.Array] = [pa.array(b[:, i].copy()) for i in range(len(_FLOAT_COLS))]
-        codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
-        arrays.append(pa.array(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
-        arrays.append(pa.array(_CONTROLLER_NAMES[codes].tolist(), type=pa.string()))
-        arrays.append(pa.array(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
-        self._writer.write_batch(pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA))
-        self._sink.flush()
+        self._queue.put(("samples", self._buf[:n].copy()))
         self._total += n
         self._n = 0
+
+    def sync(self) -> None:
+        """Flush, then wait until every row and event so far is written to the files."""
+        self.flush()
+        if self._closed:
+            return
+        done = threading.Event()
+        self._queue.put(("sync", done))
+        done.wait()
+
+    def _drain(self) -> None:
+        while (task := self._queue.get()) is not None:
+            kind, payload = task
+            if kind == "samples":
+                self._writer.write_batch(_record_batch(payload))
+                self._sink.flush()
+                self._on_disk += payload.shape[0]
+            elif kind == "sync":
+                payload.set()
+            else:
+                self._events.write(payload)
+                self._events.flush()
 
     def event(
         self, t: float, kind: str, reason: str = "", details: dict[str, Any] | None = None
@@ -253,8 +295,7 @@ class RunWriter:
             JSON-serialisable extra data.
         """
         obj = {"t": float(t), "kind": str(kind), "reason": str(reason), "details": details or {}}
-        self._events.write(json.dumps(obj, default=_json_default) + "\n")
-        self._events.flush()
+        self._queue.put(("event", json.dumps(obj, default=_json_default) + "\n"))
 
     def close(self, summary: dict[str, Any] | None = None) -> None:
         """Flush the samples, end the stream and write ``summary.json`` (when given). Idempotent."""
@@ -262,6 +303,8 @@ class RunWriter:
             return
         self.flush()
         self._closed = True
+        self._queue.put(None)
+        self._thread.join()
         self._writer.close()
         self._sink.close()
         self._events.close()

@@ -533,6 +533,8 @@ class LearnerProcess:
         self._pending: tuple[Any, ...] | None = None
         self._next_id = 1
         self._last_beat = -1
+        self._ready = False
+        self._launched_at = 0.0
         self._last_beat_time: float | None = None
         self._restarts = 0
         self.last_error: str | None = None
@@ -544,9 +546,10 @@ class LearnerProcess:
         """Start the worker and wait (at most ``start_timeout`` s) until it is ready."""
         if self._proc is not None:
             raise ConfigError("the learner process is already started")
-        self._launch()
+        self._launch(wait=True)
 
-    def _launch(self) -> None:
+    def _launch(self, *, wait: bool) -> None:
+        """Start a worker; with ``wait``, block until it is ready (else :meth:`_take_ready`)."""
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=_worker_main,
@@ -567,6 +570,10 @@ class LearnerProcess:
         self._proc = proc
         self._conn = parent
         self._last_beat_time = None
+        self._ready = False
+        self._launched_at = time.monotonic()
+        if not wait:  # a restart from check(): the caller's loop must not stall meanwhile
+            return
         # Bounded wait for "ready": the worker imports numpy and loads the compiled kernels.
         deadline = time.monotonic() + self._start_timeout
         while True:
@@ -587,8 +594,25 @@ class LearnerProcess:
             if not proc.is_alive():
                 self._terminate()
                 raise ConfigError("the learner process died while starting")
+        self._ready = True
         if self._pending is not None:
             self._send(self._pending)
+
+    def _take_ready(self) -> bool:
+        """Consume a restarted worker's "ready" without waiting; True once it is ready."""
+        if self._ready:
+            return True
+        conn = self._conn
+        try:
+            while conn is not None and conn.poll(0):
+                if conn.recv()[0] == "ready":
+                    self._ready = True
+                    if self._pending is not None:
+                        self._send(self._pending)  # the request that was in flight
+                    return True
+        except (EOFError, OSError):
+            pass  # died while starting: check() sees it
+        return False
 
     def _send(self, msg: tuple[Any, ...]) -> bool:
         try:
@@ -676,7 +700,8 @@ class LearnerProcess:
         )
         self._next_id += 1
         self._pending = msg
-        self._send(msg)
+        if self._take_ready():
+            self._send(msg)
 
     def poll(self) -> InstanceResult | None:
         """Return the result of the pending request if it has arrived, else None.
@@ -686,7 +711,7 @@ class LearnerProcess:
         :attr:`last_error`.
         """
         conn = self._conn
-        if conn is None or self._pending is None:
+        if conn is None or self._pending is None or not self._take_ready():
             return None
         try:
             while conn.poll(0):
@@ -723,6 +748,9 @@ class LearnerProcess:
         cause = None
         if not self._proc.is_alive():
             cause = "crashed"
+        elif not self._take_ready():  # still starting: it does not beat yet
+            if time.monotonic() - self._launched_at > self._start_timeout:
+                cause = "hung"
         else:
             beat = int(self._heartbeat.value)
             if beat != self._last_beat or self._last_beat_time is None:
@@ -734,7 +762,7 @@ class LearnerProcess:
             return None
         self._terminate()
         self._restarts += 1
-        self._launch()
+        self._launch(wait=False)
         return cause
 
     def __enter__(self) -> LearnerProcess:

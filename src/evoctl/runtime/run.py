@@ -23,6 +23,7 @@ Two clocks, one logic:
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 import warnings
@@ -192,6 +193,11 @@ class _Experiment:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ConfigError(f"duration must be > 0 s, got {self.duration!r}")
         Ts = options.Ts
+        if not math.isclose(options.learner.ts, Ts, rel_tol=1e-9):
+            raise ConfigError(
+                f"the learner's sample time ({options.learner.ts!r} s) must be the loop's "
+                f"period Ts ({Ts!r} s)"
+            )
         self.n_steps = round(self.duration / Ts)
         self.clock: Clock = SimClock() if options.mode == "fast" else MonotonicClock()
         rng = np.random.default_rng(options.seed)
@@ -207,7 +213,11 @@ class _Experiment:
             from evoctl.io.network import NetworkIO, parse_udp_url
 
             host, port = parse_udp_url(options.plant)
-            self.io = NetworkIO(host, port, ts=Ts, clock=self.clock)
+            # The link counts as lost after the plant server's own watchdog time (100 ms): on a
+            # shared host, scheduling stalls of a few periods happen without a fault.
+            self.io = NetworkIO(
+                host, port, ts=Ts, clock=self.clock, stale_periods=max(3.0, 0.1 / Ts)
+            )
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
         self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
@@ -228,6 +238,8 @@ class _Experiment:
             reference=options.scenario.reference_at,
             excitation=exc,
             hook=self._record,
+            # as the network link: a remote plant may skip a few periods without a fault
+            stale_periods=3 if options.plant == "sim" else max(3, round(0.1 / Ts)),
         )
         self.supervisor = Supervisor(
             options.supervisor, model=self.nominal_model, gains=options.initial_gains
@@ -500,10 +512,18 @@ class _Experiment:
     def run(self) -> dict[str, Any]:
         Ts = self.o.Ts
         realtime = self.o.mode == "realtime"
-        if self.process is not None:
-            self.process.start()
         self._event(0.0, "start", f"{self.o.mode} run of scenario {self.o.scenario.name!r}")
+        gc_was_enabled = gc.isenabled()
+        if realtime:
+            # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds:
+            # move what exists out of the collector's reach and suspend it while the loop runs
+            # (the loop makes no reference cycles).
+            gc.collect()
+            gc.freeze()
+            gc.disable()
         try:
+            if self.process is not None:
+                self.process.start()
             self.loop.start()
             for k in range(self.n_steps):
                 t = k * Ts
@@ -539,6 +559,10 @@ class _Experiment:
             self.writer.close(None)  # what was recorded stays readable; no summary
             raise
         finally:
+            if realtime:
+                gc.unfreeze()
+                if gc_was_enabled:
+                    gc.enable()
             stats = self.loop.stats()
             self.loop.stop()
             if self.process is not None:
@@ -552,7 +576,7 @@ class _Experiment:
         return summary
 
     def _summary(self, loop_stats: dict[str, Any]) -> dict[str, Any]:
-        self.writer.flush()
+        self.writer.sync()
         with warnings.catch_warnings():  # the run is complete; summary.json comes next
             warnings.simplefilter("ignore")
             samples = read_run(self.o.out).samples
