@@ -736,6 +736,9 @@ def run_command(
     budget: float = typer.Option(
         1.0, "--budget", help="Scale of the GA budgets of Table 1 (populations, generations)."
     ),
+    ts: float = typer.Option(
+        0.01, "--ts", help="Control period (s): 0.01 (the paper) or 0.001 (1 kHz)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
     """Run the real-time genetic identification and control experiment."""
@@ -771,6 +774,7 @@ def run_command(
         plant=plant,
         seed=seed,
         duration=duration,
+        Ts=ts,
         learner=LearnerConfig(budget_scale=budget),
     )
     if as_json:

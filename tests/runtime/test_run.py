@@ -179,3 +179,16 @@ def test_a_learner_killed_mid_run_is_restarted_and_the_loop_goes_on(tmp_path):
     assert summary["loop"]["steps"] + summary["loop"]["overruns"] >= 590
     # The restart does not hold the loop up while the new worker starts (about 2 s here).
     assert summary["loop"]["overruns"] < 100
+
+
+def test_a_1khz_loop_feeds_the_learner_at_its_own_rate(tmp_path):
+    out = tmp_path / "khz"
+    summary = run_experiment(
+        RunOptions(scenario=load_scenario("takeoff"), out=out, Ts=0.001, duration=12.0)
+    )
+    run = read_run(out)
+    assert summary["loop"]["steps"] == 12_000
+    assert summary["instances"], "the learner never ran"
+    for inst in summary["instances"]:  # N = 1000 learner samples at 10 ms
+        assert inst["T"] == pytest.approx(10.0 + inst["T_M"] + inst["T_C"])
+    assert np.max(np.abs(np.degrees(run.samples["pitch"][run.samples["t"] > 10.0]))) < 2.0

@@ -95,3 +95,14 @@ def test_consistent_copies_under_a_concurrent_writer_process():
             proc.kill()
         w.close()
         w.unlink()
+
+
+def test_decimate_rows_averages_blocks_and_keeps_their_start_time():
+    from evoctl.runtime.window import decimate_rows
+
+    rows = np.column_stack([np.arange(25) * 0.001] + [np.arange(25.0)] * 6)
+    out = decimate_rows(rows, 10)
+    assert out.shape == (2, 7)  # the partial oldest block (5 rows) is dropped
+    np.testing.assert_allclose(out[:, 0], [0.005, 0.015])
+    np.testing.assert_allclose(out[:, 1], [9.5, 19.5])
+    assert decimate_rows(rows, 1) is rows

@@ -95,6 +95,10 @@ class LearnerConfig:
         Local immigrants of the identification loop (see
         :class:`~evoctl.ident.IdentificationLoop`); lowered to ``population - 2`` when the
         scaled population is smaller.
+    decimation : int
+        Loop samples per learner sample: a loop faster than ``ts`` (1 kHz against the paper's
+        100 Hz) fills the shared window with ``window * decimation`` rows, which the learner
+        averages in blocks (:func:`evoctl.runtime.window.decimate_rows`).
     """
 
     ts: float = 0.01
@@ -106,12 +110,14 @@ class LearnerConfig:
     tune_generations: int = 20
     budget_scale: float = 1.0
     ident_immigrants: int = 2
+    decimation: int = 1
 
     def __post_init__(self) -> None:
         ts = self.ts
         if isinstance(ts, bool) or not isinstance(ts, int | float) or not 0.0 < ts <= 0.1:
             raise ConfigError(f"LearnerConfig.ts must be a period in (0, 0.1] s, got {ts!r}")
         _positive_int(self.window, "window", 20)
+        _positive_int(self.decimation, "decimation", 1)
         if self.structure not in ("paper", "extended"):
             raise ConfigError(
                 f"LearnerConfig.structure must be 'paper' or 'extended', got {self.structure!r}"
@@ -423,7 +429,7 @@ def _worker_main(
     ``("error", request_id, text)``. The heartbeat counter is bumped at least every
     :data:`HEARTBEAT_INTERVAL_S` while idle and between the two loops of an instance.
     """
-    from evoctl.runtime.window import SharedWindow
+    from evoctl.runtime.window import SharedWindow, decimate_rows
 
     def beat() -> None:
         # One writer (this process), no lock: a lock held by a killed worker would block the
@@ -450,9 +456,10 @@ def _worker_main(
             _, rid, model, live, tune, improvement = msg
             beat()
             try:
-                snap = win.snapshot(learner.config.window)
+                cfg = learner.config
+                snap = win.snapshot(cfg.window * cfg.decimation)
                 res = learner.instance(
-                    snap.data,
+                    decimate_rows(snap.data, cfg.decimation),
                     model=model,
                     live_gains=live,
                     tune=tune,

@@ -28,7 +28,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -61,14 +61,13 @@ from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
 from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
-from evoctl.runtime.window import SharedWindow
+from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow, decimate_rows
 
 __all__ = ["RunOptions", "RunStatus", "run_experiment"]
 
 FloatArray = NDArray[np.float64]
 
-_WINDOW_COLUMNS = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
-_WINDOW_INDEX = np.array([COLUMN_INDEX[c] for c in _WINDOW_COLUMNS])
+_WINDOW_INDEX = np.array([COLUMN_INDEX[c] for c in WINDOW_COLUMNS])
 _PITCH_VALID_RAD = math.radians(35.0)
 """A window is used for identification only when the pitch stays this far inside the stops."""
 
@@ -193,10 +192,13 @@ class _Experiment:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ConfigError(f"duration must be > 0 s, got {self.duration!r}")
         Ts = options.Ts
-        if not math.isclose(options.learner.ts, Ts, rel_tol=1e-9):
+        # The learner keeps its own rate (the paper's 100 Hz): a faster loop's samples are
+        # averaged in blocks before the genetic loops see them.
+        decimation = round(options.learner.ts / Ts)
+        if decimation < 1 or not math.isclose(decimation * Ts, options.learner.ts, rel_tol=1e-6):
             raise ConfigError(
-                f"the learner's sample time ({options.learner.ts!r} s) must be the loop's "
-                f"period Ts ({Ts!r} s)"
+                f"the learner's sample time ({options.learner.ts!r} s) must be a whole multiple "
+                f"of the loop's period Ts ({Ts!r} s)"
             )
         self.n_steps = round(self.duration / Ts)
         self.clock: Clock = SimClock() if options.mode == "fast" else MonotonicClock()
@@ -221,13 +223,16 @@ class _Experiment:
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
         self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
-        self.window = SharedWindow.create(options.learner.window)
+        self.learner_config = replace(options.learner, decimation=decimation).scaled()
+        self.window = SharedWindow.create(self.learner_config.window * decimation)
         excitation = options.scenario.excitation
-        exc = (
-            excitation.signal(self.n_steps, Ts, excitation_rng)
-            if excitation.kind != "none"
-            else None
-        )
+        exc = None
+        if excitation.kind != "none":
+            # Made at the learner's rate and held over each block, so that its spectrum (PRBS
+            # bit length, multisine band) does not depend on the loop's rate.
+            n_slow = -(-self.n_steps // decimation)
+            slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
+            exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
         self.writer = RunWriter(options.out, config=self._config(params), Ts=Ts, seed=options.seed)
         self.loop = ControlLoop(
             self.io,
@@ -244,7 +249,6 @@ class _Experiment:
         self.supervisor = Supervisor(
             options.supervisor, model=self.nominal_model, gains=options.initial_gains
         )
-        self.learner_config = options.learner.scaled()
         self.learner: Learner | None = None
         self.process: LearnerProcess | None = None
         if options.mode == "fast":
@@ -262,6 +266,7 @@ class _Experiment:
         self.pending: tuple[float, FloatArray, InstanceResult] | None = None
         self.busy = False
         self.next_monitor = 0.0
+        self.next_try = 0.0
         self.instances: list[dict[str, Any]] = []
         self.n_replacements = 0
         self.n_retunes = 0
@@ -369,8 +374,8 @@ class _Experiment:
     # -- the learning layer ----------------------------------------------------------------------
 
     def _window_ready(self) -> FloatArray | None:
-        snap = self.window.snapshot(self.learner_config.window)
-        data = snap.data
+        lc = self.learner_config
+        data = decimate_rows(self.window.snapshot(lc.window * lc.decimation).data, lc.decimation)
         if data.shape[0] < self.learner_config.window:
             return None
         if np.any(np.abs(data[:, 3]) > _PITCH_VALID_RAD):  # on or near a stop: not the model
@@ -387,7 +392,7 @@ class _Experiment:
             "window": [float(window[0, 0]), float(window[-1, 0])],
             "T_M": result.T_M,
             "T_C": result.T_C,
-            "T": result.T(n, self.o.Ts),
+            "T": result.T(n, self.learner_config.ts),
             "model": _model_dict(result.ident.model),
             "criterion": float(result.ident.criterion),
             "current_criterion": float(result.ident.current_criterion),
@@ -410,6 +415,13 @@ class _Experiment:
             {"t": t, "T_M": result.T_M, "T_C": result.T_C, "T": record["T"], "decision": decision}
         )
 
+    def _may_start(self, t: float) -> bool:
+        """Look at the window for a new instance at most once per instance interval."""
+        if t < self.next_try - 1e-9:
+            return False
+        self.next_try = t + self.supervisor.config.instance_interval_s
+        return True
+
     def _monitor(self, t: float) -> bool:
         """While halted, rate the model in use now and then; True if evolution stays halted."""
         sup = self.supervisor
@@ -419,7 +431,7 @@ class _Experiment:
             self.next_monitor = t + self.o.monitor_interval
             window = self._window_ready()
             if window is not None:
-                prepared = prepare_window(window[:, 1:3], window[:, 3:5], self.o.Ts)
+                prepared = prepare_window(window[:, 1:3], window[:, 3:5], self.learner_config.ts)
                 rating = criterion_batch(prepared, np.array([tuple(sup.model)]))[0]
                 self._decide(t, sup.on_monitor(t, float(rating)))
         return not sup.evolving
@@ -433,7 +445,7 @@ class _Experiment:
                 self.pending = None
                 self._deliver(t, used, result)
             return
-        if self._monitor(t):
+        if self._monitor(t) or not self._may_start(t):
             return
         window = self._window_ready()
         if window is None:
@@ -469,11 +481,13 @@ class _Experiment:
         result = self.process.poll()
         if result is not None:
             self.busy = False
-            self._deliver(t, self.window.snapshot(self.learner_config.window).data, result)
+            lc = self.learner_config
+            rows = self.window.snapshot(lc.window * lc.decimation).data
+            self._deliver(t, decimate_rows(rows, lc.decimation), result)
             return
         if self.busy:
             return
-        if self._monitor(t) or self._window_ready() is None:
+        if self._monitor(t) or not self._may_start(t) or self._window_ready() is None:
             return
         run, with_tuning = self.supervisor.wants_instance(t)  # a yes commits: start it now
         if not run:

@@ -42,7 +42,7 @@ from evoctl.errors import ConfigError
 from evoctl.record.rundir import COLUMN_INDEX
 from evoctl.runtime.mailbox import _untrack
 
-__all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot"]
+__all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot", "decimate_rows"]
 
 WINDOW_COLUMNS = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
 """Columns of a window row, in order."""
@@ -186,3 +186,28 @@ class SharedWindow:
     def unlink(self) -> None:
         """Remove the block (the creator, once every user has closed)."""
         self._shm.unlink()
+
+
+def decimate_rows(rows: NDArray[np.float64], factor: int) -> NDArray[np.float64]:
+    """Average window rows in blocks of ``factor`` (a loop faster than the learner's rate).
+
+    Parameters
+    ----------
+    rows : ndarray, shape (n, 7)
+        Window rows, oldest first (:data:`WINDOW_COLUMNS`).
+    factor : int
+        Block length (>= 1); a partial oldest block is dropped.
+
+    Returns
+    -------
+    ndarray, shape (n // factor, 7)
+        Per block: the time of its first row, and the means of the other columns (the voltages
+        that acted on average over the block, and a mild anti-alias filter on the angles).
+    """
+    if factor == 1:
+        return rows
+    n = (rows.shape[0] // factor) * factor
+    blocks = rows[rows.shape[0] - n :].reshape(-1, factor, rows.shape[1])
+    out = blocks.mean(axis=1)
+    out[:, 0] = blocks[:, 0, 0]
+    return out
