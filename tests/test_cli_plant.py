@@ -14,11 +14,11 @@ import pytest
 import evoctl
 from evoctl.cli import main
 from evoctl.datafile import DataTable, read_data, write_data
+from evoctl.models import from_params
 from evoctl.plants.heli2dof import (
     THETA_MIN,
     get_params,
     hover_voltages,
-    linear_coefficients,
     simulate,
 )
 from evoctl.plants.sensors import ENCODER_SENSORS
@@ -50,7 +50,7 @@ def test_plant_json(preset: str, capsys: pytest.CaptureFixture[str]) -> None:
     p = get_params(preset)
     assert info["preset"] == preset
     assert info["params"] == p._asdict()
-    assert info["linear"] == pytest.approx(linear_coefficients(p)._asdict(), rel=1e-15)
+    assert info["linear"] == pytest.approx(from_params(p)._asdict(), rel=1e-15)
     assert info["hover"] == pytest.approx(hover_voltages(p)._asdict(), rel=1e-15)
     assert set(info["linear"]) == {"k11", "k12", "k21", "k22", "a_p", "a_y"}
 

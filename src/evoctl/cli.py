@@ -84,11 +84,12 @@ def plant_command(
     """
     from rich.table import Table
 
-    from evoctl.plants.heli2dof import PARAM_INFO, get_params, hover_voltages, linear_coefficients
+    from evoctl.models import from_params
+    from evoctl.plants.heli2dof import PARAM_INFO, get_params, hover_voltages
 
     p = get_params(params)
     values = p._asdict()
-    coefficients = linear_coefficients(p)._asdict()
+    coefficients = from_params(p)._asdict()
     hover = hover_voltages(p)._asdict()
     if as_json:
         print_json({"preset": params, "params": values, "linear": coefficients, "hover": hover})

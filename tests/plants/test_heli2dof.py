@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from evoctl.errors import ConfigError
+from evoctl.models import from_params
 from evoctl.plants.heli2dof import (
     PRESETS,
     THETA_MAX,
@@ -20,7 +21,6 @@ from evoctl.plants.heli2dof import (
     derivatives,
     get_params,
     hover_voltages,
-    linear_coefficients,
     simulate,
 )
 from evoctl.plants.sensors import IDEAL_SENSORS
@@ -50,7 +50,7 @@ def agrees(value: float, published: str) -> bool:
     ],
 )
 def test_linear_coefficients_match_plant_md(name: str, published: str) -> None:
-    value = getattr(linear_coefficients(P), name)
+    value = getattr(from_params(P), name)
     assert agrees(value, published), (name, value, published)
     # and to 4 significant digits
     assert float(f"{value:.4g}") == float(f"{float(published):.4g}")
@@ -58,7 +58,7 @@ def test_linear_coefficients_match_plant_md(name: str, published: str) -> None:
 
 def test_linear_coefficients_follow_their_definitions() -> None:
     p = get_params("reidentified")
-    c = linear_coefficients(p)
+    c = from_params(p)
     j_tp = p.J_eq_p + p.m_heli * p.l_cm**2
     j_ty = p.J_eq_y + p.m_heli * p.l_cm**2
     assert c.k11 == pytest.approx(p.K_pp / j_tp, rel=1e-15)
@@ -254,7 +254,7 @@ def test_positive_pitch_voltage_raises_nose_and_turns_yaw_positive() -> None:
     # at hover, one more volt on the pitch motor accelerates pitch up and yaw positive
     h = hover_voltages(P)
     xdot = derivatives([0.0, 0.0, 0.0, 0.0], [h.v_pitch + 1.0, h.v_yaw], P)
-    assert xdot[2] == pytest.approx(linear_coefficients(P).k11) and xdot[3] > 0.0
+    assert xdot[2] == pytest.approx(from_params(P).k11) and xdot[3] > 0.0
     assert derivatives([0.0, 0.0, 0.0, 0.0], [h.v_pitch, h.v_yaw + 1.0], P)[3] > 0.0
 
 

@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from evoctl.errors import ConfigError
-from evoctl.plants.heli2dof import HeliParams, linear_coefficients
+from evoctl.plants.heli2dof import HeliParams, validate_params
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -108,8 +108,18 @@ def from_params(params: HeliParams) -> LinearModel:
     ----------
     Quanser, ``HELI_2D_ABCD_eqns.m``; PLANT.md, "Linear model".
     """
-    # One implementation of the analytic coefficients: the plant's own.
-    return LinearModel(*linear_coefficients(params))
+    validate_params(params)
+    ml2 = params.m_heli * params.l_cm**2
+    j_tp = params.J_eq_p + ml2
+    j_ty = params.J_eq_y + ml2
+    return LinearModel(
+        k11=params.K_pp / j_tp,
+        k12=params.K_py / j_tp,
+        k21=params.K_yp / j_ty,
+        k22=params.K_yy / j_ty,
+        a_p=params.B_p / j_tp,
+        a_y=params.B_y / j_ty,
+    )
 
 
 def state_space(model: LinearModel) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

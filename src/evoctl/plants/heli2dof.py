@@ -226,53 +226,6 @@ def derivatives(
     return _kernels.derivatives(xa, ua, p, ta)
 
 
-class LinearCoefficients(NamedTuple):
-    """Coefficients of Quanser's linear model at theta = 0 (PLANT.md, "Linear model")."""
-
-    k11: float
-    """K_pp / J_Tp (rad s^-2 V^-1)."""
-    k12: float
-    """K_py / J_Tp (rad s^-2 V^-1)."""
-    k21: float
-    """K_yp / J_Ty (rad s^-2 V^-1)."""
-    k22: float
-    """K_yy / J_Ty (rad s^-2 V^-1)."""
-    a_p: float
-    """B_p / J_Tp (1/s)."""
-    a_y: float
-    """B_y / J_Ty (1/s)."""
-
-
-def linear_coefficients(params: HeliParams) -> LinearCoefficients:
-    """Analytic linearisation of the helicopter at theta = 0 with gravity cancelled.
-
-    Parameters
-    ----------
-    params : HeliParams
-
-    Returns
-    -------
-    LinearCoefficients
-        With ``J_Tp = J_eq_p + m l^2`` and ``J_Ty = J_eq_y + m l^2`` (the yaw inertia at theta = 0).
-
-    References
-    ----------
-    Quanser, ``HELI_2D_ABCD_eqns.m``; PLANT.md, "Linear model".
-    """
-    validate_params(params)
-    ml2 = params.m_heli * params.l_cm**2
-    j_tp = params.J_eq_p + ml2
-    j_ty = params.J_eq_y + ml2
-    return LinearCoefficients(
-        k11=params.K_pp / j_tp,
-        k12=params.K_py / j_tp,
-        k21=params.K_yp / j_ty,
-        k22=params.K_yy / j_ty,
-        a_p=params.B_p / j_tp,
-        a_y=params.B_y / j_ty,
-    )
-
-
 class HoverVoltages(NamedTuple):
     """Motor voltages that hold the helicopter still at a pitch angle (V)."""
 
