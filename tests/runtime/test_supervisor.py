@@ -388,3 +388,23 @@ def test_the_monitor_resumes_when_the_halted_model_stops_fitting() -> None:
     assert _kinds(ds) == ["resume", "retune"] and sup.evolving
     assert sup.on_monitor(6.5, -20.0) == []  # ignored while evolving
     assert sup.on_monitor(7.0, float("nan")) == []
+
+
+def test_a_setpoint_step_beyond_the_envelope_is_not_a_breach() -> None:
+    sup = _sup(envelope_deg=(15.0, 45.0), reference_grace_s=3.0)
+    d2r = math.pi / 180.0
+    sup.on_sample(0.0, 0.0, 0.0, 0.0, pitch_ref=0.0, yaw_ref=0.0)
+    # a 50 deg yaw step: the error jumps to 50 deg at once
+    ds = sup.on_sample(0.01, 0.0, 50 * d2r, 0.0, pitch_ref=0.0, yaw_ref=50 * d2r)
+    assert "fallback_engaged" not in _kinds(ds) and not sup.fallback_active
+    # ...but a push of the same size later, with no set-point change, is one
+    ds = sup.on_sample(5.0, 0.0, 50 * d2r, 0.0, pitch_ref=0.0, yaw_ref=50 * d2r)
+    assert "fallback_engaged" in _kinds(ds)
+
+
+def test_a_model_that_fits_much_worse_than_before_is_not_confirmed() -> None:
+    sup = _sup(monitor_threshold=3.0)
+    sup.on_identification(0.0, _step(-36.0, -36.0, MODEL))  # kept, rated -36
+    assert sup._model_confirmed
+    sup.on_identification(1.0, _step(-30.2, -30.0, MODEL))  # kept, but 6 nat worse
+    assert not sup._model_confirmed

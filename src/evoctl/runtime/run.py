@@ -551,9 +551,12 @@ class _Experiment:
                     )
                     break
                 row = self.loop.row
-                e_p = row[COLUMN_INDEX["pitch_ref"]] - row[COLUMN_INDEX["pitch"]]
-                e_y = row[COLUMN_INDEX["yaw_ref"]] - row[COLUMN_INDEX["yaw"]]
-                self._decide(t, self.supervisor.on_sample(t, e_p, e_y, row[COLUMN_INDEX["pitch"]]))
+                pitch, yaw = row[COLUMN_INDEX["pitch"]], row[COLUMN_INDEX["yaw"]]
+                refs = row[COLUMN_INDEX["pitch_ref"]], row[COLUMN_INDEX["yaw_ref"]]
+                decisions = self.supervisor.on_sample(
+                    t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
+                )
+                self._decide(t, decisions)
                 if realtime:
                     now = self.clock.now()
                     slack = self.loop.next_release() - now

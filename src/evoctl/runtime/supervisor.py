@@ -150,8 +150,9 @@ class SupervisorConfig:
     hold_s : float
         Satisfactory tracking must last this long before the loops halt (s).
     envelope_deg : tuple of float
-        Error envelope (pitch, yaw) beyond which the fallback takes over (deg): wider than the
-        set-point steps of the scenarios (10 deg pitch, 30 deg yaw).
+        Error envelope (pitch, yaw) beyond which the fallback takes over (deg). For
+        ``reference_grace_s`` after a set-point change it widens by the size of the step, which
+        is not itself a breach.
     stop_margin_deg : float
         The fallback also takes over when ``|pitch| > 40.5 - stop_margin_deg`` deg.
     release_fraction : float
@@ -363,10 +364,12 @@ class Supervisor:
         self._satisfied_since: float | None = None
         self._baseline: tuple[float, float] | None = None
         self._monitor_level: float | None = None
+        self._model_best: float | None = None
         self._resumed_at = 0.0
         self._armed = False
         self._inside_since: float | None = None
         self._grace_until = -math.inf
+        self._step_allowance = (0.0, 0.0)
         self._refs: tuple[float, float] | None = None
         d2r = math.pi / 180.0
         self._env = (config.envelope_deg[0] * d2r, config.envelope_deg[1] * d2r)
@@ -477,6 +480,9 @@ class Supervisor:
                 self._rms.reset()
                 self._satisfied_since = None
                 self._grace_until = t + c.reference_grace_s
+                # The step itself is not a breach: the envelope widens by its size for the
+                # grace time.
+                self._step_allowance = (abs(refs[0] - self._refs[0]), abs(refs[1] - self._refs[1]))
             self._refs = refs
         abs_p = abs(ep)
         abs_y = abs(ey)
@@ -488,10 +494,17 @@ class Supervisor:
         details = {"error_pitch_deg": math.degrees(ep), "error_yaw_deg": math.degrees(ey)}
         if self._armed and not self._fallback:
             breach = []
-            if abs_p > self._env[0]:
-                breach.append(f"|pitch error| {math.degrees(abs_p):.2f} > {c.envelope_deg[0]} deg")
-            if abs_y > self._env[1]:
-                breach.append(f"|yaw error| {math.degrees(abs_y):.2f} > {c.envelope_deg[1]} deg")
+            extra = self._step_allowance if t < self._grace_until else (0.0, 0.0)
+            lim_p = self._env[0] + extra[0]
+            lim_y = self._env[1] + extra[1]
+            if abs_p > lim_p:
+                breach.append(
+                    f"|pitch error| {math.degrees(abs_p):.2f} > {math.degrees(lim_p):g} deg"
+                )
+            if abs_y > lim_y:
+                breach.append(
+                    f"|yaw error| {math.degrees(abs_y):.2f} > {math.degrees(lim_y):g} deg"
+                )
             if abs(pitch) > self._stop:
                 breach.append(
                     f"|pitch| {math.degrees(abs(pitch)):.2f} deg within {c.stop_margin_deg} deg "
@@ -617,7 +630,10 @@ class Supervisor:
                 self._monitor_level = None
             return []
         if self._monitor_level is None:
-            self._monitor_level = c
+            # The model's best fit while it was evolving, if lower: a halt shortly after a
+            # change of the plant does not take the already worse fit as its level.
+            best = self._model_best
+            self._monitor_level = c if best is None else min(c, best)
             return []
         limit = self._monitor_level + self._c.monitor_threshold
         if c <= limit:
@@ -670,10 +686,17 @@ class Supervisor:
         c = self._c
         prev = float(step.current_criterion)
         if not should_replace(step, c.replace_improvement, self._model):
-            self._model_confirmed = math.isfinite(prev)
+            # Confirmed: it was rated and fits about as well as it ever did with this model
+            # (a model that fits the newest windows markedly worse is not one to halt with).
+            self._model_confirmed = math.isfinite(prev) and (
+                self._model_best is None or prev <= self._model_best + c.monitor_threshold
+            )
+            if math.isfinite(prev):
+                self._model_best = prev if self._model_best is None else min(self._model_best, prev)
             return []
         self._model = check_model(step.model)
         self._model_confirmed = False
+        self._model_best = float(step.criterion) if math.isfinite(step.criterion) else None
         reason = (
             f"criterion {step.criterion:.4g} < {prev:.4g} - {c.replace_improvement:g}"
             if math.isfinite(prev)
