@@ -184,10 +184,10 @@ def test_a_learner_killed_mid_run_is_restarted_and_the_loop_goes_on(tmp_path):
 def test_a_1khz_loop_feeds_the_learner_at_its_own_rate(tmp_path):
     out = tmp_path / "khz"
     summary = run_experiment(
-        RunOptions(scenario=load_scenario("takeoff"), out=out, Ts=0.001, duration=12.0)
+        RunOptions(scenario=load_scenario("takeoff"), out=out, Ts=0.001, duration=16.0)
     )
     run = read_run(out)
-    assert summary["loop"]["steps"] == 12_000
+    assert summary["loop"]["steps"] == 16_000
     assert summary["instances"], "the learner never ran"
     for inst in summary["instances"]:  # N = 1000 learner samples at 10 ms
         assert inst["T"] == pytest.approx(10.0 + inst["T_M"] + inst["T_C"])

@@ -408,3 +408,17 @@ def test_a_model_that_fits_much_worse_than_before_is_not_confirmed() -> None:
     assert sup._model_confirmed
     sup.on_identification(1.0, _step(-30.2, -30.0, MODEL))  # kept, but 6 nat worse
     assert not sup._model_confirmed
+
+
+def test_replacements_stay_within_a_factor_of_the_anchor_model() -> None:
+    sup = _sup()
+    assert sup.anchor == MODEL
+    step = MODEL._replace(k11=MODEL.k11 * 0.6)
+    assert _kinds(sup.on_identification(0.0, _step(-36.0, -30.0, step))) == [
+        "model_replaced",
+        "retune",
+    ]
+    # a second step down would put k11 at 0.36 x the anchor's: refused, however good its fit
+    further = MODEL._replace(k11=MODEL.k11 * 0.36)
+    assert sup.on_identification(1.0, _step(-40.0, -36.0, further)) == []
+    assert sup.model.k11 == pytest.approx(MODEL.k11 * 0.6)

@@ -327,6 +327,7 @@ class Learner:
         live_gains: DecoupledGains | None,
         tune: bool,
         replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
+        anchor: LinearModel | None = None,
     ) -> InstanceResult:
         """Run one optimisation instance: identification, then tuning when asked.
 
@@ -344,6 +345,8 @@ class Learner:
             The supervisor's replacement margin (nat): the gains are tuned on the evolved model
             when it beats ``model`` by this much on the window (it is then the supervisor's new
             model), else on ``model`` (:func:`tune_model_for`).
+        anchor : LinearModel, optional
+            The supervisor's anchor model, from which the replacement's step limit counts.
 
         Returns
         -------
@@ -355,7 +358,7 @@ class Learner:
         tune_res = None
         tuned_model = None
         if tune:
-            tuned_model = tune_model_for(step, model, replace_improvement)
+            tuned_model = tune_model_for(step, model, replace_improvement, anchor)
             trim = (float(np.mean(w[:, 1])), float(np.mean(w[:, 2])))
             tune_res = self.tune(tuned_model, live_gains=live_gains, trim=trim)
         return InstanceResult(
@@ -424,7 +427,8 @@ def _worker_main(
 ) -> None:
     """Body of the learner process: answer instance requests on the shared window.
 
-    Messages in: ``("instance", request_id, model, live_gains, tune, replace_improvement)`` or
+    Messages in: ``("instance", request_id, model, live_gains, tune, replace_improvement,
+    anchor)`` or
     ``("stop",)``. Messages out: ``("result", request_id, InstanceResult, state)`` or
     ``("error", request_id, text)``. The heartbeat counter is bumped at least every
     :data:`HEARTBEAT_INTERVAL_S` while idle and between the two loops of an instance.
@@ -453,7 +457,7 @@ def _worker_main(
             msg = conn.recv()
             if msg[0] == "stop":
                 return
-            _, rid, model, live, tune, improvement = msg
+            _, rid, model, live, tune, improvement, anchor = msg
             beat()
             try:
                 cfg = learner.config
@@ -464,6 +468,7 @@ def _worker_main(
                     live_gains=live,
                     tune=tune,
                     replace_improvement=improvement,
+                    anchor=anchor,
                 )
             except Exception as exc:  # reported to the parent; the worker goes on
                 conn.send(("error", rid, f"{type(exc).__name__}: {exc}"))
@@ -685,6 +690,7 @@ class LearnerProcess:
         live_gains: DecoupledGains | None,
         tune: bool,
         replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
+        anchor: LinearModel | None = None,
     ) -> None:
         """Ask for one instance on the window as it is when the worker takes the request.
 
@@ -704,6 +710,7 @@ class LearnerProcess:
             live_gains,
             bool(tune),
             float(replace_improvement),
+            None if anchor is None else check_model(anchor),
         )
         self._next_id += 1
         self._pending = msg

@@ -68,8 +68,6 @@ __all__ = ["RunOptions", "RunStatus", "run_experiment"]
 FloatArray = NDArray[np.float64]
 
 _WINDOW_INDEX = np.array([COLUMN_INDEX[c] for c in WINDOW_COLUMNS])
-_PITCH_VALID_RAD = math.radians(35.0)
-"""A window is used for identification only when the pitch stays this far inside the stops."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +100,9 @@ class RunOptions:
         Sensor model of the simulated plant.
     initial_gains : DecoupledGains
         Gains at take-off (a known-good set; the fallback of the tuning loop too).
+    identification_range_deg : float
+        The learner uses a window only when the pitch stays within this many degrees of hover
+        throughout: the paper's model structure holds near theta = 0.
     """
 
     scenario: Scenario
@@ -116,6 +117,7 @@ class RunOptions:
     monitor_interval: float = 0.5
     sensors: SensorConfig = ENCODER_SENSORS
     initial_gains: DecoupledGains = FALLBACK_GAINS
+    identification_range_deg: float = 6.0
 
     @property
     def run_duration(self) -> float:
@@ -266,6 +268,7 @@ class _Experiment:
         self.pending: tuple[float, FloatArray, InstanceResult] | None = None
         self.busy = False
         self.next_monitor = 0.0
+        self.pitch_range = math.radians(options.identification_range_deg)
         self.next_try = 0.0
         self.instances: list[dict[str, Any]] = []
         self.n_replacements = 0
@@ -297,6 +300,7 @@ class _Experiment:
                 "tune_generations": lc.tune_generations,
             },
             "monitor_interval": o.monitor_interval,
+            "identification_range_deg": o.identification_range_deg,
             "initial_model": _model_dict(from_params(params)),
             "initial_gains": gains_to_dict(o.initial_gains),
             "fallback": "lqr+i",
@@ -378,7 +382,9 @@ class _Experiment:
         data = decimate_rows(self.window.snapshot(lc.window * lc.decimation).data, lc.decimation)
         if data.shape[0] < self.learner_config.window:
             return None
-        if np.any(np.abs(data[:, 3]) > _PITCH_VALID_RAD):  # on or near a stop: not the model
+        # The model is the linearisation at hover: a window that strays far from it (a set-point
+        # step to 10 deg, the take-off) would bias it (gravity adds a stiffness it lacks).
+        if np.any(np.abs(data[:, 3]) > self.pitch_range):
             return None
         return data
 
@@ -460,6 +466,7 @@ class _Experiment:
             live_gains=sup.gains,
             tune=with_tuning,
             replace_improvement=sup.config.replace_improvement,
+            anchor=sup.anchor,
         )
         delay = math.ceil((result.T_M + result.T_C) / self.o.Ts - 1e-9) * self.o.Ts
         self.pending = (t + max(delay, self.o.Ts), window, result)
@@ -493,8 +500,13 @@ class _Experiment:
         if not run:
             return
         self.busy = True
+        sup = self.supervisor
         self.process.request(
-            model=self.supervisor.model, live_gains=self.supervisor.gains, tune=with_tuning
+            model=sup.model,
+            live_gains=sup.gains,
+            tune=with_tuning,
+            replace_improvement=sup.config.replace_improvement,
+            anchor=sup.anchor,
         )
 
     # -- the run ---------------------------------------------------------------------------------

@@ -68,12 +68,14 @@ PITCH_STOP_DEG = 40.5
 
 
 MAX_MODEL_STEP = 2.0
-"""Largest factor by which one replacement may change a model's gains and rates.
+"""Largest factor by which the model's gains and rates may move away from the anchor model.
 
-A genetic instance of the paper's size (10 x 5) on a window that straddles a change of the plant
-can find a model far off (k11 a quarter of its value, say) that fits that mixed window better
-than the running one; limiting each step to a factor of 2 keeps such outliers out while a real
-change (30 % on K_pp) is followed in one or two replacements."""
+The anchor is the model at the start and at each halt (:attr:`Supervisor.anchor`). A genetic
+instance of the paper's size (10 x 5) on a window that straddles a change of the plant, or that
+holds the response to an unmeasured disturbance torque, can find a model far off (k11 a quarter
+of its value, say) that fits that window better than the running one, and a chain of such
+replacements would drift without bound; counting the limit from the anchor keeps such outliers
+out while a real change (30 % on K_pp) is followed."""
 
 _STEP_LIMITED = ("k11", "k22", "a_p", "a_y")
 
@@ -105,10 +107,18 @@ def should_replace(
 
 
 def tune_model_for(
-    step: IdentStep, model: LinearModel, improvement: float = DEFAULT_REPLACE_IMPROVEMENT
+    step: IdentStep,
+    model: LinearModel,
+    improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
+    anchor: LinearModel | None = None,
 ) -> LinearModel:
-    """Return the model kept after ``step``: the evolved one if it replaces ``model``."""
-    return step.model if should_replace(step, improvement, model) else model
+    """Return the model kept after ``step``: the evolved one if it replaces ``model``.
+
+    ``anchor`` is the model the step limit counts from (:attr:`Supervisor.anchor`; ``model``
+    when not given).
+    """
+    limit_from = model if anchor is None else anchor
+    return step.model if should_replace(step, improvement, limit_from) else model
 
 
 def _pair(value: Any, name: str, *, positive: bool = True) -> tuple[float, float]:
@@ -348,6 +358,7 @@ class Supervisor:
             raise ConfigError(f"config must be a SupervisorConfig, got {config!r}")
         self._c = config
         self._model = check_model(model)
+        self._anchor = self._model
         self._gains = DecoupledGains(*gains)
         self._version = 0
         self._evolving = True
@@ -386,6 +397,11 @@ class Supervisor:
     def model(self) -> LinearModel:
         """The model in use (what the tuning loop should tune on)."""
         return self._model
+
+    @property
+    def anchor(self) -> LinearModel:
+        """The model at the start or the last halt: replacements stay within a factor of it."""
+        return self._anchor
 
     @property
     def gains(self) -> DecoupledGains:
@@ -598,6 +614,7 @@ class Supervisor:
             self._evolving = False
             self._satisfied_since = None
             self._baseline = (rms_deg[0], rms_deg[1])
+            self._anchor = self._model
             out.append(
                 Decision(
                     "halt",
@@ -685,7 +702,7 @@ class Supervisor:
         """
         c = self._c
         prev = float(step.current_criterion)
-        if not should_replace(step, c.replace_improvement, self._model):
+        if not should_replace(step, c.replace_improvement, self._anchor):
             # Confirmed: it was rated and fits about as well as it ever did with this model
             # (a model that fits the newest windows markedly worse is not one to halt with).
             self._model_confirmed = math.isfinite(prev) and (
