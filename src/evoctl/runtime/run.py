@@ -11,11 +11,12 @@ each decision becomes an event with its reason.
 
 Two clocks, one logic:
 
-- ``fast``: a simulated clock, one process, deterministic for a seed. An instance runs the
-  moment it is asked for; its result reaches the supervisor ``ceil((T_M + T_C) / Ts)`` samples
-  later, so the measured compute time is charged to simulated time as in the paper's
-  ``T = N Ts + T_M + T_C``, while the loop itself keeps its deadlines (the learner is a
-  separate process on the real system).
+- ``fast``: a simulated clock, one process. An instance runs the moment it is asked for; its
+  result reaches the supervisor ``ceil((T_M + T_C) / Ts)`` samples later, so the measured
+  compute time is charged to simulated time as in the paper's ``T = N Ts + T_M + T_C``, while
+  the loop itself keeps its deadlines (the learner is a separate process on the real system).
+  A run is deterministic for a seed as long as every instance takes less than one period
+  (about 1.5 ms against 10 ms at Table 1's budgets): then each outcome acts at the next sample.
 - ``realtime``: the wall clock; the learner runs in its own process
   (:class:`~evoctl.runtime.learner.LearnerProcess`) on a shared-memory window, and the loop
   only polls it; status updates run in the slack before the next deadline.
@@ -266,7 +267,6 @@ class _Experiment:
         self.tau = (0.0, 0.0)
         # The instance whose outcome is still "computing" (fast mode): due time, window, result.
         self.pending: tuple[float, FloatArray, InstanceResult] | None = None
-        self.busy = False
         self.next_monitor = 0.0
         self.pitch_range = math.radians(options.identification_range_deg)
         self.next_try = 0.0
@@ -482,24 +482,21 @@ class _Experiment:
     def _learn_realtime(self, t: float, now: float) -> None:
         assert self.process is not None
         cause = self.process.check(now)
-        if cause is not None:
-            self.busy = False
+        if cause is not None:  # the restarted worker gets the pending request again
             self._event(t, "learner_restarted", f"learner {cause}; restarted", {"cause": cause})
         result = self.process.poll()
         if result is not None:
-            self.busy = False
             lc = self.learner_config
             rows = self.window.snapshot(lc.window * lc.decimation).data
             self._deliver(t, decimate_rows(rows, lc.decimation), result)
             return
-        if self.busy:
+        if self.process.busy:
             return
         if self._monitor(t) or not self._may_start(t) or self._window_ready() is None:
             return
         run, with_tuning = self.supervisor.wants_instance(t)  # a yes commits: start it now
         if not run:
             return
-        self.busy = True
         sup = self.supervisor
         self.process.request(
             model=sup.model,
@@ -540,13 +537,13 @@ class _Experiment:
         realtime = self.o.mode == "realtime"
         self._event(0.0, "start", f"{self.o.mode} run of scenario {self.o.scenario.name!r}")
         gc_was_enabled = gc.isenabled()
-        if realtime:
-            # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds:
-            # move what exists out of the collector's reach and suspend it while the loop runs
-            # (the loop makes no reference cycles).
-            gc.collect()
-            gc.freeze()
-            gc.disable()
+        # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds: move
+        # what exists out of the collector's reach and suspend it while the loop runs (the loop
+        # makes no reference cycles). In real time it would miss deadlines; in fast mode a pause
+        # inside an instance would charge more than a period and change the run.
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         try:
             if self.process is not None:
                 self.process.start()
@@ -588,10 +585,9 @@ class _Experiment:
             self.writer.close(None)  # what was recorded stays readable; no summary
             raise
         finally:
-            if realtime:
-                gc.unfreeze()
-                if gc_was_enabled:
-                    gc.enable()
+            gc.unfreeze()
+            if gc_was_enabled:
+                gc.enable()
             stats = self.loop.stats()
             self.loop.stop()
             if self.process is not None:
