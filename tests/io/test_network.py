@@ -40,15 +40,26 @@ class RunningServer:
         assert not self.thread.is_alive()
 
 
-@pytest.fixture
-def running() -> Iterator[RunningServer]:
-    # Generous watchdog and link limits: a loaded machine may starve the server thread for a
-    # while, and these tests check behaviour, not timing.
-    server = PlantServer(Heli2DOF(), port=0, ts=TS, watchdog=1.0)
+def _serve(watchdog: float) -> Iterator[RunningServer]:
+    server = PlantServer(Heli2DOF(), port=0, ts=TS, watchdog=watchdog)
     rs = RunningServer(server)
     yield rs
     rs.stop()
     server.close()
+
+
+@pytest.fixture
+def running() -> Iterator[RunningServer]:
+    # Generous watchdog and link limits: a loaded machine may starve the server thread for a
+    # while, and these tests check behaviour, not timing.
+    yield from _serve(watchdog=1.0)
+
+
+@pytest.fixture
+def running_no_trip() -> Iterator[RunningServer]:
+    # For tests of anything but the watchdog: a starved server thread (the client's loop runs
+    # in the same interpreter) must not trip it.
+    yield from _serve(watchdog=10.0)
 
 
 def _until(cond: Callable[[], bool], step: Callable[[], None], max_count: int = 10_000_000) -> None:
@@ -72,14 +83,18 @@ def test_contract_against_the_server(running: RunningServer) -> None:
     check_plant_io(_client(running.server, stale_periods=STALE))
 
 
-def test_fly_over_the_network(running: RunningServer) -> None:
+def test_fly_over_the_network(running_no_trip: RunningServer) -> None:
+    running = running_no_trip
     io = _client(running.server, stale_periods=STALE)
     first = io.open()
     assert first.pitch == THETA_MIN and io.state is IOState.OPEN
     last = [first]
 
     def step() -> None:
+        # One command per measurement, as a control loop sends them: a client that floods the
+        # server's socket starves it on a loaded machine.
         io.write((20.0, 0.0))
+        _until(lambda: io.read().seq > last[-1].seq, lambda: None)
         s = io.read()
         assert s.seq >= last[-1].seq
         last.append(s)
