@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from evoctl.cli import _gain_bounds, main
+from evoctl.cli import main
+from evoctl.cli.tune import _gain_bounds
 from evoctl.control.gainsfile import read_gains
 from evoctl.control.tune import DEFAULT_BOUNDS
 from evoctl.errors import ConfigError

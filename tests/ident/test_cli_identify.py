@@ -10,7 +10,8 @@ import scipy.io
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from evoctl.cli import _parse_bounds, main
+from evoctl.cli import main
+from evoctl.cli.identify import _parse_bounds
 from evoctl.datafile import DataTable, write_data
 from evoctl.errors import ConfigError
 from evoctl.ident import closed_loop_data
