@@ -9,15 +9,40 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+def _umask() -> int:
+    """Return the process's file-mode creation mask, read without changing it where possible."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: the classic read-and-restore
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
-def atomic_path(path: Path) -> Iterator[Path]:
+def atomic_path(path: Path, *, mode: int | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it over ``path`` if the block succeeds.
 
     On any exception the temporary file is removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write.
+    mode : int, optional
+        Permission bits of the new file. By default those of an ordinary new file (0o666 less
+        the umask), not the owner-only mode of a temporary file: a report or a summary is
+        meant to be read by the operator's colleagues too. Pass 0o600 for a secret.
     """
     directory = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    os.close(fd)
+    try:
+        os.fchmod(fd, (0o666 & ~_umask()) if mode is None else mode)
+    finally:
+        os.close(fd)
     try:
         yield Path(tmp)
         os.replace(tmp, path)

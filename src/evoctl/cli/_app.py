@@ -18,6 +18,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Plain help: rich panels print "<bool>" after every flag, which reads as if it took a value.
+    rich_markup_mode=None,
 )
 console = Console()
 err_console = Console(stderr=True)

@@ -19,7 +19,9 @@ def bench_command(
     from rich.table import Table
 
     from evoctl import bench
+    from evoctl import peers as peer_libraries
 
+    missing = [name for name, ok in peer_libraries.available().items() if not ok] if peers else []
     steps = ["identification", "tuning"] + (["peers"] if peers else [])
     timings: list[bench.Timing] = []
     with console.status("timing", spinner="dots") if not as_json else nullcontext():
@@ -41,6 +43,7 @@ def bench_command(
                 "T_C": own["tuning"].median,
                 "paper": {"T_M": bench.PAPER_T_M, "T_C": bench.PAPER_T_C},
                 "timings": [t.__dict__ for t in timings],
+                "peers_missing": missing,
             }
         )
         return
@@ -63,3 +66,10 @@ def bench_command(
         f"paper: T_M = {bench.PAPER_T_M:g} s, T_C = {bench.PAPER_T_C:g} s per instance "
         "(MATLAB, Pentium III 933 MHz); DEAP and PyGAD call evoctl's kernels per individual"
     )
+    if missing:
+        console.print(
+            f"not timed (not installed): {', '.join(missing)}; "
+            'install them with: pip install "evoctl[bench]"',
+            highlight=False,
+            markup=False,
+        )
