@@ -88,6 +88,19 @@ def test_velocity_filter_follows_the_continuous_filter(ts: float) -> None:
     assert np.allclose(h_d, h_c, rtol=0.02)
 
 
+@pytest.mark.parametrize("ts", [0.0005, 0.001, 0.01, 0.05])
+@pytest.mark.parametrize("hz, zeta", [(20.0, 0.85), (5.0, 0.5), (50.0, 1.2)])
+def test_velocity_filter_equals_scipy_bilinear_transform(ts: float, hz: float, zeta: float) -> None:
+    """The closed-form Tustin coefficients are scipy.signal.cont2discrete's."""
+    wc = 2 * math.pi * hz
+    num, den, _ = signal.cont2discrete(
+        ([wc * wc, 0.0], [1.0, 2.0 * zeta * wc, wc * wc]), ts, method="bilinear"
+    )
+    b, a = velocity_filter_coefficients(ts, hz, zeta)
+    assert np.allclose(b, np.ravel(num) / den[0], rtol=1e-12, atol=1e-9)
+    assert np.allclose(a, np.ravel(den) / den[0], rtol=1e-12, atol=1e-12)
+
+
 def test_plant_readings_match_batch_sensors(rng: np.random.Generator) -> None:
     """Heli2DOF's quantised readings and rate estimates equal the batch functions on its states."""
     n = 400

@@ -28,9 +28,9 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import control
 import numpy as np
 import numpy.typing as npt
+import scipy.linalg
 
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains, gravity_ff_voltage
 from evoctl.errors import ConfigError
@@ -87,10 +87,17 @@ def lqr_gain(
     if ra.shape != (2,) or not np.all(np.isfinite(ra)) or np.any(ra <= 0.0):
         raise ConfigError(f"r must be 2 finite weights > 0, got {r!r}")
     a, b, _, _ = augmented(check_model(model))
+    # K = R^-1 B^T P with P the stabilising solution of the continuous algebraic Riccati
+    # equation: what python-control's lqr computes (the tests compare), without importing it
+    # (and the plotting library it pulls in) on the way to the control loop.
     try:
-        k, _, _ = control.lqr(a, b, np.diag(qa), np.diag(ra))
-    except Exception as exc:  # python-control raises several types for an unsolvable Riccati
+        p = scipy.linalg.solve_continuous_are(a, b, np.diag(qa), np.diag(ra))
+    except (ValueError, np.linalg.LinAlgError) as exc:
         raise ConfigError(f"no LQR gain for this model and these weights: {exc}") from None
+    k = np.linalg.solve(np.diag(ra), b.T @ p)
+    closed = np.linalg.eigvals(a - b @ k)
+    if not (np.all(np.isfinite(k)) and np.all(closed.real < 0.0)):
+        raise ConfigError("no stabilising LQR gain for this model and these weights")
     return np.asarray(k, dtype=np.float64)
 
 

@@ -18,14 +18,16 @@ angles. PAPER.md section 3.2 (the structure whose k11..k22 the identification lo
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import control
 import numpy as np
 import numpy.typing as npt
 
 from evoctl.errors import ConfigError
 from evoctl.plants.heli2dof import HeliParams, validate_params
+
+if TYPE_CHECKING:
+    import control
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -205,6 +207,8 @@ def to_control(model: LinearModel) -> control.StateSpace:
     control.StateSpace
     """
     a, b, c, d = state_space(model)
+    import control  # python-control (and matplotlib with it) only when asked for
+
     return control.ss(
         a, b, c, d, states=list(STATE_NAMES), inputs=list(INPUT_NAMES), outputs=list(STATE_NAMES)
     )

@@ -28,7 +28,6 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
 from evoctl.errors import ConfigError
 from evoctl.plants import _kernels
@@ -147,17 +146,22 @@ def velocity_filter_coefficients(
 
     References
     ----------
-    Quanser, ``setup_lab_heli_2d.m`` (``wcf = 2 pi 20``, ``zetaf = 0.85``); bilinear transform by
-    ``scipy.signal.cont2discrete``.
+    Quanser, ``setup_lab_heli_2d.m`` (``wcf = 2 pi 20``, ``zetaf = 0.85``); the bilinear (Tustin)
+    transform ``s = K (1 - z^-1) / (1 + z^-1)``, ``K = 2 / ts``, in closed form (equal to
+    ``scipy.signal.cont2discrete(..., method="bilinear")``, which the tests check).
     """
     if not (isinstance(ts, int | float) and math.isfinite(ts) and ts > 0.0):
         raise ConfigError(f"sample period ts must be a finite number > 0 (s), got {ts!r}")
     wc = 2.0 * math.pi * velocity_hz
-    num, den, _ = signal.cont2discrete(
-        ([wc * wc, 0.0], [1.0, 2.0 * zeta * wc, wc * wc]), float(ts), method="bilinear"
+    k = 2.0 / float(ts)
+    b = np.array([wc * wc * k, 0.0, -wc * wc * k])
+    a = np.array(
+        [
+            k * k + 2.0 * zeta * wc * k + wc * wc,
+            2.0 * (wc * wc - k * k),
+            k * k - 2.0 * zeta * wc * k + wc * wc,
+        ]
     )
-    b = np.asarray(num, dtype=np.float64).ravel()
-    a = np.asarray(den, dtype=np.float64).ravel()
     return b / a[0], a / a[0]
 
 
@@ -257,6 +261,8 @@ def estimate_velocity(angles: npt.ArrayLike, ts: float, config: SensorConfig) ->
     if x.ndim != 2 or x.shape[0] < 1:
         raise ConfigError(f"angles must have shape (n, k), got {x.shape}")
     b, a = velocity_filter_coefficients(ts, config.velocity_hz, config.velocity_zeta)
+    from scipy import signal  # offline use only: keeps scipy.signal out of the plant's import
+
     return np.asarray(signal.lfilter(b, a, x - x[0], axis=0), dtype=np.float64)
 
 
