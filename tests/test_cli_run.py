@@ -34,3 +34,15 @@ def test_bad_options_exit_2_and_write_nothing(tmp_path, capsys):
     assert main(["run", "--budget", "0", "--out", str(out)]) == 2
     assert not out.exists()
     assert "error:" in capsys.readouterr().err
+
+
+def test_kernel_cache_is_found_where_numba_writes_it(tmp_path, monkeypatch) -> None:
+    """The first-run notice keys on numba's index files, in NUMBA_CACHE_DIR when that is set."""
+    from evoctl._jit import kernels_cached
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    assert not kernels_cached()
+    (cache / "evoctl" / "plants").mkdir(parents=True)
+    (cache / "evoctl" / "plants" / "_kernels.rk4-10.py311.nbi").write_bytes(b"")
+    assert kernels_cached()

@@ -6,7 +6,9 @@ their plain-Python oracles to the last bit where tests ask for it; ``nogil`` let
 beside the control loop's thread without holding the interpreter lock.
 """
 
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
@@ -21,4 +23,16 @@ def njit(fn: _F) -> _F:
     return cast(_F, _compile(fn))
 
 
-__all__ = ["njit"]
+def kernels_cached() -> bool:
+    """Whether compiled kernels from an earlier run are on disk (so start-up will be quick).
+
+    Looks for numba's cache index files (``*.nbi``) beside evoctl's modules, or in
+    ``NUMBA_CACHE_DIR`` when that is set. A cheap look (no import of the kernel modules), for
+    telling the user before the first run's compilation that it takes a while.
+    """
+    where = os.environ.get("NUMBA_CACHE_DIR")
+    root = Path(where) if where else Path(__file__).parent
+    return next(root.rglob("*.nbi"), None) is not None
+
+
+__all__ = ["kernels_cached", "njit"]

@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 import typer
 
-from evoctl.cli._app import app, console, print_json
+from evoctl.cli._app import app, console, err_console, print_json
 from evoctl.errors import ConfigError
 
 
@@ -79,6 +79,15 @@ def run_command(
     from pathlib import Path
 
     from rich.live import Live
+
+    from evoctl._jit import kernels_cached
+
+    if not kernels_cached():  # said before the imports and the compilation it announces
+        err_console.print(
+            "compiling kernels (first run only, about 20 s; cached afterwards) ...",
+            highlight=False,
+            markup=False,
+        )
 
     from evoctl.runtime.learner import LearnerConfig
     from evoctl.runtime.run import RunOptions, run_experiment
