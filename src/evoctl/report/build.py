@@ -60,7 +60,8 @@ FIGURE_FILES = (
     "convergence.png",
     "loop_timing.png",
 )
-"""The figures a report writes, in page order."""
+"""The figures a report can write, in page order: fig8 only when the scenario has disturbances,
+fig9 only when it changes set points."""
 
 PAPER_T = {"N Ts": 10.0, "T_M": 20.0, "T_C": 30.0, "T": 60.0}
 """The paper's tuning time per instance (s): N = 1000 samples at Ts = 0.01 s, T_M, T_C."""
@@ -426,8 +427,12 @@ def build_report(
     baseline: tuple[FloatArray, FloatArray] | None = None
     if scenario is not None and n >= 2:
         baseline = simulate_baseline(scenario, p0, Ts, n)
-    dist_times = (
-        [e.t for e in scenario.events if isinstance(e, DisturbanceEvent) and e.t <= t_end]
+    disturbances = (
+        [
+            (e.t, f"{e.axis} {e.torque:+g} N m for {e.duration:g} s")
+            for e in scenario.events
+            if isinstance(e, DisturbanceEvent) and e.t <= t_end
+        ]
         if scenario
         else []
     )
@@ -436,29 +441,30 @@ def build_report(
         if scenario
         else []
     )
+    plant_times = [e.t for e in scenario.events if isinstance(e, PlantEvent)] if scenario else []
+    base_angles = None if baseline is None else baseline[1]
 
-    def tracking(times: list[float], before: float, after: float, kind: str) -> Figure:
-        if n < 2:
-            raise ValueError("no samples")
-        t0, t1 = (
-            (max(0.0, times[0] - before), min(t_end, times[-1] + after)) if times else (0.0, t_end)
+    # Figure 8 and 9 answer one question each, and exist only when the scenario asks it.
+    if disturbances and n >= 2:
+        add(
+            "fig8_disturbance.png",
+            "Each disturbance on its own axes, from 1 s before to 5 s after its start, pitch "
+            "(top) and yaw (bottom), with the LQR+I baseline on the same scenario (green) and "
+            "any plant change marked (purple).",
+            lambda: figures.disturbance_figure(
+                t, angles, refs, disturbances, baseline=base_angles, plant_changes=plant_times
+            ),
         )
-        sel = _window(t, t0, t1)
-        b = None if baseline is None else (baseline[0][sel], baseline[1][sel])
-        f = figures.disturbance_figure if kind == "d" else figures.setpoint_figure
-        return f(t[sel], angles[sel], refs[sel], times, baseline=b)
-
-    add(
-        "fig8_disturbance.png",
-        "Pitch and yaw with their set points during the disturbance segment, disturbance "
-        "starts marked, LQR+I baseline on the same scenario in green.",
-        lambda: tracking(dist_times, 2.0, 6.0, "d"),
-    )
-    add(
-        "fig9_setpoints.png",
-        "Tracking of changing set points, pitch and yaw, with the LQR+I baseline.",
-        lambda: tracking(set_times, 2.0, 7.0, "s"),
-    )
+    if set_times and n >= 2:
+        add(
+            "fig9_setpoints.png",
+            "Tracking of changing set points, pitch and yaw, each sequence of changes in a "
+            "column of its own, with the LQR+I baseline (green); set-point changes red, plant "
+            "changes purple.",
+            lambda: figures.setpoint_figure(
+                t, angles, refs, set_times, baseline=base_angles, plant_changes=plant_times
+            ),
+        )
 
     # Parameters and gains over time.
     def timeline() -> Figure:
@@ -516,29 +522,44 @@ def build_report(
         )
         for k, e in enumerate(inst)
     ]
-    add(
-        "convergence.png",
-        "GA best (solid) and mean (dashed) per generation of every instance, both loops.",
-        lambda: figures.convergence_figure(histories),
-    )
+    if not inst:
+        notes.append("no optimisation instance ended in this run: no convergence figure")
+    if inst:
+        add(
+            "convergence.png",
+            "Top: the best fitness each optimisation instance ended with, over the run (colour: "
+            "time). Bottom: best (solid) and mean (dashed) per generation of the first, a middle "
+            "and the last instance of each loop.",
+            lambda: figures.convergence_figure(histories, [float(e["t"]) for e in inst]),
+        )
     fast = config.get("mode") == "fast"
+    loop_stats = None if fast else ((run.summary or {}).get("loop", {}) or {}).get("details")
     overruns = int(np.sum(s["overrun"])) if n else 0
     t_m = np.array([float(e.get("details", {}).get("T_M", np.nan)) for e in inst])
     t_c = np.array([float(e.get("details", {}).get("T_C", np.nan)) for e in inst])
-    add(
-        "loop_timing.png",
-        "Loop period histogram with overruns (fast mode: simulated clock, so the compute time "
-        "charged per instance instead), and T_M, T_C per instance.",
-        lambda: figures.loop_timing_figure(
-            None if fast or n < 2 else np.diff(t),
-            Ts,
-            overruns,
-            instance_times=np.array([float(e["t"]) for e in inst]),
-            T_M=t_m,
-            T_C=t_c,
-            note=f"Loop timing ({'fast mode, simulated clock' if fast else 'wall clock'})",
-        ),
-    )
+    budget = config.get("compute_latency", Ts if fast else None)
+    if inst or loop_stats:  # a fast run without instances has no timing to show
+        add(
+            "loop_timing.png",
+            (
+                "Measured compute time of each instance (T_M identification, T_C tuning) against "
+                "the latency charged to simulated time (fast mode: the loop period is Ts by "
+                "construction)."
+                if fast
+                else "Release jitter and the read, compute and write phases of the loop "
+                "(median, p99, max; wall clock), and the measured compute time of each instance."
+            ),
+            lambda: figures.loop_timing_figure(
+                Ts=Ts,
+                overruns=overruns,
+                loop_stats=loop_stats,
+                instance_times=np.array([float(e["t"]) for e in inst]),
+                T_M=t_m,
+                T_C=t_c,
+                budget=None if budget is None else float(budget),
+                note=f"Loop timing ({'fast mode, simulated clock' if fast else 'wall clock'})",
+            ),
+        )
 
     tables = [
         _timing_table(inst, config, Ts),

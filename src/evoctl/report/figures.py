@@ -185,44 +185,40 @@ def step_figure(
     return fig
 
 
-def _tracking_figure(
+def _mark_plant_changes(ax: Any, times: Sequence[float], lo: float, hi: float) -> None:
+    inside = [x for x in times if lo <= x <= hi]
+    _mark(ax, inside, "tab:purple", "plant change" if inside else None)
+
+
+def _tracking_axes(
+    ax: Any,
     t: FloatArray,
-    angles: FloatArray,
-    refs: FloatArray,
-    marks: Sequence[float],
-    mark_label: str,
+    angle: FloatArray,
+    ref: FloatArray,
     baseline: tuple[FloatArray, FloatArray] | None,
-    title: str,
-) -> Figure:
-    fig = Figure(figsize=(12, 7), dpi=_DPI, layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True)
-    for k, name in enumerate(("pitch", "yaw")):
-        ax = axes[k]
-        ax.plot(t, _deg(refs[:, k]), color="k", lw=1.0, ls="--", label=f"{name} set point")
-        ax.plot(t, _deg(angles[:, k]), color="tab:blue", lw=1.6, label=f"{name}, evolved PID")
-        if baseline is not None:
-            tb, yb = baseline
-            ax.plot(tb, _deg(yb[:, k]), color="tab:green", lw=1.0, alpha=0.8, label="LQR+I")
-        _mark(ax, marks, "tab:red", mark_label)
-        ax.set_ylabel(f"{name} (deg)")
-        ax.set_title(f"({'ab'[k]}) {name}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[1].set_xlabel("time (s)")
-    fig.suptitle(title)
-    return fig
+    name: str,
+) -> None:
+    ax.plot(t, _deg(ref), color="k", lw=1.0, ls="--", label=f"{name} set point")
+    ax.plot(t, _deg(angle), color="tab:blue", lw=1.6, label="evolved PID")
+    if baseline is not None:
+        ax.plot(baseline[0], _deg(baseline[1]), color="tab:green", lw=1.0, alpha=0.8, label="LQR+I")
+    ax.set_ylabel(f"{name} (deg)")
+    ax.grid(True, alpha=0.3)
 
 
 def disturbance_figure(
     t: FloatArray,
     angles: FloatArray,
     refs: FloatArray,
-    disturbance_times: Sequence[float],
+    disturbances: Sequence[tuple[float, str]],
     *,
-    baseline: tuple[FloatArray, FloatArray] | None = None,
+    baseline: FloatArray | None = None,
+    plant_changes: Sequence[float] = (),
+    before: float = 1.0,
+    after: float = 5.0,
     title: str = "",
 ) -> Figure:
-    """Pitch and yaw with their set points during the disturbance segment (paper's Figure 8).
+    """Each disturbance on its own axes, a few seconds around it (paper's Figure 8).
 
     Parameters
     ----------
@@ -232,25 +228,42 @@ def disturbance_figure(
         Measured ``[pitch, yaw]`` (rad).
     refs : ndarray, shape (n, 2)
         ``[pitch_ref, yaw_ref]`` (rad).
-    disturbance_times : sequence of float
-        Start times of the disturbances (s), marked by vertical lines.
-    baseline : tuple (t_b, angles_b), optional
-        The LQR+I baseline on the same scenario: times (s) and ``[pitch, yaw]`` (rad).
+    disturbances : sequence of (float, str)
+        Start time (s) and a label (axis and torque) of each disturbance: one column each.
+    baseline : ndarray, shape (n, 2), optional
+        ``[pitch, yaw]`` (rad) of the LQR+I baseline on the same scenario, at the times ``t``.
+    plant_changes : sequence of float
+        Times (s) of plant changes, marked where they fall inside a column.
+    before, after : float
+        Span shown before and after each disturbance start (s).
     title : str, optional
 
     Returns
     -------
     Figure
+        Two rows (pitch, yaw), one column per disturbance.
     """
-    return _tracking_figure(
-        t,
-        angles,
-        refs,
-        disturbance_times,
-        "disturbance",
-        baseline,
-        title or "Evolved controller under external disturbances",
-    )
+    if not disturbances:
+        raise ValueError("no disturbances to show")
+    k = len(disturbances)
+    fig = Figure(figsize=(max(6.0, 3.6 * k), 6.5), dpi=_DPI, layout="constrained")
+    axes = np.asarray(fig.subplots(2, k, squeeze=False))
+    for j, (t0, label) in enumerate(disturbances):
+        sel = (t >= t0 - before) & (t <= t0 + after)
+        for row, name in enumerate(("pitch", "yaw")):
+            ax = axes[row, j]
+            b = None if baseline is None else (t[sel], baseline[sel, row])
+            _tracking_axes(ax, t[sel], angles[sel, row], refs[sel, row], b, name)
+            _mark(ax, [t0], "tab:red", "disturbance")
+            _mark_plant_changes(ax, plant_changes, t0 - before, t0 + after)
+            if row == 0:
+                ax.set_title(f"{label} at {t0:g} s", fontsize=10)
+            else:
+                ax.set_xlabel("time (s)")
+            if j == 0 and row == 0:
+                ax.legend(loc="best", fontsize=7)
+    fig.suptitle(title or "Evolved controller under external disturbances")
+    return fig
 
 
 def setpoint_figure(
@@ -259,23 +272,68 @@ def setpoint_figure(
     refs: FloatArray,
     set_times: Sequence[float],
     *,
-    baseline: tuple[FloatArray, FloatArray] | None = None,
+    baseline: FloatArray | None = None,
+    plant_changes: Sequence[float] = (),
+    before: float = 2.0,
+    after: float = 7.0,
+    gap: float = 10.0,
     title: str = "",
 ) -> Figure:
     """Tracking of changing set points, pitch and yaw (paper's Figure 9).
 
-    Parameters are those of :func:`disturbance_figure`, with the set-point change times
-    ``set_times`` (s) marked.
+    Set-point changes less than ``gap`` apart form one sequence, drawn in a column of its own
+    from ``before`` seconds before its first change to ``after`` seconds after its last, so
+    that what happens between sequences (disturbances, a plant change) stays out of view.
+
+    Parameters
+    ----------
+    t, angles, refs
+        As for :func:`disturbance_figure`.
+    set_times : sequence of float
+        Times (s) of the set-point changes, marked.
+    baseline : ndarray, shape (n, 2), optional
+        The LQR+I baseline's ``[pitch, yaw]`` (rad) at the times ``t``.
+    plant_changes : sequence of float
+        Times (s) of plant changes, marked where they fall inside a column.
+    before, after, gap : float
+        Spans (s), see above.
+    title : str, optional
+
+    Returns
+    -------
+    Figure
+        Two rows (pitch, yaw), one column per sequence of set-point changes.
     """
-    return _tracking_figure(
-        t,
-        angles,
-        refs,
-        set_times,
-        "set-point change",
-        baseline,
-        title or "Evolved controller tracking changing set points",
+    if not set_times:
+        raise ValueError("no set-point changes to show")
+    times = sorted(set_times)
+    groups: list[list[float]] = [[times[0]]]
+    for x in times[1:]:
+        if x - groups[-1][-1] <= gap:
+            groups[-1].append(x)
+        else:
+            groups.append([x])
+    widths = [g[-1] - g[0] + before + after for g in groups]
+    fig = Figure(figsize=(12, 7), dpi=_DPI, layout="constrained")
+    axes = np.asarray(
+        fig.subplots(2, len(groups), squeeze=False, gridspec_kw={"width_ratios": widths})
     )
+    for j, g in enumerate(groups):
+        lo, hi = g[0] - before, g[-1] + after
+        sel = (t >= lo) & (t <= hi)
+        for row, name in enumerate(("pitch", "yaw")):
+            ax = axes[row, j]
+            b = None if baseline is None else (t[sel], baseline[sel, row])
+            _tracking_axes(ax, t[sel], angles[sel, row], refs[sel, row], b, name)
+            _mark(ax, g, "tab:red", "set-point change")
+            _mark_plant_changes(ax, plant_changes, lo, hi)
+            if row == 1:
+                ax.set_xlabel("time (s)")
+            if j == 0:
+                ax.set_title(f"({'ab'[row]}) {name}", loc="left")
+                ax.legend(loc="best", fontsize=7)
+    fig.suptitle(title or "Evolved controller tracking changing set points")
+    return fig
 
 
 def params_timeline_figure(
@@ -380,123 +438,147 @@ class InstanceHistory(NamedTuple):
     """Control-tuning loop ``{"best": [...], "mean": [...]}`` per generation, or None."""
 
 
-def convergence_figure(histories: Sequence[InstanceHistory]) -> Figure:
-    """GA best and mean fitness per generation of every instance, both loops.
+def _final_best(hist: dict[str, list[float]] | None) -> float:
+    if not hist or not hist.get("best"):
+        return float("nan")
+    return float(hist["best"][-1])
+
+
+def convergence_figure(histories: Sequence[InstanceHistory], times: Sequence[float]) -> Figure:
+    """How the two genetic loops converge: per instance over the run, and within instances.
 
     Parameters
     ----------
     histories : sequence of InstanceHistory
+        One per instance, in the order of ``times``.
+    times : sequence of float
+        The time (s) each instance ended.
 
     Returns
     -------
     Figure
-        Left: identification (criterion, lower is better); right: tuning (ITAE).
+        Top row: the best fitness each instance ended with, against time (identification
+        criterion left, tuning ITAE right). Bottom row: best (solid) and mean (dashed) per
+        generation of the first, a middle and the last instance of each loop, coloured by time.
     """
-    fig = Figure(figsize=(12, 5), dpi=_DPI, layout="constrained")
-    axes = fig.subplots(1, 2)
-    n = max(1, len(histories))
+    if len(histories) != len(times):
+        raise ValueError("one time per instance history is needed")
+    fig = Figure(figsize=(12, 7.5), dpi=_DPI, layout="constrained")
+    axes = fig.subplots(2, 2)
+    tt = np.asarray(times, dtype=float)
+    t_end = float(tt.max()) if tt.size else 1.0
     cmap = colormaps["viridis"]
-    for ax, key, name in (
-        (axes[0], "ident", "identification loop: criterion"),
-        (axes[1], "tune", "control-tuning loop: ITAE"),
+    for col, key, name, unit in (
+        (0, "ident", "identification loop", "criterion (nat)"),
+        (1, "tune", "control-tuning loop", "ITAE (rad s$^2$)"),
     ):
-        drawn = False
-        for k, h in enumerate(histories):
-            hist = getattr(h, key)
-            if not hist or not hist.get("best"):
-                continue
-            color = cmap(k / max(1, n - 1))
-            best = np.asarray(hist["best"], dtype=float)
-            gens = np.arange(best.shape[0])
-            ax.plot(gens, best, color=color, lw=1.5, label="best" if not drawn else None)
-            if hist.get("mean"):
-                mean = np.asarray(hist["mean"], dtype=float)
-                ax.plot(
-                    np.arange(mean.shape[0]),
-                    mean,
-                    color=color,
-                    lw=0.8,
-                    ls="--",
-                    label="mean" if not drawn else None,
-                )
-            drawn = True
-        if not drawn:
-            ax.text(0.5, 0.5, "no GA history recorded", ha="center", transform=ax.transAxes)
-        ax.set_title(name)
-        ax.set_xlabel("generation")
-        ax.set_ylabel("fitness (criterion)" if key == "ident" else "ITAE (rad s$^2$)")
-        ax.grid(True, alpha=0.3)
-        if drawn:
-            ax.legend(fontsize=8, title=f"{len(histories)} instances (colour: index)")
-    fig.suptitle("GA convergence per instance")
+        have = [
+            k for k, h in enumerate(histories) if getattr(h, key) and getattr(h, key).get("best")
+        ]
+        top, bottom = axes[0, col], axes[1, col]
+        if not have:
+            for ax in (top, bottom):
+                ax.text(0.5, 0.5, "no GA history recorded", ha="center", transform=ax.transAxes)
+        else:
+            best = np.array([_final_best(getattr(histories[k], key)) for k in have])
+            sc = top.scatter(tt[have], best, c=tt[have], cmap=cmap, vmin=0.0, vmax=t_end, s=10)
+            top.set_title(f"{name}: final best of {len(have)} instances")
+            top.set_xlabel("time (s)")
+            picks = sorted({have[0], have[len(have) // 2], have[-1]})
+            for k in picks:
+                hist = getattr(histories[k], key)
+                color = cmap(tt[k] / max(t_end, 1e-9))
+                b = np.asarray(hist["best"], dtype=float)
+                bottom.plot(np.arange(b.size), b, color=color, lw=1.6, label=f"t = {tt[k]:.1f} s")
+                if hist.get("mean"):
+                    m = np.asarray(hist["mean"], dtype=float)
+                    bottom.plot(np.arange(m.size), m, color=color, lw=0.8, ls="--")
+            bottom.set_title(f"{name}: per generation")
+            if key == "tune":  # the mean of a tuning population spans decades above the best
+                bottom.set_yscale("log")
+            bottom.legend(fontsize=8, title="solid: best, dashed: mean", title_fontsize=8)
+            fig.colorbar(sc, ax=[top, bottom], label="time (s)", shrink=0.8)
+        top.set_ylabel(unit)
+        bottom.set_ylabel(unit)
+        bottom.set_xlabel("generation")
+        for ax in (top, bottom):
+            ax.grid(True, alpha=0.3)
+    fig.suptitle("GA convergence")
     return fig
 
 
+_PHASES = (
+    ("release jitter", "jitter_p50", "jitter_p99", "jitter_max"),
+    ("read", "read_p50", None, "read_max"),
+    ("compute", "compute_p50", None, "compute_max"),
+    ("write", "write_p50", None, "write_max"),
+)
+
+
 def loop_timing_figure(
-    periods: FloatArray | None,
+    *,
     Ts: float,
     overruns: int,
-    *,
+    loop_stats: dict[str, Any] | None = None,
     instance_times: FloatArray | None = None,
     T_M: FloatArray | None = None,
     T_C: FloatArray | None = None,
+    budget: float | None = None,
     note: str = "",
 ) -> Figure:
-    """Loop period histogram with overruns, or the charged compute time in fast mode.
+    """Loop timing: deadlines and phases in real time, the compute per instance in both modes.
 
     Parameters
     ----------
-    periods : ndarray, shape (n,), or None
-        Measured periods between samples (s); None in fast mode (a simulated clock has no
-        wall-clock periods).
     Ts : float
-        Nominal period (s), marked.
+        Nominal period (s).
     overruns : int
         Cycles missed in the run.
+    loop_stats : dict, optional
+        The loop statistics of a wall-clock run (``summary.json`` ``loop.details``: release
+        jitter and read/compute/write durations, s). None in fast mode, where the clock is
+        simulated and every period is ``Ts`` by construction: only the compute panel is drawn.
     instance_times, T_M, T_C : ndarray, shape (k,), optional
-        End time (s) and charged compute times (s) of each instance, drawn as bars.
+        End time (s) and measured compute times (s) of each instance.
+    budget : float, optional
+        The compute time an instance is allowed (s): in fast mode the modelled latency charged
+        to simulated time; drawn as a line.
     note : str, optional
-        A line of text written on the figure.
+        The figure's title.
 
     Returns
     -------
     Figure
     """
-    fig = Figure(figsize=(12, 4.5), dpi=_DPI, layout="constrained")
-    axes = fig.subplots(1, 2)
-    ax = axes[0]
-    if periods is not None and periods.size:
-        ax.hist(periods * 1e3, bins=60, color="tab:blue", log=True)
-        ax.axvline(Ts * 1e3, color="k", ls="--", lw=1, label=f"Ts = {Ts * 1e3:g} ms")
-        ax.set_xlabel("period (ms)")
-        ax.set_ylabel("samples")
+    fig = Figure(figsize=(12 if loop_stats else 8, 4.5), dpi=_DPI, layout="constrained")
+    axes: list[Any] = list(np.ravel(fig.subplots(1, 2 if loop_stats else 1, squeeze=False)))
+    if loop_stats:
+        ax = axes.pop(0)
+        x = np.arange(len(_PHASES))
+        for offset, col, label in ((-0.27, 1, "median"), (0.0, 2, "p99"), (0.27, 3, "max")):
+            keys = [row[col] for row in _PHASES]
+            values = [float(loop_stats.get(k, np.nan)) * 1e6 if k else np.nan for k in keys]
+            ax.bar(x + offset, values, width=0.27, label=label)
+        ax.axhline(Ts * 1e6, color="k", ls="--", lw=1, label=f"Ts = {Ts * 1e3:g} ms")
+        ax.set_xticks(x, [row[0] for row in _PHASES])
+        ax.set_yscale("log")
+        ax.set_ylabel("time (us)")
+        ax.set_title(f"deadlines and phases (wall clock): {overruns} overruns")
         ax.legend(fontsize=8)
-        ax.set_title(f"loop period, {overruns} overruns")
-    else:
-        ax.text(
-            0.5,
-            0.5,
-            "fast mode: simulated clock,\nno wall-clock loop periods"
-            f"\n({overruns} overruns recorded)",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-        )
-        ax.set_xlabel("period (ms)")
-        ax.set_ylabel("samples")
-        ax.set_title("loop period")
-    ax = axes[1]
+        ax.grid(True, axis="y", alpha=0.3)
+    ax = axes[0]
     if instance_times is not None and T_M is not None and T_C is not None and T_M.size:
-        idx = np.arange(T_M.shape[0])
-        ax.bar(idx - 0.2, T_M * 1e3, width=0.4, label="T_M (identification)")
-        ax.bar(idx + 0.2, T_C * 1e3, width=0.4, label="T_C (tuning)")
-        ax.set_xlabel("instance")
+        ax.plot(instance_times, T_M * 1e3, ".", ms=4, label="T_M (identification)")
+        ax.plot(instance_times, T_C * 1e3, "o", ms=5, mfc="none", label="T_C (tuning)")
+        if budget is not None:
+            ax.axhline(budget * 1e3, color="tab:red", ls="--", lw=1, label="charged latency")
+        ax.set_yscale("log")
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no instance ended", ha="center", transform=ax.transAxes)
-        ax.set_xlabel("instance")
-    ax.set_ylabel("charged compute time (ms)")
-    ax.set_title("compute time per instance (paper: T_M = 20 s, T_C = 30 s)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("compute time per instance (ms)")
+    ax.set_title("measured compute per instance (paper: T_M = 20 s, T_C = 30 s)")
     ax.grid(True, alpha=0.3)
     fig.suptitle(note or "Loop timing")
     return fig

@@ -50,6 +50,7 @@ h1 { font-size: 1.6em; } h2 { font-size: 1.25em; border-bottom: 1px solid #ccc; 
 table { border-collapse: collapse; margin: 0.5em 0 1em 0; font-size: 0.9em; }
 th, td { border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: right; }
 th { background: #eee; } td:first-child, th:first-child { text-align: left; }
+summary h2 { display: inline; }
 figure { margin: 1em 0 2em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; }
 .warn { background: #fff3cd; border: 1px solid #e0b000; padding: 0.6em 1em; }
@@ -61,13 +62,21 @@ def _e(text: object) -> str:
     return html.escape(str(text), quote=True)
 
 
+_OPEN_ROWS = 12
+"""Tables with more rows than this are collapsed (``<details>``)."""
+
+
 def _table(t: Table) -> str:
     head = "".join(f"<th>{_e(h)}</th>" for h in t.header)
     body = "\n".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in t.rows)
     if not t.rows:
         body = f'<tr><td colspan="{len(t.header)}">(none)</td></tr>'
     note = f'<p class="note">{_e(t.note)}</p>' if t.note else ""
-    return f"<h2>{_e(t.title)}</h2>\n<table>\n<tr>{head}</tr>\n{body}\n</table>\n{note}"
+    table = f"<table>\n<tr>{head}</tr>\n{body}\n</table>\n{note}"
+    if len(t.rows) > _OPEN_ROWS:  # long tables (one row per instance) start collapsed
+        summary = f"{_e(t.title)} ({len(t.rows)} rows)"
+        return f"<details><summary><h2>{summary}</h2></summary>\n{table}</details>"
+    return f"<h2>{_e(t.title)}</h2>\n{table}"
 
 
 def _figure(f: FigureEntry) -> str:
@@ -122,8 +131,10 @@ def render_report(
     parts.append("<h2>Contents</h2><ul>")
     parts.extend(f'<li><a href="#{_e(f.file_name)}">{_e(f.file_name)}</a></li>' for f in figures)
     parts.append("</ul>")
-    parts.extend(_table(t) for t in tables)
+    # Figures first, tables after them (the long ones collapsed).
     parts.append("<h2>Figures</h2>")
     parts.extend(_figure(f) for f in figures)
+    parts.append("<h2>Tables</h2>")
+    parts.extend(_table(t) for t in tables)
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
