@@ -16,11 +16,9 @@ is handed to the OS with one unbuffered write, so a crash of the process loses o
 being filled; an OS crash or power loss may lose more (no fsync per batch, which would stall
 the loop). Parquet, whose footer is written at close, is for export only.
 
-Sample columns (:data:`SAMPLE_COLUMNS`): ``t`` (s, from the first release), ``v_pitch``,
-``v_yaw`` (V, the voltages written), ``pitch``, ``yaw`` (rad, measured), ``pitch_ref``,
-``yaw_ref`` (rad), ``tau_p``, ``tau_y`` (N m, disturbance torques applied), ``gains_version``
-(int, identifier of the gain set in use), ``controller`` (``"pid"`` or ``"fallback"``),
-``overrun`` (int, cycles missed just before this sample).
+Sample columns: :data:`evoctl.schema.SAMPLE_COLUMNS` (re-exported here), stored as float64
+but for ``gains_version`` and ``overrun`` (int64) and ``controller`` (``"pid"`` or
+``"fallback"``).
 
 References
 ----------
@@ -48,6 +46,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from evoctl._atomic import write_text_atomic
 from evoctl.errors import ConfigError, DataFileError
+from evoctl.schema import (
+    COLUMN_INDEX,
+    CONTROLLER_CODES,
+    CONTROLLER_FALLBACK,
+    CONTROLLER_PID,
+    FLOAT_COLUMNS,
+    SAMPLE_COLUMNS,
+)
 
 __all__ = [
     "COLUMN_INDEX",
@@ -64,40 +70,13 @@ __all__ = [
     "read_run",
 ]
 
-SAMPLE_COLUMNS = (
-    "t",
-    "v_pitch",
-    "v_yaw",
-    "pitch",
-    "yaw",
-    "pitch_ref",
-    "yaw_ref",
-    "tau_p",
-    "tau_y",
-    "gains_version",
-    "controller",
-    "overrun",
-)
-"""Columns of a sample row, in order (a row is a float64 array of this length in the loop)."""
-
-COLUMN_INDEX = {name: i for i, name in enumerate(SAMPLE_COLUMNS)}
-"""Position of each column in a sample row."""
-
-CONTROLLER_PID = 0
-"""Row code of the ``controller`` column: the (tuned) PID."""
-CONTROLLER_FALLBACK = 1
-"""Row code of the ``controller`` column: the fallback controller."""
-CONTROLLER_CODES = ("pid", "fallback")
-"""Names of the controller codes, by code."""
-
 META_FILE = "meta.json"
 SAMPLES_FILE = "samples.arrows"
 EVENTS_FILE = "events.jsonl"
 SUMMARY_FILE = "summary.json"
 
-_FLOAT_COLS = SAMPLE_COLUMNS[:9]
 _SCHEMA = pa.schema(
-    [pa.field(c, pa.float64()) for c in _FLOAT_COLS]
+    [pa.field(c, pa.float64()) for c in FLOAT_COLUMNS]
     + [
         pa.field("gains_version", pa.int64()),
         pa.field("controller", pa.string()),
@@ -146,7 +125,7 @@ def _json_default(obj: Any) -> Any:
 
 def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
     """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`."""
-    arrays: list[pa.Array] = [pa.array(b[:, i].copy()) for i in range(len(_FLOAT_COLS))]
+    arrays: list[pa.Array] = [pa.array(b[:, i].copy()) for i in range(len(FLOAT_COLUMNS))]
     codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
     arrays.append(pa.array(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
     arrays.append(pa.array(_CONTROLLER_NAMES[codes].tolist(), type=pa.string()))

@@ -47,6 +47,7 @@ from evoctl.ga.result import History
 from evoctl.ident.identify import IdentificationLoop, IdentStep
 from evoctl.models.linear import LinearModel, check_model
 from evoctl.runtime.supervisor import DEFAULT_REPLACE_IMPROVEMENT, tune_model_for
+from evoctl.schema import WINDOW_INDEX, WINDOW_WIDTH, angles, times, voltages
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -59,7 +60,6 @@ __all__ = [
     "tune_model_for",
 ]
 
-_NCOL = 7
 _STATE_FORMAT = "evoctl-learner/1"
 
 HEARTBEAT_INTERVAL_S = 0.05
@@ -210,14 +210,14 @@ class InstanceResult:
 
 def _check_window(window: npt.ArrayLike, minimum: int = 20) -> FloatArray:
     w = np.asarray(window, dtype=np.float64)
-    if w.ndim != 2 or w.shape[1] != _NCOL:
+    if w.ndim != 2 or w.shape[1] != WINDOW_WIDTH:
         raise ConfigError(
             f"window must have shape (N, 7) (t, v_pitch, v_yaw, pitch, yaw, pitch_ref, yaw_ref), "
             f"got {w.shape}"
         )
     if w.shape[0] < minimum:
         raise ConfigError(f"window has {w.shape[0]} samples; at least {minimum} are needed")
-    if not np.all(np.isfinite(w[:, :5])):
+    if not np.all(np.isfinite(w[:, : WINDOW_INDEX["pitch_ref"]])):
         raise ConfigError("window holds non-finite times, voltages or angles")
     return w
 
@@ -302,7 +302,7 @@ class Learner:
         current = None if model is None else check_model(model)
         ga = self._ident.ga
         h0 = len(ga.history.best)
-        step = self._ident.step(w[:, 1:3], w[:, 3:5], current=current)
+        step = self._ident.step(voltages(w), angles(w), current=current)
         h = ga.history
         # The engine's history spans every instance; keep this one's generations.
         hist = History(h.best[h0:].copy(), h.mean[h0:].copy())
@@ -359,11 +359,14 @@ class Learner:
         tuned_model = None
         if tune:
             tuned_model = tune_model_for(step, model, replace_improvement, anchor)
-            trim = (float(np.mean(w[:, 1])), float(np.mean(w[:, 2])))
+            trim = (
+                float(np.mean(w[:, WINDOW_INDEX["v_pitch"]])),
+                float(np.mean(w[:, WINDOW_INDEX["v_yaw"]])),
+            )
             tune_res = self.tune(tuned_model, live_gains=live_gains, trim=trim)
         return InstanceResult(
-            t=float(w[-1, 0]),
-            window=(float(w[0, 0]), float(w[-1, 0])),
+            t=float(times(w)[-1]),
+            window=(float(times(w)[0]), float(times(w)[-1])),
             ident=step,
             tune=tune_res,
             ident_history=ident_hist,

@@ -62,13 +62,12 @@ from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
 from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
-from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow, decimate_rows
+from evoctl.runtime.window import SharedWindow, decimate_rows
+from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX, angles, times, voltages
 
 __all__ = ["RunOptions", "RunStatus", "run_experiment"]
 
 FloatArray = NDArray[np.float64]
-
-_WINDOW_INDEX = np.array([COLUMN_INDEX[c] for c in WINDOW_COLUMNS])
 
 
 @dataclass(frozen=True)
@@ -312,7 +311,7 @@ class _Experiment:
 
     def _record(self, row: FloatArray) -> None:
         self.writer.append(row)
-        self.window.push(row[_WINDOW_INDEX])
+        self.window.push(row[WINDOW_FROM_SAMPLE])
 
     def _event(self, t: float, kind: str, reason: str, details: dict[str, Any] | None = None):
         self.writer.event(t, kind, reason, details or {})
@@ -384,7 +383,7 @@ class _Experiment:
             return None
         # The model is the linearisation at hover: a window that strays far from it (a set-point
         # step to 10 deg, the take-off) would bias it (gravity adds a stiffness it lacks).
-        if np.any(np.abs(data[:, 3]) > self.pitch_range):
+        if np.any(np.abs(data[:, WINDOW_INDEX["pitch"]]) > self.pitch_range):
             return None
         return data
 
@@ -395,7 +394,7 @@ class _Experiment:
         n = window.shape[0]
         record = {
             "index": len(self.instances),
-            "window": [float(window[0, 0]), float(window[-1, 0])],
+            "window": [float(times(window)[0]), float(times(window)[-1])],
             "T_M": result.T_M,
             "T_C": result.T_C,
             "T": result.T(n, self.learner_config.ts),
@@ -437,7 +436,7 @@ class _Experiment:
             self.next_monitor = t + self.o.monitor_interval
             window = self._window_ready()
             if window is not None:
-                prepared = prepare_window(window[:, 1:3], window[:, 3:5], self.learner_config.ts)
+                prepared = prepare_window(voltages(window), angles(window), self.learner_config.ts)
                 rating = criterion_batch(prepared, np.array([tuple(sup.model)]))[0]
                 self._decide(t, sup.on_monitor(t, float(rating)))
         return not sup.evolving

@@ -5,7 +5,8 @@ of copying, no lock, no allocation); a learner process attached by name takes a 
 time-ordered :meth:`SharedWindow.snapshot` of the last rows whenever it starts an optimisation.
 
 Row columns (:data:`WINDOW_COLUMNS`): ``t`` (s), ``v_pitch``, ``v_yaw`` (V), ``pitch``, ``yaw``,
-``pitch_ref``, ``yaw_ref`` (rad), the data-file columns of DESIGN.md.
+``pitch_ref``, ``yaw_ref`` (rad), the columns of a data file
+(docs/file-formats.md) plus the references; :mod:`evoctl.schema` defines them.
 
 Consistency without locks (a seqlock per slot, the sequence being the row index): to push row
 i the writer first announces ``started = i + 1``, copies the row into slot ``i mod N``, then
@@ -39,20 +40,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError
-from evoctl.record.rundir import COLUMN_INDEX
 from evoctl.runtime.mailbox import _untrack
+from evoctl.schema import WINDOW_COLUMNS, WINDOW_FROM_SAMPLE, WINDOW_WIDTH
 
 __all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot", "decimate_rows"]
-
-WINDOW_COLUMNS = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
-"""Columns of a window row, in order."""
 
 DEFAULT_CAPACITY = 1000
 """Default window length N (samples): the paper's 10 s at Ts = 0.01 s."""
 
 _HEADER_BYTES = 32
-_NCOL = len(WINDOW_COLUMNS)
-_FROM_ROW = np.array([COLUMN_INDEX[c] for c in WINDOW_COLUMNS])
 
 
 class WindowSnapshot(NamedTuple):
@@ -82,20 +78,20 @@ class SharedWindow:
         self._owner = owner
         self._hdr = np.ndarray((4,), dtype=np.uint64, buffer=shm.buf, offset=0)
         cap = int(self._hdr[1])
-        if cap < 1 or shm.size < _HEADER_BYTES + 8 * _NCOL * cap:
+        if cap < 1 or shm.size < _HEADER_BYTES + 8 * WINDOW_WIDTH * cap:
             raise ConfigError(f"shared block {shm.name!r} is not a sample window")
         self._cap = cap
         self._ring = np.ndarray(
-            (cap, _NCOL), dtype=np.float64, buffer=shm.buf, offset=_HEADER_BYTES
+            (cap, WINDOW_WIDTH), dtype=np.float64, buffer=shm.buf, offset=_HEADER_BYTES
         )
-        self._copy = np.empty((cap, _NCOL), dtype=np.float64)
+        self._copy = np.empty((cap, WINDOW_WIDTH), dtype=np.float64)
 
     @classmethod
     def create(cls, capacity: int = DEFAULT_CAPACITY, *, name: str | None = None) -> SharedWindow:
         """Create a window of ``capacity`` rows (1 <= capacity <= 10**7)."""
         if not (isinstance(capacity, int) and 1 <= capacity <= 10**7):
             raise ConfigError(f"window capacity must be an int in [1, 1e7], got {capacity!r}")
-        size = _HEADER_BYTES + 8 * _NCOL * capacity
+        size = _HEADER_BYTES + 8 * WINDOW_WIDTH * capacity
         shm = shared_memory.SharedMemory(name=name, create=True, size=size)
         hdr = np.ndarray((4,), dtype=np.uint64, buffer=shm.buf)
         hdr[:] = 0
@@ -142,7 +138,7 @@ class SharedWindow:
         hdr = self._hdr
         c = int(hdr[0])
         hdr[2] = c + 1
-        np.take(row, _FROM_ROW, out=self._ring[c % self._cap])  # no temporary array
+        np.take(row, WINDOW_FROM_SAMPLE, out=self._ring[c % self._cap])  # no temporary array
         hdr[0] = c + 1
 
     def snapshot(self, max_rows: int | None = None, *, attempts: int = 16) -> WindowSnapshot:
@@ -176,7 +172,7 @@ class SharedWindow:
             if lo < c1 or c1 == 0:
                 idx = np.arange(lo, c1) % cap
                 return WindowSnapshot(lo, buf[idx])
-        return WindowSnapshot(int(hdr[0]), np.empty((0, _NCOL)))
+        return WindowSnapshot(int(hdr[0]), np.empty((0, WINDOW_WIDTH)))
 
     def close(self) -> None:
         """Detach from the block."""
