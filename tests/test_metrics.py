@@ -96,11 +96,14 @@ def test_itae_and_iae_closed_forms():
     t = np.linspace(0.0, 30.0, 300001)
     e = np.exp(-a * t)
     assert itae(t, e) == pytest.approx(1.0 / a**2, rel=1e-6)
-    assert iae(t, -e) == pytest.approx(1.0 / a, rel=1e-6)
-    # a linear integrand is integrated exactly by the trapezoid rule
+    # each sample holds over its period: the left rectangle rule exceeds the integral by
+    # dt/2 (e(0) - e(end)) (Euler-Maclaurin)
+    dt = t[1] - t[0]
+    assert iae(t, -e) == pytest.approx(1.0 / a + dt / 2.0, rel=1e-7)
+    # a constant held over 41 periods of 0.1 s: sum_k (0.1 k) 0.5 0.1 and 41 0.5 0.1
     t = np.linspace(5.0, 9.0, 41)
-    assert itae(t, np.full_like(t, -0.5)) == pytest.approx(0.5 * 4.0**2 / 2.0, rel=1e-12)
-    assert iae(t, np.full_like(t, -0.5)) == pytest.approx(2.0, rel=1e-12)
+    assert itae(t, np.full_like(t, -0.5)) == pytest.approx(0.005 * sum(range(41)), rel=1e-12)
+    assert iae(t, np.full_like(t, -0.5)) == pytest.approx(41 * 0.05, rel=1e-12)
 
 
 def test_itae_weights_time_since_first_sample():

@@ -1,4 +1,4 @@
-"""Performance metrics of sampled responses: step metrics, ITAE (eq. 9) and IAE.
+"""Performance metrics of sampled responses: step metrics, ITAE (eq. 9), IAE, per-segment metrics.
 
 The step metrics follow the definitions of python-control's ``step_info`` (and MATLAB's
 ``stepinfo``) on sampled data, generalised to a step that starts from a non-zero value: the step
@@ -14,6 +14,8 @@ System", eq. 9 (ITAE). python-control, ``control.step_info``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -146,13 +148,33 @@ def step_metrics(
     )
 
 
+def _held_sum(weighted: NDArray[np.float64], t: NDArray[np.float64]) -> float:
+    """Integral of sampled values held over each sample period (left rectangle rule).
+
+    Sample ``k`` holds over ``[t_k, t_{k+1})``, the last one over the spacing before it, so
+    that adjacent stretches of a run add up to the whole.
+    """
+    if t.size < 2:
+        return 0.0
+    dt = np.diff(t, append=2.0 * t[-1] - t[-2])
+    return float(np.sum(weighted * dt))
+
+
 def itae(t: ArrayLike, e: ArrayLike) -> float:
-    """Return the ITAE, the integral of ``(t - t[0]) |e(t)| dt`` (eq. 9), by the trapezoid rule.
+    """Return the ITAE, ``sum_k (t_k - t_0) |e_k| (t_{k+1} - t_k)`` (eq. 9).
+
+    The rule of every ITAE in evoctl (the tuning loop's fitness, the step experiments, the
+    run's summary and its report): each sample holds over its period, the left rectangle rule.
+    It is the sum eq. 9 is evaluated by on the model (``sum_k k Ts |e_k| Ts``), so that an
+    ITAE on the plant and one on the model can be set side by side; and since each period
+    belongs to exactly one sample, the segments of a run cover it without gaps or overlaps
+    (the trapezoid rule on each segment's samples would leave out one period per boundary).
 
     Parameters
     ----------
     t : array_like, shape (n,)
-        Sample times (s), strictly increasing; the time weight starts at ``t[0]``.
+        Sample times (s), strictly increasing; the time weight starts at ``t[0]``. The last
+        sample holds for the spacing before it.
     e : array_like, shape (n,)
         Error samples (e.g. rad).
 
@@ -162,11 +184,11 @@ def itae(t: ArrayLike, e: ArrayLike) -> float:
         ITAE (unit of e times s^2).
     """
     ta, ea = _series(t, e, "e")
-    return float(np.trapezoid((ta - ta[0]) * np.abs(ea), ta))
+    return _held_sum((ta - ta[0]) * np.abs(ea), ta)
 
 
 def iae(t: ArrayLike, e: ArrayLike) -> float:
-    """Return the IAE, the integral of ``|e(t)| dt``, by the trapezoid rule.
+    """Return the IAE, ``sum_k |e_k| (t_{k+1} - t_k)``, by the rule of :func:`itae`.
 
     Parameters
     ----------
@@ -181,7 +203,72 @@ def iae(t: ArrayLike, e: ArrayLike) -> float:
         IAE (unit of e times s).
     """
     ta, ea = _series(t, e, "e")
-    return float(np.trapezoid(np.abs(ea), ta))
+    return _held_sum(np.abs(ea), ta)
 
 
-__all__ = ["StepMetrics", "iae", "itae", "step_metrics"]
+@dataclass(frozen=True)
+class Segment:
+    """A stretch of a run between two scenario events, ``[t0, t1)``."""
+
+    name: str
+    """Unique within a run (the event and its time)."""
+    t0: float
+    """Start (s)."""
+    t1: float
+    """End (s), exclusive."""
+
+
+def segment_metrics(
+    t: ArrayLike,
+    error: ArrayLike,
+    parts: Sequence[Segment],
+    voltages: ArrayLike | None = None,
+) -> list[dict[str, float | str]]:
+    """ITAE, peak absolute error and mean ``|delta u|`` per segment and axis.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Sample times (s), evenly spaced.
+    error : array_like, shape (n, 2)
+        Tracking errors ``[pitch_ref - pitch, yaw_ref - yaw]`` (rad).
+    parts : sequence of Segment
+        The stretches, each ``[t0, t1)``.
+    voltages : array_like, shape (n, 2), optional
+        Voltages ``[v_pitch, v_yaw]`` (V) written at each sample, for ``mean_abs_du_*``.
+
+    Returns
+    -------
+    list of dict
+        One per segment: ``name, t0, t1``; ``itae_pitch, itae_yaw`` (rad s^2, the rule of
+        :func:`itae` with the time weight from the segment's start ``t0``);
+        ``max_abs_error_pitch_deg, max_abs_error_yaw_deg`` (deg); with ``voltages``,
+        ``mean_abs_du_pitch, mean_abs_du_yaw`` (V/sample: the mean of ``|u_k - u_{k-1}|`` over
+        the segment's samples, the first sample of the run having no predecessor). A segment
+        without samples has zeros.
+    """
+    ta = np.asarray(t, dtype=np.float64)
+    ea = np.abs(np.asarray(error, dtype=np.float64).reshape(-1, 2))
+    du = None
+    if voltages is not None:
+        va = np.asarray(voltages, dtype=np.float64).reshape(-1, 2)
+        du = np.vstack([np.full((min(1, va.shape[0]), 2), np.nan), np.abs(np.diff(va, axis=0))])
+    out: list[dict[str, float | str]] = []
+    for seg in parts:
+        mask = (ta >= seg.t0) & (ta < seg.t1)
+        row: dict[str, float | str] = {"name": seg.name, "t0": seg.t0, "t1": seg.t1}
+        tk = ta[mask]
+        for axis, column in (("pitch", 0), ("yaw", 1)):
+            e = ea[mask, column]
+            row[f"itae_{axis}"] = _held_sum((tk - seg.t0) * e, tk) if e.size else 0.0
+            row[f"max_abs_error_{axis}_deg"] = float(np.degrees(e.max())) if e.size else 0.0
+        if du is not None:
+            for axis, column in (("pitch", 0), ("yaw", 1)):
+                d = du[mask, column]
+                d = d[np.isfinite(d)]
+                row[f"mean_abs_du_{axis}"] = float(d.mean()) if d.size else 0.0
+        out.append(row)
+    return out
+
+
+__all__ = ["Segment", "StepMetrics", "iae", "itae", "segment_metrics", "step_metrics"]

@@ -78,7 +78,9 @@ def test_not_a_run_directory(tmp_path: Path) -> None:
 
 def test_baseline_follows_the_scenario() -> None:
     scenario = parse_scenario(scenario_doc(10.0), "fixture")
-    t, angles = simulate_baseline(scenario, get_params("quanser-2006"), TS, 1000)
+    run = simulate_baseline(scenario, get_params("quanser-2006"), TS, 1000)
+    t, angles = run.t, run.measured
+    assert run.voltages.shape == (1000, 2) and np.all(np.abs(run.voltages[:, 0]) <= 24.0)
     assert angles.shape == (1000, 2) and np.all(np.isfinite(angles))
     # Took off and tracks the 10 deg / 30 deg set points of t = 2.5 s before the push at 5 s.
     late = (t > 4.0) & (t < 5.0)

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import json
+import math
+from html.parser import HTMLParser
+
+import pytest
+
 from evoctl.record.export import export_run
 from evoctl.report.build import build_report
 from evoctl.runtime.run import RunOptions, run_experiment
@@ -17,17 +23,86 @@ FIGURES = (
     "loop_timing.png",
 )
 
+pytestmark = pytest.mark.slow
 
-def test_a_fast_run_reports_every_figure_and_exports(tmp_path):
-    run_dir = tmp_path / "run"
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("paper")
+    run_dir = root / "run"
     run_experiment(RunOptions(scenario=load_scenario("paper"), out=run_dir, seed=4, duration=70.0))
-    result = build_report(run_dir, tmp_path / "report")
+    return run_dir, build_report(run_dir, root / "report")
+
+
+def test_a_fast_run_reports_every_figure_and_exports(paper_run, tmp_path):
+    run_dir, result = paper_run
     html = result.html.read_text(encoding="utf-8")
     for name in FIGURES:
-        png = tmp_path / "report" / name
+        png = result.out_dir / name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert 10_000 < png.stat().st_size < 2_000_000
         assert name in html
     assert "paper" in html and "seed" in html
     for fmt in ("csv", "mat", "parquet"):
         assert all(p.is_file() for p in export_run(run_dir, fmt, out=tmp_path / fmt))
+
+
+class _Rows(HTMLParser):
+    """The cells of every table row of a page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.rows: list[list[str]] = []
+        self._cell: list[str] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "tr":
+            self.rows.append([])
+        elif tag in ("td", "th"):
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None and self.rows:
+            self.rows[-1].append("".join(self._cell))
+            self._cell = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+KEYS = (  # the summary's key and the significant digits the page shows
+    ("itae_pitch", 4),
+    ("itae_yaw", 4),
+    ("max_abs_error_pitch_deg", 3),
+    ("max_abs_error_yaw_deg", 3),
+    ("mean_abs_du_pitch", 3),
+    ("mean_abs_du_yaw", 3),
+)
+
+
+def test_summary_and_report_agree_on_every_segment(paper_run):
+    run_dir, result = paper_run
+    summary = json.loads((run_dir / "summary.json").read_text())
+    segs = summary["segments"]
+    names = [s["name"] for s in segs]
+    assert len(set(names)) == len(names) >= 5  # unique, one per scenario event time
+    parser = _Rows()
+    parser.feed(result.html.read_text(encoding="utf-8"))
+    by_name = {r[0]: r for r in parser.rows if r and r[0] in names}
+    assert set(by_name) == set(names)
+    for seg in segs:
+        cells = by_name[seg["name"]]
+        assert cells[1] == f"{seg['t0']:g} to {seg['t1']:g}"
+        run_cells = cells[2::2]  # run and LQR+I alternate after the name and the times
+        assert len(run_cells) == len(KEYS)
+        for (key, digits), cell in zip(KEYS, run_cells, strict=True):
+            value = seg[key]
+            assert math.isfinite(value) and value >= 0.0
+            # the very same number, rounded for the page (a 0.3 % difference shows at 4 digits)
+            assert cell == f"{value:.{digits}g}", (seg["name"], key)
+        base_cells = cells[3::2]
+        assert all(math.isfinite(float(c)) for c in base_cells)  # the baseline has its numbers
+    # the PID moves its voltages: mean |du| is positive somewhere on both axes
+    assert max(s["mean_abs_du_pitch"] for s in segs) > 0.0
+    assert max(s["mean_abs_du_yaw"] for s in segs) > 0.0

@@ -64,3 +64,32 @@ def test_no_latency_when_the_change_does_not_show():
     t = np.arange(0.0, 30.0, 0.01)
     error = np.full((t.size, 2), math.radians(0.05))
     assert adaptation_latencies(t, error, _scenario()) == [0.0]
+
+
+def test_segment_names_are_unique_when_events_repeat():
+    sc = parse_scenario(
+        {
+            "duration": 30.0,
+            "events": [
+                {"t": 5.0, "disturbance": {"axis": "pitch", "torque": 0.1, "duration": 0.5}},
+                {"t": 15.0, "disturbance": {"axis": "pitch", "torque": 0.1, "duration": 0.5}},
+            ],
+        },
+        "repeat",
+    )
+    names = [p.name for p in segments(sc, 30.0)]
+    assert len(set(names)) == len(names) == 3
+    assert names[1].endswith("at 5 s") and names[2].endswith("at 15 s")
+
+
+def test_mean_abs_du_counts_changes_within_each_segment():
+    t = np.arange(0.0, 30.0, 0.01)
+    volts = np.zeros((t.size, 2))
+    volts[:, 0] = np.where(np.arange(t.size) % 2 == 0, 1.0, -1.0)  # 2 V per sample, pitch only
+    volts[t >= 20.0, 0] = 3.0  # one step of 2 V at 20 s, then constant
+    rows = segment_metrics(t, np.zeros((t.size, 2)), segments(_scenario(), 30.0), volts)
+    assert rows[0]["mean_abs_du_pitch"] == pytest.approx(2.0)  # the first sample has none
+    assert rows[1]["mean_abs_du_pitch"] == pytest.approx(2.0)
+    # 1000 samples from 20 s: one change from -1 V (at 19.99 s) to 3 V, 999 without
+    assert rows[2]["mean_abs_du_pitch"] == pytest.approx(4.0 / 1000)
+    assert all(r["mean_abs_du_yaw"] == 0.0 for r in rows)

@@ -9,15 +9,14 @@ and the plant's numbers can be set side by side, and the PID beside Quanser's LQ
 
 References
 ----------
-PLANT.md (nonlinear equations, sensors, baseline); Tan, Cheong and Peng, eq. 9 (ITAE).
+docs/plant.md (nonlinear equations, sensors), docs/baseline.md (LQR+I); Tan, Cheong and Peng,
+eq. 9 (ITAE).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -26,18 +25,19 @@ from evoctl.control.lqr import LQRI
 from evoctl.control.pid import DecoupledPID, integral_state_for
 from evoctl.errors import ConfigError
 from evoctl.metrics import StepMetrics, step_metrics
-from evoctl.plants.heli2dof import DEFAULT_DT, Heli2DOF, HeliParams, hover_voltages
+from evoctl.metrics import itae as itae_of
+from evoctl.plants.drive import Controller, run_closed_loop
+from evoctl.plants.heli2dof import (
+    DEFAULT_DT,
+    THETA_MAX,
+    THETA_MIN,
+    Heli2DOF,
+    HeliParams,
+    hover_voltages,
+)
 from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 
 FloatArray = npt.NDArray[np.float64]
-
-
-class Controller(Protocol):
-    """What the experiment needs of a controller: one output per sample."""
-
-    def step(self, reference: Sequence[float], measurement: Sequence[float]) -> FloatArray:
-        """Return ``[V_p, V_y]`` (V) for the references and the reading of this sample."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -90,7 +90,7 @@ class ExperimentRun:
         Voltages the amplifiers applied over each sample (V).
     itae : float
         ``sum_k t_k (|e_p| / |pitch_step| + |e_y| / |yaw_step|) Ts`` on the true angles (axes
-        without a step are left out), as in the tuning scenario.
+        without a step are left out), as in the tuning scenario (:func:`evoctl.metrics.itae`).
     pitch, yaw : StepMetrics
         Step metrics of each axis relative to its reference (NaN entries for an axis without a
         step).
@@ -167,24 +167,16 @@ def run_step_experiment(
     plant = Heli2DOF(p, dt=dt, sensors=sensors, rng=rng, motor_lag_tau=motor_lag_tau)
     hover = tuple(hover_voltages(p))
     settle(controller, (hover[0], hover[1]))
-    meas = plant.reset(theta0=0.0)
-    zero = (0.0, 0.0)
-    for _ in range(int(round(ex.pre_roll / ex.ts))):
-        u = controller.step(zero, meas)
-        plant.step(u, ex.ts)
-        meas = plant.measure()
+    n0 = int(round(ex.pre_roll / ex.ts))
     n = ex.n_steps
     ref = (ex.pitch_step, ex.yaw_step)
-    states = np.empty((n, 4))
-    volts = np.empty((n, 2))
-    for k in range(n):
-        states[k] = plant.state
-        u = controller.step(ref, meas)
-        plant.step(u, ex.ts)
-        volts[k] = plant.applied_voltages
-        meas = plant.measure()
+    refs = np.zeros((n0 + n, 2))
+    refs[n0:] = ref
+    run = run_closed_loop(plant, controller, n0 + n, ex.ts, theta0=0.0, reference=refs)
+    states = run.states[n0:]
+    volts = run.voltages[n0:]
     t: FloatArray = np.arange(n, dtype=np.float64) * ex.ts
-    reference = np.tile(np.array(ref), (n, 1))
+    reference = run.reference[n0:]
     finite = bool(np.all(np.isfinite(states)))
     itae = 0.0
     metrics = []
@@ -195,8 +187,7 @@ def run_step_experiment(
             if step != 0.0:
                 itae = float("nan")
             continue
-        err = np.abs(step - states[:, axis]) / abs(step)
-        itae += float(np.sum(t * err) * ex.ts)
+        itae += itae_of(t, (step - states[:, axis]) / abs(step))
         metrics.append(step_metrics(t, states[:, axis], step, y_initial=0.0, y_final=step))
     stable = finite and _stable(t, states, ex, p)
     return ExperimentRun(
@@ -212,8 +203,6 @@ def run_step_experiment(
 
 
 def _stable(t: FloatArray, states: FloatArray, ex: StepExperiment, p: HeliParams) -> bool:
-    from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN
-
     if np.any(states[:, 0] <= THETA_MIN + 1e-9) or np.any(states[:, 0] >= THETA_MAX - 1e-9):
         return False
     last = t >= t[-1] - 1.0

@@ -43,12 +43,12 @@ from numpy.typing import NDArray
 
 from evoctl.control import _kernels
 from evoctl.errors import ConfigError
-from evoctl.plants.heli2dof import HeliParams
+from evoctl.plants.heli2dof import V_P_MAX, V_Y_MAX, HeliParams
 
-PITCH_LIMIT_V = 24.0
-"""Amplifier limit of the pitch motor, |V_p| <= 24 V (PLANT.md)."""
-YAW_LIMIT_V = 15.0
-"""Amplifier limit of the yaw motor, |V_y| <= 15 V (PLANT.md)."""
+PITCH_LIMIT_V = V_P_MAX
+"""Amplifier limit of the pitch motor, |V_p| <= 24 V (the plant's ``V_P_MAX``)."""
+YAW_LIMIT_V = V_Y_MAX
+"""Amplifier limit of the yaw motor, |V_y| <= 15 V (the plant's ``V_Y_MAX``)."""
 
 
 class PIDGains(NamedTuple):

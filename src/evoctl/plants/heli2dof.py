@@ -159,9 +159,11 @@ def validate_params(params: HeliParams) -> None:
             raise ConfigError(f"plant parameter {field} must be positive, got {value!r}")
 
 
-THETA_MIN = math.radians(-40.5)
+PITCH_STOP_DEG = 40.5
+"""Mechanical pitch stops at +-40.5 deg (Quanser 2 DOF helicopter user manual; docs/plant.md)."""
+THETA_MIN = math.radians(-PITCH_STOP_DEG)
 """Lower pitch stop and rest angle of the unpowered helicopter (rad)."""
-THETA_MAX = math.radians(40.5)
+THETA_MAX = math.radians(PITCH_STOP_DEG)
 """Upper pitch stop (rad)."""
 V_P_MAX = 24.0
 """Pitch amplifier limit, |V_p| <= 24 V (Quanser UPM-24-05)."""

@@ -31,13 +31,15 @@ from evoctl.control.lqr import quanser_lqri
 from evoctl.control.pid import DecoupledGains
 from evoctl.errors import EvoctlError
 from evoctl.ident.fit import empirical_frequency_response
-from evoctl.metrics import itae
+from evoctl.metrics import Segment, segment_metrics
 from evoctl.models import LinearModel, frequency_response, from_params, linear_model_at
 from evoctl.models import step_response as model_step_response
+from evoctl.plants.drive import ClosedLoopRun, run_closed_loop
 from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, Heli2DOF, HeliParams, get_params
 from evoctl.record.rundir import Run, read_run
 from evoctl.report import figures
 from evoctl.report.html import FigureEntry, Table, render_report
+from evoctl.runtime.metrics import segments
 from evoctl.runtime.scenario import (
     DisturbanceEvent,
     PlantEvent,
@@ -83,17 +85,6 @@ class ReportResult:
     """Every file written (figures and the page)."""
     warnings: tuple[str, ...]
     """Problems met (a run cut short, figures that could not be drawn)."""
-
-
-@dataclass(frozen=True)
-class Segment:
-    """A stretch of the scenario between two event times."""
-
-    name: str
-    t0: float
-    """Start (s)."""
-    t1: float
-    """End (s)."""
 
 
 # --- what ran ------------------------------------------------------------------------------
@@ -199,7 +190,8 @@ def _gains(obj: Any) -> DecoupledGains | None:
         return None
 
 
-def _segments(run: Run, scenario: Scenario | None, t_end: float) -> list[Segment]:
+def _segments(run: Run, scenario: Scenario | None, t_end: float, Ts: float) -> list[Segment]:
+    """Return the segments of summary.json, else the scenario's up to the last sample."""
     given = (run.summary or {}).get("segments") or []
     out = []
     for s in given:
@@ -209,28 +201,16 @@ def _segments(run: Run, scenario: Scenario | None, t_end: float) -> list[Segment
             continue
     if out:
         return out
+    end = t_end + Ts
     if scenario is None:
-        return [Segment("whole run", 0.0, t_end)]
-    kinds = {SetEvent: "set points", DisturbanceEvent: "disturbance", PlantEvent: "plant change"}
-    starts: list[tuple[float, str]] = [(0.0, "take-off")]
-    for e in scenario.events:
-        if e.t <= starts[-1][0] + 0.5:  # events close together make one segment
-            continue
-        starts.append((e.t, kinds[type(e)]))
-    end = min(t_end, scenario.duration)
-    for k, (t0, name) in enumerate(starts):
-        t1 = starts[k + 1][0] if k + 1 < len(starts) else end
-        if t0 < t1:
-            out.append(Segment(f"{k + 1}: {name}", t0, t1))
-    return out
+        return [Segment("whole run", 0.0, end)]
+    return segments(scenario, min(end, scenario.duration))
 
 
 # --- the LQR+I baseline on the run's scenario ------------------------------------------------
 
 
-def simulate_baseline(
-    scenario: Scenario, p0: HeliParams, Ts: float, n: int
-) -> tuple[FloatArray, FloatArray]:
+def simulate_baseline(scenario: Scenario, p0: HeliParams, Ts: float, n: int) -> ClosedLoopRun:
     """Quanser's LQR+I on the nonlinear plant through ``n`` samples of the scenario.
 
     Parameters
@@ -246,44 +226,21 @@ def simulate_baseline(
 
     Returns
     -------
-    t : ndarray, shape (n,)
-        Sample times (s).
-    angles : ndarray, shape (n, 2)
-        Measured ``[pitch, yaw]`` (rad) at each sample, from rest on the lower stop; the
-        identification excitation is left out.
+    ClosedLoopRun
+        From rest on the lower stop; the identification excitation is left out.
     """
-    ctrl = quanser_lqri(p0, Ts)
-    plant = Heli2DOF(p0)
-    meas = plant.reset(theta0=THETA_MIN)
-    plant_times = [e.t for e in scenario.events if isinstance(e, PlantEvent)]
-    angles = np.empty((n, 2))
-    t: FloatArray = np.arange(n, dtype=np.float64) * Ts
-    for k in range(n):
-        tk = float(t[k])
-        if plant_times and plant_times[0] <= tk + 1e-9:
-            plant_times.pop(0)
-            plant.set_params(_params_at(p0, scenario, tk))
-        plant.apply_disturbance(*scenario.disturbance_at(tk))
-        angles[k] = (meas.pitch, meas.yaw)
-        u = ctrl.step(scenario.reference_at(tk), meas)
-        plant.step(u, Ts)
-        meas = plant.measure()
-    return t, angles
-
-
-def _segment_metrics(
-    t: FloatArray, angles: FloatArray, refs: FloatArray, seg: Segment
-) -> tuple[float, float, float, float] | None:
-    sel = (t >= seg.t0) & (t < seg.t1)
-    if np.count_nonzero(sel) < 2:
-        return None
-    err = refs[sel] - angles[sel]
-    ts = t[sel]
-    return (
-        itae(ts, err[:, 0]),
-        itae(ts, err[:, 1]),
-        float(np.degrees(np.max(np.abs(err[:, 0])))),
-        float(np.degrees(np.max(np.abs(err[:, 1])))),
+    changes = [
+        (e.t, _params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
+    ]
+    return run_closed_loop(
+        Heli2DOF(p0),
+        quanser_lqri(p0, Ts),
+        n,
+        Ts,
+        theta0=THETA_MIN,
+        reference=scenario.reference_at,
+        disturbance=scenario.disturbance_at,
+        plant_changes=changes,
     )
 
 
@@ -423,7 +380,7 @@ def build_report(
     add("fig7_step.png", f"Open-loop step responses of {what}.", fig7)
 
     # The LQR+I baseline on the same scenario (simulated afresh for this report).
-    baseline: tuple[FloatArray, FloatArray] | None = None
+    baseline: ClosedLoopRun | None = None
     if scenario is not None and n >= 2:
         baseline = simulate_baseline(scenario, p0, Ts, n)
     dist_times = (
@@ -444,7 +401,7 @@ def build_report(
             (max(0.0, times[0] - before), min(t_end, times[-1] + after)) if times else (0.0, t_end)
         )
         sel = _window(t, t0, t1)
-        b = None if baseline is None else (baseline[0][sel], baseline[1][sel])
+        b = None if baseline is None else (baseline.t[sel], baseline.measured[sel])
         f = figures.disturbance_figure if kind == "d" else figures.setpoint_figure
         return f(t[sel], angles[sel], refs[sel], times, baseline=b)
 
@@ -542,7 +499,7 @@ def build_report(
 
     tables = [
         _timing_table(inst, config, Ts),
-        _tracking_table(run, scenario, t, angles, refs, baseline, t_end),
+        _tracking_table(_segments(run, scenario, t_end, Ts), t, angles, refs, volts, baseline),
         _params_table(p0, scenario),
         _budget_table(config),
     ]
@@ -666,54 +623,55 @@ def _timing_table(inst: list[dict[str, Any]], config: dict[str, Any], Ts: float)
     )
 
 
+_TRACKING_COLUMNS = (
+    ("itae_pitch", "ITAE pitch", "rad s^2", 4),
+    ("itae_yaw", "ITAE yaw", "rad s^2", 4),
+    ("max_abs_error_pitch_deg", "max |e| pitch", "deg", 3),
+    ("max_abs_error_yaw_deg", "max |e| yaw", "deg", 3),
+    ("mean_abs_du_pitch", "mean |du| pitch", "V/sample", 3),
+    ("mean_abs_du_yaw", "mean |du| yaw", "V/sample", 3),
+)
+"""The columns of the tracking table: metric key, label, unit, significant digits."""
+
+
 def _tracking_table(
-    run: Run,
-    scenario: Scenario | None,
+    parts: list[Segment],
     t: FloatArray,
     angles: FloatArray,
     refs: FloatArray,
-    baseline: tuple[FloatArray, FloatArray] | None,
-    t_end: float,
+    volts: FloatArray,
+    baseline: ClosedLoopRun | None,
 ) -> Table:
-    rows = []
-    for seg in _segments(run, scenario, t_end):
-        mine = _segment_metrics(t, angles, refs, seg)
-        if mine is None:
-            continue
-        base = None if baseline is None else _segment_metrics(baseline[0], baseline[1], refs, seg)
-        rows.append(
-            (
-                seg.name,
-                f"{seg.t0:g} to {seg.t1:g}",
-                _fmt(mine[0]),
-                _fmt(None if base is None else base[0]),
-                _fmt(mine[1]),
-                _fmt(None if base is None else base[1]),
-                _fmt(mine[2], 3),
-                _fmt(None if base is None else base[2], 3),
-                _fmt(mine[3], 3),
-                _fmt(None if base is None else base[3], 3),
-            )
+    mine = segment_metrics(t, refs - angles, parts, volts)
+    base = (
+        None
+        if baseline is None
+        else segment_metrics(
+            baseline.t, baseline.reference - baseline.measured, parts, baseline.voltages
         )
+    )
+    rows = []
+    for k, seg in enumerate(parts):
+        if not np.any((t >= seg.t0) & (t < seg.t1)):
+            continue
+        cells = [seg.name, f"{seg.t0:g} to {seg.t1:g}"]
+        for key, _, _, digits in _TRACKING_COLUMNS:
+            cells.append(_fmt(mine[k][key], digits))
+            cells.append(_fmt(None if base is None else base[k][key], digits))
+        rows.append(tuple(cells))
+    header = ["segment", "t (s)"]
+    for _, label, unit, _ in _TRACKING_COLUMNS:
+        header += [f"{label} run ({unit})", f"{label} LQR+I"]
     return Table(
         "Tracking per segment: evolved PID (run) vs. LQR+I baseline (same scenario)",
-        (
-            "segment",
-            "t (s)",
-            "ITAE pitch run (rad s^2)",
-            "ITAE pitch LQR+I",
-            "ITAE yaw run (rad s^2)",
-            "ITAE yaw LQR+I",
-            "max |e| pitch run (deg)",
-            "max |e| pitch LQR+I",
-            "max |e| yaw run (deg)",
-            "max |e| yaw LQR+I",
-        ),
+        tuple(header),
         tuple(rows),
-        "ITAE from each segment's start (trapezoid rule on the measured angles). The baseline "
-        "is Quanser's FF+LQR+I designed for the initial plant, simulated afresh on the nonlinear "
-        "plant through the run's set points, disturbances and plant changes, without the "
-        "identification excitation.",
+        "The numbers of summary.json (evoctl.metrics.segment_metrics): ITAE from each segment's "
+        "start (each sample held over its period, as eq. 9 is summed), on the measured angles; "
+        "mean |du| is the mean change of the voltage written from one sample to the next. The "
+        "baseline is Quanser's FF+LQR+I designed for the initial plant (docs/baseline.md), "
+        "simulated afresh on the nonlinear plant through the run's set points, disturbances and "
+        "plant changes, without the identification excitation.",
     )
 
 

@@ -1,35 +1,25 @@
-"""Tracking metrics of a recorded run: per-segment ITAE and peak errors, adaptation latency.
+"""A run's scenario as segments for the metrics, and the adaptation latency of plant changes.
 
 These are computed after the run from the sample log (time-major arrays), so they cost the loop
-nothing. A segment starts at a scenario event and ends at the next one; the adaptation latency of
-a plant change is how long the tracking error stays above its level before the change.
+nothing. A segment starts at a scenario event and ends at the next one; its numbers come from
+:func:`evoctl.metrics.segment_metrics` (the summary and the report use the same segments and the
+same function). The adaptation latency of a plant change is how long the tracking error stays
+above its level before the change.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from evoctl.metrics import Segment, segment_metrics
 from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["Segment", "adaptation_latencies", "segment_metrics", "segments"]
-
-
-@dataclass(frozen=True)
-class Segment:
-    """A part of the scenario between two events."""
-
-    name: str
-    t0: float
-    """Start (s)."""
-    t1: float
-    """End (s)."""
 
 
 def _event_name(event: SetEvent | DisturbanceEvent | PlantEvent) -> str:
@@ -57,7 +47,9 @@ def segments(scenario: Scenario, duration: float) -> list[Segment]:
     Returns
     -------
     list of Segment
-        In time order, covering ``[0, duration)`` without gaps.
+        In time order, covering ``[0, duration)`` without gaps. The first is named
+        ``takeoff``, the others by their events and start time (``set pitch 10 deg at 20 s``),
+        so that names are unique.
     """
     starts: list[tuple[float, str]] = [(0.0, "takeoff")]
     for event in scenario.events:
@@ -70,40 +62,10 @@ def segments(scenario: Scenario, duration: float) -> list[Segment]:
             continue
         starts.append((event.t, name))
     ends = [t for t, _ in starts[1:]] + [duration]
-    return [Segment(name, t0, t1) for (t0, name), t1 in zip(starts, ends, strict=True)]
-
-
-def segment_metrics(
-    t: FloatArray, error: FloatArray, parts: Sequence[Segment]
-) -> list[dict[str, float | str]]:
-    """ITAE (time from each segment's start) and peak absolute error per segment and axis.
-
-    Parameters
-    ----------
-    t : ndarray, shape (n,)
-        Sample times (s).
-    error : ndarray, shape (n, 2)
-        Tracking errors ``[pitch_ref - pitch, yaw_ref - yaw]`` (rad).
-    parts : sequence of Segment
-
-    Returns
-    -------
-    list of dict
-        ``name, t0, t1, itae_pitch, itae_yaw`` (rad s^2), ``max_abs_error_pitch_deg``,
-        ``max_abs_error_yaw_deg``.
-    """
-    out: list[dict[str, float | str]] = []
-    ts = float(np.median(np.diff(t))) if t.size > 1 else 0.0
-    for seg in parts:
-        mask = (t >= seg.t0) & (t < seg.t1)
-        row: dict[str, float | str] = {"name": seg.name, "t0": seg.t0, "t1": seg.t1}
-        for axis, column in (("pitch", 0), ("yaw", 1)):
-            e = np.abs(error[mask, column])
-            tau = t[mask] - seg.t0
-            row[f"itae_{axis}"] = float(np.sum(tau * e) * ts) if e.size else 0.0
-            row[f"max_abs_error_{axis}_deg"] = float(np.degrees(e.max())) if e.size else 0.0
-        out.append(row)
-    return out
+    return [
+        Segment(name if t0 == 0.0 else f"{name} at {t0:g} s", t0, t1)
+        for (t0, name), t1 in zip(starts, ends, strict=True)
+    ]
 
 
 def _smoothed(x: FloatArray, width: int) -> FloatArray:

@@ -628,7 +628,9 @@ class _Experiment:
             "model_replacements": self.n_replacements,
             "retunes": self.n_retunes,
             "adaptation_latency_s": adaptation_latencies(t, error, scenario),
-            "segments": segment_metrics(t, error, parts),
+            "segments": segment_metrics(
+                t, error, parts, np.column_stack([samples["v_pitch"], samples["v_yaw"]])
+            ),
             "final_model": _model_dict(self.supervisor.model),
             "final_gains": gains_to_dict(self.supervisor.gains),
             "wall_time_s": time.perf_counter() - self.wall0,

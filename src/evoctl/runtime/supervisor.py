@@ -46,6 +46,7 @@ from evoctl.control.tune import TuneResult
 from evoctl.errors import ConfigError
 from evoctl.ident.identify import IdentStep
 from evoctl.models.linear import LinearModel, check_model
+from evoctl.plants.heli2dof import PITCH_STOP_DEG
 
 __all__ = [
     "DEFAULT_REPLACE_IMPROVEMENT",
@@ -62,9 +63,6 @@ DEFAULT_REPLACE_IMPROVEMENT = 0.5
 has a determinant at least ``1 - exp(-0.5)`` = 39 % smaller on the same window. Smaller margins
 swap on the GA's noise (two models within 0.1-0.3 nat of each other predict alike); with 0.5 the
 loop still follows a 30 % drop of K_pp within tens of instances (tests/runtime)."""
-
-PITCH_STOP_DEG = 40.5
-"""Mechanical pitch stops, +-40.5 deg (PLANT.md)."""
 
 
 MAX_MODEL_STEP = 2.0
