@@ -106,3 +106,42 @@ def test_bad_format_and_bad_directory(tmp_path: Path) -> None:
         export_run(tmp_path, "xlsx")
     with pytest.raises(DataFileError, match="meta.json"):
         export_run(tmp_path / "nothing", "csv")
+
+
+def _python_csv(run, path: Path) -> None:
+    """The csv writer the export had before Arrow's: repr() of every float, row by row."""
+    import csv
+
+    cols = [run.samples[c] for c in SAMPLE_COLUMNS]
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(SAMPLE_COLUMNS)
+        for i in range(run.n_samples):
+            w.writerow(
+                [
+                    repr(float(col[i]))
+                    if name not in ("gains_version", "overrun", "controller")
+                    else str(col[i])
+                    for name, col in zip(SAMPLE_COLUMNS, cols, strict=True)
+                ]
+            )
+
+
+def test_csv_holds_what_the_python_writer_wrote(run_dir: Path, tmp_path: Path) -> None:
+    from evoctl.datafile import read_data
+
+    run = read_run(run_dir)
+    (new,) = [f for f in export_run(run_dir, "csv", tmp_path / "new") if f.name == "samples.csv"]
+    old = tmp_path / "old.csv"
+    _python_csv(run, old)
+    a, b = pd.read_csv(new), pd.read_csv(old)
+    assert list(a.columns) == list(b.columns) and len(a) == len(b) == run.n_samples
+    for c in a.columns:  # the same values, to the last bit
+        if a[c].dtype.kind == "f":
+            np.testing.assert_array_equal(a[c].to_numpy(), b[c].to_numpy())
+        else:
+            assert a[c].tolist() == b[c].tolist()
+    # evoctl's own data-file reader takes the export as identification data
+    da, db = read_data(new), read_data(old)
+    for c in CONTRACT:
+        np.testing.assert_array_equal(getattr(da, c), getattr(db, c))

@@ -2,25 +2,26 @@
 
 Files written into ``out`` (the run directory by default):
 
-- ``csv``: ``samples.csv`` (a header, the CONTRACT data-file columns ``t, v_pitch, v_yaw, pitch,
+- ``csv``: ``samples.csv`` (a header, the data-file columns ``t, v_pitch, v_yaw, pitch,
   yaw, pitch_ref, yaw_ref`` first, then the other sample columns) and ``events.csv`` (``t, kind,
   reason, details`` with ``details`` as JSON text);
 - ``mat``: ``run.mat`` (:func:`scipy.io.savemat`, MATLAB 5 format, opens in MATLAB and Octave):
-  one column vector (n, 1) per sample column with the CONTRACT names, ``controller`` as a cell
+  one column vector (n, 1) per sample column with the data-file names, ``controller`` as a cell
   of strings, ``events`` as an (n_events, 1) struct array with fields ``t, kind, reason,
   details`` (JSON text);
 - ``parquet``: ``samples.parquet`` and ``events.parquet`` (:mod:`pyarrow.parquet`).
 
-Floats are written with 17 significant digits in csv, so reading back gives the same values.
+In csv, each float is written as the shortest text that reads back to the same double (``0``,
+``0.01``, ``1e-05`` is ``0.00001``), ``nan`` for NaN; a header line names the columns; lines
+end in LF.
 
 References
 ----------
-DESIGN.md, CONTRACT: files (data files, run directory); docs/run-directory.md.
+docs/file-formats.md (data files); docs/run-directory.md.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 from pathlib import Path
@@ -28,6 +29,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 
 from evoctl.errors import ConfigError, DataFileError
@@ -48,34 +50,38 @@ def _details_text(details: Any) -> str:
     return json.dumps(details if details is not None else {}, sort_keys=False)
 
 
+def _samples_table(run: Run) -> pa.Table:
+    arrays = []
+    for name in SAMPLE_COLUMNS:
+        col = run.samples[name]
+        if name == "controller":
+            arrays.append(pa.array([str(c) for c in col], type=pa.string()))
+        elif name in _INT_COLS:
+            arrays.append(pa.array(np.asarray(col, dtype=np.int64)))
+        else:
+            arrays.append(pa.array(np.asarray(col, dtype=np.float64)))
+    return pa.Table.from_arrays(arrays, names=list(SAMPLE_COLUMNS))
+
+
+def _events_table(run: Run) -> pa.Table:
+    return pa.table(
+        {
+            "t": pa.array([float(e.get("t", float("nan"))) for e in run.events], pa.float64()),
+            "kind": pa.array([str(e.get("kind", "")) for e in run.events], pa.string()),
+            "reason": pa.array([str(e.get("reason", "")) for e in run.events], pa.string()),
+            "details": pa.array([_details_text(e.get("details")) for e in run.events], pa.string()),
+        }
+    )
+
+
 def _write_csv(run: Run, out: Path) -> list[Path]:
     samples = out / "samples.csv"
     events = out / "events.csv"
-    cols = [run.samples[c] for c in SAMPLE_COLUMNS]
-    with open(samples, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(SAMPLE_COLUMNS)
-        for i in range(run.n_samples):
-            w.writerow(
-                [
-                    repr(float(col[i]))
-                    if name not in _INT_COLS and name != "controller"
-                    else str(col[i])
-                    for name, col in zip(SAMPLE_COLUMNS, cols, strict=True)
-                ]
-            )
-    with open(events, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(_EVENT_FIELDS)
-        for ev in run.events:
-            w.writerow(
-                [
-                    repr(float(ev.get("t", float("nan")))),
-                    str(ev.get("kind", "")),
-                    str(ev.get("reason", "")),
-                    _details_text(ev.get("details")),
-                ]
-            )
+    # Arrow's writer formats each float by the shortest text that reads back to the same
+    # double, like repr(), at about 20x the speed of a Python loop. The sample columns need no
+    # quotes (numbers and the names pid/fallback); the events' JSON details do.
+    pcsv.write_csv(_samples_table(run), samples, pcsv.WriteOptions(quoting_style="none"))
+    pcsv.write_csv(_events_table(run), events, pcsv.WriteOptions(quoting_style="needed"))
     return [samples, events]
 
 
@@ -116,25 +122,8 @@ def _write_mat(run: Run, out: Path) -> list[Path]:
 def _write_parquet(run: Run, out: Path) -> list[Path]:
     samples = out / "samples.parquet"
     events = out / "events.parquet"
-    arrays = []
-    for name in SAMPLE_COLUMNS:
-        col = run.samples[name]
-        if name == "controller":
-            arrays.append(pa.array([str(c) for c in col], type=pa.string()))
-        elif name in _INT_COLS:
-            arrays.append(pa.array(np.asarray(col, dtype=np.int64)))
-        else:
-            arrays.append(pa.array(np.asarray(col, dtype=np.float64)))
-    pq.write_table(pa.Table.from_arrays(arrays, names=list(SAMPLE_COLUMNS)), samples)
-    ev_table = pa.table(
-        {
-            "t": pa.array([float(e.get("t", float("nan"))) for e in run.events], pa.float64()),
-            "kind": pa.array([str(e.get("kind", "")) for e in run.events], pa.string()),
-            "reason": pa.array([str(e.get("reason", "")) for e in run.events], pa.string()),
-            "details": pa.array([_details_text(e.get("details")) for e in run.events], pa.string()),
-        }
-    )
-    pq.write_table(ev_table, events)
+    pq.write_table(_samples_table(run), samples)
+    pq.write_table(_events_table(run), events)
     return [samples, events]
 
 
