@@ -13,7 +13,7 @@ Reported per case: steps, overruns (missed cycles), period p50, release jitter p
 and the per-phase execution times (read, compute, write). The last column is a host baseline
 taken right after each case under the same load: the jitter of a bare ``sleep_until`` loop
 (no plant, no PID, no recording), a poor man's cyclictest, which tells the host's share of the
-jitter from the software's. Goals (reliability.md G1 and the
+jitter from the software's. Goals (docs/safety.md, G1, and the
 issue): 100 Hz: 0 overruns, p99 jitter <= 200 us; 1 kHz: p99 <= 100 us, <= 1 overrun per
 100,000 steps.
 

@@ -208,7 +208,7 @@ def ga_store_fitness_oracle(fitness, start, values):
 
 
 def heli_rhs_oracle(x, u, params, tau=(0.0, 0.0)):
-    """[theta', psi', theta'', psi''] of PLANT.md's equations of motion, term by term."""
+    """[theta', psi', theta'', psi''] of docs/plant.md's equations of motion, term by term."""
     import math
 
     theta, _psi, theta_dot, psi_dot = (float(v) for v in x)

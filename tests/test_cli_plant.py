@@ -226,6 +226,7 @@ def test_simulate_missing_input_file_keeps_existing_output(
     assert out_path.read_text() == "keep me"
 
 
+@pytest.mark.slow
 def test_simulate_through_a_subprocess(tmp_path: Path) -> None:
     out_path = tmp_path / "takeoff.csv"
     proc = subprocess.run(

@@ -1,4 +1,4 @@
-"""CONTRACT data files: round trips and the errors that name file, column and row."""
+"""Data files: round trips and the errors that name file, column and row."""
 
 from __future__ import annotations
 

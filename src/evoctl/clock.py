@@ -18,7 +18,7 @@ Times are float seconds from an arbitrary origin (the clock's creation for
 References
 ----------
 ros2_control ``sleep_for_periodic_cycle`` (absolute schedule); CPython bpo-21302 (absolute
-``clock_nanosleep`` in ``time.sleep``); reliability.md sections 1.1 and 1.4.
+``clock_nanosleep`` in ``time.sleep``); docs/safety.md, G1 and G2.
 """
 
 from __future__ import annotations

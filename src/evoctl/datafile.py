@@ -1,4 +1,4 @@
-"""CONTRACT data files: sampled voltages and angles as csv (with a header) or MATLAB .mat.
+"""Data files: sampled voltages and angles as csv (with a header) or MATLAB .mat.
 
 Columns (csv) or variables (mat), by name: ``t`` (s), ``v_pitch``, ``v_yaw`` (V, motor voltages),
 ``pitch``, ``yaw`` (rad), and optionally ``pitch_ref``, ``yaw_ref`` (rad). Other columns are
@@ -16,7 +16,7 @@ files are not supported.
 
 References
 ----------
-DESIGN.md, "CONTRACT: files".
+docs/file-formats.md, "Data files".
 """
 
 from __future__ import annotations
@@ -204,7 +204,7 @@ def _suffix(path: Path) -> str:
 
 
 def read_data(path: str | os.PathLike[str], required: Iterable[str] = DATA_COLUMNS) -> DataTable:
-    """Read and validate a CONTRACT data file (csv or mat, chosen by the suffix).
+    """Read and validate a data file (csv or mat, chosen by the suffix).
 
     Parameters
     ----------

@@ -50,7 +50,7 @@ def test_tuned_gains_beat_the_lqr_baseline_on_itae(tuned, baseline):
 
 
 def test_baseline_reproduces_plant_md(baseline):
-    # PLANT.md: pitch overshoot about 15 %, 2 % settling about 6.6 s; yaw about 17 %, 7.8 s.
+    # docs/baseline.md: pitch overshoot 15.1 %, 2 % settling 6.74 s; yaw 16.0 %, 7.87 s.
     assert baseline.stable
     assert 10.0 < baseline.pitch.overshoot < 20.0 and 5.5 < baseline.pitch.settling_time < 8.0
     assert 12.0 < baseline.yaw.overshoot < 22.0 and 6.5 < baseline.yaw.settling_time < 9.0

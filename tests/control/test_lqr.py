@@ -1,4 +1,4 @@
-"""Quanser's FF+LQR+I baseline: the gain of PLANT.md, the control law, its limits."""
+"""Quanser's FF+LQR+I baseline: the gain of docs/baseline.md, the control law, its limits."""
 
 from __future__ import annotations
 
@@ -14,14 +14,14 @@ from evoctl.models.linear import from_params
 from evoctl.plants.heli2dof import HeliParams, hover_voltages
 from evoctl.plants.sensors import Measurement
 
-# PLANT.md, "Baseline to beat" (python-control lqr, Q = diag(200, 150, 100, 200, 50, 50), R = I).
+# docs/baseline.md (python-control lqr, Q = diag(200, 150, 100, 200, 50, 50), R = I).
 K_PLANT_MD = np.array(
     [[18.94, 1.98, 7.49, 1.53, 7.03, 0.77], [-2.22, 19.45, -0.45, 11.90, -0.77, 7.03]]
 )
 
 
 def test_gain_matches_plant_md():
-    # PLANT.md gives two decimals: 3 or 4 significant digits for every entry of magnitude >= 1,
+    # docs/baseline.md gives two decimals: 3 or 4 significant digits for each entry of size >= 1,
     # and 0.77 / -0.45 / -0.77 to two.
     k = lqr_gain(from_params(HeliParams()))
     assert k.shape == (2, 6)

@@ -44,7 +44,7 @@ def records():
 
 @pytest.fixture(scope="module")
 def off_nominal():
-    # Another unit: weaker motors, different damping (PLANT.md: real units differ a lot).
+    # Another unit: weaker motors, different damping (docs/plant.md: real units differ a lot).
     p = get_params(K_pp=0.204 * 0.6, K_yy=0.072 * 0.5, B_p=0.8 * 0.7, B_y=0.318 * 1.5)
     return [
         closed_loop_data(p, rng=np.random.default_rng(100 + s), noise_std=NOISE) for s in range(3)

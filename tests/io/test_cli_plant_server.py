@@ -26,6 +26,7 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return code, out, " ".join(err.split())
 
 
+@pytest.mark.slow
 def test_stops_by_itself_and_reports(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(["plant-server", "--port", "0", "--duration", "0.05"], capsys)
     assert code == 0
@@ -48,6 +49,7 @@ def test_bad_options(argv: list[str], pattern: str, capsys: pytest.CaptureFixtur
     assert code == 2 and pattern in err and "served" not in out
 
 
+@pytest.mark.slow
 def test_subprocess_server_flies_and_stops_on_interrupt() -> None:
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "200"}
     proc = subprocess.Popen(

@@ -107,6 +107,7 @@ def test_fly_over_the_network(running_no_trip: RunningServer) -> None:
     assert running.server.held_voltage == (0.0, 0.0)
 
 
+@pytest.mark.slow
 def test_watchdog_trip_reaches_the_client(running: RunningServer) -> None:
     io = _client(running.server, stale_periods=STALE)
     io.open()

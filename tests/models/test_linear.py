@@ -15,7 +15,7 @@ from evoctl.models import (
 )
 from evoctl.plants.heli2dof import HeliParams, get_params
 
-# PLANT.md, "Linear model" (computed from the quanser-2006 preset, 4 significant digits).
+# docs/plant.md, "Linear model" (computed from the quanser-2006 preset, 4 significant digits).
 REFERENCE = {
     "k11": 2.3613,
     "k12": 0.07871,
@@ -90,7 +90,7 @@ def test_augmented_adds_the_integrals_of_the_angles():
 
 
 def test_augmented_gives_plant_md_lqr_gain():
-    # PLANT.md, baseline: LQR on the augmented model, Q = diag(200, 150, 100, 200, 50, 50), R = I.
+    # docs/baseline.md: LQR on the augmented model, Q = diag(200, 150, 100, 200, 50, 50), R = I.
     a_a, b_a, _, _ = augmented(from_params(HeliParams()))
     k, _, _ = control.lqr(a_a, b_a, np.diag([200.0, 150, 100, 200, 50, 50]), np.eye(2))
     ref = [[18.94, 1.98, 7.49, 1.53, 7.03, 0.77], [-2.22, 19.45, -0.45, 11.90, -0.77, 7.03]]

@@ -18,7 +18,7 @@ PARAMS = get_params("quanser-2006")
 
 
 def _analytic(p, theta, psi_dot):
-    """Trim voltages and A, B of PLANT.md's equations at [theta, 0, 0, psi_dot], by hand."""
+    """Trim voltages and A, B of docs/plant.md's equations at [theta, 0, 0, psi_dot], by hand."""
     ml = p.m_heli * p.l_cm
     ml2 = ml * p.l_cm
     s, c = math.sin(theta), math.cos(theta)

@@ -35,7 +35,7 @@ def agrees(value: float, published: str) -> bool:
     return abs(value - float(published)) <= 0.5 * 10.0**-decimals * (1 + 1e-9)
 
 
-# --- reference values (PLANT.md, "Linear model" and "Default parameters") ----------------------
+# --- reference values (docs/plant.md, "Linear model" and "Parameters") ----------------------
 
 
 @pytest.mark.parametrize(

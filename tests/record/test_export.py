@@ -16,7 +16,7 @@ from evoctl.record import SAMPLE_COLUMNS, read_run
 from evoctl.record.export import export_run
 from tests.report.rundata import make_run
 
-CONTRACT = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
+DATA_FILE_COLUMNS = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +46,7 @@ def test_csv_round_trip(run_dir: Path, tmp_path: Path) -> None:
     files = export_run(run_dir, "csv", tmp_path)
     assert [f.name for f in files] == ["samples.csv", "events.csv"]
     df = pd.read_csv(files[0])
-    assert tuple(df.columns[: len(CONTRACT)]) == CONTRACT
+    assert tuple(df.columns[: len(DATA_FILE_COLUMNS)]) == DATA_FILE_COLUMNS
     assert tuple(df.columns) == SAMPLE_COLUMNS
     _check_samples(run.samples, {c: df[c].to_numpy() for c in df.columns})
     ev = pd.read_csv(files[1], keep_default_na=False)
@@ -69,7 +69,7 @@ def test_mat_round_trip(run_dir: Path, tmp_path: Path) -> None:
     (path,) = export_run(run_dir, "mat", tmp_path)
     mat = scipy.io.loadmat(path)
     n = run.n_samples
-    for name in CONTRACT:
+    for name in DATA_FILE_COLUMNS:
         assert mat[name].shape == (n, 1), name
     got = {c: mat[c].ravel() for c in SAMPLE_COLUMNS if c != "controller"}
     got["controller"] = np.array([str(c[0]) for c in mat["controller"].ravel()])
@@ -143,5 +143,5 @@ def test_csv_holds_what_the_python_writer_wrote(run_dir: Path, tmp_path: Path) -
             assert a[c].tolist() == b[c].tolist()
     # evoctl's own data-file reader takes the export as identification data
     da, db = read_data(new), read_data(old)
-    for c in CONTRACT:
+    for c in DATA_FILE_COLUMNS:
         np.testing.assert_array_equal(getattr(da, c), getattr(db, c))

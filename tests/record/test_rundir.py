@@ -134,6 +134,7 @@ WRITER = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
     d = tmp_path / "killed"
     proc = subprocess.Popen(

@@ -119,6 +119,7 @@ def test_learner_follows_a_30_percent_drop_of_kpp() -> None:
     print(f"k11 within 10 % after {reached} instances")  # noqa: T201 (shown with -s)
 
 
+@pytest.mark.slow
 def test_learner_process_returns_results_and_survives_a_kill(data: np.ndarray) -> None:
     win = SharedWindow.create(1000)
     try:
@@ -157,6 +158,7 @@ def test_learner_process_returns_results_and_survives_a_kill(data: np.ndarray) -
         win.unlink()
 
 
+@pytest.mark.slow
 def test_learner_process_restarts_a_hung_worker(data: np.ndarray) -> None:
     win = SharedWindow.create(1000)
     try:

@@ -184,6 +184,7 @@ def test_invalid_arguments():
         ControlLoop(FakeIO(clock), _pid(), clock).run()
 
 
+@pytest.mark.slow
 def test_realtime_100hz_reports_sane_statistics():
     clock = MonotonicClock()
     io = FakeIO(SimClock())  # the fake's own clock only stamps samples

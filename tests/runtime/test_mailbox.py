@@ -101,6 +101,7 @@ def _mailbox_writer(name: str) -> None:
     box.close()
 
 
+@pytest.mark.slow
 def test_shared_mailbox_consistent_under_a_concurrent_writer_process():
     box = SharedMailbox.create(PAYLOAD)
     ctx = mp.get_context("fork")

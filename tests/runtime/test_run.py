@@ -118,6 +118,7 @@ def test_an_existing_run_directory_is_refused(tmp_path):
         run_experiment(RunOptions(scenario=load_scenario("takeoff"), out=tmp_path / "x"))
 
 
+@pytest.mark.slow
 def test_realtime_run_reports_deadline_statistics(tmp_path):
     out = tmp_path / "rt"
     summary = run_experiment(
@@ -156,6 +157,7 @@ def test_a_push_beyond_the_envelope_hands_over_to_the_fallback_and_back(tmp_path
     assert np.max(np.abs(pitch)) < 38.0  # never driven onto a stop
 
 
+@pytest.mark.slow
 def test_a_learner_killed_mid_run_is_restarted_and_the_loop_goes_on(tmp_path):
     import multiprocessing
 
@@ -181,6 +183,7 @@ def test_a_learner_killed_mid_run_is_restarted_and_the_loop_goes_on(tmp_path):
     assert summary["loop"]["overruns"] < 100
 
 
+@pytest.mark.slow
 def test_a_1khz_loop_feeds_the_learner_at_its_own_rate(tmp_path):
     out = tmp_path / "khz"
     summary = run_experiment(

@@ -64,6 +64,7 @@ def _window_writer(name: str) -> None:
     w.close()
 
 
+@pytest.mark.slow
 def test_consistent_copies_under_a_concurrent_writer_process():
     w = SharedWindow.create(CAP)
     ctx = mp.get_context("fork")

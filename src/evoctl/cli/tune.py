@@ -41,7 +41,7 @@ def _metrics_dict(m: Any) -> dict[str, float | None]:
 
 @app.command("tune")
 def tune_command(
-    model: str = typer.Option(..., "--model", help="Linear model JSON file (CONTRACT format)."),
+    model: str = typer.Option(..., "--model", help="Linear model JSON file."),
     seed: int = typer.Option(0, "--seed", help="Seed of the genetic algorithm."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object on stdout."),
     validate: bool = typer.Option(

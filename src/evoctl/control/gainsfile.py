@@ -1,4 +1,4 @@
-"""Read and write the PID gains JSON file (DESIGN.md, CONTRACT: files).
+"""Read and write the PID gains JSON file (docs/file-formats.md).
 
 Format: ``{"form": "ideal", "pitch": {"kp", "ki", "kd"}, "yaw": {"kp", "ki", "kd"}}`` with the
 gains of the paper's eq. 6, ``u = kp (e + ki z + kd (e(k) - e(k-1)) / T)``. Unknown keys are

@@ -63,7 +63,7 @@ class PIDGains(NamedTuple):
 
 
 class DecoupledGains(NamedTuple):
-    """Gains of the paper's two decoupled PID loops (the PID gains JSON file of DESIGN.md)."""
+    """Gains of the paper's two decoupled PID loops (a gains file, docs/file-formats.md)."""
 
     pitch: PIDGains
     """Pitch loop: pitch error -> V_p."""

@@ -16,7 +16,7 @@ The result names every failed check, so that a supervisor can log why it kept th
 
 References
 ----------
-shared/references/reliability.md, section 2.2 (epsilon-hysteresis switching, Morse, Mayne and
+docs/safety.md, G9 (epsilon-hysteresis switching, Morse, Mayne and
 Goodwin) and 2.3 (model-based checks before a controller goes live: discrete closed-loop poles
 with a margin). Tan, Cheong and Peng, eq. 6-8 (the discrete PID whose loop is checked).
 """

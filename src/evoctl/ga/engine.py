@@ -10,7 +10,7 @@ caller's generator, so the engine adds a few microseconds per generation to the 
 References
 ----------
 .. [1] K. C. Tan, C. Y. Cheong and Y. Peng, "A Genetic Approach for Real-Time Identification and
-   Control of a Helicopter System", section 3.4 and Table 1 (shared/PAPER.md).
+   Control of a Helicopter System", section 3.4 and Table 1.
 .. [2] W. K. Lennon and K. M. Passino, "Genetic adaptive identification and control",
    Engineering Applications of Artificial Intelligence 12(2), 1999, pp. 185-200; and
    "Intelligent control for brake systems", IEEE Trans. Control Systems Technology 7(2), 1999

@@ -49,7 +49,7 @@ turns every encoder count (1.5 mrad) into a voltage step of ``kp kd / Ts`` times
 
 
 class IdentData(NamedTuple):
-    """A closed-loop identification record (the CONTRACT data-file columns and the truth)."""
+    """A closed-loop identification record (the data-file columns and the truth)."""
 
     t: FloatArray
     """Sample times (n,) (s), from 0."""
@@ -67,7 +67,7 @@ class IdentData(NamedTuple):
     """Physical parameters of the simulated plant."""
 
     def as_table(self) -> DataTable:
-        """Return the record as a CONTRACT data table (for :func:`evoctl.datafile.write_data`)."""
+        """Return the record as a data table (for :func:`evoctl.datafile.write_data`)."""
         return DataTable(
             t=self.t,
             v_pitch=self.u[:, 0],

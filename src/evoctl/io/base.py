@@ -31,8 +31,8 @@ Every written command is validated here, once, for every implementation
 References
 ----------
 httpx ``BaseTransport`` (a one-method seam with a mock); Quanser HIL API (``hil_write_analog``,
-watchdog expiration state 0 V); reliability.md goals G5 and G12 (a NaN never reaches an
-actuator; a lost link latches a safe state); DESIGN.md, "Layers and processes".
+watchdog expiration state 0 V); docs/safety.md, G5 and G12 (a NaN never reaches an
+actuator; a lost link latches a safe state); docs/architecture.md, "Layers".
 """
 
 from __future__ import annotations

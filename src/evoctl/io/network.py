@@ -10,7 +10,7 @@ counted, never used.
 
 References
 ----------
-reliability.md goals G6 (dropout within 3 T) and G12 (latched safe state on loss of
+docs/safety.md, G6 (dropout within 3 T) and G12 (latched safe state on loss of
 communication); Quanser HIL watchdog; :mod:`evoctl.io.protocol` (the datagrams).
 """
 

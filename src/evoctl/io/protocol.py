@@ -37,7 +37,7 @@ knows the layout.
 References
 ----------
 Quanser QUARC HIL watchdog (the ``ST_WATCHDOG`` status); MAVLink 2 framing (magic, CRC,
-sequence numbers); reliability.md section 3 ("Malicious or accidental input") and goal G12.
+sequence numbers); docs/safety.md, G6 and G12.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A recorded data file behind the plant I/O seam, for tests and offline development.
 
-:class:`ReplayIO` plays the angles of a data file (CONTRACT columns ``t``, ``pitch``, ``yaw``)
+:class:`ReplayIO` plays the angles of a data file (columns ``t``, ``pitch``, ``yaw``)
 back on a clock: a read at ``t_open + s`` returns the last recorded row at or before
 ``t[0] + s``. The rates are backward differences of the recorded angles (the file holds no
 rates). Written commands do not act on anything; they are kept, with their times, so a test can
@@ -9,7 +9,7 @@ recording raises :class:`~evoctl.errors.PlantIOError` (the run cannot go on).
 
 References
 ----------
-DESIGN.md, "CONTRACT: files" (data files); :mod:`evoctl.datafile`.
+docs/file-formats.md (data files); :mod:`evoctl.datafile`.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ last ``CMD_RESET``, and commands from elsewhere are counted and dropped.
 References
 ----------
 Quanser QUARC ``hil_watchdog_block`` and ``HIL.watchdog_set_analog_expiration_state``;
-ArduCopter ``failsafe.cpp`` (a check independent of the main loop); reliability.md goals G4
+ArduCopter ``failsafe.cpp`` (a check independent of the main loop); docs/safety.md, G4
 and G14.
 """
 

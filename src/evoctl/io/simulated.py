@@ -8,7 +8,7 @@ caller is, and make a run on a :class:`~evoctl.clock.SimClock` exactly reproduci
 
 References
 ----------
-DESIGN.md, "Layers and processes" (sim in-process); PLANT.md, "Signals and conventions".
+docs/architecture.md, "Layers" (sim in-process); docs/plant.md, "Signals and conventions".
 """
 
 from __future__ import annotations

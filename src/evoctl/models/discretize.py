@@ -6,7 +6,7 @@ same as ``control.c2d(sys, Ts, "zoh")`` or ``scipy.signal.cont2discrete``, from 
 
 References
 ----------
-PAPER.md section 3.2, equation 3 (the model ``G(Theta, q)`` in the forward shift operator, sampled
+Tan, Cheong and Peng, section 3.2, eq. 3 (the model ``G(Theta, q)`` in the shift operator, sampled
 at ``Ts``).
 """
 

@@ -12,7 +12,7 @@ References
 ----------
 Quanser, ``HELI_2D_ABCD_eqns.m`` (2005-2006): A, B of the linearisation at theta = 0 with gravity
 cancelled; ``d_heli_2d_lqr_i.m``: the augmented model with the integrals of the pitch and yaw
-angles. PAPER.md section 3.2 (the structure whose k11..k22 the identification loop evolves).
+angles. Tan, Cheong and Peng, 3.2 (the structure whose k11..k22 the identification evolves).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ AUGMENTED_STATE_NAMES = (*STATE_NAMES, "d", "z")
 
 
 class LinearModel(NamedTuple):
-    """Parameters of the linear helicopter model (PLANT.md, "Linear model").
+    """Parameters of the linear helicopter model (docs/plant.md, "Linear model").
 
     The field order is the column order of the batch representation: a population of models is a
     float64 array of shape (P, 6) with columns ``[k11, k12, k21, k22, a_p, a_y]``.
@@ -106,7 +106,7 @@ def from_params(params: HeliParams) -> LinearModel:
 
     References
     ----------
-    Quanser, ``HELI_2D_ABCD_eqns.m``; PLANT.md, "Linear model".
+    Quanser, ``HELI_2D_ABCD_eqns.m``; docs/plant.md, "Linear model".
     """
     validate_params(params)
     ml2 = params.m_heli * params.l_cm**2
@@ -140,7 +140,7 @@ def state_space(model: LinearModel) -> tuple[FloatArray, FloatArray, FloatArray,
 
     References
     ----------
-    Quanser, ``HELI_2D_ABCD_eqns.m``; PLANT.md, "Linear model".
+    Quanser, ``HELI_2D_ABCD_eqns.m``; docs/plant.md, "Linear model".
     """
     m = check_model(model)
     a = np.zeros((4, 4))
@@ -178,7 +178,7 @@ def augmented(model: LinearModel) -> tuple[FloatArray, FloatArray, FloatArray, F
 
     References
     ----------
-    PAPER.md section 3.2 (the augmented model, states d and z); Quanser, ``d_heli_2d_lqr_i.m``.
+    Tan, Cheong and Peng, 3.2 (augmented model, states d and z); Quanser, ``d_heli_2d_lqr_i.m``.
     """
     a, b, _, _ = state_space(model)
     a_a = np.zeros((6, 6))

@@ -7,7 +7,7 @@ the A, B of the local linear model. At theta = 0 they are the analytic A, B of
 
 References
 ----------
-PLANT.md, "Nonlinear equations of motion" and "Linear model"; Quanser, ``HELI_2D_ABCD_eqns.m``.
+docs/plant.md, "Nonlinear equations of motion" and "Linear model"; Quanser, ``HELI_2D_ABCD_eqns.m``.
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ def linearize(
 
     References
     ----------
-    PLANT.md, "Nonlinear equations of motion"; Quanser, ``HELI_2D_ABCD_eqns.m`` (the case
+    docs/plant.md, "Nonlinear equations of motion"; Quanser, ``HELI_2D_ABCD_eqns.m`` (the case
     theta = 0).
     """
     validate_params(params)

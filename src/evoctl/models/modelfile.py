@@ -1,4 +1,4 @@
-"""Read and write the linear model JSON file (CONTRACT: files, "Linear model JSON").
+"""Read and write the linear model JSON file (docs/file-formats.md, "Linear model").
 
 The file is one JSON object::
 
@@ -38,7 +38,7 @@ class ModelRecord(NamedTuple):
 
 
 def model_to_dict(record: ModelRecord) -> dict[str, Any]:
-    """Return the JSON object of a model file, keys in CONTRACT order.
+    """Return the JSON object of a model file, keys in the documented order.
 
     Parameters
     ----------
@@ -84,7 +84,7 @@ def model_from_dict(data: Any, *, source: str = "linear model") -> ModelRecord:
     Parameters
     ----------
     data : Any
-        The decoded JSON value; it must be an object with the CONTRACT fields.
+        The decoded JSON value; it must be an object with the fields of docs/file-formats.md.
     source : str, optional
         Name of the origin (e.g. the file path) for error messages.
 

@@ -6,7 +6,7 @@ Each axis is ``k / (s (s + a))`` in continuous time; its zero-order-hold equival
 
 References
 ----------
-PLANT.md, "Linear model" (the transfer functions); PAPER.md section 3.2.
+docs/plant.md, "Linear model" (the transfer functions); Tan, Cheong and Peng, section 3.2.
 """
 
 from __future__ import annotations

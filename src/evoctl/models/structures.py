@@ -6,7 +6,7 @@ the parameters that the structure does not evolve taken from a fixed model.
 
 References
 ----------
-PAPER.md section 3.2: "k11, k12, k21, k22 are the unknown parameters to be evolved by the genetic
+Tan, Cheong, Peng, 3.2: "k11, k12, k21, k22 are the unknown parameters to be evolved by the genetic
 identification loop" (structure ``paper``); ``extended`` also evolves the damping rates.
 """
 

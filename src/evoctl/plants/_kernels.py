@@ -25,7 +25,7 @@ Array layouts (all float64):
 
 References
 ----------
-PLANT.md, "Nonlinear equations of motion"; Quanser, ``setup_heli_2d_configuration.m`` (2005-2006).
+docs/plant.md, "Nonlinear equations of motion"; Quanser, ``setup_heli_2d_configuration.m`` (2006).
 """
 
 from __future__ import annotations

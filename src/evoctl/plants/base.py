@@ -8,7 +8,7 @@ The test suite runs it over every plant implementation and configuration.
 
 References
 ----------
-DESIGN.md, "Conventions" (a NaN never reaches an actuator) and "Layers"; PLANT.md, "Signals and
+docs/architecture.md, "Conventions ..." and "Layers"; docs/plant.md, "Signals and
 conventions" (signs, stops, amplifier limits).
 """
 
@@ -124,7 +124,7 @@ def check_plant(plant: Plant, *, ts: float = 0.01) -> None:
 
     References
     ----------
-    Gymnasium, ``gymnasium.utils.env_checker.check_env`` (the pattern); PLANT.md, "Signals and
+    Gymnasium, ``gymnasium.utils.env_checker.check_env`` (the pattern); docs/plant.md, "Signals and
     conventions".
     """
     if not isinstance(plant, Plant):

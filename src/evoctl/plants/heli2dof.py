@@ -1,7 +1,7 @@
 """The Quanser 2 DOF helicopter: parameters, nonlinear equations of motion and the simulator.
 
 State ``x = [theta, psi, theta_dot, psi_dot]`` (rad, rad/s, nose up and yaw positive as in
-PLANT.md), input ``u = [V_p, V_y]`` (V, pitch and yaw motor), disturbance ``tau = [tau_p, tau_y]``
+docs/plant.md), input ``u = [V_p, V_y]`` (V, the two motors), disturbance ``tau = [tau_p, tau_y]``
 (N m). With ``J_Tp = J_eq_p + m l^2`` and ``J_Ty(theta) = J_eq_y + m l^2 cos^2(theta)``::
 
     J_Tp theta''      = K_pp V_p + K_py V_y - B_p theta' - m g l cos(theta)
@@ -20,7 +20,7 @@ helicopter off.
 References
 ----------
 Quanser, ``setup_heli_2d_configuration.m`` and ``HELI_2D_ABCD_eqns.m`` (2005-2006), as collected in
-``shared/PLANT.md``; Patel, Deb, Modi, Shah, "Adaptive backstepping control scheme with integral
+docs/plant.md; Patel, Deb, Modi, Shah, "Adaptive backstepping control scheme with integral
 action for Quanser 2-DOF helicopter" (2017) for the Euler-Lagrange equations.
 """
 
@@ -89,12 +89,12 @@ PRESETS: dict[str, HeliParams] = {
         l_cm=0.0465,
     ),
 }
-"""Named parameter sets; ``quanser-2006`` is the default (PLANT.md).
+"""Named parameter sets; ``quanser-2006`` is the default (docs/plant.md).
 
 ``reidentified`` is illustrative, not a measured unit: a rig whose thrust and damping constants are
 four times smaller than Quanser's and whose centre of mass sits four times closer to the pivot
 (a counterweighted unit), so that it still hovers near 12.5 V. It stands for the re-identified lab
-units of PLANT.md, to exercise on-line identification against a plant far from the nominal model.
+units of docs/plant.md, to exercise on-line identification on a plant far from the nominal model.
 """
 
 DEFAULT_PRESET = "quanser-2006"
@@ -217,7 +217,7 @@ def derivatives(
 
     References
     ----------
-    PLANT.md, "Nonlinear equations of motion"; Patel et al. (2017), equations of motion.
+    docs/plant.md, "Nonlinear equations of motion"; Patel et al. (2017), equations of motion.
     """
     xa = _vector(x, 4, "x")
     ua = _vector(u, 2, "u")
@@ -264,7 +264,7 @@ def hover_voltages(params: HeliParams, theta: float = 0.0) -> HoverVoltages:
 
     References
     ----------
-    PLANT.md, "Default parameters" (hover at theta = 0).
+    docs/plant.md, "Hover voltages".
     """
     validate_params(params)
     if not math.isfinite(theta):
@@ -379,7 +379,7 @@ def simulate(
 
     References
     ----------
-    PLANT.md, "Nonlinear equations of motion" and "Signals and conventions".
+    docs/plant.md, "Nonlinear equations of motion" and "Signals and conventions".
     """
     cfg = _config_array(dt, motor_lag_tau)
     # Fresh, writeable copies: numba would compile read-only arrays as a separate type.
@@ -465,7 +465,7 @@ class Heli2DOF:
 
     References
     ----------
-    PLANT.md; Quanser, ``setup_heli_2d_configuration.m``, ``setup_lab_heli_2d.m`` (2005-2006).
+    docs/plant.md; Quanser, ``setup_heli_2d_configuration.m``, ``setup_lab_heli_2d.m`` (2005-2006).
     """
 
     def __init__(

@@ -16,7 +16,7 @@ noise is added after quantisation (electrical and vibration noise of the measure
 References
 ----------
 Quanser, ``setup_heli_2d_configuration.m`` (encoder resolutions, ``K_EC_P``, ``K_EC_Y``) and
-``setup_lab_heli_2d.m`` (velocity filter ``wcf``, ``zetaf``), 2005-2006; PLANT.md, "Signals and
+``setup_lab_heli_2d.m`` (velocity filter ``wcf``, ``zetaf``), 2005-2006; docs/plant.md, "Signals and
 conventions".
 """
 

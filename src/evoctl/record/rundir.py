@@ -1,4 +1,4 @@
-"""The run directory (DESIGN.md, CONTRACT: files): write it during a run, read it back afterwards.
+"""The run directory (docs/run-directory.md): write it during a run, read it back afterwards.
 
 Layout::
 
@@ -22,7 +22,7 @@ but for ``gains_version`` and ``overrun`` (int64) and ``controller`` (``"pid"`` 
 
 References
 ----------
-reliability.md section 4 (ULog, MCAP, Parquet footer, Arrow IPC) and goal G15.
+docs/safety.md, G15 (ULog, MCAP, Parquet footer, Arrow IPC).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ writes the figures of :mod:`evoctl.report.figures` and the page of :mod:`evoctl.
 References
 ----------
 Tan, Cheong and Peng, section 4 (Figures 6-9, Table 1: T = N Ts + T_M + T_C with N = 1000,
-Ts = 0.01 s, T_M = 20 s, T_C = 30 s); PLANT.md (baseline); docs/run-directory.md.
+Ts = 0.01 s, T_M = 20 s, T_C = 30 s); docs/baseline.md; docs/run-directory.md.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 - :mod:`evoctl.runtime.mailbox`: :class:`LatestValueMailbox`, :class:`SharedMailbox`,
   :class:`SharedGainsMailbox`, :class:`GainSet` (gains to the loop, never blocking).
 - :mod:`evoctl.runtime.window`: :class:`SharedWindow` (the last N samples for a learner process).
-- :mod:`evoctl.runtime.scenario`: :class:`Scenario`, :func:`load_scenario` (CONTRACT TOML).
+- :mod:`evoctl.runtime.scenario`: :class:`Scenario`, :func:`load_scenario` (docs/file-formats.md).
 """
 
 from evoctl.runtime.loop import ControlLoop, LoopStats

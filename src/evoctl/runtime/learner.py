@@ -10,10 +10,10 @@ for a seed, and its state (both populations, both random streams) survives :meth
 :meth:`Learner.from_state`, so that a restarted worker continues where the last one stopped.
 
 :class:`LearnerProcess` runs a :class:`Learner` in a separate process (the GA never runs in the
-control loop's process, DESIGN.md "Layers and processes"): the worker reads the loop's
+control loop's process, docs/architecture.md, "One run"): the worker reads the loop's
 :class:`~evoctl.runtime.window.SharedWindow` by name, answers requests over a pipe, and beats a
 shared heartbeat counter. The parent (:meth:`LearnerProcess.check`) restarts a crashed or hung
-worker from the last state it sent (reliability.md G11).
+worker from the last state it sent (docs/safety.md, G11).
 
 Window rows are :data:`evoctl.runtime.window.WINDOW_COLUMNS`:
 ``t, v_pitch, v_yaw, pitch, yaw, pitch_ref, yaw_ref`` (s, V, V, rad, rad, rad, rad).
@@ -21,7 +21,7 @@ Window rows are :data:`evoctl.runtime.window.WINDOW_COLUMNS`:
 References
 ----------
 Tan, Cheong and Peng, sections 3.1-3.4, eq. 10 and Table 1; Lennon and Passino (guarantee
-policy: the running model and gains are injected into every instance); reliability.md G11
+policy: the running model and gains are injected into every instance); docs/safety.md, G11
 (optimizer crash or hang: heartbeat, restart, last good gains stay live).
 """
 

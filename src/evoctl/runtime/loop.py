@@ -25,8 +25,8 @@ steps): the hot path allocates only the controller's small output array.
 
 References
 ----------
-ros-controls/ros2_control ``controller_manager/src/sleeping_policies.cpp``; reliability.md
-sections 1.1, 1.3, 1.4, 5 (goals G1, G2, G5, G8, G12); Tan, Cheong and Peng, eq. 6-8.
+ros-controls/ros2_control ``controller_manager/src/sleeping_policies.cpp``; docs/safety.md,
+G1, G2, G5, G8, G12; Tan, Cheong and Peng, eq. 6-8.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ Layout of the shared block (little-endian on the hosts we run on)::
 References
 ----------
 Lameter, "Effective synchronization on Linux/NUMA systems" (seqlocks), 2005; ros-controls
-realtime_tools ``RealtimeThreadSafeBox``; reliability.md sections 1.1 and 5 (G8).
+realtime_tools ``RealtimeThreadSafeBox``; docs/safety.md, G8.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Scenarios: what happens to the helicopter during a run (DESIGN.md, CONTRACT: Scenario TOML).
+"""Scenarios: what happens to the helicopter during a run (docs/file-formats.md, "Scenario").
 
 A scenario TOML document::
 
@@ -44,7 +44,7 @@ Built-in scenarios (:data:`BUILTIN_SCENARIOS`, files in ``evoctl/data/scenarios`
 
 References
 ----------
-Tan, Cheong and Peng, section 4, Figures 8 and 9; PLANT.md (parameters, limits).
+Tan, Cheong and Peng, section 4, Figures 8 and 9; docs/plant.md (parameters, limits).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ Rules (thresholds in :class:`SupervisorConfig`):
 - **Model replacement** (paper section 3.2, "replaced whenever substantial difference ... is
   detected"): the evolved model replaces the current one when its eq. 5 criterion on the *same*
   window is lower by at least ``replace_improvement`` nat; a replacement triggers a retune.
-- **Gains** (reliability.md 2.3, G9): a tuned gain set goes live only if its validation passed
+- **Gains** (docs/safety.md, G9): a tuned gain set goes live only if its validation passed
   (finite, within bounds, closed-loop poles within the margin on the model, not diverged, 5 %
   better ITAE than the live gains on the same model), it was tuned on the supervisor's current
   model, it beats the live gains' ITAE by ``min_improvement`` (hysteresis, Morse-Mayne-Goodwin),
@@ -21,7 +21,7 @@ Rules (thresholds in :class:`SupervisorConfig`):
   confirmed model and no retune outstanding; they resume (with a retune) when that RMS exceeds
   ``max(retune_error_deg, retune_factor x`` the RMS at the halt ``)``. While evolving, the same
   test triggers a retune at most every ``retune_interval_s``.
-- **Fallback** (Simplex, reliability.md 2.4, G10): once the errors have been inside the envelope
+- **Fallback** (Simplex, docs/safety.md, G10): once the errors have been inside the envelope
   (so that the take-off from the stop does not trip it), an error beyond ``envelope_deg`` or a
   pitch within ``stop_margin_deg`` of the stops engages the fallback controller at once; it is
   released when the errors stay within ``release_fraction`` of the envelope for ``release_s``,
@@ -29,7 +29,7 @@ Rules (thresholds in :class:`SupervisorConfig`):
 
 References
 ----------
-Tan, Cheong and Peng, sections 3.1-3.4; shared/references/reliability.md sections 2.2-2.4, goals
+Tan, Cheong and Peng, sections 3.1-3.4; docs/safety.md,
 G9-G11; docs/run-directory.md (event kinds and details).
 """
 

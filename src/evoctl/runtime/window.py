@@ -27,8 +27,8 @@ Layout of the shared block::
 
 References
 ----------
-Lameter, "Effective synchronization on Linux/NUMA systems" (seqlocks), 2005; DESIGN.md,
-"Layers and processes" (the learner's sliding window, N = 1000 by default).
+Lameter, "Effective synchronization on Linux/NUMA systems" (seqlocks), 2005; docs/architecture.md,
+"One run" (the learner's sliding window, N = 1000 by default).
 """
 
 from __future__ import annotations
