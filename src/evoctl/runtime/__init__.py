@@ -1,19 +1,14 @@
 """The real-time runtime: control loop, latest-value mailboxes, sample window, scenarios.
 
 - :mod:`evoctl.runtime.loop`: :class:`ControlLoop` (absolute deadlines, overruns, guard, stats).
-- :mod:`evoctl.runtime.mailbox`: :class:`LatestValueMailbox`, :class:`SharedMailbox`,
-  :class:`SharedGainsMailbox`, :class:`GainSet` (gains to the loop, never blocking).
+- :mod:`evoctl.runtime.mailbox`: :class:`LatestValueMailbox`, :class:`GainSet` (gains to the loop,
+  never blocking).
 - :mod:`evoctl.runtime.window`: :class:`SharedWindow` (the last N samples for a learner process).
 - :mod:`evoctl.runtime.scenario`: :class:`Scenario`, :func:`load_scenario` (CONTRACT TOML).
 """
 
 from evoctl.runtime.loop import ControlLoop, LoopStats
-from evoctl.runtime.mailbox import (
-    GainSet,
-    LatestValueMailbox,
-    SharedGainsMailbox,
-    SharedMailbox,
-)
+from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.scenario import BUILTIN_SCENARIOS, Scenario, load_scenario, parse_scenario
 from evoctl.runtime.window import SharedWindow, WindowSnapshot
 
@@ -23,9 +18,7 @@ __all__ = [
     "GainSet",
     "LatestValueMailbox",
     "LoopStats",
-    "SharedGainsMailbox",
     "Scenario",
-    "SharedMailbox",
     "SharedWindow",
     "WindowSnapshot",
     "load_scenario",

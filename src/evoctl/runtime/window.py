@@ -32,7 +32,7 @@ Lameter, "Effective synchronization on Linux/NUMA systems" (seqlocks), 2005; DES
 
 from __future__ import annotations
 
-from multiprocessing import shared_memory
+from multiprocessing import resource_tracker, shared_memory
 from typing import NamedTuple
 
 import numpy as np
@@ -40,12 +40,20 @@ from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError
 from evoctl.record.rundir import COLUMN_INDEX
-from evoctl.runtime.mailbox import _untrack
 
 __all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot", "decimate_rows"]
 
 WINDOW_COLUMNS = ("t", "v_pitch", "v_yaw", "pitch", "yaw", "pitch_ref", "yaw_ref")
 """Columns of a window row, in order."""
+
+
+def _untrack(shm: shared_memory.SharedMemory) -> None:
+    """Stop this process's resource tracker from removing ``shm`` at exit (Python 3.11)."""
+    try:
+        resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
+    except Exception:  # noqa: BLE001 - the tracker is best effort
+        pass
+
 
 DEFAULT_CAPACITY = 1000
 """Default window length N (samples): the paper's 10 s at Ts = 0.01 s."""
@@ -107,7 +115,7 @@ class SharedWindow:
     def attach(cls, name: str, *, untrack: bool = False) -> SharedWindow:
         """Attach to a window made by :meth:`create` in another process.
 
-        ``untrack`` as in :meth:`evoctl.runtime.mailbox.SharedMailbox.attach`.
+        ``untrack``: stop this process's resource tracker from removing the block at exit.
         """
         shm = shared_memory.SharedMemory(name=name, create=False)
         if untrack:
