@@ -199,7 +199,7 @@ class RunWriter:
         self._buf = np.zeros((self._rows, len(SAMPLE_COLUMNS)))
         self._n = 0
         self._total = 0
-        meta = {
+        self._meta: dict[str, Any] = {
             "format": "evoctl-run/1",
             "created": datetime.now(UTC).isoformat(),
             "config": config,
@@ -210,7 +210,7 @@ class RunWriter:
             "samples_file": SAMPLES_FILE,
             "versions": _versions(),
         }
-        _write_json_atomic(self.path / META_FILE, meta)
+        _write_json_atomic(self.path / META_FILE, self._meta)
         self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
         self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
         self._sink.flush()
@@ -221,11 +221,24 @@ class RunWriter:
         # while it writes).
         self._queue: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
         self._on_disk = 0
+        self.failure: str | None = None
+        """Why writing failed (disk full, file-size limit, ...), or None. Set by the recorder
+        thread; the run checks it and ends. Rows and events after a failure are dropped."""
         self._thread = threading.Thread(target=self._drain, name="evoctl-recorder", daemon=True)
         self._thread.start()
         # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
         # first flush inside a running control loop.
         _record_batch(self._buf[:1])
+
+    @property
+    def thread_id(self) -> int | None:
+        """Native id of the recorder thread (for its scheduling class)."""
+        return self._thread.native_id
+
+    def set_meta(self, key: str, value: Any) -> None:
+        """Add or replace a top-level key of ``meta.json`` (rewritten atomically)."""
+        self._meta[key] = value
+        _write_json_atomic(self.path / META_FILE, self._meta)
 
     @property
     def rows_on_disk(self) -> int:
@@ -266,17 +279,25 @@ class RunWriter:
         done.wait()
 
     def _drain(self) -> None:
+        # A failed write (ENOSPC, EFBIG) is recorded in `failure`, never raised: the thread
+        # keeps consuming the queue, so that sync() and close() always return.
         while (task := self._queue.get()) is not None:
             kind, payload = task
-            if kind == "samples":
-                self._writer.write_batch(_record_batch(payload))
-                self._sink.flush()
-                self._on_disk += payload.shape[0]
-            elif kind == "sync":
+            if kind == "sync":
                 payload.set()
-            else:
-                self._events.write(payload)
-                self._events.flush()
+                continue
+            if self.failure is not None:
+                continue
+            try:
+                if kind == "samples":
+                    self._writer.write_batch(_record_batch(payload))
+                    self._sink.flush()
+                    self._on_disk += payload.shape[0]
+                else:
+                    self._events.write(payload)
+                    self._events.flush()
+            except (OSError, pa.ArrowException) as exc:
+                self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
 
     def event(
         self, t: float, kind: str, reason: str = "", details: dict[str, Any] | None = None
@@ -305,9 +326,11 @@ class RunWriter:
         self._closed = True
         self._queue.put(None)
         self._thread.join()
-        self._writer.close()
-        self._sink.close()
-        self._events.close()
+        for closing in (self._writer.close, self._sink.close, self._events.close):
+            try:
+                closing()
+            except (OSError, pa.ArrowException) as exc:
+                self.failure = self.failure or f"closing the files: {exc}"
         if summary is not None:
             _write_json_atomic(self.path / SUMMARY_FILE, summary)
 

@@ -9,11 +9,23 @@ rule as :meth:`evoctl.runtime.supervisor.Supervisor.on_identification`). It is d
 for a seed, and its state (both populations, both random streams) survives :meth:`get_state` /
 :meth:`Learner.from_state`, so that a restarted worker continues where the last one stopped.
 
-:class:`LearnerProcess` runs a :class:`Learner` in a separate process (the GA never runs in the
-control loop's process, DESIGN.md "Layers and processes"): the worker reads the loop's
-:class:`~evoctl.runtime.window.SharedWindow` by name, answers requests over a pipe, and beats a
-shared heartbeat counter. The parent (:meth:`LearnerProcess.check`) restarts a crashed or hung
-worker from the last state it sent (reliability.md G11).
+:class:`LearnerBackend` is the one seam the run uses, with two backends:
+
+- :class:`InProcessLearner` (fast mode): runs a request at once, on the window it is given, and
+  hands the outcome over ``compute_latency`` seconds of simulated time later. The latency is a
+  modelled value, never the measured one, so that a run is deterministic for a seed whatever
+  the host's load (the measured T_M and T_C are still reported).
+- :class:`LearnerProcess` (real time): a :class:`Learner` in a separate process: the worker
+  reads the loop's :class:`~evoctl.runtime.window.SharedWindow` by name, answers requests over a
+  pipe, and beats a shared heartbeat counter from a thread of its own every
+  :data:`HEARTBEAT_INTERVAL_S` (the genetic kernels release the interpreter lock, so a busy
+  worker beats; a stopped or wedged process does not). A :class:`RestartPolicy` decides when a
+  worker is hung, how long to back off before each restart and when to give up; restarts run on
+  a thread of their own, never on the caller's (the control loop's).
+
+Both answer an :class:`InstanceRequest` with an :class:`InstanceResult` and a
+:class:`RatingRequest` (the supervisor's monitoring while evolution is halted) with a
+:class:`Rating`; each outcome carries the (decimated) window it was computed on.
 
 Window rows are :data:`evoctl.runtime.window.WINDOW_COLUMNS`:
 ``t, v_pitch, v_yaw, pitch, yaw, pitch_ref, yaw_ref`` (s, V, V, rad, rad, rad, rad).
@@ -31,10 +43,11 @@ import copy
 import math
 import multiprocessing
 import multiprocessing.connection
+import threading
 import time
 import traceback
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -44,6 +57,7 @@ from evoctl.control.pid import DecoupledGains, PIDGains
 from evoctl.control.tune import FALLBACK_GAINS, TuneResult, TuningLoop
 from evoctl.errors import ConfigError
 from evoctl.ga.result import History
+from evoctl.ident.criterion import criterion_batch, prepare_window
 from evoctl.ident.identify import IdentificationLoop, IdentStep
 from evoctl.models.linear import LinearModel, check_model
 from evoctl.runtime.supervisor import DEFAULT_REPLACE_IMPROVEMENT, tune_model_for
@@ -52,10 +66,17 @@ FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     "HEARTBEAT_INTERVAL_S",
+    "InProcessLearner",
+    "InstanceRequest",
     "InstanceResult",
     "Learner",
+    "LearnerBackend",
     "LearnerConfig",
+    "LearnerIncident",
     "LearnerProcess",
+    "Rating",
+    "RatingRequest",
+    "RestartPolicy",
     "tune_model_for",
 ]
 
@@ -63,7 +84,7 @@ _NCOL = 7
 _STATE_FORMAT = "evoctl-learner/1"
 
 HEARTBEAT_INTERVAL_S = 0.05
-"""Longest wait of the idle worker between two heartbeats (s)."""
+"""Period of the worker's heartbeat (s), busy or idle."""
 
 
 def _positive_int(value: Any, name: str, minimum: int) -> int:
@@ -182,6 +203,8 @@ class InstanceResult:
         The model the gains were tuned on (None without tuning).
     n_samples : int
         Samples in the window.
+    data : numpy.ndarray, shape (n_samples, 7), optional
+        The window the instance was computed on (learner rate, window columns).
     """
 
     t: float
@@ -192,6 +215,7 @@ class InstanceResult:
     tune_history: History | None
     tuned_model: LinearModel | None = None
     n_samples: int = 0
+    data: FloatArray | None = None
 
     @property
     def T_M(self) -> float:
@@ -206,6 +230,96 @@ class InstanceResult:
     def T(self, n: int, ts: float) -> float:
         """Eq. 10: ``T = N Ts + T_M + T_C`` (s) for a window of ``n`` samples at ``ts``."""
         return n * ts + self.T_M + self.T_C
+
+
+@dataclass(frozen=True, eq=False)
+class Rating:
+    """Eq. 5 of the model in use on a window: what the supervisor monitors while halted.
+
+    Attributes
+    ----------
+    t : float
+        Time of the window's last sample (s).
+    window : tuple of float
+        Times of the window's first and last samples (s).
+    criterion : float
+        Eq. 5 (nat).
+    data : numpy.ndarray, shape (N, 7)
+        The window rated.
+    """
+
+    t: float
+    window: tuple[float, float]
+    criterion: float
+    data: FloatArray
+
+
+@dataclass(frozen=True)
+class InstanceRequest:
+    """Ask for one optimisation instance (see :meth:`Learner.instance`)."""
+
+    model: LinearModel
+    live_gains: DecoupledGains | None
+    tune: bool
+    replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT
+    anchor: LinearModel | None = None
+
+
+@dataclass(frozen=True)
+class RatingRequest:
+    """Ask for eq. 5 of ``model`` on the window (see :meth:`Learner.rate`)."""
+
+    model: LinearModel
+
+
+Outcome = InstanceResult | Rating
+"""What a backend hands back for a request."""
+
+
+class LearnerIncident(NamedTuple):
+    """Something the run must record about its learner (an event)."""
+
+    kind: str
+    """``"learner_restarted"`` or ``"learner_given_up"``."""
+    reason: str
+    """In words."""
+    details: dict[str, Any]
+    """For the event's details."""
+
+
+class LearnerBackend(Protocol):
+    """The learning layer as the run sees it; :class:`InProcessLearner`, :class:`LearnerProcess`.
+
+    Times ``now`` are the caller's clock (simulated in fast mode, wall in real time), the same
+    for every call.
+    """
+
+    @property
+    def busy(self) -> bool:
+        """Whether a request awaits its outcome (one at a time)."""
+        ...
+
+    def start(self) -> None:
+        """Get ready (start a worker)."""
+        ...
+
+    def stop(self) -> None:
+        """Release everything (stop a worker). Idempotent."""
+        ...
+
+    def submit(
+        self, request: InstanceRequest | RatingRequest, window: FloatArray, now: float
+    ) -> None:
+        """Start ``request``; ``window`` (N, 7) is the data as the caller sees it now."""
+        ...
+
+    def poll(self, now: float) -> Outcome | None:
+        """Return the pending outcome once it is available, else None; never wait."""
+        ...
+
+    def watch(self, now: float) -> LearnerIncident | None:
+        """Look after the backend (restart a dead worker); an incident to record, or None."""
+        ...
 
 
 def _check_window(window: npt.ArrayLike, minimum: int = 20) -> FloatArray:
@@ -370,6 +484,28 @@ class Learner:
             tune_history=None if tune_res is None else tune_res.history,
             tuned_model=tuned_model,
             n_samples=int(w.shape[0]),
+            data=w,
+        )
+
+    def rate(self, window: npt.ArrayLike, model: LinearModel) -> Rating:
+        """Rate ``model`` on ``window`` (N, 7) with eq. 5: the supervisor's monitoring."""
+        w = _check_window(window)
+        prepared = prepare_window(w[:, 1:3], w[:, 3:5], self._scaled.ts)
+        value = criterion_batch(prepared, np.array([tuple(check_model(model))]))[0]
+        return Rating(t=float(w[-1, 0]), window=(float(w[0, 0]), float(w[-1, 0])),
+                      criterion=float(value), data=w)  # fmt: skip
+
+    def answer(self, request: InstanceRequest | RatingRequest, window: FloatArray) -> Outcome:
+        """Answer one request on ``window`` (both backends go through here)."""
+        if isinstance(request, RatingRequest):
+            return self.rate(window, request.model)
+        return self.instance(
+            window,
+            model=request.model,
+            live_gains=request.live_gains,
+            tune=request.tune,
+            replace_improvement=request.replace_improvement,
+            anchor=request.anchor,
         )
 
     def get_state(self) -> dict[str, Any]:
@@ -412,6 +548,66 @@ class Learner:
         return self
 
 
+class InProcessLearner:
+    """The fast-mode backend: a :class:`Learner` in the caller's process, modelled latency.
+
+    A request runs at once on the window given to :meth:`submit`; its outcome is handed over
+    by :meth:`poll` from ``now + compute_latency`` on. The host's measured compute time never
+    enters the simulated time: a run is deterministic for a seed, with or without load.
+
+    Parameters
+    ----------
+    learner : Learner
+    compute_latency : float
+        Simulated time (s, >= 0) from a request to its outcome, the ``T_M + T_C`` charged in
+        eq. 10's ``T = N Ts + T_M + T_C``.
+    """
+
+    def __init__(self, learner: Learner, *, compute_latency: float) -> None:
+        cl = compute_latency
+        if (
+            isinstance(cl, bool)
+            or not isinstance(cl, int | float)
+            or not (math.isfinite(cl) and cl >= 0)
+        ):
+            raise ConfigError(f"compute_latency must be a time >= 0 (s), got {cl!r}")
+        self.learner = learner
+        self.compute_latency = float(cl)
+        self._pending: tuple[float, Outcome] | None = None
+
+    @property
+    def busy(self) -> bool:
+        """Whether an outcome is still "computing"."""
+        return self._pending is not None
+
+    def start(self) -> None:
+        """Nothing to start."""
+
+    def stop(self) -> None:
+        """Drop a pending outcome."""
+        self._pending = None
+
+    def submit(
+        self, request: InstanceRequest | RatingRequest, window: FloatArray, now: float
+    ) -> None:
+        """Run ``request`` on ``window`` now; its outcome is due ``compute_latency`` later."""
+        if self._pending is not None:
+            raise ConfigError("a learner request is still pending: poll() for its result first")
+        self._pending = (now + self.compute_latency, self.learner.answer(request, window))
+
+    def poll(self, now: float) -> Outcome | None:
+        """Return the pending outcome once ``now`` reaches its due time, else None."""
+        p = self._pending
+        if p is None or now + 1e-9 < p[0]:
+            return None
+        self._pending = None
+        return p[1]
+
+    def watch(self, now: float) -> LearnerIncident | None:
+        """Nothing can die here."""
+        return None
+
+
 # --------------------------------------------------------------------------------------------
 # The worker process
 
@@ -424,23 +620,34 @@ def _worker_main(
     config: LearnerConfig,
     fallback: DecoupledGains | None,
     state: dict[str, Any] | None,
+    nice: bool,
 ) -> None:
-    """Body of the learner process: answer instance requests on the shared window.
+    """Body of the learner process: answer requests on the shared window.
 
-    Messages in: ``("instance", request_id, model, live_gains, tune, replace_improvement,
-    anchor)`` or
-    ``("stop",)``. Messages out: ``("result", request_id, InstanceResult, state)`` or
-    ``("error", request_id, text)``. The heartbeat counter is bumped at least every
-    :data:`HEARTBEAT_INTERVAL_S` while idle and between the two loops of an instance.
+    Messages in: ``("request", request_id, InstanceRequest | RatingRequest)`` or ``("stop",)``.
+    Messages out: ``("ready",)``, ``("result", request_id, outcome, state)`` or
+    ``("error", request_id, text)``. A thread bumps the heartbeat counter every
+    :data:`HEARTBEAT_INTERVAL_S`, also while the genetic loops compute (their kernels release
+    the interpreter lock).
     """
+    import threading
+
     from evoctl.runtime.window import SharedWindow, decimate_rows
 
-    def beat() -> None:
-        # One writer (this process), no lock: a lock held by a killed worker would block the
-        # parent's reads; a uint64 store is not torn on the hosts we run on.
-        heartbeat.value += 1
+    if nice:
+        from evoctl.runtime.realtime import make_background
 
-    beat()
+        make_background()
+    stopped = threading.Event()
+
+    def beat() -> None:
+        # One writer (this thread), no lock: a lock held by a killed worker would block the
+        # parent's reads; a uint64 store is not torn on the hosts we run on.
+        while not stopped.wait(HEARTBEAT_INTERVAL_S):
+            heartbeat.value += 1
+
+    heartbeat.value += 1
+    threading.Thread(target=beat, name="evoctl-heartbeat", daemon=True).start()
     if state is None:
         learner = Learner(config, rng=np.random.default_rng(seed), fallback=fallback)
     else:
@@ -451,41 +658,73 @@ def _worker_main(
     conn.send(("ready",))
     try:
         while True:
-            beat()
-            if not conn.poll(HEARTBEAT_INTERVAL_S):
-                continue
             msg = conn.recv()
             if msg[0] == "stop":
                 return
-            _, rid, model, live, tune, improvement, anchor = msg
-            beat()
+            _, rid, request = msg
             try:
                 cfg = learner.config
                 snap = win.snapshot(cfg.window * cfg.decimation)
-                res = learner.instance(
-                    decimate_rows(snap.data, cfg.decimation),
-                    model=model,
-                    live_gains=live,
-                    tune=tune,
-                    replace_improvement=improvement,
-                    anchor=anchor,
-                )
+                res = learner.answer(request, decimate_rows(snap.data, cfg.decimation))
             except Exception as exc:  # reported to the parent; the worker goes on
                 conn.send(("error", rid, f"{type(exc).__name__}: {exc}"))
                 continue
-            beat()
-            conn.send(("result", rid, res, learner.get_state()))
+            state_out = learner.get_state() if isinstance(res, InstanceResult) else None
+            conn.send(("result", rid, res, state_out))
     except (EOFError, BrokenPipeError, KeyboardInterrupt):
         return
     except Exception:
         traceback.print_exc()
         raise
     finally:
+        stopped.set()
         win.close()
 
 
+@dataclass(frozen=True)
+class RestartPolicy:
+    """When a learner worker counts as hung, and how it is restarted.
+
+    Parameters
+    ----------
+    hang_timeout : float
+        A running worker whose heartbeat has not moved for this long (s) is hung. The
+        heartbeat beats every :data:`HEARTBEAT_INTERVAL_S` however long an instance takes, so
+        a large budget is not a hang.
+    backoff : float
+        Wait (s) before the first restart; doubled for each further one, up to ``backoff_max``.
+    backoff_max : float
+        Longest wait before a restart (s).
+    max_restarts : int
+        Restarts allowed in a run; after that the learner is given up and the run goes on with
+        the last good gains.
+    """
+
+    hang_timeout: float = 2.0
+    backoff: float = 0.5
+    backoff_max: float = 8.0
+    max_restarts: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("hang_timeout", "backoff", "backoff_max"):
+            v = getattr(self, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and v >= 0)
+            ):
+                raise ConfigError(f"RestartPolicy.{name} must be a time >= 0 (s), got {v!r}")
+        if self.hang_timeout <= 0:
+            raise ConfigError(f"hang_timeout must be a time > 0 (s), got {self.hang_timeout!r}")
+        _positive_int(self.max_restarts, "max_restarts", 0)
+
+    def delay(self, restart: int) -> float:
+        """Wait (s) before restart number ``restart`` (1 for the first)."""
+        return min(self.backoff * 2.0 ** max(restart - 1, 0), self.backoff_max)
+
+
 class LearnerProcess:
-    """A :class:`Learner` in a separate process, watched and restarted by its parent.
+    """The real-time backend: a :class:`Learner` in a separate process, watched and restarted.
 
     Parameters
     ----------
@@ -495,22 +734,25 @@ class LearnerProcess:
     seed : int
         Seed of the learner's generator (the first worker; restarts continue from the state).
     hang_timeout : float
-        A worker whose heartbeat has not moved for this long (in the units of ``now`` given to
-        :meth:`check`, seconds) is declared hung and restarted.
+        Shorthand for ``policy.hang_timeout`` (s) when no ``policy`` is given.
     fallback : DecoupledGains or None
         Known-good gains of the tuning loop.
     start_method : {"spawn", "forkserver"}
         Multiprocessing start method (never ``fork``: the parent may run threads).
     start_timeout : float
-        Longest wall time (s) :meth:`start` waits for the worker to report ready.
+        Longest wall time (s) :meth:`start` waits for the worker to report ready, and a
+        restarted worker may take before it counts as hung.
+    policy : RestartPolicy, optional
+        Hang detection, backoff and restart limit.
+    background : bool
+        Whether the worker lowers itself to the background class
+        (:func:`evoctl.runtime.realtime.make_background`: SCHED_IDLE, the other CPUs).
 
     Notes
     -----
-    A worker is declared hung when its heartbeat counter has not changed over ``hang_timeout``
-    in :meth:`check` calls; the counter moves at least every 50 ms while idle and between the
-    two loops, so one loop longer than ``hang_timeout`` (far beyond the Table 1 budget, which
-    takes milliseconds) would be taken for a hang. A restarted worker continues from the state
-    sent with the last result; a request in flight when the worker died is sent again.
+    A restarted worker continues from the state sent with the last result; a request in flight
+    when the worker died is sent again. :meth:`watch` (or :meth:`check`) only notices a dead or
+    hung worker; the kill, the backoff and the new worker's start run on a thread of their own.
     """
 
     def __init__(
@@ -523,19 +765,19 @@ class LearnerProcess:
         fallback: DecoupledGains | None = FALLBACK_GAINS,
         start_method: str = "spawn",
         start_timeout: float = 60.0,
+        policy: RestartPolicy | None = None,
+        background: bool = False,
     ) -> None:
         if not isinstance(config, LearnerConfig):
             raise ConfigError(f"config must be a LearnerConfig, got {config!r}")
         if start_method not in ("spawn", "forkserver"):
             raise ConfigError(f"start_method must be 'spawn' or 'forkserver', got {start_method!r}")
-        ht = hang_timeout
-        if isinstance(ht, bool) or not isinstance(ht, int | float) or not ht > 0:
-            raise ConfigError(f"hang_timeout must be a time > 0 (s), got {hang_timeout!r}")
+        self._policy = policy if policy is not None else RestartPolicy(hang_timeout=hang_timeout)
         self._config = config
         self._window_name = str(window_name)
         self._seed = int(seed)
-        self._hang_timeout = float(ht)
         self._fallback = fallback
+        self._background = bool(background)
         self._ctx: Any = multiprocessing.get_context(start_method)
         self._start_timeout = float(start_timeout)
         self._heartbeat = self._ctx.Value("Q", 0, lock=False)
@@ -549,6 +791,12 @@ class LearnerProcess:
         self._launched_at = 0.0
         self._last_beat_time: float | None = None
         self._restarts = 0
+        self._restarter: Any = None  # the thread doing a restart, while it runs
+        self._gave_up = False
+        self._started = False
+        self._restart_t0: float | None = None
+        self.restart_times: list[float] = []
+        """Wall time (s) from the decision to restart to the new worker's "ready", per restart."""
         self.last_error: str | None = None
         """Text of the last error the worker reported for a request (the request is dropped)."""
 
@@ -556,12 +804,33 @@ class LearnerProcess:
 
     def start(self) -> None:
         """Start the worker and wait (at most ``start_timeout`` s) until it is ready."""
-        if self._proc is not None:
+        if self._started:
             raise ConfigError("the learner process is already started")
-        self._launch(wait=True)
+        self._started = True
+        self._launch()
+        deadline = time.monotonic() + self._start_timeout
+        conn, proc = self._conn, self._proc
+        assert conn is not None
+        # Bounded wait for "ready": the worker imports numpy and loads the compiled kernels.
+        while not self._ready:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self._terminate()
+                raise ConfigError(
+                    f"the learner process did not start within {self._start_timeout} s"
+                )
+            try:
+                if conn.poll(min(remaining, 0.1)) and conn.recv()[0] == "ready":
+                    self._ready = True
+            except (EOFError, OSError):
+                self._terminate()
+                raise ConfigError("the learner process died while starting") from None
+            if not self._ready and not proc.is_alive():
+                self._terminate()
+                raise ConfigError("the learner process died while starting")
 
-    def _launch(self, *, wait: bool) -> None:
-        """Start a worker; with ``wait``, block until it is ready (else :meth:`_take_ready`)."""
+    def _launch(self) -> None:
+        """Start a worker; :meth:`_take_ready` later sees its "ready"."""
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(
             target=_worker_main,
@@ -573,81 +842,78 @@ class LearnerProcess:
                 self._config,
                 self._fallback,
                 self._state,
+                self._background,
             ),
             name="evoctl-learner",
             daemon=True,
         )
         proc.start()
         child.close()  # so that the worker's death reads as EOF here
-        self._proc = proc
-        self._conn = parent
         self._last_beat_time = None
         self._ready = False
         self._launched_at = time.monotonic()
-        if not wait:  # a restart from check(): the caller's loop must not stall meanwhile
-            return
-        # Bounded wait for "ready": the worker imports numpy and loads the compiled kernels.
-        deadline = time.monotonic() + self._start_timeout
-        while True:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                self._terminate()
-                raise ConfigError(
-                    f"the learner process did not start within {self._start_timeout} s"
-                )
-            try:
-                if parent.poll(min(remaining, 0.1)):
-                    msg = parent.recv()
-                    if msg[0] == "ready":
-                        break
-            except (EOFError, OSError):
-                self._terminate()
-                raise ConfigError("the learner process died while starting") from None
-            if not proc.is_alive():
-                self._terminate()
-                raise ConfigError("the learner process died while starting")
-        self._ready = True
-        if self._pending is not None:
-            self._send(self._pending)
+        self._proc = proc
+        self._conn = parent
+
+    def _restart(self, delay: float) -> None:
+        """Body of the restart thread: kill the old worker, back off, start a new one."""
+        t0 = time.monotonic()
+        self._terminate()
+        time.sleep(delay)
+        if self._started:
+            self._launch()
+            self._restart_t0 = t0
+        self._restarter = None
 
     def _take_ready(self) -> bool:
         """Consume a restarted worker's "ready" without waiting; True once it is ready."""
         if self._ready:
             return True
+        if self._restarter is not None:
+            return False
         conn = self._conn
         try:
             while conn is not None and conn.poll(0):
                 if conn.recv()[0] == "ready":
                     self._ready = True
+                    t0 = self._restart_t0
+                    if t0 is not None:
+                        self.restart_times.append(time.monotonic() - t0)
+                        self._restart_t0 = None
                     if self._pending is not None:
                         self._send(self._pending)  # the request that was in flight
                     return True
         except (EOFError, OSError):
-            pass  # died while starting: check() sees it
+            pass  # died while starting: watch() sees it
         return False
 
     def _send(self, msg: tuple[Any, ...]) -> bool:
         try:
             assert self._conn is not None
             self._conn.send(msg)
-        except (OSError, ValueError):
-            return False  # the worker is gone: check() restarts it and sends again
+        except (OSError, ValueError, AssertionError):
+            return False  # the worker is gone: watch() restarts it and sends again
         return True
 
     def _terminate(self) -> None:
-        proc = self._proc
+        proc, conn = self._proc, self._conn
+        self._proc = None
+        self._conn = None
+        self._ready = False
         if proc is not None:
             if proc.is_alive():
                 proc.kill()
             proc.join(timeout=5.0)
             proc.close()
-        if self._conn is not None:
-            self._conn.close()
-        self._proc = None
-        self._conn = None
+        if conn is not None:
+            conn.close()
 
     def stop(self) -> None:
-        """Ask the worker to stop, then make sure it did (SIGKILL after 2 s)."""
+        """Ask the worker to stop, then make sure it did (SIGKILL after 2 s). Idempotent."""
+        self._started = False
+        restarter = self._restarter
+        if restarter is not None:
+            restarter.join(timeout=10.0)
         proc = self._proc
         if proc is None:
             return
@@ -656,7 +922,7 @@ class LearnerProcess:
         self._terminate()
 
     def kill(self) -> None:
-        """SIGKILL the worker (for tests of the restart); :meth:`check` then restarts it."""
+        """SIGKILL the worker (for tests of the restart); :meth:`watch` then restarts it."""
         if self._proc is not None and self._proc.is_alive():
             self._proc.kill()
             self._proc.join(timeout=5.0)
@@ -674,14 +940,55 @@ class LearnerProcess:
         return self._restarts
 
     @property
+    def gave_up(self) -> bool:
+        """Whether the restart limit was reached (no worker runs any more)."""
+        return self._gave_up
+
+    @property
+    def restarting(self) -> bool:
+        """Whether a restart is under way."""
+        return self._restarter is not None
+
+    @property
     def pid(self) -> int | None:
         """Process id of the worker (None when not running)."""
-        return None if self._proc is None else self._proc.pid
+        proc = self._proc
+        return None if proc is None else proc.pid
 
     @property
     def state(self) -> dict[str, Any] | None:
         """The last learner state the worker sent (None before the first result)."""
         return self._state
+
+    def submit(
+        self, request: InstanceRequest | RatingRequest, window: FloatArray, now: float
+    ) -> None:
+        """Send ``request``; the worker computes on the shared window as it is when it starts.
+
+        ``window`` (the caller's view) is not sent; the outcome carries the worker's own.
+
+        Raises
+        ------
+        ConfigError
+            If the process is not started or a request is still pending.
+        """
+        if not self._started:
+            raise ConfigError("the learner process is not started")
+        if self._pending is not None:
+            raise ConfigError("a learner request is still pending: poll() for its result first")
+        if isinstance(request, InstanceRequest):
+            request = replace(
+                request,
+                model=check_model(request.model),
+                anchor=None if request.anchor is None else check_model(request.anchor),
+                tune=bool(request.tune),
+                replace_improvement=float(request.replace_improvement),
+            )
+        msg = ("request", self._next_id, request)
+        self._next_id += 1
+        self._pending = msg
+        if self._take_ready():
+            self._send(msg)
 
     def request(
         self,
@@ -692,33 +999,12 @@ class LearnerProcess:
         replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
         anchor: LinearModel | None = None,
     ) -> None:
-        """Ask for one instance on the window as it is when the worker takes the request.
+        """Ask for one instance (:meth:`submit` of an :class:`InstanceRequest`)."""
+        req = InstanceRequest(model, live_gains, tune, replace_improvement, anchor)
+        self.submit(req, np.zeros((0, _NCOL)), 0.0)
 
-        Raises
-        ------
-        ConfigError
-            If the process is not started or a request is still pending.
-        """
-        if self._proc is None:
-            raise ConfigError("the learner process is not started")
-        if self._pending is not None:
-            raise ConfigError("a learner request is still pending: poll() for its result first")
-        msg = (
-            "instance",
-            self._next_id,
-            check_model(model),
-            live_gains,
-            bool(tune),
-            float(replace_improvement),
-            None if anchor is None else check_model(anchor),
-        )
-        self._next_id += 1
-        self._pending = msg
-        if self._take_ready():
-            self._send(msg)
-
-    def poll(self) -> InstanceResult | None:
-        """Return the result of the pending request if it has arrived, else None.
+    def poll(self, now: float = 0.0) -> Any:
+        """Return the outcome of the pending request if it has arrived, else None.
 
         Never waits for the worker to compute (at most for the rest of a message being
         written). A request the worker failed on is dropped and its text kept in
@@ -736,15 +1022,15 @@ class LearnerProcess:
                 if msg[0] == "error":
                     self.last_error = str(msg[2])
                     return None
-                self._state = msg[3]
-                result: InstanceResult = msg[2]
-                return result
+                if msg[3] is not None:
+                    self._state = msg[3]
+                return msg[2]
         except (EOFError, OSError):
-            return None  # the worker died mid-message: check() restarts it
+            return None  # the worker died mid-message: watch() restarts it
         return None
 
-    def check(self, now: float) -> str | None:
-        """Watch the worker; restart it if it crashed or hung.
+    def watch(self, now: float) -> LearnerIncident | None:
+        """Watch the worker; restart it (on a thread) if it crashed or hung.
 
         Parameters
         ----------
@@ -753,31 +1039,64 @@ class LearnerProcess:
 
         Returns
         -------
-        str or None
-            ``"crashed"`` (process dead) or ``"hung"`` (no heartbeat for ``hang_timeout``) when
-            it had to restart the worker, else None.
+        LearnerIncident or None
+            ``learner_restarted`` when a restart was started, ``learner_given_up`` when the
+            limit was reached (once), else None.
         """
-        if self._proc is None:
-            return None
-        cause = None
-        if not self._proc.is_alive():
-            cause = "crashed"
-        elif not self._take_ready():  # still starting: it does not beat yet
-            if time.monotonic() - self._launched_at > self._start_timeout:
-                cause = "hung"
-        else:
-            beat = int(self._heartbeat.value)
-            if beat != self._last_beat or self._last_beat_time is None:
-                self._last_beat = beat
-                self._last_beat_time = now
-            elif now - self._last_beat_time > self._hang_timeout:
-                cause = "hung"
+        cause = self._diagnose(now)
         if cause is None:
             return None
-        self._terminate()
+        if self._restarts >= self._policy.max_restarts:
+            self._gave_up = True
+            self._pending = None
+            self._started = False
+            threading.Thread(
+                target=self._terminate, name="evoctl-learner-stop", daemon=True
+            ).start()
+            return LearnerIncident(
+                "learner_given_up",
+                f"learner {cause} after {self._restarts} restarts (limit "
+                f"{self._policy.max_restarts}); the run goes on with the last good gains",
+                {"cause": cause, "restarts": self._restarts},
+            )
         self._restarts += 1
-        self._launch(wait=False)
-        return cause
+        delay = self._policy.delay(self._restarts)
+        self._ready = False
+        th = threading.Thread(
+            target=self._restart, args=(delay,), name="evoctl-learner-restart", daemon=True
+        )
+        self._restarter = th
+        th.start()
+        return LearnerIncident(
+            "learner_restarted",
+            f"learner {cause}; restart {self._restarts} of at most "
+            f"{self._policy.max_restarts} after {delay:.1f} s",
+            {"cause": cause, "restart": self._restarts, "backoff_s": delay},
+        )
+
+    def _diagnose(self, now: float) -> str | None:
+        """``"crashed"``, ``"hung"`` or None (healthy, starting, or being restarted)."""
+        proc = self._proc
+        if not self._started or self._restarter is not None or proc is None:
+            return None
+        if not proc.is_alive():
+            return "crashed"
+        if not self._take_ready():  # still starting: it does not beat yet
+            if time.monotonic() - self._launched_at > self._start_timeout:
+                return "hung"
+            return None
+        beat = int(self._heartbeat.value)
+        if beat != self._last_beat or self._last_beat_time is None:
+            self._last_beat = beat
+            self._last_beat_time = now
+        elif now - self._last_beat_time > self._policy.hang_timeout:
+            return "hung"
+        return None
+
+    def check(self, now: float) -> str | None:
+        """:meth:`watch`, answering only the cause (``"crashed"``/``"hung"``) of a restart."""
+        incident = self.watch(now)
+        return None if incident is None else str(incident.details["cause"])
 
     def __enter__(self) -> LearnerProcess:
         self.start()

@@ -319,6 +319,7 @@ class ControlLoop:
         self._t_comp = np.zeros(stats_capacity)
         self._t_write = np.zeros(stats_capacity)
         self._started = False
+        self._opened = False
         self._stopped = False
         self._t0 = 0.0
         self._k = 0
@@ -335,6 +336,8 @@ class ControlLoop:
         """Latched after a read failure or stale data; the loop then refuses to step."""
         self.fault_reason: str | None = None
         """Why the loop faulted."""
+        self.fault_kind: str | None = None
+        """``"plant"`` (read or write failed, stale data) or ``"overrun"`` (overrun policy)."""
 
     @property
     def Ts(self) -> float:
@@ -360,24 +363,37 @@ class ControlLoop:
         """Scheduled clock time of the next step (s), before any overrun correction."""
         return self._t0 + self._k * self._Ts
 
+    def open(self) -> None:
+        """Open (arm) the plant without starting the schedule; :meth:`start` does it if needed.
+
+        Raises
+        ------
+        PlantIOError
+            If the plant cannot be reached.
+        """
+        if not self._opened:
+            self.io.open()
+            self._opened = True
+
     def start(self) -> None:
         """Open the plant and set the first deadline to now (called by the first step)."""
         if self._started:
             return
-        self.io.open()
+        self.open()
         self._t0 = self.clock.now()
         self._k = 0
         self._started = True
 
     def stop(self) -> None:
         """Close the plant (which zeroes the motors). Idempotent."""
-        if self._started and not self._stopped:
+        if self._opened and not self._stopped:
             self._stopped = True
             self.io.close()
 
-    def _fault(self, reason: str) -> bool:
+    def _fault(self, reason: str, kind: str = "plant") -> bool:
         self.faulted = True
         self.fault_reason = reason
+        self.fault_kind = kind
         try:
             self.io.write(self._zero)
         except PlantIOError:
@@ -407,12 +423,14 @@ class ControlLoop:
                 if self._max_late is not None and lateness > self._max_late:
                     return self._fault(
                         f"overrun policy: step ended {lateness * 1e3:.1f} ms after its "
-                        f"deadline (limit {self._max_late * 1e3:.1f} ms)"
+                        f"deadline (limit {self._max_late * 1e3:.1f} ms)",
+                        "overrun",
                     )
                 if self._max_consec is not None and self._consec > self._max_consec:
                     return self._fault(
                         f"overrun policy: {self._consec} overrunning steps in a row "
-                        f"(limit {self._max_consec})"
+                        f"(limit {self._max_consec})",
+                        "overrun",
                     )
         if missed == 0:
             self._consec = 0

@@ -9,23 +9,33 @@ identification loop and, when asked, of the control-tuning loop on that window; 
 retune, apply validated gains, halt or resume evolution, hand over to the LQR+I fallback) and
 each decision becomes an event with its reason.
 
-Two clocks, one logic:
+Two clocks, one logic, one learner seam (:class:`~evoctl.runtime.learner.LearnerBackend`):
 
-- ``fast``: a simulated clock, one process. An instance runs the moment it is asked for; its
-  result reaches the supervisor ``ceil((T_M + T_C) / Ts)`` samples later, so the measured
-  compute time is charged to simulated time as in the paper's ``T = N Ts + T_M + T_C``, while
-  the loop itself keeps its deadlines (the learner is a separate process on the real system).
-  A run is deterministic for a seed as long as every instance takes less than one period
-  (about 1.5 ms against 10 ms at Table 1's budgets): then each outcome acts at the next sample.
+- ``fast``: a simulated clock, one process (:class:`~evoctl.runtime.learner.InProcessLearner`).
+  A request runs the moment it is made; its outcome reaches the supervisor ``compute_latency``
+  seconds of simulated time later (one period by default): a modelled ``T_M + T_C`` of the
+  paper's ``T = N Ts + T_M + T_C``, never the measured one, so that a run is deterministic for
+  a seed on any host under any load. The measured T_M and T_C are still recorded.
 - ``realtime``: the wall clock; the learner runs in its own process
-  (:class:`~evoctl.runtime.learner.LearnerProcess`) on a shared-memory window, and the loop
-  only polls it; status updates run in the slack before the next deadline.
+  (:class:`~evoctl.runtime.learner.LearnerProcess`, lowest priority, the other CPUs) on a
+  shared-memory window, and the loop only polls it in the slack before the next deadline. With
+  ``rt_priority`` the loop's thread asks for SCHED_FIFO, one CPU and locked memory
+  (:mod:`evoctl.runtime.realtime`); what it got is ``rt`` in meta.json and summary.json.
+
+How a run ends is ``end`` in summary.json (``reason``, ``exit_code``): 0 complete, 3 plant
+fault or lost link, 4 overrun limit, 5 recorder failure, 128 + N on signal N (130 SIGINT,
+143 SIGTERM). In every case the loop writes 0 V and disarms the plant, and the run directory
+gets its ``end`` event and summary.json (as far as the disk allows).
 """
 
 from __future__ import annotations
 
 import gc
 import math
+import os
+import shutil
+import signal
+import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -42,8 +52,7 @@ from evoctl.control.gainsfile import gains_to_dict
 from evoctl.control.lqr import LQRI, quanser_lqri
 from evoctl.control.pid import DecoupledGains, DecoupledPID, integral_state_for
 from evoctl.control.tune import FALLBACK_GAINS
-from evoctl.errors import ConfigError
-from evoctl.ident.criterion import criterion_batch, prepare_window
+from evoctl.errors import ConfigError, PlantIOError
 from evoctl.io.base import PlantIOBase
 from evoctl.io.simulated import SimulatedIO
 from evoctl.models import LinearModel, from_params
@@ -56,15 +65,43 @@ from evoctl.record.rundir import (
     RunWriter,
     read_run,
 )
-from evoctl.runtime.learner import InstanceResult, Learner, LearnerConfig, LearnerProcess
+from evoctl.runtime.learner import (
+    InProcessLearner,
+    InstanceRequest,
+    InstanceResult,
+    Learner,
+    LearnerBackend,
+    LearnerConfig,
+    LearnerProcess,
+    Rating,
+    RatingRequest,
+)
 from evoctl.runtime.loop import ControlLoop
 from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
+from evoctl.runtime.realtime import RTStatus, enter_realtime, leave_realtime
 from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
 from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow, decimate_rows
 
-__all__ = ["RunOptions", "RunStatus", "run_experiment"]
+__all__ = [
+    "EXIT_OK",
+    "EXIT_OVERRUN",
+    "EXIT_PLANT",
+    "EXIT_RECORDER",
+    "RunOptions",
+    "RunStatus",
+    "run_experiment",
+]
+
+EXIT_OK = 0
+"""The run completed."""
+EXIT_PLANT = 3
+"""A plant fault or a lost link ended the run (also: the plant could not be reached)."""
+EXIT_OVERRUN = 4
+"""The overrun limit ended the run."""
+EXIT_RECORDER = 5
+"""Writing the run directory failed (disk full, file-size limit)."""
 
 FloatArray = NDArray[np.float64]
 
@@ -104,6 +141,14 @@ class RunOptions:
     identification_range_deg : float
         The learner uses a window only when the pitch stays within this many degrees of hover
         throughout: the paper's model structure holds near theta = 0.
+    compute_latency : float, optional
+        Fast mode: simulated time (s) from a learner request to its outcome, the modelled
+        ``T_M + T_C``; one period ``Ts`` by default. Ignored in real time (the wall clock).
+    rt_priority : int
+        Real time: SCHED_FIFO priority of the loop (1-99) with pinning and mlockall; 0 = off.
+    max_overruns : int, optional
+        End the run (exit 4) after this many overrunning steps in a row; 0 = no limit. Default:
+        10 for a network plant, no limit for the simulator.
     """
 
     scenario: Scenario
@@ -119,6 +164,9 @@ class RunOptions:
     sensors: SensorConfig = ENCODER_SENSORS
     initial_gains: DecoupledGains = FALLBACK_GAINS
     identification_range_deg: float = 6.0
+    compute_latency: float | None = None
+    rt_priority: int = 0
+    max_overruns: int | None = None
 
     @property
     def run_duration(self) -> float:
@@ -236,6 +284,22 @@ class _Experiment:
             n_slow = -(-self.n_steps // decimation)
             slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
             exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
+        rt = options.rt_priority
+        if isinstance(rt, bool) or not isinstance(rt, int) or not 0 <= rt <= 99:
+            raise ConfigError(f"rt priority must be an integer in [0, 99], got {rt!r}")
+        if options.mode == "fast" and rt:
+            raise ConfigError("real-time priority applies to real-time runs only (--realtime)")
+        max_overruns = options.max_overruns
+        if max_overruns is None:
+            max_overruns = 0 if options.plant == "sim" else 10
+        if isinstance(max_overruns, bool) or not isinstance(max_overruns, int) or max_overruns < 0:
+            raise ConfigError(f"max overruns must be an integer >= 0, got {max_overruns!r}")
+        self.max_overruns = max_overruns
+        latency = Ts if options.compute_latency is None else options.compute_latency
+        if not (isinstance(latency, int | float) and math.isfinite(latency) and latency >= 0):
+            raise ConfigError(f"compute latency must be a time >= 0 s, got {latency!r}")
+        self.compute_latency = float(latency)
+        self.out_existed = Path(options.out).exists()
         self.writer = RunWriter(options.out, config=self._config(params), Ts=Ts, seed=options.seed)
         self.loop = ControlLoop(
             self.io,
@@ -248,25 +312,29 @@ class _Experiment:
             hook=self._record,
             # as the network link: a remote plant may skip a few periods without a fault
             stale_periods=3 if options.plant == "sim" else max(3, round(0.1 / Ts)),
+            max_consecutive_overruns=(max_overruns - 1) if max_overruns else None,
         )
         self.supervisor = Supervisor(
             options.supervisor, model=self.nominal_model, gains=options.initial_gains
         )
-        self.learner: Learner | None = None
-        self.process: LearnerProcess | None = None
+        self.learner: LearnerBackend
         if options.mode == "fast":
-            self.learner = Learner(self.learner_config, rng=learner_rng)
+            self.learner = InProcessLearner(
+                Learner(self.learner_config, rng=learner_rng),
+                compute_latency=self.compute_latency,
+            )
         else:
-            self.process = LearnerProcess(
+            self.learner = LearnerProcess(
                 self.learner_config,
                 window_name=self.window.name,
                 seed=options.seed,
+                background=True,
             )
+        self.rt = RTStatus("other", 0, [], False)
+        self.stop_signal: int | None = None
         self.events = list(options.scenario.events)
         self.next_event = 0
         self.tau = (0.0, 0.0)
-        # The instance whose outcome is still "computing" (fast mode): due time, window, result.
-        self.pending: tuple[float, FloatArray, InstanceResult] | None = None
         self.next_monitor = 0.0
         self.pitch_range = math.radians(options.identification_range_deg)
         self.next_try = 0.0
@@ -305,6 +373,9 @@ class _Experiment:
             "initial_gains": gains_to_dict(o.initial_gains),
             "fallback": "lqr+i",
             "supervisor": asdict(o.supervisor),
+            "compute_latency": self.compute_latency if o.mode == "fast" else None,
+            "max_overruns": self.max_overruns,
+            "rt_priority": o.rt_priority,
             "evoctl": __version__,
         }
 
@@ -388,14 +459,12 @@ class _Experiment:
             return None
         return data
 
-    def _instance_record(
-        self, t: float, window: FloatArray, result: InstanceResult, decision: str
-    ) -> None:
+    def _instance_record(self, t: float, result: InstanceResult, decision: str) -> None:
         tune = result.tune
-        n = window.shape[0]
+        n = result.n_samples
         record = {
             "index": len(self.instances),
-            "window": [float(window[0, 0]), float(window[-1, 0])],
+            "window": [float(result.window[0]), float(result.window[1])],
             "T_M": result.T_M,
             "T_C": result.T_C,
             "T": result.T(n, self.learner_config.ts),
@@ -428,83 +497,53 @@ class _Experiment:
         self.next_try = t + self.supervisor.config.instance_interval_s
         return True
 
-    def _monitor(self, t: float) -> bool:
-        """While halted, rate the model in use now and then; True if evolution stays halted."""
-        sup = self.supervisor
-        if sup.evolving:
-            return False
-        if t >= self.next_monitor:
-            self.next_monitor = t + self.o.monitor_interval
-            window = self._window_ready()
-            if window is not None:
-                prepared = prepare_window(window[:, 1:3], window[:, 3:5], self.learner_config.ts)
-                rating = criterion_batch(prepared, np.array([tuple(sup.model)]))[0]
-                self._decide(t, sup.on_monitor(t, float(rating)))
-        return not sup.evolving
-
-    def _learn_fast(self, t: float) -> None:
-        """Fast mode: run an instance when due; its outcome acts T_M + T_C later (module doc)."""
-        assert self.learner is not None
-        if self.pending is not None:
-            if t + 1e-9 >= self.pending[0]:
-                _, used, result = self.pending
-                self.pending = None
-                self._deliver(t, used, result)
+    def _learn(self, t: float, now: float) -> None:
+        """Drive the learning layer: one code path for both backends (``now``: its clock)."""
+        learner = self.learner
+        incident = learner.watch(now)
+        if incident is not None:
+            self._event(t, incident.kind, incident.reason, incident.details)
+        outcome = learner.poll(now)
+        if isinstance(outcome, Rating):
+            self._decide(t, self.supervisor.on_monitor(t, outcome.criterion))
             return
-        if self._monitor(t) or not self._may_start(t):
+        if isinstance(outcome, InstanceResult):
+            self._deliver(t, outcome)
+            return
+        if learner.busy:
+            return
+        sup = self.supervisor
+        if not sup.evolving:  # halted: the learner rates the model in use now and then
+            if t >= self.next_monitor:
+                self.next_monitor = t + self.o.monitor_interval
+                window = self._window_ready()
+                if window is not None:
+                    learner.submit(RatingRequest(sup.model), window, now)
+            return
+        if not self._may_start(t):
             return
         window = self._window_ready()
         if window is None:
             return
-        run, with_tuning = self.supervisor.wants_instance(t)  # a yes commits: start it now
+        run, with_tuning = sup.wants_instance(t)  # a yes commits: start it now
         if not run:
             return
-        sup = self.supervisor
-        result = self.learner.instance(
-            window,
+        request = InstanceRequest(
             model=sup.model,
             live_gains=sup.gains,
             tune=with_tuning,
             replace_improvement=sup.config.replace_improvement,
             anchor=sup.anchor,
         )
-        delay = math.ceil((result.T_M + result.T_C) / self.o.Ts - 1e-9) * self.o.Ts
-        self.pending = (t + max(delay, self.o.Ts), window, result)
+        learner.submit(request, window, now)
 
-    def _deliver(self, t: float, window: FloatArray, result: InstanceResult) -> None:
+    def _deliver(self, t: float, result: InstanceResult) -> None:
         decisions = self.supervisor.on_identification(t, result.ident)
         if result.tune is not None:
             decisions += self.supervisor.on_tuning(t, result.tune)
         kinds = [d.kind for d in decisions]
-        self._instance_record(t, window, result, ", ".join(kinds) if kinds else "no change")
+        self._instance_record(t, result, ", ".join(kinds) if kinds else "no change")
         self._decide(t, decisions)
-
-    def _learn_realtime(self, t: float, now: float) -> None:
-        assert self.process is not None
-        cause = self.process.check(now)
-        if cause is not None:  # the restarted worker gets the pending request again
-            self._event(t, "learner_restarted", f"learner {cause}; restarted", {"cause": cause})
-        result = self.process.poll()
-        if result is not None:
-            lc = self.learner_config
-            rows = self.window.snapshot(lc.window * lc.decimation).data
-            self._deliver(t, decimate_rows(rows, lc.decimation), result)
-            return
-        if self.process.busy:
-            return
-        if self._monitor(t) or not self._may_start(t) or self._window_ready() is None:
-            return
-        run, with_tuning = self.supervisor.wants_instance(t)  # a yes commits: start it now
-        if not run:
-            return
-        sup = self.supervisor
-        self.process.request(
-            model=sup.model,
-            live_gains=sup.gains,
-            tune=with_tuning,
-            replace_improvement=sup.config.replace_improvement,
-            anchor=sup.anchor,
-        )
 
     # -- the run ---------------------------------------------------------------------------------
 
@@ -532,32 +571,95 @@ class _Experiment:
             jitter_p99=stats.jitter_p99 if stats is not None else 0.0,
         )
 
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        # Only a flag: the loop ends at the next sample boundary, writes 0 V and disarms.
+        self.stop_signal = signum
+
+    def _start(self) -> None:
+        """Start the learner, reach the plant, then raise the loop's priority (in that order).
+
+        Raises
+        ------
+        PlantIOError
+            If the plant cannot be reached; then nothing is left behind (run directory,
+            shared memory, worker).
+        """
+        self.learner.start()  # spawned before any priority is raised: it cannot inherit it
+        try:
+            self.loop.open()
+        except PlantIOError:
+            self._discard()
+            raise
+        if self.o.mode == "realtime":
+            self.rt = enter_realtime(self.o.rt_priority)
+            if self.rt.policy == "fifo" or self.o.rt_priority:
+                tid = self.writer.thread_id
+                if tid is not None:  # the recorder leaves the loop's CPU (normal priority)
+                    try:
+                        os.sched_setaffinity(tid, set(self.rt.worker_cpus))
+                    except OSError:
+                        pass
+            for refusal in self.rt.refused:
+                warnings.warn(f"real time: {refusal}", RuntimeWarning, stacklevel=3)
+        self.writer.set_meta("rt", self.rt.as_dict())
+
+    def _discard(self) -> None:
+        """Remove what this run created (the plant was never reached)."""
+        self.learner.stop()
+        self.writer.close(None)
+        self.window.close()
+        self.window.unlink()
+        out = Path(self.o.out)
+        if self.out_existed:
+            for child in out.iterdir():
+                if child.is_dir():
+                    shutil.rmtree(child)
+                else:
+                    child.unlink()
+        else:
+            shutil.rmtree(out, ignore_errors=True)
+
+    def _end_reason(self, t: float) -> tuple[str, int]:
+        """Return why the loop stopped early and the exit code; ``("", 0)`` if it did not."""
+        if self.stop_signal is not None:
+            name = signal.Signals(self.stop_signal).name
+            return f"{name} received: motors at 0 V, plant disarmed", 128 + self.stop_signal
+        if self.writer.failure is not None:
+            return f"recorder failed ({self.writer.failure})", EXIT_RECORDER
+        if self.loop.faulted:
+            reason = self.loop.fault_reason or "loop stopped"
+            self._event(t, "fault", reason, {"cause": reason, "kind": self.loop.fault_kind})
+            code = EXIT_OVERRUN if self.loop.fault_kind == "overrun" else EXIT_PLANT
+            return reason, code
+        return "", EXIT_OK
+
     def run(self) -> dict[str, Any]:
         Ts = self.o.Ts
         realtime = self.o.mode == "realtime"
-        self._event(0.0, "start", f"{self.o.mode} run of scenario {self.o.scenario.name!r}")
+        handlers: dict[signal.Signals, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                handlers[signum] = signal.signal(signum, self._on_signal)
+            # A file-size limit must fail the write (EFBIG, a recorder failure), not kill us.
+            handlers[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         gc_was_enabled = gc.isenabled()
-        # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds: move
-        # what exists out of the collector's reach and suspend it while the loop runs (the loop
-        # makes no reference cycles). In real time it would miss deadlines; in fast mode a pause
-        # inside an instance would charge more than a period and change the run.
-        gc.collect()
-        gc.freeze()
-        gc.disable()
+        reason, code = "run complete", EXIT_OK
         try:
-            if self.process is not None:
-                self.process.start()
+            self._start()
+            self._event(0.0, "start", f"{self.o.mode} run of scenario {self.o.scenario.name!r}")
+            # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds:
+            # move what exists out of the collector's reach and suspend it while the loop runs
+            # (the loop makes no reference cycles).
+            gc.collect()
+            gc.freeze()
+            gc.disable()
             self.loop.start()
             for k in range(self.n_steps):
                 t = k * Ts
+                if self.stop_signal is not None or self.writer.failure is not None:
+                    break
                 self._apply_scenario(t)
                 if not self.loop.step():
-                    self._event(
-                        t,
-                        "fault",
-                        self.loop.fault_reason or "loop stopped",
-                        {"cause": self.loop.fault_reason},
-                    )
                     break
                 row = self.loop.row
                 pitch, yaw = row[COLUMN_INDEX["pitch"]], row[COLUMN_INDEX["yaw"]]
@@ -570,17 +672,22 @@ class _Experiment:
                     now = self.clock.now()
                     slack = self.loop.next_release() - now
                     if slack > 0.3 * Ts:  # the learner and the display only use spare time
-                        self._learn_realtime(t, now)
+                        self._learn(t, now)
                         if self.on_status is not None and now >= self.next_status:
                             self.on_status(self._status(t))
                             self.next_status = now + 0.25
                 else:
-                    self._learn_fast(t)
+                    self._learn(t, t)
                     if self.on_status is not None and t >= self.next_status:
                         self.on_status(self._status(t))
                         self.next_status = t + 1.0
             t_end = self.loop.steps * Ts
-            self._event(t_end, "end", "run complete")
+            early, early_code = self._end_reason(t_end)
+            if early:
+                reason, code = early, early_code
+            self._event(t_end, "end", reason, {"exit_code": code})
+        except PlantIOError:
+            raise  # nothing was left behind (_start)
         except BaseException:
             self.writer.close(None)  # what was recorded stays readable; no summary
             raise
@@ -590,12 +697,21 @@ class _Experiment:
                 gc.enable()
             stats = self.loop.stats()
             self.loop.stop()
-            if self.process is not None:
-                self.process.stop()
+            leave_realtime(self.rt)
+            self.learner.stop()
             self.window.close()
             self.window.unlink()
+            for signum, handler in handlers.items():
+                signal.signal(signum, handler)
         summary = self._summary(stats.as_dict())
-        self.writer.close(summary)
+        summary["end"] = {"reason": reason, "exit_code": code}
+        try:
+            self.writer.close(summary)
+        except OSError as exc:  # the disk is full: the summary is at least returned
+            summary["end"]["summary_written"] = f"no: {exc}"
+        if self.writer.failure is not None and code == EXIT_OK:
+            summary["end"] = {"reason": f"recorder failed ({self.writer.failure})",
+                              "exit_code": EXIT_RECORDER}  # fmt: skip
         if self.on_status is not None:
             self.on_status(self._status(self.loop.steps * Ts))
         return summary
@@ -604,7 +720,10 @@ class _Experiment:
         self.writer.sync()
         with warnings.catch_warnings():  # the run is complete; summary.json comes next
             warnings.simplefilter("ignore")
-            samples = read_run(self.o.out).samples
+            try:
+                samples = read_run(self.o.out).samples
+            except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
+                samples = {c: np.zeros(0) for c in COLUMN_INDEX}
         t = samples["t"]
         error = np.column_stack(
             [samples["pitch_ref"] - samples["pitch"], samples["yaw_ref"] - samples["yaw"]]
@@ -633,6 +752,12 @@ class _Experiment:
             "final_model": _model_dict(self.supervisor.model),
             "final_gains": gains_to_dict(self.supervisor.gains),
             "wall_time_s": time.perf_counter() - self.wall0,
+            "rt": self.rt.as_dict(),
+            "learner": {
+                "restarts": getattr(self.learner, "restarts", 0),
+                "restart_times_s": list(getattr(self.learner, "restart_times", [])),
+                "given_up": bool(getattr(self.learner, "gave_up", False)),
+            },
         }
 
 
