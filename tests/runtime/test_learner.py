@@ -189,3 +189,79 @@ def _wait(proc: LearnerProcess, polls: int = 2000) -> InstanceResult:
         assert proc.last_error is None, proc.last_error
         time.sleep(0.01)
     raise AssertionError("no result from the learner process")
+
+
+def test_restart_policy_backs_off_and_is_bounded() -> None:
+    from evoctl.runtime.learner import RestartPolicy
+
+    p = RestartPolicy(backoff=0.5, backoff_max=3.0, max_restarts=4)
+    assert [p.delay(k) for k in (1, 2, 3, 4, 5)] == [0.5, 1.0, 2.0, 3.0, 3.0]
+    with pytest.raises(ConfigError):
+        RestartPolicy(hang_timeout=0.0)
+
+
+def test_a_busy_learner_is_not_hung_but_a_stopped_one_is(data: np.ndarray) -> None:
+    """The heartbeat comes from the worker whatever it computes; time is injected (``now``)."""
+    from evoctl.runtime.learner import InstanceRequest, RestartPolicy
+
+    win = SharedWindow.create(1000)
+    try:
+        for row in data[:1000]:
+            win.push(row)
+        policy = RestartPolicy(hang_timeout=2.0, backoff=0.0, max_restarts=1)
+        # A budget 40 times Table 1's: an instance takes far longer than the wall time below.
+        proc = LearnerProcess(LearnerConfig(budget_scale=40.0), window_name=win.name, seed=2,
+                              policy=policy)  # fmt: skip
+        proc.start()
+        try:
+            proc.submit(InstanceRequest(MODEL0, FALLBACK_GAINS, True), data[:1000], 0.0)
+            now = 0.0
+            beats = proc._heartbeat.value
+            for _ in range(5):  # each look 10 s later on the injected clock: beats moved
+                deadline = time.monotonic() + 30.0  # bounded wait for the next real beat
+                while proc._heartbeat.value == beats and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                beats = proc._heartbeat.value
+                now += 10.0
+                assert proc.watch(now) is None
+            assert proc.busy and proc.restarts == 0
+            pid = proc.pid
+            assert pid is not None
+            os.kill(pid, signal.SIGSTOP)  # a stopped worker beats no more
+            time.sleep(0.2)  # let a beat already under way land
+            incident = proc.watch(now + 10.0) or proc.watch(now + 20.0)
+            assert incident is not None and incident.kind == "learner_restarted"
+            assert incident.details["cause"] == "hung"
+            for _ in range(3000):  # bounded: the restart runs on its own thread
+                if not proc.restarting:
+                    break
+                time.sleep(0.01)
+            assert proc.pid != pid
+            proc.kill()  # the limit (1 restart) is reached: the learner is given up
+            gave_up = proc.watch(now + 30.0)
+            assert gave_up is not None and gave_up.kind == "learner_given_up"
+            assert proc.gave_up and not proc.busy
+            assert proc.watch(now + 40.0) is None  # said once
+        finally:
+            proc.stop()
+    finally:
+        win.close()
+        win.unlink()
+
+
+def test_in_process_backend_hands_over_after_the_modelled_latency(data: np.ndarray) -> None:
+    from evoctl.runtime.learner import InProcessLearner, InstanceRequest, Rating, RatingRequest
+
+    backend = InProcessLearner(
+        Learner(LearnerConfig(), rng=np.random.default_rng(0)), compute_latency=0.05
+    )
+    backend.submit(InstanceRequest(MODEL0, None, False), data[:1000], 10.0)
+    assert backend.busy and backend.poll(10.04) is None
+    res = backend.poll(10.05)
+    assert isinstance(res, InstanceResult) and res.data is not None
+    np.testing.assert_array_equal(res.data, data[:1000])  # the window it was computed on
+    backend.submit(RatingRequest(MODEL0), data[:1000], 11.0)
+    rating = backend.poll(11.05)
+    assert isinstance(rating, Rating) and rating.criterion == pytest.approx(
+        Learner(LearnerConfig(), rng=np.random.default_rng(0)).rate(data[:1000], MODEL0).criterion
+    )

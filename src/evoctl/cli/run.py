@@ -7,11 +7,11 @@ from typing import Any, Literal
 
 import typer
 
-from evoctl.cli._app import app, console, print_json
+from evoctl.cli._app import app, console, err_console, print_json
 from evoctl.errors import ConfigError
 
 
-def _status_table(status: Any) -> Any:
+def _status_table(status: Any, realtime: bool = False) -> Any:
     from rich.table import Table
 
     deg = math.degrees
@@ -20,10 +20,13 @@ def _status_table(status: Any) -> Any:
     table = Table.grid(padding=(0, 2))
     table.add_column(justify="right", style="bold")
     table.add_column()
-    table.add_row(
-        "time",
-        f"{status.t:6.1f} / {status.duration:.0f} s simulated, {status.wall:6.1f} s wall",
-    )
+    if realtime:
+        table.add_row("time", f"{status.t:6.1f} / {status.duration:.0f} s")
+    else:
+        table.add_row(
+            "time",
+            f"{status.t:6.1f} / {status.duration:.0f} s simulated, {status.wall:6.1f} s wall",
+        )
     table.add_row(
         "pitch",
         f"{deg(status.pitch):+7.2f} deg (ref {deg(status.pitch_ref):+6.1f})",
@@ -73,15 +76,41 @@ def run_command(
     ts: float = typer.Option(
         0.01, "--ts", help="Control period (s): 0.01 (the paper) or 0.001 (1 kHz)."
     ),
+    compute_latency: float | None = typer.Option(
+        None,
+        "--compute-latency",
+        help="Fast mode: simulated time (s) from a learner request to its outcome, the modelled "
+        "T_M + T_C (default: one period).",
+    ),
+    rt_priority: int = typer.Option(
+        0,
+        "--rt-priority",
+        help="Real time: SCHED_FIFO priority of the loop (1-99, pinned, memory locked); 0 = off.",
+    ),
+    max_overruns: int | None = typer.Option(
+        None,
+        "--max-overruns",
+        help="Stop (exit 4) after N overrunning steps in a row; 0 = no limit "
+        "(default: 10 with a network plant, no limit with the simulator).",
+    ),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
-    """Run the real-time genetic identification and control experiment."""
+    """Run the real-time genetic identification and control experiment.
+
+    Exit codes: 0 complete, 2 bad options, 3 plant fault or lost link (also: plant not
+    reachable at start; nothing is written then), 4 overrun limit, 5 recorder failure
+    (disk full, file-size limit), 130 SIGINT, 143 SIGTERM.
+    """
+    import shutil
     from pathlib import Path
 
     from rich.live import Live
 
+    from evoctl.errors import PlantIOError
+    from evoctl.record.rundir import META_FILE
     from evoctl.runtime.learner import LearnerConfig
-    from evoctl.runtime.run import RunOptions, run_experiment
+    from evoctl.runtime.run import EXIT_PLANT, RunOptions, run_experiment
     from evoctl.runtime.scenario import load_scenario
 
     if fast and realtime:
@@ -94,6 +123,18 @@ def run_command(
     spec = load_scenario(scenario)
     if out is not None:
         run_dir = Path(out)
+        if run_dir.exists() and any(run_dir.iterdir()):
+            if not overwrite:
+                raise ConfigError(
+                    f"run directory {str(run_dir)!r} exists and is not empty: choose another "
+                    "--out, or add --overwrite to replace it"
+                )
+            if not (run_dir / META_FILE).is_file():
+                raise ConfigError(
+                    f"{str(run_dir)!r} does not hold a run: --overwrite replaces run "
+                    "directories only"
+                )
+            shutil.rmtree(run_dir)
     else:  # the first free name, so that running the same command again just works
         base = Path("runs") / f"{spec.name}-{seed}"
         run_dir = base
@@ -110,22 +151,66 @@ def run_command(
         duration=duration,
         Ts=ts,
         learner=LearnerConfig(budget_scale=budget),
+        compute_latency=compute_latency,
+        rt_priority=rt_priority,
+        max_overruns=max_overruns,
     )
+    try:
+        summary = _run(options, as_json, run_experiment, Live)
+    except PlantIOError as exc:
+        err_console.print(f"error: {exc}", style="bold red", markup=False, soft_wrap=True)
+        raise typer.Exit(EXIT_PLANT) from None
+    end = summary.get("end", {"exit_code": 0, "reason": "run complete"})
+    code = int(end["exit_code"])
     if as_json:
-        summary = run_experiment(options)
-        print_json(summary)
-        return
+        print_json({"run_dir": str(run_dir), **summary})
+    else:
+        loop = summary["loop"]
+        rt = summary.get("rt") or {}
+        rt_text = ""
+        if options.mode == "realtime":
+            rt_text = f"; loop {rt.get('policy', 'other')}" + (
+                f" {rt['priority']} on CPU {rt['cpus']}" if rt.get("policy") == "fifo" else ""
+            )
+        console.print(
+            f"{len(summary['instances'])} instances, "
+            f"{summary['model_replacements']} model replacements, {summary['retunes']} retunes, "
+            f"{loop['overruns']} overruns{rt_text}; adaptation latency "
+            f"{', '.join(f'{x:.1f} s' for x in summary['adaptation_latency_s']) or 'n/a'}; "
+            f"wall time {summary['wall_time_s']:.2f} s",
+            markup=False,
+        )
+        if code != 0:
+            err_console.print(
+                f"run ended early: {end['reason']} (exit {code})", style="bold red", markup=False
+            )
+        console.print(f"wrote {run_dir}", markup=False)
+        console.print(f"next: evoctl report {run_dir}", markup=False)
+    if code != 0:
+        raise typer.Exit(code)
+
+
+def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any) -> Any:
+    """Run with a live panel on a terminal, plain progress lines when piped, nothing for JSON."""
+    if as_json:
+        return run_experiment(options)
+    realtime = options.mode == "realtime"
+    if not console.is_terminal:
+        last = [-1e9]
+
+        def plain(s: Any) -> None:
+            if s.wall - last[0] >= 10.0 or s.t >= s.duration - 1e-9:
+                last[0] = s.wall
+                console.print(
+                    f"t {s.t:6.1f} / {s.duration:.0f} s: {s.instances} instances, "
+                    f"{s.model_replacements} model replacements, {s.overruns} overruns",
+                    markup=False,
+                )
+
+        return run_experiment(options, on_status=plain)
     # Rendered only when the run hands over a status (in the loop's slack), never by a thread
     # of its own that would compete with the loop for the interpreter.
-    with Live(console=console, auto_refresh=False, transient=False) as live:
-        summary = run_experiment(
-            options, on_status=lambda s: live.update(_status_table(s), refresh=True)
+    with live_cls(console=console, auto_refresh=False, transient=False) as live:
+        return run_experiment(
+            options, on_status=lambda s: live.update(_status_table(s, realtime), refresh=True)
         )
-    loop = summary["loop"]
-    console.print(
-        f"wrote {run_dir}: {len(summary['instances'])} instances, "
-        f"{summary['model_replacements']} model replacements, {summary['retunes']} retunes, "
-        f"{loop['overruns']} overruns; adaptation latency "
-        f"{', '.join(f'{x:.1f} s' for x in summary['adaptation_latency_s']) or 'n/a'}; "
-        f"wall time {summary['wall_time_s']:.2f} s"
-    )

@@ -187,13 +187,18 @@ class SharedWindow:
         return WindowSnapshot(int(hdr[0]), np.empty((0, _NCOL)))
 
     def close(self) -> None:
-        """Detach from the block."""
+        """Detach from the block. Idempotent."""
+        if not hasattr(self, "_hdr"):
+            return
         del self._hdr, self._ring
         self._shm.close()
 
     def unlink(self) -> None:
-        """Remove the block (the creator, once every user has closed)."""
-        self._shm.unlink()
+        """Remove the block (the creator, once every user has closed). Idempotent."""
+        try:
+            self._shm.unlink()
+        except FileNotFoundError:
+            pass
 
 
 def decimate_rows(rows: NDArray[np.float64], factor: int) -> NDArray[np.float64]:

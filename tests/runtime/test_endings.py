@@ -1,0 +1,187 @@
+"""How runs end and whether they keep their word: determinism, signals, failures, exit codes."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from evoctl.record import read_run
+from evoctl.runtime.run import RunOptions, run_experiment
+from evoctl.runtime.scenario import load_scenario
+
+SRC = str(Path(__file__).resolve().parents[2] / "src")
+# Measured on the host, hence different in every run: everything else must be identical.
+WALL_FIELDS = {"T_M", "T_C", "T"}
+
+
+def _hog(stop) -> None:  # a CPU hog beside the run (no numpy: keeps the spawn cheap)
+    x = 0
+    while not stop.is_set():
+        for _ in range(100_000):
+            x = (x * 31 + 7) % 1_000_003
+
+
+def _events_without_wall_time(path: Path) -> list[dict]:
+    out = []
+    for e in read_run(path).events:
+        details = {k: v for k, v in e["details"].items() if k not in WALL_FIELDS}
+        out.append({**e, "details": details})
+    return out
+
+
+def test_fast_mode_is_deterministic_beside_a_cpu_hog(tmp_path):
+    def run(name: str) -> Path:
+        out = tmp_path / name
+        run_experiment(
+            RunOptions(scenario=load_scenario("takeoff"), out=out, seed=11, duration=25.0)
+        )
+        return out
+
+    quiet = run("quiet")
+    ctx = mp.get_context("spawn")
+    stop = ctx.Event()
+    hogs = [ctx.Process(target=_hog, args=(stop,), daemon=True) for _ in range(2)]
+    for h in hogs:
+        h.start()
+    try:
+        loaded = run("loaded")
+    finally:
+        stop.set()
+        for h in hogs:
+            h.join(timeout=10)
+    a, b = read_run(quiet), read_run(loaded)
+    assert a.samples.keys() == b.samples.keys()
+    for column in a.samples:
+        np.testing.assert_array_equal(a.samples[column], b.samples[column], err_msg=column)
+    ea, eb = _events_without_wall_time(quiet), _events_without_wall_time(loaded)
+    assert ea == eb
+    assert any(e["kind"] == "instance" for e in ea), "the learner never ran"
+    # The modelled latency is charged, not the measured one: T_M + T_C are still recorded.
+    inst = [e for e in a.events if e["kind"] == "instance"]
+    assert all(e["details"]["T_M"] > 0 for e in inst)
+    assert a.meta["config"]["compute_latency"] == pytest.approx(0.01)
+
+
+def test_a_longer_modelled_latency_delays_each_outcome(tmp_path):
+    out = tmp_path / "slow"
+    run_experiment(
+        RunOptions(
+            scenario=load_scenario("takeoff"), out=out, seed=11, duration=25.0, compute_latency=0.5
+        )
+    )
+    for e in read_run(out).events:
+        if e["kind"] == "instance":  # requested at the window's end, delivered 0.5 s later
+            assert e["t"] == pytest.approx(e["details"]["window"][1] + 0.5, abs=0.011)
+
+
+def _cli(args: list[str], **kw) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": SRC}
+    return subprocess.Popen(
+        [sys.executable, "-m", "evoctl", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_ends_the_run_cleanly(tmp_path, signum, code):
+    out = tmp_path / "sig"
+    proc = _cli(["run", "--scenario", "paper", "--fast", "--out", str(out)])
+    events = out / "events.jsonl"
+    try:
+        for _ in range(1200):  # bounded: up to 120 s for the start (imports, kernels)
+            if events.is_file() and '"start"' in events.read_text():
+                break
+            if proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signum)
+        stdout, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == code, err
+    run = read_run(out)
+    assert run.summary is not None and run.summary["end"]["exit_code"] == code
+    end = [e for e in run.events if e["kind"] == "end"]
+    assert end and signal.Signals(signum).name in end[-1]["reason"]
+    assert "0 V" in end[-1]["reason"]
+    assert run.samples["t"].size > 0
+    assert f"wrote {out}" in stdout and "run ended early" in err
+
+
+def test_a_recorder_failure_ends_the_run_with_exit_5_and_never_hangs(tmp_path):
+    import resource
+
+    out = tmp_path / "full"
+
+    def limit() -> None:  # 100 kB per file: meta.json and the window fit, the sample log not
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+
+    proc = _cli(
+        ["run", "--scenario", "takeoff", "--duration", "60", "--out", str(out), "--json"],
+        preexec_fn=limit,
+    )
+    stdout, err = proc.communicate(timeout=300)
+    assert proc.returncode == 5, err
+    summary = json.loads(stdout)
+    assert "recorder failed" in summary["end"]["reason"]
+    assert summary["loop"]["steps"] < 6000  # stopped early, did not run to the end
+    assert summary["run_dir"] == str(out)
+
+
+def test_an_unreachable_plant_leaves_nothing_behind(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a port nobody answers on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
+    out = tmp_path / "never"
+    proc = _cli(["run", "--plant", f"udp://127.0.0.1:{port}", "--out", str(out)])
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 3, err
+    assert "plant" in err and "Traceback" not in err
+    assert not out.exists()
+    if shm_before:
+        assert set(os.listdir("/dev/shm")) - shm_before == set()
+
+
+def test_realtime_smoke_records_what_the_os_granted(tmp_path):
+    out = tmp_path / "rt"
+    with warnings.catch_warnings(record=True):  # a refusal is a warning (with its fix)
+        warnings.simplefilter("always")
+        summary = run_experiment(
+            RunOptions(
+                scenario=load_scenario("takeoff"),
+                out=out,
+                mode="realtime",
+                duration=3.0,
+                rt_priority=10,
+            )
+        )
+    rt = summary["rt"]
+    assert set(rt) >= {"policy", "priority", "cpus", "memory_locked"}
+    assert rt["policy"] in ("fifo", "other") and rt["cpus"]
+    if rt["policy"] == "fifo":
+        assert rt["priority"] == 10 and len(rt["cpus"]) == 1
+    assert read_run(out).meta["rt"] == rt
+    loop = summary["loop"]
+    assert loop["steps"] > 0 and 0.0 <= loop["jitter_p99"] <= loop["jitter_max"]
+    assert summary["end"]["exit_code"] == 0
+    # the test process is back to normal scheduling afterwards
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
