@@ -29,12 +29,16 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 __all__ = [
+    "Check",
+    "JitterStats",
     "RTStatus",
     "Refusal",
     "enter_realtime",
+    "host_checks",
     "leave_realtime",
     "loop_cpu_plan",
     "make_background",
+    "measure_jitter",
 ]
 
 _MCL_CURRENT = 1
@@ -209,3 +213,221 @@ def make_background(
     except OSError as exc:
         refused.append(f"{'SCHED_IDLE' if idle else 'nice 19'}: {exc.strerror}")
     return refused
+
+
+@dataclass(frozen=True)
+class JitterStats:
+    """Lateness of a bare periodic loop (no plant, no controller): the host's share of jitter."""
+
+    period: float
+    """Period (s)."""
+    periods: int
+    """Periods measured."""
+    policy: str
+    """Scheduling the loop ran under (``"fifo"`` or ``"other"``)."""
+    priority: int
+    """SCHED_FIFO priority (0 under ``"other"``)."""
+    p50: float
+    """Median lateness of the wake-up after the deadline (s)."""
+    p99: float
+    """99th percentile of the lateness (s)."""
+    max: float
+    """Largest lateness (s)."""
+    late: int
+    """Periods woken up a whole period or more late (missed)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON."""
+        return asdict(self)
+
+
+def measure_jitter(period: float, periods: int, *, priority: int = 0) -> JitterStats:
+    """Run a bare loop on an absolute grid and measure how late each wake-up is.
+
+    The loop sleeps with :class:`evoctl.clock.MonotonicClock` (OS sleep, then a short spin),
+    as the control loop does. With ``priority`` > 0 the calling thread asks for SCHED_FIFO,
+    one CPU and locked memory (:func:`enter_realtime`) for the measurement and is put back
+    afterwards; the policy actually obtained is reported.
+
+    Parameters
+    ----------
+    period : float
+        Period (s), > 0.
+    periods : int
+        Periods to measure (>= 10).
+    priority : int
+        SCHED_FIFO priority (1-99) or 0 for normal scheduling.
+    """
+    import gc
+
+    import numpy as np
+
+    from evoctl.clock import MonotonicClock
+
+    clock = MonotonicClock()
+    late = np.zeros(int(periods))
+    status = enter_realtime(priority)
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        t0 = clock.now() + period
+        for k in range(int(periods)):
+            target = t0 + k * period
+            clock.sleep_until(target)
+            late[k] = clock.now() - target
+    finally:
+        if was_enabled:
+            gc.enable()
+        leave_realtime(status)
+    return JitterStats(
+        period=float(period),
+        periods=int(periods),
+        policy=status.policy,
+        priority=status.priority,
+        p50=float(np.percentile(late, 50)),
+        p99=float(np.percentile(late, 99)),
+        max=float(late.max()),
+        late=int(np.sum(late >= period)),
+    )
+
+
+@dataclass(frozen=True)
+class Check:
+    """One fact about the host, whether it suits real time, and the fix when it does not."""
+
+    name: str
+    """What was looked at."""
+    value: str
+    """What was found."""
+    ok: bool
+    """Whether it suits a real-time run."""
+    fix: str = ""
+    """How to close the gap (empty when ``ok``)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for JSON."""
+        return asdict(self)
+
+
+def _read(path: str) -> str | None:
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read().strip()
+    except OSError:
+        return None
+
+
+def _limit(resource_id: int) -> str:
+    import resource
+
+    soft, hard = resource.getrlimit(resource_id)
+
+    def fmt(v: int) -> str:
+        return "unlimited" if v == resource.RLIM_INFINITY else str(v)
+
+    return f"{fmt(soft)} (hard {fmt(hard)})"
+
+
+def host_checks() -> list[Check]:
+    """Look at what this host allows for real time (no change is left behind).
+
+    Scheduling policies and their priority ranges, whether SCHED_FIFO and mlockall are
+    granted (each tried and undone on the calling thread), the RT limits and throttling, the
+    CPUs, the kernel's preemption model, the clock's resolution and the CPU frequency governor
+    where the host shows it.
+    """
+    import platform
+    import resource
+    import time
+
+    checks: list[Check] = []
+    ranges = ", ".join(
+        f"{name} {os.sched_get_priority_min(p)}-{os.sched_get_priority_max(p)}"
+        for name, p in (("FIFO", os.SCHED_FIFO), ("RR", os.SCHED_RR))
+    )
+    checks.append(Check("policies", f"{ranges}; OTHER, BATCH, IDLE", True))
+    granted = enter_realtime(1, lock_memory=True)
+    leave_realtime(granted)
+    fifo_ok = granted.policy == "fifo"
+    checks.append(
+        Check(
+            "SCHED_FIFO",
+            "granted" if fifo_ok else "refused",
+            fifo_ok,
+            "" if fifo_ok else FIX_SCHED,
+        )
+    )
+    checks.append(
+        Check(
+            "mlockall",
+            "granted" if granted.memory_locked else "refused",
+            granted.memory_locked,
+            "" if granted.memory_locked else FIX_MEMLOCK,
+        )
+    )
+    checks.append(Check("RLIMIT_RTPRIO", _limit(resource.RLIMIT_RTPRIO), True))
+    checks.append(Check("RLIMIT_MEMLOCK", _limit(resource.RLIMIT_MEMLOCK), True))
+    runtime = _read("/proc/sys/kernel/sched_rt_runtime_us")
+    period = _read("/proc/sys/kernel/sched_rt_period_us")
+    if runtime is not None and period is not None:
+        checks.append(
+            Check(
+                "RT throttling",
+                f"{runtime} us of every {period} us",
+                True,
+                "",
+            )
+        )
+    cpus = sorted(os.sched_getaffinity(0))
+    checks.append(
+        Check(
+            "CPUs",
+            f"{len(cpus)} usable ({', '.join(map(str, cpus))}) of {os.cpu_count()}",
+            len(cpus) >= 2,
+            "" if len(cpus) >= 2 else FIX_CPUS,
+        )
+    )
+    isolated = _read("/sys/devices/system/cpu/isolated") or ""
+    checks.append(
+        Check(
+            "isolated CPUs",
+            isolated or "none",
+            bool(isolated),
+            ""
+            if isolated
+            else "boot with isolcpus=N nohz_full=N irqaffinity=0 (N: the loop's CPU)",
+        )
+    )
+    version = platform.version()
+    rt_kernel = _read("/sys/kernel/realtime") == "1" or "PREEMPT_RT" in version
+    model = "PREEMPT_RT" if rt_kernel else ("PREEMPT" if "PREEMPT" in version else "none")
+    checks.append(
+        Check(
+            "kernel",
+            f"{platform.release()} ({model} preemption)",
+            rt_kernel,
+            "" if rt_kernel else "a PREEMPT_RT kernel (mainline since 6.12) bounds the tail",
+        )
+    )
+    res = time.clock_getres(time.CLOCK_MONOTONIC)
+    checks.append(Check("clock resolution", f"{res * 1e9:.0f} ns (CLOCK_MONOTONIC)", res <= 1e-6))
+    governors = sorted(
+        {
+            g
+            for c in cpus
+            if (g := _read(f"/sys/devices/system/cpu/cpu{c}/cpufreq/scaling_governor"))
+        }
+    )
+    if governors:
+        perf = governors == ["performance"]
+        checks.append(
+            Check(
+                "CPU governor",
+                ", ".join(governors),
+                perf,
+                "" if perf else "cpupower frequency-set -g performance",
+            )
+        )
+    else:
+        checks.append(Check("CPU governor", "not visible (virtual machine?)", True))
+    return checks
