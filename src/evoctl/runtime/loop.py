@@ -376,11 +376,15 @@ class ControlLoop:
             self._opened = True
 
     def start(self) -> None:
-        """Open the plant and set the first deadline to now (called by the first step)."""
+        """Open the plant and set the first deadline just ahead (called by the first step).
+
+        The first release is a quarter period (at most 1 ms) after now: a deadline of exactly
+        now would already be past when the first step looks at it, and count as a missed cycle.
+        """
         if self._started:
             return
         self.open()
-        self._t0 = self.clock.now()
+        self._t0 = self.clock.now() + min(0.25 * self._Ts, 1e-3)
         self._k = 0
         self._started = True
 

@@ -576,7 +576,12 @@ class _Experiment:
         self.stop_signal = signum
 
     def _start(self) -> None:
-        """Start the learner, reach the plant, then raise the loop's priority (in that order).
+        """Start the learner, raise the loop's priority, then reach the plant (in that order).
+
+        The worker is spawned before any priority is raised (it cannot inherit it), and the
+        plant is armed last, right before the first sample, so that nothing slow (spawning,
+        collecting, locking memory, writing meta.json) lies between its arming and the first
+        command.
 
         Raises
         ------
@@ -584,24 +589,56 @@ class _Experiment:
             If the plant cannot be reached; then nothing is left behind (run directory,
             shared memory, worker).
         """
-        self.learner.start()  # spawned before any priority is raised: it cannot inherit it
-        try:
-            self.loop.open()
-        except PlantIOError:
-            self._discard()
-            raise
+        self.learner.start()
+        self._warm_up()
+        # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds:
+        # move what exists out of the collector's reach and suspend it while the loop runs
+        # (the loop makes no reference cycles).
+        gc.collect()
+        gc.freeze()
+        gc.disable()
         if self.o.mode == "realtime":
             self.rt = enter_realtime(self.o.rt_priority)
-            if self.rt.policy == "fifo" or self.o.rt_priority:
-                tid = self.writer.thread_id
-                if tid is not None:  # the recorder leaves the loop's CPU (normal priority)
-                    try:
-                        os.sched_setaffinity(tid, set(self.rt.worker_cpus))
-                    except OSError:
-                        pass
+            tid = self.writer.thread_id
+            if self.rt.policy == "fifo" and tid is not None:
+                # The recorder thread (normal priority) shares the loop's CPU: whenever it holds
+                # the interpreter lock the loop wants, the loop blocks and the CPU is the
+                # recorder's at once, so it releases the lock within its short critical
+                # section. On the workers' busy CPU it would wait for that CPU first. Measured
+                # (100 Hz, 20 s, load 18): jitter p99 12-16 us here against 23-24 us there.
+                try:
+                    os.sched_setaffinity(tid, set(self.rt.cpus))
+                except OSError:
+                    pass
             for refusal in self.rt.refused:
                 warnings.warn(f"real time: {refusal}", RuntimeWarning, stacklevel=3)
         self.writer.set_meta("rt", self.rt.as_dict())
+        try:
+            self.loop.open()
+        except PlantIOError:
+            leave_realtime(self.rt)
+            self.rt = RTStatus("other", 0, [], False)
+            self._discard()
+            raise
+
+    def _warm_up(self) -> None:
+        """Real time: make every first call of the per-sample path happen before the first period.
+
+        Measured inside the first period of a real-time run: 6-88 ms for the plant's first step
+        (it derives its sensor filter for the period, and loads compiled kernels) and 3.5 ms for
+        the PID's first step. The plant is reset when it is armed, so its state is untouched;
+        the controllers are scratch copies.
+        """
+        if self.o.mode != "realtime":
+            return
+        Ts = self.o.Ts
+        params = self.o.scenario.params()
+        if self.plant is not None:
+            self.plant.step((0.0, 0.0), Ts)
+            self.plant.measure()
+        meas = [0.0, 0.0, 0.0, 0.0]
+        DecoupledPID(self.o.initial_gains, Ts).step(np.zeros(2), meas)
+        quanser_lqri(params, Ts).step(np.zeros(2), meas)
 
     def _discard(self) -> None:
         """Remove what this run created (the plant was never reached)."""
@@ -647,12 +684,7 @@ class _Experiment:
         try:
             self._start()
             self._event(0.0, "start", f"{self.o.mode} run of scenario {self.o.scenario.name!r}")
-            # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds:
-            # move what exists out of the collector's reach and suspend it while the loop runs
-            # (the loop makes no reference cycles).
-            gc.collect()
-            gc.freeze()
-            gc.disable()
+            self._apply_scenario(0.0)  # before the first release, which it would delay
             self.loop.start()
             for k in range(self.n_steps):
                 t = k * Ts
