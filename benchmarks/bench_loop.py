@@ -5,9 +5,10 @@ For each rate, in one invocation and under the same host load, four cases side b
 - ``bare, FIFO``: a bare periodic loop (no plant, no controller, no recording;
   :func:`evoctl.runtime.realtime.measure_jitter`) under SCHED_FIFO, pinned, memory locked,
   beside one busy genetic-loop process at nice 19 (the learner's load): what this host allows.
-- ``run, FIFO``: ``evoctl run --realtime --rt-priority P`` (:func:`evoctl.runtime.run.run_experiment`
-  in this process) on the simulated helicopter, with the learner at a large budget so that it
-  is busy nearly all the time, the recorder writing the run directory.
+- ``run, FIFO``: ``evoctl run --realtime --rt-priority P``
+  (:func:`evoctl.runtime.run.run_experiment` in this process) on the simulated helicopter,
+  with the learner at a large budget so that it is busy nearly all the time, the recorder
+  writing the run directory.
 - ``bare, normal`` and ``run, normal``: the same with real-time scheduling off.
 
 Reported per case: steps, overruns (missed cycles), release jitter p50/p99/max (lateness of the

@@ -16,15 +16,57 @@ def test_run_json_prints_the_summary_and_writes_the_run_directory(tmp_path, caps
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["loop"]["steps"] == 1200 and summary["scenario"] == "takeoff"
+    assert summary["run_dir"] == str(out)
+    assert summary["end"] == {"reason": "run complete", "exit_code": 0}
+    assert summary["rt"]["policy"] == "other"
     for name in ("meta.json", "samples.arrows", "events.jsonl", "summary.json"):
         assert (out / name).is_file()
 
 
-def test_run_text_shows_progress_and_a_closing_line(tmp_path, capsys):
+def test_run_text_is_plain_when_piped_and_ends_with_the_next_command(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "--scenario", "takeoff", "--duration", "11", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "model replacements" in text and f"wrote {out}" in text
+    assert "model replacements" in text
+    lines = text.strip().splitlines()
+    assert lines[-2] == f"wrote {out}" and lines[-1] == f"next: evoctl report {out}"
+    assert "\x1b[" not in text and "┃" not in text  # no live-panel artefacts
+
+
+def test_an_existing_run_is_refused_with_the_fix_and_replaced_with_overwrite(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", "--scenario", "takeoff", "--duration", "2", "--out", str(out), "--json"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(args) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert main([*args, "--overwrite"]) == 0
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    bad = ["run", "--duration", "2", "--out", str(tmp_path / "other"), "--overwrite"]
+    assert main(bad) == 2  # --overwrite replaces run directories only
+    assert (tmp_path / "other" / "notes.txt").read_text() == "mine"
+
+
+def test_default_run_directories_are_numbered(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        assert main(["run", "--scenario", "takeoff", "--duration", "1", "--json"]) == 0
+    dirs = [json.loads(x)["run_dir"] for x in _json_objects(capsys.readouterr().out)]
+    assert dirs == ["runs/takeoff-0", "runs/takeoff-1"]
+
+
+def _json_objects(text: str) -> list[str]:
+    dec = json.JSONDecoder()
+    out, i = [], 0
+    while i < len(text):
+        if text[i].isspace():
+            i += 1
+            continue
+        obj, j = dec.raw_decode(text, i)
+        out.append(json.dumps(obj))
+        i = j
+    return out
 
 
 def test_bad_options_exit_2_and_write_nothing(tmp_path, capsys):
@@ -32,5 +74,8 @@ def test_bad_options_exit_2_and_write_nothing(tmp_path, capsys):
     assert main(["run", "--fast", "--realtime", "--out", str(out)]) == 2
     assert main(["run", "--scenario", "no-such-scenario", "--out", str(out)]) == 2
     assert main(["run", "--budget", "0", "--out", str(out)]) == 2
+    assert main(["run", "--rt-priority", "100", "--realtime", "--out", str(out)]) == 2
+    assert main(["run", "--rt-priority", "10", "--fast", "--out", str(out)]) == 2
+    assert main(["run", "--compute-latency", "-1", "--out", str(out)]) == 2
     assert not out.exists()
     assert "error:" in capsys.readouterr().err

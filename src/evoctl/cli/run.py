@@ -67,7 +67,7 @@ def run_command(
     duration: float | None = typer.Option(None, "--duration", help="Run length (s)."),
     seed: int = typer.Option(0, "--seed", help="Seed of noise, excitation and the GAs."),
     out: str | None = typer.Option(
-        None, "--out", help="Run directory (default: runs/NAME-SEED, or the next free name)."
+        None, "--out", help="Run directory (default: runs/NAME-N, the first free number N)."
     ),
     plant: str = typer.Option("sim", "--plant", help="sim or udp://HOST:PORT."),
     budget: float = typer.Option(
@@ -136,12 +136,10 @@ def run_command(
                 )
             shutil.rmtree(run_dir)
     else:  # the first free name, so that running the same command again just works
-        base = Path("runs") / f"{spec.name}-{seed}"
-        run_dir = base
-        n = 1
-        while run_dir.exists():
+        # NAME-0, NAME-1, ...: the first number not taken (the seed is in meta.json).
+        n = 0
+        while (run_dir := Path("runs") / f"{spec.name}-{n}").exists():
             n += 1
-            run_dir = base.with_name(f"{base.name}.{n}")
     options = RunOptions(
         scenario=spec,
         out=run_dir,
@@ -179,13 +177,14 @@ def run_command(
             f"{', '.join(f'{x:.1f} s' for x in summary['adaptation_latency_s']) or 'n/a'}; "
             f"wall time {summary['wall_time_s']:.2f} s",
             markup=False,
+            soft_wrap=True,
         )
         if code != 0:
             err_console.print(
                 f"run ended early: {end['reason']} (exit {code})", style="bold red", markup=False
             )
-        console.print(f"wrote {run_dir}", markup=False)
-        console.print(f"next: evoctl report {run_dir}", markup=False)
+        console.print(f"wrote {run_dir}", markup=False, soft_wrap=True)
+        console.print(f"next: evoctl report {run_dir}", markup=False, soft_wrap=True)
     if code != 0:
         raise typer.Exit(code)
 
@@ -205,6 +204,7 @@ def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any) -> Any
                     f"t {s.t:6.1f} / {s.duration:.0f} s: {s.instances} instances, "
                     f"{s.model_replacements} model replacements, {s.overruns} overruns",
                     markup=False,
+                    soft_wrap=True,
                 )
 
         return run_experiment(options, on_status=plain)
