@@ -185,3 +185,59 @@ def test_realtime_smoke_records_what_the_os_granted(tmp_path):
     assert summary["end"]["exit_code"] == 0
     # the test process is back to normal scheduling afterwards
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def _slow_supervisor(experiment, slow_from: int, n_slow: int) -> None:
+    """Make the supervisor take 1.5 periods of simulated time at some samples (injected)."""
+    orig = experiment.supervisor.on_sample
+    count = [0]
+
+    def on_sample(*args, **kwargs):
+        count[0] += 1
+        if slow_from <= count[0] < slow_from + n_slow:
+            experiment.clock.advance(1.5 * experiment.o.Ts)
+        return orig(*args, **kwargs)
+
+    experiment.supervisor.on_sample = on_sample
+
+
+@pytest.mark.parametrize(("n_slow", "code"), [(12, 4), (5, 0)])
+def test_the_overrun_limit_ends_the_run_with_exit_4(tmp_path, n_slow, code):
+    from evoctl.runtime import run as run_module
+
+    options = RunOptions(
+        scenario=load_scenario("takeoff"), out=tmp_path / "ov", duration=3.0, max_overruns=10
+    )
+    experiment = run_module._Experiment(options, None)
+    _slow_supervisor(experiment, 100, n_slow)
+    summary = experiment.run()
+    assert summary["end"]["exit_code"] == code
+    run = read_run(tmp_path / "ov")
+    if code:
+        (fault,) = [e for e in run.events if e["kind"] == "fault"]
+        assert fault["details"]["kind"] == "overrun" and "10 overrunning" in fault["reason"]
+        assert summary["loop"]["steps"] < 300
+        assert run.samples["v_pitch"].size > 0
+    else:
+        assert summary["loop"]["overruns"] == n_slow and summary["loop"]["steps"] == 300
+
+
+def test_an_injected_failing_recorder_is_an_event_and_never_a_hang(tmp_path):
+    from evoctl.runtime import run as run_module
+
+    options = RunOptions(scenario=load_scenario("takeoff"), out=tmp_path / "rec", duration=5.0)
+    experiment = run_module._Experiment(options, None)
+    writer = experiment.writer
+
+    class FullDisk:
+        def write_batch(self, batch):
+            raise OSError(28, "No space left on device")
+
+        def close(self):
+            pass
+
+    writer._writer = FullDisk()
+    summary = experiment.run()
+    assert summary["end"]["exit_code"] == 5
+    assert "No space left" in summary["end"]["reason"]
+    assert summary["loop"]["steps"] < 500  # ended at the failure, not at the end

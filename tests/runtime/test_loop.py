@@ -242,6 +242,7 @@ def test_overrun_policy_single_large_overrun_latches_fault():
     loop = ControlLoop(io, ScriptedController([(5.0, 3.0)]), clock, Ts=TS, max_lateness=0.02)
     stats = loop.run(20)
     assert stats.faulted and "overrun policy" in (stats.fault_reason or "")
+    assert loop.fault_kind == "overrun"
     assert stats.steps == 6 and np.allclose(io.writes[-1], 0.0)
 
 
@@ -254,6 +255,7 @@ def test_overrun_policy_consecutive_overruns():
     )
     stats = loop.run(20)
     assert stats.faulted and "4 overrunning steps in a row" in (stats.fault_reason or "")
+    assert loop.fault_kind == "overrun"
     # with a limit of 4 the same delays are tolerated and counted
     clock = SimClock()
     loop = ControlLoop(

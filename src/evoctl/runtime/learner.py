@@ -299,6 +299,11 @@ class LearnerBackend(Protocol):
         """Whether a request awaits its outcome (one at a time)."""
         ...
 
+    @property
+    def gave_up(self) -> bool:
+        """Whether the backend stopped for good (takes no more requests)."""
+        ...
+
     def start(self) -> None:
         """Get ready (start a worker)."""
         ...
@@ -579,6 +584,11 @@ class InProcessLearner:
     def busy(self) -> bool:
         """Whether an outcome is still "computing"."""
         return self._pending is not None
+
+    @property
+    def gave_up(self) -> bool:
+        """Never: nothing can die here."""
+        return False
 
     def start(self) -> None:
         """Nothing to start."""

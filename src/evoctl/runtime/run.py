@@ -510,7 +510,7 @@ class _Experiment:
         if isinstance(outcome, InstanceResult):
             self._deliver(t, outcome)
             return
-        if learner.busy:
+        if learner.busy or learner.gave_up:  # given up: the last good gains stay live
             return
         sup = self.supervisor
         if not sup.evolving:  # halted: the learner rates the model in use now and then
@@ -788,7 +788,7 @@ class _Experiment:
             "learner": {
                 "restarts": getattr(self.learner, "restarts", 0),
                 "restart_times_s": list(getattr(self.learner, "restart_times", [])),
-                "given_up": bool(getattr(self.learner, "gave_up", False)),
+                "given_up": self.learner.gave_up,
             },
         }
 
