@@ -33,17 +33,25 @@ Lameter, "Effective synchronization on Linux/NUMA systems" (seqlocks), 2005; doc
 
 from __future__ import annotations
 
-from multiprocessing import shared_memory
+from multiprocessing import resource_tracker, shared_memory
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError
-from evoctl.runtime.mailbox import _untrack
 from evoctl.schema import WINDOW_COLUMNS, WINDOW_FROM_SAMPLE, WINDOW_WIDTH
 
 __all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot", "decimate_rows"]
+
+
+def _untrack(shm: shared_memory.SharedMemory) -> None:
+    """Stop this process's resource tracker from removing ``shm`` at exit (Python 3.11)."""
+    try:
+        resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
+    except Exception:  # noqa: BLE001 - the tracker is best effort
+        pass
+
 
 DEFAULT_CAPACITY = 1000
 """Default window length N (samples): the paper's 10 s at Ts = 0.01 s."""
@@ -103,7 +111,7 @@ class SharedWindow:
     def attach(cls, name: str, *, untrack: bool = False) -> SharedWindow:
         """Attach to a window made by :meth:`create` in another process.
 
-        ``untrack`` as in :meth:`evoctl.runtime.mailbox.SharedMailbox.attach`.
+        ``untrack``: stop this process's resource tracker from removing the block at exit.
         """
         shm = shared_memory.SharedMemory(name=name, create=False)
         if untrack:
@@ -175,13 +183,18 @@ class SharedWindow:
         return WindowSnapshot(int(hdr[0]), np.empty((0, WINDOW_WIDTH)))
 
     def close(self) -> None:
-        """Detach from the block."""
+        """Detach from the block. Idempotent."""
+        if not hasattr(self, "_hdr"):
+            return
         del self._hdr, self._ring
         self._shm.close()
 
     def unlink(self) -> None:
-        """Remove the block (the creator, once every user has closed)."""
-        self._shm.unlink()
+        """Remove the block (the creator, once every user has closed). Idempotent."""
+        try:
+            self._shm.unlink()
+        except FileNotFoundError:
+            pass
 
 
 def decimate_rows(rows: NDArray[np.float64], factor: int) -> NDArray[np.float64]:
