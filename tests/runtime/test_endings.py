@@ -158,7 +158,10 @@ def test_an_unreachable_plant_leaves_nothing_behind(tmp_path):
     assert "plant" in err and "Traceback" not in err
     assert not out.exists()
     if shm_before:
-        assert set(os.listdir("/dev/shm")) - shm_before == set()
+        # Shared-memory blocks only: the named semaphores (sem.*) belong to whatever else runs
+        # on the machine with multiprocessing locks.
+        left = {n for n in set(os.listdir("/dev/shm")) - shm_before if not n.startswith("sem.")}
+        assert left == set()
 
 
 def test_realtime_smoke_records_what_the_os_granted(tmp_path):
