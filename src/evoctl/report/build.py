@@ -40,6 +40,7 @@ from evoctl.report import figures
 from evoctl.report.html import FigureEntry, Table, render_report
 from evoctl.runtime.scenario import (
     DisturbanceEvent,
+    FaultEvent,
     PlantEvent,
     Scenario,
     SetEvent,
@@ -211,7 +212,12 @@ def _segments(run: Run, scenario: Scenario | None, t_end: float) -> list[Segment
         return out
     if scenario is None:
         return [Segment("whole run", 0.0, t_end)]
-    kinds = {SetEvent: "set points", DisturbanceEvent: "disturbance", PlantEvent: "plant change"}
+    kinds = {
+        SetEvent: "set points",
+        DisturbanceEvent: "disturbance",
+        PlantEvent: "plant change",
+        FaultEvent: "fault",
+    }
     starts: list[tuple[float, str]] = [(0.0, "take-off")]
     for e in scenario.events:
         if e.t <= starts[-1][0] + 0.5:  # events close together make one segment
@@ -783,6 +789,8 @@ def _facts(
                 events.append(f"{e.t:g} s set " + ", ".join(parts))
             elif isinstance(e, DisturbanceEvent):
                 events.append(f"{e.t:g} s {e.axis} push {e.torque:g} N m for {e.duration:g} s")
+            elif isinstance(e, FaultEvent):
+                events.append(f"{e.t:g} s fault {e.target} {e.kind} for {e.duration:g} s")
             else:
                 events.append(f"{e.t:g} s plant " + ", ".join(f"{k} x {f:g}" for k, f in e.scales))
     return [

@@ -15,8 +15,11 @@ One :meth:`ControlLoop.step` is one sample k, released at ``t_k = t0 + k Ts`` on
 4. ``io.read()``. A :class:`~evoctl.errors.PlantIOError`, or the same sample sequence number for
    ``stale_periods`` reads in a row, writes 0 V, latches :attr:`ControlLoop.faulted` and stops.
 5. Controller step on ``reference`` and the measured pitch and yaw, plus the excitation.
+   With a ``guard`` (:mod:`evoctl.runtime.sensor_guard`), the measurement is checked and
+   bridged first; a latched sensor fault writes 0 V and stops.
 6. Safety guard: a non-finite command, or one outside the amplifier limits, is never written;
    the last good command (0 V before the first) is written instead and a command fault counted.
+   With a ``slew`` limiter, the per-sample change of the command is bounded.
 7. ``io.write(u)``; the sample row (:data:`~evoctl.record.rundir.SAMPLE_COLUMNS`) is filled
    and the per-step ``hook`` gets it.
 
@@ -46,7 +49,16 @@ from evoctl.errors import ConfigError, PlantIOError
 from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_PID, SAMPLE_COLUMNS
 from evoctl.runtime.mailbox import GainSet
 
-__all__ = ["ControlLoop", "Controller", "GainSource", "LoopStats", "PlantIOLike", "SampleLike"]
+__all__ = [
+    "CommandLimiter",
+    "ControlLoop",
+    "Controller",
+    "GainSource",
+    "LoopStats",
+    "MeasurementGuard",
+    "PlantIOLike",
+    "SampleLike",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -122,6 +134,22 @@ class Controller(Protocol):
 
     def set_gains(self, gains: DecoupledGains) -> None:
         """Change gains bumplessly from the next step on."""
+        ...
+
+
+class MeasurementGuard(Protocol):
+    """Sensor plausibility (:class:`evoctl.runtime.sensor_guard.SensorGuard`)."""
+
+    def check(self, meas: list[float], u: FloatArray) -> str | None:
+        """Bridge ``meas`` in place; return a fault reason once a fault latched."""
+        ...
+
+
+class CommandLimiter(Protocol):
+    """Command slew limit (:class:`evoctl.runtime.sensor_guard.CommandSlewLimiter`)."""
+
+    def apply(self, u: FloatArray, exempt: bool = False) -> None:
+        """Limit ``u`` in place; ``exempt`` on a set-point change."""
         ...
 
 
@@ -230,6 +258,11 @@ class ControlLoop:
     max_consecutive_overruns : int, optional
         Overrun policy: more than this many overrunning steps in a row latch a fault (e.g. 3);
         ``None`` (default): no limit.
+    guard : MeasurementGuard, optional
+        Checks and bridges each measurement before the controller sees it; a latched sensor
+        fault writes 0 V and stops the loop (:mod:`evoctl.runtime.sensor_guard`).
+    slew : CommandLimiter, optional
+        Limits the per-sample change of the written command (a set-point change is exempt).
 
     Attributes
     ----------
@@ -259,6 +292,8 @@ class ControlLoop:
         gains_version: int = 0,
         max_lateness: float | None = None,
         max_consecutive_overruns: int | None = None,
+        guard: MeasurementGuard | None = None,
+        slew: CommandLimiter | None = None,
     ) -> None:
         if not (isinstance(Ts, int | float) and 1e-4 <= Ts <= 1.0):
             raise ConfigError(f"Ts must be a period in [1e-4, 1] s, got {Ts!r}")
@@ -299,6 +334,8 @@ class ControlLoop:
         """Constant reference ``[pitch_ref, yaw_ref]`` (rad) used when ``reference`` is None."""
         self._exc = excitation
         self.hook = hook
+        self.guard = guard
+        self.slew = slew
         self._lim = lim
         self._stale_limit = stale_periods
         self._cap = stats_capacity
@@ -312,6 +349,7 @@ class ControlLoop:
         # [pitch, yaw, pitch_rate, yaw_rate]: a PID reads the angles, the LQR+I fallback all four.
         self._meas = [0.0, 0.0, 0.0, 0.0]
         self._ref = np.zeros(2)
+        self._prev_ref = np.zeros(2)
         # Preallocated statistics (ring buffers over the last `stats_capacity` steps).
         self._release = np.zeros(stats_capacity)
         self._jitter = np.zeros(stats_capacity)
@@ -465,6 +503,14 @@ class ControlLoop:
         meas[1] = yaw
         meas[2] = sample.pitch_rate
         meas[3] = sample.yaw_rate
+        ref_changed = ref[0] != self._prev_ref[0] or ref[1] != self._prev_ref[1]
+        self._prev_ref[:] = ref
+        if self.guard is not None:
+            reason = self.guard.check(meas, self._u)
+            if reason is not None:
+                return self._fault(reason)
+            pitch = meas[0]  # the bridged values are the ones controlled and recorded
+            yaw = meas[1]
         out = self.controller.step(ref, meas)
         u = self._u
         u0 = float(out[0])
@@ -483,6 +529,8 @@ class ControlLoop:
         else:
             self._command_faults += 1
             u[:] = self._last_good
+        if self.slew is not None:
+            self.slew.apply(u, ref_changed)
         t_b = clock.now()
         try:
             self.io.write(u)

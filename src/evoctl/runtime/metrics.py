@@ -14,7 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
+from evoctl.runtime.scenario import (
+    DisturbanceEvent,
+    Event,
+    FaultEvent,
+    PlantEvent,
+    Scenario,
+    SetEvent,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -32,7 +39,7 @@ class Segment:
     """End (s)."""
 
 
-def _event_name(event: SetEvent | DisturbanceEvent | PlantEvent) -> str:
+def _event_name(event: Event) -> str:
     if isinstance(event, SetEvent):
         parts = []
         if event.pitch_ref is not None:
@@ -42,6 +49,8 @@ def _event_name(event: SetEvent | DisturbanceEvent | PlantEvent) -> str:
         return "set " + ", ".join(parts)
     if isinstance(event, DisturbanceEvent):
         return f"disturbance {event.axis} {event.torque:+g} N m"
+    if isinstance(event, FaultEvent):
+        return f"fault {event.target} {event.kind}"
     return "plant " + ", ".join(f"{name} x{factor:g}" for name, factor in event.scales)
 
 

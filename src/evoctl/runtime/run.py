@@ -60,7 +60,15 @@ from evoctl.runtime.learner import InstanceResult, Learner, LearnerConfig, Learn
 from evoctl.runtime.loop import ControlLoop
 from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
-from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
+from evoctl.runtime.scenario import (
+    DisturbanceEvent,
+    FaultEvent,
+    PlantEvent,
+    Scenario,
+    SetEvent,
+    event_to_doc,
+)
+from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
 from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow, decimate_rows
 
@@ -172,6 +180,8 @@ def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
         elif isinstance(e, DisturbanceEvent):
             d = {"axis": e.axis, "torque": e.torque, "duration": e.duration}
             events.append({"t": e.t, "disturbance": d})
+        elif isinstance(e, FaultEvent):
+            events.append(event_to_doc(e))
         else:
             events.append({"t": e.t, "plant": {f"{k}_scale": v for k, v in e.scales}})
     return {
@@ -223,6 +233,12 @@ class _Experiment:
             self.io = NetworkIO(
                 host, port, ts=Ts, clock=self.clock, stale_periods=max(3.0, 0.1 / Ts)
             )
+        if options.scenario.faults:  # injected behind the seam: the loop cannot tell
+            from evoctl.io.faulty import FaultyIO
+
+            self.io = FaultyIO(self.io, options.scenario.faults, self.clock, seed=options.seed)
+        self.guard = SensorGuard(Ts)
+        self.slew = CommandSlewLimiter()
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
         self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
@@ -248,6 +264,8 @@ class _Experiment:
             hook=self._record,
             # as the network link: a remote plant may skip a few periods without a fault
             stale_periods=3 if options.plant == "sim" else max(3, round(0.1 / Ts)),
+            guard=self.guard,
+            slew=self.slew,
         )
         self.supervisor = Supervisor(
             options.supervisor, model=self.nominal_model, gains=options.initial_gains
@@ -556,7 +574,7 @@ class _Experiment:
                         t,
                         "fault",
                         self.loop.fault_reason or "loop stopped",
-                        {"cause": self.loop.fault_reason},
+                        {"cause": self.loop.fault_reason, "sensor_guard": self.guard.latched},
                     )
                     break
                 row = self.loop.row
@@ -632,6 +650,8 @@ class _Experiment:
             "segments": segment_metrics(t, error, parts),
             "final_model": _model_dict(self.supervisor.model),
             "final_gains": gains_to_dict(self.supervisor.gains),
+            "sensor_guard": self.guard.stats(),
+            "slew_limit": self.slew.stats(),
             "wall_time_s": time.perf_counter() - self.wall0,
         }
 

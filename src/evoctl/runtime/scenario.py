@@ -21,6 +21,10 @@ A scenario TOML document::
     t = 20.0
     plant = { K_pp_scale = 0.7, B_y_scale = 1.5 }     # factors on the *initial* values
 
+    [[events]]
+    t = 30.0
+    fault = { target = "pitch_sensor", kind = "stuck", duration = 1.0 }   # docs/scenarios.md
+
     [excitation]                     # optional; identification excitation on the voltages
     kind = "prbs"                    # "prbs" (default), "multisine" or "none"
     amplitude_pitch = 0.5            # V, in [0, 3]
@@ -29,10 +33,22 @@ A scenario TOML document::
     f_low = 0.3                      # multisine: band (Hz)
     f_high = 3.0
 
-Each event table holds ``t`` and exactly one of ``set``, ``disturbance``, ``plant``. Unknown keys
-are rejected with a :class:`~evoctl.errors.ConfigError` that names the key and the allowed ones.
-Set points are in degrees in the file (the UI) and in radians in :class:`Scenario`. Several
-``plant`` events do not compound: each factor scales the value at the start of the run.
+Each event table holds ``t`` and exactly one of ``set``, ``disturbance``, ``plant``, ``fault``.
+Unknown keys are rejected with a :class:`~evoctl.errors.ConfigError` that names the key and the
+allowed ones.
+Set points are in degrees in the file (the UI) and in radians in :class:`Scenario`; the pitch set
+point keeps :data:`MAX_PITCH_REF_DEG` (38 deg) from the stops, outside the supervisor's stop margin.
+Several ``plant`` events do not compound: each factor scales the value at the start of the run.
+A ``[plant]`` override must lie within a factor :data:`PARAM_FACTOR` (10) of the preset's value
+(the cross torques ``K_py``, ``K_yp``: ``|value| <= 10 |preset value|``, zero allowed).
+
+Faults (:class:`FaultEvent`, injected by :class:`evoctl.io.faulty.FaultyIO`): ``target`` is
+``pitch_sensor``/``yaw_sensor`` with ``kind`` off, stuck, nan, garbage, jump (``offset_deg``,
+default 360), delayed (``delay`` s, default 0.05) or intermittent (``every`` samples, default
+2), or ``pitch_motor``/``yaw_motor`` with ``kind`` loss (``scale`` of the thrust, default 0.5)
+or stuck (``voltage`` V, default 0); ``duration`` (s, > 0) is required.
+
+:meth:`Scenario.to_doc` writes a scenario back as a document: ``parse_scenario(s.to_doc()) == s``.
 
 The excitation is on by default and small (PRBS, 0.5 V per axis, bits of 0.1 s at 100 Hz): it
 gives the identification persistent excitation from about 0.1 to 4 Hz without spoiling tracking
@@ -64,8 +80,6 @@ from evoctl.errors import ConfigError
 from evoctl.plants.heli2dof import (
     DEFAULT_PRESET,
     PRESETS,
-    THETA_MAX,
-    THETA_MIN,
     HeliParams,
     get_params,
 )
@@ -75,6 +89,7 @@ __all__ = [
     "DisturbanceEvent",
     "Event",
     "Excitation",
+    "FaultEvent",
     "PlantEvent",
     "Scenario",
     "SetEvent",
@@ -91,9 +106,32 @@ MAX_EXCITATION_V = 3.0
 """Largest excitation amplitude accepted (V)."""
 MAX_YAW_REF_DEG = 360.0
 """Largest yaw set point accepted (deg)."""
+MAX_PITCH_REF_DEG = 38.0
+"""Largest |pitch set point| accepted (deg): 40.5 deg stops less the supervisor's 2.5 deg margin."""
+PARAM_FACTOR = 10.0
+"""A ``[plant]`` override must lie within this factor of the preset's value."""
+SENSOR_FAULTS = ("off", "stuck", "nan", "garbage", "jump", "delayed", "intermittent")
+"""Fault kinds of a sensor target."""
+ACTUATOR_FAULTS = ("loss", "stuck")
+"""Fault kinds of a motor target."""
+FAULT_TARGETS = {
+    "pitch_sensor": SENSOR_FAULTS,
+    "yaw_sensor": SENSOR_FAULTS,
+    "pitch_motor": ACTUATOR_FAULTS,
+    "yaw_motor": ACTUATOR_FAULTS,
+}
+"""Fault targets and the kinds each accepts."""
+# kind -> (parameter key in the file, default in file units, lower, upper bound)
+_FAULT_PARAMS: dict[tuple[str, str], tuple[str, float, float, float]] = {
+    ("sensor", "jump"): ("offset_deg", 360.0, -3600.0, 3600.0),
+    ("sensor", "delayed"): ("delay", 0.05, 1e-3, 1.0),
+    ("sensor", "intermittent"): ("every", 2, 2, 1000),
+    ("motor", "loss"): ("scale", 0.5, 0.0, 1.0),
+    ("motor", "stuck"): ("voltage", 0.0, -24.0, 24.0),
+}
 
 _TOP_KEYS = ("duration", "description", "plant", "events", "excitation")
-_EVENT_KINDS = ("set", "disturbance", "plant")
+_EVENT_KINDS = ("set", "disturbance", "plant", "fault")
 _SET_KEYS = ("pitch_ref_deg", "yaw_ref_deg")
 _DIST_KEYS = ("axis", "torque", "duration")
 _AXES = ("pitch", "yaw")
@@ -138,7 +176,31 @@ class PlantEvent:
     """(HeliParams field, factor > 0) pairs."""
 
 
-Event = SetEvent | DisturbanceEvent | PlantEvent
+@dataclass(frozen=True)
+class FaultEvent:
+    """An injected sensor or actuator fault during ``[t, t + duration)`` (module doc).
+
+    ``value`` is the kind's parameter in SI units (jump offset in rad, delay in s,
+    intermittent period in samples, thrust scale, stuck voltage in V), None for the others.
+    """
+
+    t: float
+    """Start (s)."""
+    target: str
+    """``pitch_sensor``, ``yaw_sensor``, ``pitch_motor`` or ``yaw_motor``."""
+    kind: str
+    """One of :data:`FAULT_TARGETS` [target]."""
+    duration: float
+    """How long it lasts (s), > 0."""
+    value: float | None = None
+    """The kind's parameter (SI), or None."""
+
+    def active(self, t: float) -> bool:
+        """Whether the fault acts at time ``t`` (s)."""
+        return self.t <= t < self.t + self.duration
+
+
+Event = SetEvent | DisturbanceEvent | PlantEvent | FaultEvent
 """Any scenario event."""
 
 
@@ -246,6 +308,32 @@ class Scenario:
                 tau[0 if e.axis == "pitch" else 1] += e.torque
         return (tau[0], tau[1])
 
+    @property
+    def faults(self) -> tuple[FaultEvent, ...]:
+        """The fault events, in time order."""
+        return tuple(e for e in self.events if isinstance(e, FaultEvent))
+
+    def to_doc(self) -> dict[str, Any]:
+        """Return the scenario as a TOML document (a dict): ``parse_scenario(s.to_doc()) == s``.
+
+        Angles go back to degrees with the float that converts back to the same radians.
+        """
+        doc: dict[str, Any] = {"duration": self.duration}
+        if self.description:
+            doc["description"] = self.description
+        doc["plant"] = {"params": self.params_name, **dict(self.overrides)}
+        doc["events"] = [event_to_doc(e) for e in self.events]
+        x = self.excitation
+        doc["excitation"] = {
+            "kind": x.kind,
+            "amplitude_pitch": x.amplitude[0],
+            "amplitude_yaw": x.amplitude[1],
+            "clock": x.clock,
+            "f_low": x.f_low,
+            "f_high": x.f_high,
+        }
+        return doc
+
     def params_at(self, t: float) -> HeliParams:
         """Return the plant parameters in force at time ``t`` (s), after any plant events."""
         base = self.params()
@@ -258,6 +346,51 @@ class Scenario:
         if not scales:
             return base
         return base._replace(**{k: getattr(base, k) * f for k, f in scales.items()})
+
+
+def _to_degrees(rad: float) -> float:
+    """Degrees whose ``math.radians`` is exactly ``rad`` when there is one (a few ulps away)."""
+    d = math.degrees(rad)
+    for direction in (math.inf, -math.inf):
+        c = d
+        for _ in range(4):
+            if math.radians(c) == rad:
+                return c
+            c = math.nextafter(c, direction)
+    return d
+
+
+def event_to_doc(e: Event) -> dict[str, Any]:
+    """Return one event as its ``[[events]]`` table (file units: degrees)."""
+    if isinstance(e, SetEvent):
+        s: dict[str, float] = {}
+        if e.pitch_ref is not None:
+            s["pitch_ref_deg"] = _to_degrees(e.pitch_ref)
+        if e.yaw_ref is not None:
+            s["yaw_ref_deg"] = _to_degrees(e.yaw_ref)
+        return {"t": e.t, "set": s}
+    if isinstance(e, DisturbanceEvent):
+        return {
+            "t": e.t,
+            "disturbance": {"axis": e.axis, "torque": e.torque, "duration": e.duration},
+        }
+    if isinstance(e, PlantEvent):
+        return {"t": e.t, "plant": {f"{k}_scale": v for k, v in e.scales}}
+    f: dict[str, Any] = {"target": e.target, "kind": e.kind, "duration": e.duration}
+    spec = _FAULT_PARAMS.get((_target_class(e.target), e.kind))
+    if spec is not None and e.value is not None:
+        key = spec[0]
+        if key == "offset_deg":
+            f[key] = _to_degrees(e.value)
+        elif key == "every":
+            f[key] = int(e.value)
+        else:
+            f[key] = e.value
+    return {"t": e.t, "fault": f}
+
+
+def _target_class(target: str) -> str:
+    return "sensor" if target.endswith("_sensor") else "motor"
 
 
 def _where(path: str) -> str:
@@ -303,8 +436,8 @@ def _parse_event(ev: Any, i: int, duration: float) -> Event:
             raise ConfigError(f"scenario {sub_path}: give pitch_ref_deg and/or yaw_ref_deg")
         p = y = None
         if "pitch_ref_deg" in sub:
-            lo, hi = math.degrees(THETA_MIN), math.degrees(THETA_MAX)
-            p = math.radians(_number(sub, "pitch_ref_deg", sub_path, lo, hi))
+            m = MAX_PITCH_REF_DEG
+            p = math.radians(_number(sub, "pitch_ref_deg", sub_path, -m, m))
         if "yaw_ref_deg" in sub:
             m = MAX_YAW_REF_DEG
             y = math.radians(_number(sub, "yaw_ref_deg", sub_path, -m, m))
@@ -324,6 +457,8 @@ def _parse_event(ev: Any, i: int, duration: float) -> Event:
         if dur <= 0.0:
             raise ConfigError(f"scenario key '{sub_path}.duration' must be > 0 s, got {dur!r}")
         return DisturbanceEvent(t, axis, torque, dur)
+    if kind == "fault":
+        return _parse_fault(ev["fault"], t, sub_path)
     sub = _check_keys(ev["plant"], _SCALE_KEYS, sub_path)
     if not sub:
         raise ConfigError(f"scenario {sub_path}: give at least one NAME_scale factor")
@@ -334,6 +469,69 @@ def _parse_event(ev: Any, i: int, duration: float) -> Event:
             raise ConfigError(f"scenario key '{sub_path}.{key}' must be > 0, got {f!r}")
         scales.append((key.removesuffix("_scale"), f))
     return PlantEvent(t, tuple(scales))
+
+
+def _parse_fault(obj: Any, t: float, path: str) -> FaultEvent:
+    keys = ("target", "kind", "duration", *sorted({v[0] for v in _FAULT_PARAMS.values()}))
+    sub = _check_keys(obj, keys, path)
+    for key in ("target", "kind", "duration"):
+        if key not in sub:
+            raise ConfigError(f"scenario {path}: missing key {key!r}")
+    target = sub["target"]
+    if not isinstance(target, str) or target not in FAULT_TARGETS:
+        raise ConfigError(
+            f"scenario key '{path}.target' must be one of {', '.join(FAULT_TARGETS)}, "
+            f"got {target!r}"
+        )
+    kinds = FAULT_TARGETS[target]
+    kind = sub["kind"]
+    if kind not in kinds:
+        raise ConfigError(
+            f"scenario key '{path}.kind' for {target} must be one of {', '.join(kinds)}, "
+            f"got {kind!r}"
+        )
+    dur = _number(sub, "duration", path, 0.0, 1e6)
+    if dur <= 0.0:
+        raise ConfigError(f"scenario key '{path}.duration' must be > 0 s, got {dur!r}")
+    spec = _FAULT_PARAMS.get((_target_class(target), kind))
+    allowed = {spec[0]} if spec is not None else set()
+    for key in sub:
+        if key not in ("target", "kind", "duration") and key not in allowed:
+            raise ConfigError(
+                f"scenario key '{path}.{key}' does not apply to a {kind} fault of {target}"
+            )
+    value: float | None = None
+    if spec is not None:
+        key, default, lo, hi = spec
+        if key == "every":
+            v = sub.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ConfigError(
+                    f"scenario key '{path}.every' must be an int in [{lo:g}, {hi:g}], got {v!r}"
+                )
+            value = float(v)
+        else:
+            value = _number(sub, key, path, lo, hi) if key in sub else float(default)
+            if key == "offset_deg":
+                if value == 0.0:
+                    raise ConfigError(f"scenario key '{path}.offset_deg' must not be 0")
+                value = math.radians(value)
+    return FaultEvent(t, target, kind, dur, value)
+
+
+def _check_override(preset: HeliParams, key: str, value: float) -> None:
+    ref = abs(getattr(preset, key))
+    if key in ("K_py", "K_yp"):
+        ok = abs(value) <= PARAM_FACTOR * ref
+        allowed = f"|{key}| <= {PARAM_FACTOR * ref:.4g}"
+    else:
+        ok = ref / PARAM_FACTOR <= value <= ref * PARAM_FACTOR
+        allowed = f"{ref / PARAM_FACTOR:.4g} <= {key} <= {ref * PARAM_FACTOR:.4g}"
+    if not ok:
+        raise ConfigError(
+            f"scenario key 'plant.{key}' = {value!r} is outside its physical range ({allowed}: "
+            f"within a factor {PARAM_FACTOR:g} of the preset's value)"
+        )
 
 
 def _parse_excitation(obj: Any) -> Excitation:
@@ -400,14 +598,16 @@ def parse_scenario(doc: dict[str, Any], name: str = "scenario") -> Scenario:
     if "plant" in doc:
         plant = _check_keys(doc["plant"], ("params", *HeliParams._fields), "plant")
         params_name = plant.get("params", DEFAULT_PRESET)
-        if params_name not in PRESETS:
+        if not isinstance(params_name, str) or params_name not in PRESETS:
             raise ConfigError(
                 f"scenario key 'plant.params' must be one of {', '.join(sorted(PRESETS))}, "
                 f"got {params_name!r}"
             )
         for key in HeliParams._fields:
             if key in plant:
-                overrides.append((key, _number(plant, key, "plant", -math.inf, math.inf)))
+                value = _number(plant, key, "plant", -math.inf, math.inf)
+                _check_override(PRESETS[params_name], key, value)
+                overrides.append((key, value))
         try:
             get_params(params_name, **dict(overrides))
         except ConfigError as exc:

@@ -1,0 +1,429 @@
+"""Sensor plausibility, glitch bridging, fault latching and the command slew limit of the loop.
+
+:class:`SensorGuard` checks every measurement before the controller sees it, one channel per
+encoder (``pitch_sensor``, ``yaw_sensor``), with these rules (:data:`RULES`):
+
+``finite``
+    The angle and its rate estimate are finite numbers.
+``range``
+    The angle lies in the physical range: pitch within the stops (+-40.5 deg) widened by
+    :attr:`GuardConfig.range_margin` (5 deg), yaw within :attr:`GuardConfig.yaw_limit`
+    (50 turns, far beyond any set point, +-360 deg).
+``rate``
+    The change since the last good angle is one the rig can make:
+    ``|x - x_good| <= max_rate * Ts * (held + 1) + tolerance``, where ``held`` counts the
+    samples bridged since ``x_good``, and ``|rate estimate| <= max_rate``. ``max_rate``
+    (20 rad/s) is about twice the terminal pitch rate at full voltage (9.4 rad/s: thrust plus
+    gravity against the viscous damping, (K_pp 24 V + m g l) / B_p) and four times that of yaw.
+    One 2 pi encoder jump breaks it by a factor of 30 at 100 Hz.
+``saturated`` (a motor, ``pitch_motor`` or ``yaw_motor``)
+    The command stayed within :attr:`GuardConfig.saturation_band` (1 V) of its amplifier limit
+    for :attr:`GuardConfig.saturation_time` (5 s): the plant does not follow its command (a
+    lost or stuck actuator, a thrust loss beyond the controller's authority). Longest such run
+    in the paper scenario (seed 0): 0.23 s on pitch, 0.50 s on yaw; a yaw push of 3 N m for
+    1 s, three times what the yaw motor can oppose, saturates it for 3.1 s.
+``upper_stop`` (``pitch_motor``)
+    The measured pitch stayed within 1 deg of the upper stop for
+    :attr:`GuardConfig.stop_time` (0.5 s). No set point goes there (they keep 2.5 deg clear of
+    the stops) and normal flight stays far below it (largest pitch in the paper scenario:
+    12 deg): the thrust is not under control (a motor stuck at full voltage).
+``lower_stop`` (``pitch_motor``)
+    The measured pitch stayed within 1 deg of the lower stop for ``stop_time`` while the pitch
+    command was within ``saturation_band`` of +24 V: full thrust does not lift it (a dead
+    motor, a thrust loss beyond the amplifier). A take-off leaves the stop within a few
+    samples at that voltage.
+``stuck``
+    The reading stayed bit-identical for :attr:`GuardConfig.stuck_time` (0.5 s) while the
+    voltage on its axis moved over a span of at least :attr:`GuardConfig.stuck_span` (0.5 V).
+    An encoder of a hovering helicopter may legitimately read the same count for a long time
+    (longest run in the paper scenario: 28 samples), but not while its motor's voltage changes:
+    0.5 V on pitch accelerates it by 2.6 rad/s^2, 27 counts in 0.5 s. A constant reading under
+    a constant voltage is undetectable, and harmless until something moves.
+
+A sample that breaks ``finite``, ``range`` or ``rate`` is **bridged**: the channel holds its last
+good angle and rate (no extrapolation: a rate estimate next to a glitch is the least trustworthy
+number, and holding never invents motion), and the glitch is counted per channel and rule. A
+fault that persists **latches**: :attr:`GuardConfig.persist_time` (0.05 s, 5 samples at 100 Hz,
+at least 2) of consecutive bad samples, or an error density above
+:attr:`GuardConfig.density_limit` (a leaky counter, +``density_gain`` per bad sample and -1
+per good one, as PX4's ``DataValidator``: it catches intermittent faults that never last
+``persist_time``). A bad sample before
+the first good one latches at once (there is nothing to bridge with); so do ``stuck`` and
+``saturated``, whose time windows are their persistence. Once latched the guard
+stays latched; the loop writes 0 V and stops (the safe state, as Quanser's watchdog), and the
+reason names the sensor and the rule.
+
+:class:`CommandSlewLimiter` bounds the change of each written voltage per sample
+(:data:`DEFAULT_SLEW`: 24 V on pitch, 15 V on yaw: a full-scale reversal takes two samples). A
+set-point change is the operator's intent, and the PID's proportional and derivative kick on
+that one sample is exempt. The default was measured against normal flight: over the 120 s
+``paper`` scenario (seed 0, fast mode, Ts = 0.01 s) the largest per-sample change outside the
+set-point samples is 14.8 V on pitch and 7.7 V on yaw; on the set-point samples themselves up
+to 41.9 V and 20.7 V.
+
+Both run inside :class:`~evoctl.runtime.loop.ControlLoop`, identical in fast mode and in real
+time.
+
+References
+----------
+PX4-Autopilot ``src/modules/sensors/data_validator/DataValidator.cpp`` (timeout, stale data,
+leaky error density); ArduPilot ``ArduCopter/ekf_check.cpp`` (consecutive failing checks before
+a failsafe); Quanser HIL API (watchdog: 0 V on expiry).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from evoctl.errors import ConfigError
+from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, V_P_MAX, V_Y_MAX
+
+__all__ = [
+    "DEFAULT_SLEW",
+    "RULES",
+    "SENSORS",
+    "CommandSlewLimiter",
+    "GuardConfig",
+    "SensorGuard",
+]
+
+SENSORS = ("pitch_sensor", "yaw_sensor")
+"""Names of the guarded channels, in the order of the loop's measurement."""
+RULES = ("finite", "range", "rate", "stuck", "saturated", "upper_stop", "lower_stop")
+"""The plausibility rules, in the order they are checked."""
+DEFAULT_SLEW = (V_P_MAX, V_Y_MAX)
+"""Default slew limits (V per sample) of :class:`CommandSlewLimiter`."""
+ACTUATORS = ("pitch_motor", "yaw_motor")
+"""Names of the motors, for the ``saturated`` rule."""
+_LIMITS = (V_P_MAX, V_Y_MAX)
+# A pitch reading within 1 deg of a stop may stay unchanged: the stop holds it (no `stuck`).
+_STOP_LO = THETA_MIN + math.radians(1.0)
+_STOP_HI = THETA_MAX - math.radians(1.0)
+
+
+def _positive(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """Thresholds of :class:`SensorGuard` (SI units; the module doc explains each)."""
+
+    range_margin: float = math.radians(5.0)
+    """Pitch range beyond the stops (rad)."""
+    yaw_limit: float = 50 * 2 * math.pi
+    """Largest plausible |yaw| (rad)."""
+    max_rate: float = 20.0
+    """Largest plausible rate of either axis (rad/s)."""
+    tolerance: float = 0.01
+    """Slack of the rate rule for quantisation and noise (rad)."""
+    persist_time: float = 0.05
+    """Consecutive bad samples for this long latch a fault (s)."""
+    density_gain: int = 10
+    """Error density added per bad sample."""
+    density_limit: int = 100
+    """Error density that latches a fault."""
+    stuck_time: float = 0.5
+    """Identical readings for this long under a moving voltage latch a fault (s)."""
+    stuck_span: float = 0.5
+    """Voltage span on the axis that makes an unchanged reading implausible (V)."""
+    saturation_time: float = 5.0
+    """A motor commanded at its amplifier limit this long latches a fault (s)."""
+    stop_time: float = 0.5
+    """A pitch resting on the upper stop this long latches a fault (s)."""
+    saturation_band: float = 1.0
+    """A command within this much of the limit counts as saturated (V): the excitation (0.5 V
+    by default) rides on a saturated controller output."""
+
+    def __post_init__(self) -> None:
+        for name in (
+            "range_margin",
+            "yaw_limit",
+            "max_rate",
+            "tolerance",
+            "persist_time",
+            "stuck_time",
+            "stuck_span",
+            "saturation_time",
+            "saturation_band",
+            "stop_time",
+        ):
+            _positive(name, getattr(self, name))
+        for name in ("density_gain", "density_limit"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{name} must be an int >= 1, got {v!r}")
+
+
+class _Channel:
+    """State of one guarded encoder."""
+
+    __slots__ = (
+        "axis",
+        "lo",
+        "hi",
+        "good",
+        "good_rate",
+        "held",
+        "bad_run",
+        "density",
+        "raw",
+        "same_run",
+        "u_min",
+        "u_max",
+        "counts",
+    )
+
+    def __init__(self, axis: int, lo: float, hi: float) -> None:
+        self.axis = axis
+        self.lo = lo
+        self.hi = hi
+        self.good: float | None = None
+        self.good_rate = 0.0
+        self.held = 0
+        self.bad_run = 0
+        self.density = 0
+        self.raw = math.nan
+        self.same_run = 0
+        self.u_min = math.inf
+        self.u_max = -math.inf
+        self.counts = dict.fromkeys(RULES[:4], 0)  # the sensor rules
+
+
+class SensorGuard:
+    """Check, bridge and latch the loop's measurements (module doc: the rules).
+
+    Parameters
+    ----------
+    Ts : float
+        Loop period (s), > 0.
+    config : GuardConfig, optional
+        Thresholds.
+
+    Attributes
+    ----------
+    latched : dict or None
+        ``{"sensor", "rule", "samples", "value"}`` once a fault latched, else None.
+    """
+
+    def __init__(self, Ts: float, config: GuardConfig | None = None) -> None:
+        self.Ts = _positive("Ts", Ts)
+        self.config = c = config if config is not None else GuardConfig()
+        self.persist = max(2, round(c.persist_time / self.Ts))
+        self.stuck_n = max(2, round(c.stuck_time / self.Ts))
+        self.saturation_n = max(2, round(c.saturation_time / self.Ts))
+        self._sat_run = [0, 0]
+        self.stop_n = max(2, round(c.stop_time / self.Ts))
+        self._top_run = 0
+        self._low_run = 0
+        self._step = c.max_rate * self.Ts
+        self._ch = (
+            _Channel(0, THETA_MIN - c.range_margin, THETA_MAX + c.range_margin),
+            _Channel(1, -c.yaw_limit, c.yaw_limit),
+        )
+        self.samples = 0
+        self.latched: dict[str, Any] | None = None
+
+    def _bad(self, ch: _Channel, rule: str) -> str | None:
+        """Return the rule that latches, or None if the sample is bridged."""
+        ch.counts[rule] += 1
+        ch.bad_run += 1
+        ch.density += self.config.density_gain
+        ch.held += 1
+        if ch.good is None:
+            return f"{rule} (before any good sample)"
+        if ch.bad_run >= self.persist:
+            return f"{rule} ({ch.bad_run} consecutive samples)"
+        if ch.density >= self.config.density_limit:
+            return f"{rule} (error density {ch.density} >= {self.config.density_limit})"
+        return None
+
+    def check(self, meas: list[float], u: NDArray[np.float64]) -> str | None:
+        """Check one measurement; bridge it in place; return a fault reason once latched.
+
+        Parameters
+        ----------
+        meas : list of float, length 4
+            ``[pitch, yaw, pitch_rate, yaw_rate]`` (rad, rad/s) as read; a bad channel is
+            replaced by its last good angle and rate.
+        u : numpy.ndarray, shape (2,)
+            The voltages written at the previous sample (V), for the ``stuck`` rule.
+
+        Returns
+        -------
+        str or None
+            None while the data are usable; otherwise the reason of the latched fault (also in
+            :attr:`latched`), naming the sensor and the rule.
+        """
+        if self.latched is not None:
+            return self._reason()
+        self.samples += 1
+        # saturated: the last commands sat at an amplifier limit (the plant does not follow)
+        sat = self._sat_run
+        for i in (0, 1):
+            if abs(float(u[i])) >= _LIMITS[i] - self.config.saturation_band:
+                sat[i] += 1
+                if sat[i] >= self.saturation_n:
+                    why = f"saturated (at {float(u[i]):+.1f} V for {sat[i]} samples)"
+                    return self._latch(ACTUATORS[i], why, float(u[i]))
+            else:
+                sat[i] = 0
+        for ch in self._ch:
+            i = ch.axis
+            x = meas[i]
+            r = meas[i + 2]
+            # stuck: bit-identical readings while the axis voltage moves
+            if x == ch.raw:
+                ch.same_run += 1
+                ui = float(u[i])
+                ch.u_min = min(ch.u_min, ui)
+                ch.u_max = max(ch.u_max, ui)
+            else:
+                ch.same_run = 0
+                ch.u_min = math.inf
+                ch.u_max = -math.inf
+            ch.raw = x
+            rule: str | None = None
+            if not (math.isfinite(x) and math.isfinite(r)):
+                rule = "finite"
+            elif not ch.lo <= x <= ch.hi:
+                rule = "range"
+            elif ch.good is not None and (
+                abs(x - ch.good) > self._step * (ch.held + 1) + self.config.tolerance
+                or abs(r) > self.config.max_rate
+            ):
+                rule = "rate"
+            elif (
+                ch.same_run >= self.stuck_n
+                and ch.u_max - ch.u_min >= self.config.stuck_span
+                and not (i == 0 and not _STOP_LO < x < _STOP_HI)
+            ):
+                ch.counts["stuck"] += 1
+                span = ch.u_max - ch.u_min
+                why = f"stuck (unchanged for {ch.same_run + 1} samples, voltage span {span:.2f} V)"
+                return self._latch(SENSORS[i], why, x)
+            if rule is None:
+                ch.good = x
+                ch.good_rate = r
+                ch.held = 0
+                ch.bad_run = 0
+                if ch.density > 0:
+                    ch.density -= 1
+                continue
+            latch = self._bad(ch, rule)
+            if latch is not None:
+                return self._latch(SENSORS[i], latch, x)
+            meas[i] = ch.good if ch.good is not None else 0.0
+            meas[i + 2] = ch.good_rate
+        if meas[0] >= _STOP_HI:
+            self._top_run += 1
+            if self._top_run >= self.stop_n:
+                why = f"upper_stop (pitch on the upper stop for {self._top_run} samples)"
+                return self._latch(ACTUATORS[0], why, meas[0])
+        else:
+            self._top_run = 0
+        if meas[0] <= _STOP_LO and float(u[0]) >= _LIMITS[0] - self.config.saturation_band:
+            self._low_run += 1
+            if self._low_run >= self.stop_n:
+                n = self._low_run
+                why = f"lower_stop (pitch on the lower stop at full thrust for {n} samples)"
+                return self._latch(ACTUATORS[0], why, meas[0])
+        else:
+            self._low_run = 0
+        return None
+
+    def _latch(self, sensor: str, why: str, value: float) -> str:
+        rule = why.split(" ", 1)[0]
+        self.latched = {
+            "sensor": sensor,
+            "rule": rule,
+            "detail": why,
+            "value": value if math.isfinite(value) else None,  # JSON has no NaN
+            "sample": self.samples,
+        }
+        return self._reason()
+
+    def _reason(self) -> str:
+        assert self.latched is not None
+        info = self.latched
+        return f"sensor guard: {info['sensor']} failed rule {info['detail']}; 0 V"
+
+    @property
+    def bridged(self) -> int:
+        """Samples bridged so far, both channels."""
+        return sum(sum(ch.counts[r] for r in ("finite", "range", "rate")) for ch in self._ch)
+
+    def stats(self) -> dict[str, Any]:
+        """Return the counts per sensor and rule, the latch and the thresholds (summary.json)."""
+        return {
+            "samples": self.samples,
+            "bridged": self.bridged,
+            "counts": {SENSORS[ch.axis]: dict(ch.counts) for ch in self._ch},
+            "latched": self.latched,
+            "persist_samples": self.persist,
+            "stuck_samples": self.stuck_n,
+        }
+
+
+class CommandSlewLimiter:
+    """Bound the per-sample change of the written voltages (module doc).
+
+    Parameters
+    ----------
+    max_step : tuple of float, optional
+        Largest change per sample ``(dV_p, dV_y)`` (V), each > 0; :data:`DEFAULT_SLEW`.
+    """
+
+    def __init__(self, max_step: tuple[float, float] = DEFAULT_SLEW) -> None:
+        if len(max_step) != 2:
+            raise ConfigError(f"max_step must be two voltages (V), got {max_step!r}")
+        self.max_step = (
+            _positive("slew limit on pitch (V/sample)", max_step[0]),
+            _positive("slew limit on yaw (V/sample)", max_step[1]),
+        )
+        self._last = [0.0, 0.0]  # the plant is armed at 0 V
+        self.limited = 0
+        """Samples on which the limit changed a command."""
+        self.largest_step = 0.0
+        """Largest |dV| asked for outside the exempt samples (V), either axis."""
+
+    def apply(self, u: NDArray[np.float64], exempt: bool = False) -> None:
+        """Limit ``u = [V_p, V_y]`` (V) in place against the last output.
+
+        ``exempt``: a set-point change on this sample; the command passes unchanged.
+        """
+        last = self._last
+        hit = False
+        for i in (0, 1):
+            du = float(u[i]) - last[i]
+            if not exempt:
+                a = abs(du)
+                if a > self.largest_step:
+                    self.largest_step = a
+                m = self.max_step[i]
+                if du > m:
+                    u[i] = last[i] + m
+                    hit = True
+                elif du < -m:
+                    u[i] = last[i] - m
+                    hit = True
+            last[i] = float(u[i])
+        if hit:
+            self.limited += 1
+
+    def stats(self) -> dict[str, Any]:
+        """Return the limits, the samples limited and the largest non-exempt step seen."""
+        return {
+            "max_step_v": list(self.max_step),
+            "limited": self.limited,
+            "largest_step_v": self.largest_step,
+        }
