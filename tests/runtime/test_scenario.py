@@ -127,7 +127,7 @@ def test_load_builtins_and_files(tmp_path):
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 set_tables = st.fixed_dictionaries(
     {},
-    optional={"pitch_ref_deg": st.floats(-40, 40), "yaw_ref_deg": st.floats(-300, 300)},
+    optional={"pitch_ref_deg": st.floats(-38, 38), "yaw_ref_deg": st.floats(-300, 300)},
 ).filter(bool)
 dist_tables = st.fixed_dictionaries(
     {
@@ -234,3 +234,142 @@ def test_builtins_are_handled_by_a_pid_on_the_nominal_plant(name):
     for tc in checkpoints:
         k = np.searchsorted(t, min(tc, sc.duration - ts))
         assert np.all(e[k] < 3.0), (tc, e[k])
+
+
+# -- faults, physical ranges and the to_doc round trip ----------------------------------------
+
+fault_tables = st.one_of(
+    st.fixed_dictionaries(
+        {
+            "target": st.sampled_from(["pitch_sensor", "yaw_sensor"]),
+            "kind": st.sampled_from(["off", "stuck", "nan", "garbage"]),
+            "duration": st.floats(0.001, 100),
+        }
+    ),
+    st.fixed_dictionaries(
+        {"target": st.sampled_from(["pitch_sensor", "yaw_sensor"]), "kind": st.just("jump")},
+        optional={"duration": st.floats(0.001, 10), "offset_deg": st.floats(-3600, 3600)},
+    )
+    .filter(lambda d: d.get("offset_deg", 1.0) != 0.0)
+    .map(lambda d: {"duration": 1.0, **d}),
+    st.fixed_dictionaries(
+        {
+            "target": st.just("yaw_sensor"),
+            "kind": st.just("delayed"),
+            "duration": st.floats(0.01, 10),
+            "delay": st.floats(1e-3, 1.0),
+        }
+    ),
+    st.fixed_dictionaries(
+        {
+            "target": st.just("pitch_sensor"),
+            "kind": st.just("intermittent"),
+            "duration": st.floats(0.01, 10),
+            "every": st.integers(2, 1000),
+        }
+    ),
+    st.fixed_dictionaries(
+        {
+            "target": st.sampled_from(["pitch_motor", "yaw_motor"]),
+            "kind": st.just("loss"),
+            "duration": st.floats(0.01, 10),
+            "scale": st.floats(0.0, 1.0),
+        }
+    ),
+    st.fixed_dictionaries(
+        {
+            "target": st.sampled_from(["pitch_motor", "yaw_motor"]),
+            "kind": st.just("stuck"),
+            "duration": st.floats(0.01, 10),
+        },
+        optional={"voltage": st.floats(-24, 24)},
+    ),
+)
+
+
+@st.composite
+def full_docs(draw):
+    doc = draw(valid_docs())
+    for _ in range(draw(st.integers(0, 3))):
+        doc["events"].append(
+            {"t": draw(st.floats(0.0, doc["duration"])), "fault": draw(fault_tables)}
+        )
+    if draw(st.booleans()):
+        doc["description"] = draw(st.text(max_size=20))
+    if draw(st.booleans()):
+        doc["plant"] = {
+            "params": draw(st.sampled_from(["quanser-2006", "reidentified"])),
+            "K_pp": draw(st.floats(0.03, 0.5)),
+        }
+    return doc
+
+
+@settings(max_examples=150, deadline=None)
+@given(full_docs())
+def test_to_doc_round_trips(doc):
+    s = parse_scenario(doc)
+    assert parse_scenario(s.to_doc()) == s
+
+
+def test_fault_events_parse_with_defaults_and_si_units():
+    sc = parse_scenario(
+        tomllib.loads(
+            """
+duration = 10.0
+[[events]]
+t = 3.0
+fault = { target = "pitch_sensor", kind = "jump", duration = 0.5 }
+[[events]]
+t = 4.0
+fault = { target = "yaw_motor", kind = "loss", duration = 1.0, scale = 0.3 }
+[[events]]
+t = 5.0
+fault = { target = "pitch_sensor", kind = "intermittent", duration = 1.0 }
+"""
+        )
+    )
+    jump, loss, inter = sc.faults
+    assert jump.value == pytest.approx(2 * math.pi) and jump.active(3.2) and not jump.active(3.5)
+    assert loss.value == 0.3 and inter.value == 2.0
+
+
+@pytest.mark.parametrize(
+    ("fault", "match"),
+    [
+        ('{ target = "nose", kind = "nan", duration = 1.0 }', "target"),
+        ('{ target = "pitch_motor", kind = "nan", duration = 1.0 }', "kind"),
+        ('{ target = "pitch_sensor", kind = "nan" }', "duration"),
+        ('{ target = "pitch_sensor", kind = "nan", duration = 0.0 }', "duration"),
+        ('{ target = "pitch_sensor", kind = "nan", duration = 1.0, scale = 2 }', "scale"),
+        ('{ target = "pitch_motor", kind = "loss", duration = 1.0, scale = 2.0 }', "scale"),
+        ('{ target = "pitch_motor", kind = "stuck", duration = 1.0, voltage = 30 }', "voltage"),
+        ('{ target = "pitch_sensor", kind = "intermittent", duration = 1, every = 1 }', "every"),
+        ('{ target = "pitch_sensor", kind = "jump", duration = 1.0, offset_deg = 0 }', "offset"),
+        ('{ target = ["x"], kind = "nan", duration = 1.0 }', "target"),
+    ],
+)
+def test_invalid_faults_name_the_key(fault, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_scenario(tomllib.loads(f"duration = 10.0\n[[events]]\nt = 1.0\nfault = {fault}\n"))
+
+
+@pytest.mark.parametrize(
+    ("plant", "match"),
+    [
+        ("m_heli = 1e-300", "m_heli.*physical range"),
+        ("K_pp = 5.0", "K_pp.*physical range"),
+        ("K_py = -1.0", "K_py"),
+        ('params = ["x"]', "plant.params"),
+    ],
+)
+def test_physical_parameters_outside_their_range_are_refused(plant, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_scenario(tomllib.loads(f"duration = 10.0\n[plant]\n{plant}\n"))
+
+
+def test_pitch_set_points_keep_clear_of_the_stop_margin():
+    with pytest.raises(ConfigError, match="pitch_ref_deg.*-38"):
+        parse_scenario(
+            tomllib.loads("duration = 5.0\n[[events]]\nt = 0\nset = {pitch_ref_deg = -40}")
+        )
+    parse_scenario(tomllib.loads("duration = 5.0\n[[events]]\nt = 0\nset = {pitch_ref_deg = -38}"))
