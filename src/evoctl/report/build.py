@@ -42,6 +42,7 @@ from evoctl.report.html import FigureEntry, Table, render_report
 from evoctl.runtime.metrics import segments
 from evoctl.runtime.scenario import (
     DisturbanceEvent,
+    FaultEvent,
     PlantEvent,
     Scenario,
     SetEvent,
@@ -762,6 +763,8 @@ def _facts(
                 events.append(f"{e.t:g} s set " + ", ".join(parts))
             elif isinstance(e, DisturbanceEvent):
                 events.append(f"{e.t:g} s {e.axis} push {e.torque:g} N m for {e.duration:g} s")
+            elif isinstance(e, FaultEvent):
+                events.append(f"{e.t:g} s fault {e.target} {e.kind} for {e.duration:g} s")
             else:
                 events.append(f"{e.t:g} s plant " + ", ".join(f"{k} x {f:g}" for k, f in e.scales))
     return [

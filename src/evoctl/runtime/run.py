@@ -80,7 +80,15 @@ from evoctl.runtime.loop import ControlLoop
 from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
 from evoctl.runtime.realtime import RTStatus, enter_realtime, leave_realtime
-from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
+from evoctl.runtime.scenario import (
+    DisturbanceEvent,
+    FaultEvent,
+    PlantEvent,
+    Scenario,
+    SetEvent,
+    event_to_doc,
+)
+from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
 from evoctl.runtime.window import SharedWindow, decimate_rows
 from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX
@@ -219,6 +227,8 @@ def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
         elif isinstance(e, DisturbanceEvent):
             d = {"axis": e.axis, "torque": e.torque, "duration": e.duration}
             events.append({"t": e.t, "disturbance": d})
+        elif isinstance(e, FaultEvent):
+            events.append(event_to_doc(e))
         else:
             events.append({"t": e.t, "plant": {f"{k}_scale": v for k, v in e.scales}})
     return {
@@ -270,6 +280,12 @@ class _Experiment:
             self.io = NetworkIO(
                 host, port, ts=Ts, clock=self.clock, stale_periods=max(3.0, 0.1 / Ts)
             )
+        if options.scenario.faults:  # injected behind the seam: the loop cannot tell
+            from evoctl.io.faulty import FaultyIO
+
+            self.io = FaultyIO(self.io, options.scenario.faults, self.clock, seed=options.seed)
+        self.guard = SensorGuard(Ts)
+        self.slew = CommandSlewLimiter()
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
         self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
@@ -312,6 +328,8 @@ class _Experiment:
             # as the network link: a remote plant may skip a few periods without a fault
             stale_periods=3 if options.plant == "sim" else max(3, round(0.1 / Ts)),
             max_consecutive_overruns=(max_overruns - 1) if max_overruns else None,
+            guard=self.guard,
+            slew=self.slew,
         )
         self.supervisor = Supervisor(
             options.supervisor, model=self.nominal_model, gains=options.initial_gains
@@ -664,7 +682,12 @@ class _Experiment:
             return f"recorder failed ({self.writer.failure})", EXIT_RECORDER
         if self.loop.faulted:
             reason = self.loop.fault_reason or "loop stopped"
-            self._event(t, "fault", reason, {"cause": reason, "kind": self.loop.fault_kind})
+            details = {
+                "cause": reason,
+                "kind": self.loop.fault_kind,
+                "sensor_guard": self.guard.latched,
+            }
+            self._event(t, "fault", reason, details)
             code = EXIT_OVERRUN if self.loop.fault_kind == "overrun" else EXIT_PLANT
             return reason, code
         return "", EXIT_OK
@@ -784,6 +807,8 @@ class _Experiment:
             ),
             "final_model": _model_dict(self.supervisor.model),
             "final_gains": gains_to_dict(self.supervisor.gains),
+            "sensor_guard": self.guard.stats(),
+            "slew_limit": self.slew.stats(),
             "wall_time_s": time.perf_counter() - self.wall0,
             "rt": self.rt.as_dict(),
             "learner": {
