@@ -67,6 +67,9 @@ def run_command(
         None, "--out", help="Run directory (default: runs/NAME-SEED, or the next free name)."
     ),
     plant: str = typer.Option("sim", "--plant", help="sim or udp://HOST:PORT."),
+    key_file: str | None = typer.Option(
+        None, "--key-file", help="Key file of a udp:// plant server (default ~/.config/evoctl)."
+    ),
     budget: float = typer.Option(
         1.0, "--budget", help="Scale of the GA budgets of Table 1 (populations, generations)."
     ),
@@ -110,6 +113,7 @@ def run_command(
         duration=duration,
         Ts=ts,
         learner=LearnerConfig(budget_scale=budget),
+        key_file=None if key_file is None else Path(key_file),
     )
     if as_json:
         summary = run_experiment(options)

@@ -1,17 +1,24 @@
-"""The plant I/O over the network HIL interface: a UDP client of a plant server.
+"""The plant I/O over the network HIL link: an authenticated UDP client of a plant server.
 
-:class:`NetworkIO` sends one command datagram per :meth:`~NetworkIO.write` and, at every
-:meth:`~NetworkIO.read`, drains the socket without blocking and returns the newest measurement
-received. It never waits in ``read`` or ``write``: the control loop keeps its deadlines whatever
-the network does. A lost link latches the fault (reliability goal G12): no new measurement for
-``stale_periods`` periods, a server whose watchdog tripped or that disarmed, or a socket error.
-Frames that do not decode, come out of order or repeat an older sequence number are dropped and
-counted, never used.
+:class:`NetworkIO` opens a session with the server (HELLO and WELCOME signed with the
+pre-shared key, then a session key from both nonces: :mod:`evoctl.io.protocol`), sends one
+signed command datagram per :meth:`~NetworkIO.write` and, at every :meth:`~NetworkIO.read`,
+drains the socket without blocking and returns the newest authentic measurement. It never
+waits in ``read`` or ``write``: the control loop keeps its deadlines whatever the network does.
+
+A lost link latches the fault (reliability goal G12): no new measurement for ``stale_periods``
+periods, a server whose watchdog tripped or that disarmed, or a socket error. Datagrams that do
+not authenticate or decode, come out of order, repeat a sequence number or are older than the
+link's limit are dropped and counted by reason (:attr:`NetworkIO.rejections`), never used.
+
+Opening arms the server (``CMD_RESET | CMD_ARM``) but never clears a latched watchdog trip: that
+takes an operator's explicit :func:`clear_watchdog` (``evoctl plant-rearm``), or
+``rearm=True``.
 
 References
 ----------
 reliability.md goals G6 (dropout within 3 T) and G12 (latched safe state on loss of
-communication); Quanser HIL watchdog; :mod:`evoctl.io.protocol` (the datagrams).
+communication); Quanser HIL watchdog; MAVLink 2 message signing; docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -20,24 +27,36 @@ import math
 import select
 import socket
 import time
+from collections import Counter
 
 from evoctl.clock import Clock, MonotonicClock
 from evoctl.errors import ConfigError, PlantIOError
+from evoctl.io.auth import KEY_SIZE, ReplayGuard, derive_session_key, new_nonce
 from evoctl.io.base import PlantIOBase, Sample
 from evoctl.io.protocol import (
     CMD_ARM,
+    CMD_CLEAR,
     CMD_DISARM,
     CMD_RESET,
-    MEASUREMENT_SIZE,
+    MAX_DATAGRAM,
     ST_ARMED,
     ST_WATCHDOG,
+    WELCOME,
     Command,
+    FrameError,
+    Hello,
     MeasurementFrame,
+    Welcome,
     decode_measurement,
+    decode_welcome,
     encode_command,
+    encode_hello,
+    parse_header,
 )
 
-__all__ = ["NetworkIO", "parse_udp_url"]
+__all__ = ["NetworkIO", "clear_watchdog", "parse_udp_url"]
+
+_HELLO_RETRY = 0.25  # s between HELLOs while no WELCOME comes back
 
 
 def parse_udp_url(url: str) -> tuple[str, int]:
@@ -69,8 +88,207 @@ def parse_udp_url(url: str) -> tuple[str, int]:
     return host, port
 
 
+class _Link:
+    """The client's end of one session: handshake, signed commands, verified measurements."""
+
+    def __init__(self, addr: tuple[str, int], key: bytes, clock: Clock, max_age: float) -> None:
+        self.addr = addr
+        self.key = key
+        self.clock = clock
+        self.max_age = max_age
+        self.sock: socket.socket | None = None
+        self.session = 0
+        self.session_key = b""
+        self.seq = 0
+        self.guard = ReplayGuard(max_age)
+        self.frame: MeasurementFrame | None = None
+        self.rejections: Counter[str] = Counter()
+
+    @property
+    def where(self) -> str:
+        return f"udp://{self.addr[0]}:{self.addr[1]}"
+
+    def connect(self, timeout: float) -> None:
+        """Open the socket and the session; raise PlantIOError if no WELCOME in ``timeout``."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.connect(self.addr)
+        except OSError as exc:
+            sock.close()
+            raise PlantIOError(f"cannot reach the plant server at {self.where}: {exc}") from None
+        sock.setblocking(False)
+        self.sock = sock
+        self.seq = 0
+        self.frame = None
+        self.guard = ReplayGuard(self.max_age)
+        self.rejections.clear()
+        # Wall-time waits: the loop's clock may be simulated, the server is not.
+        deadline = time.monotonic() + timeout
+        hello_seq = 0
+        try:
+            while True:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    raise PlantIOError(
+                        f"no answer from the plant server at {self.where} within {timeout} s "
+                        "(it answers only a client that holds its key, and none while another "
+                        "client is armed)"
+                    )
+                hello_seq += 1
+                nonce = new_nonce()
+                self.send_raw(encode_hello(Hello(hello_seq, time.time(), nonce), self.key))
+                retry = time.monotonic() + min(_HELLO_RETRY, remaining)
+                while time.monotonic() < retry:
+                    select.select([sock], [], [], max(0.0, retry - time.monotonic()))
+                    welcome = self._take_welcome(nonce)
+                    if welcome is not None:
+                        self.session = welcome.session
+                        self.session_key = derive_session_key(
+                            self.key, welcome.session, nonce, welcome.server_nonce
+                        )
+                        return
+        except BaseException:
+            self.close()
+            raise
+
+    def _take_welcome(self, nonce: bytes) -> Welcome | None:
+        assert self.sock is not None
+        while True:
+            try:
+                data = self.sock.recv(MAX_DATAGRAM + 1)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError as exc:
+                raise PlantIOError(
+                    f"cannot reach the plant server at {self.where}: {exc}"
+                ) from None
+            try:
+                if parse_header(data).kind != WELCOME:
+                    raise FrameError("malformed", "not a welcome")
+                welcome = decode_welcome(data, self.key)
+            except FrameError as exc:
+                self.rejections[exc.reason] += 1
+                continue
+            if welcome.client_nonce == nonce:
+                return welcome
+            self.rejections["replay"] += 1  # an answer to an older HELLO, or a replay
+
+    def send_raw(self, data: bytes) -> None:
+        assert self.sock is not None
+        try:
+            self.sock.send(data)
+        except OSError as exc:
+            raise PlantIOError(f"cannot send to the plant server at {self.where}: {exc}") from None
+
+    def send(self, v_pitch: float, v_yaw: float, flags: int) -> int:
+        """Sign and send a command; return its sequence number."""
+        self.seq += 1
+        cmd = Command(self.seq, self.clock.now(), v_pitch, v_yaw, flags)
+        self.send_raw(encode_command(cmd, self.session, self.session_key))
+        return self.seq
+
+    def drain(self) -> bool:
+        """Take in every waiting datagram; return whether a newer authentic measurement came."""
+        assert self.sock is not None
+        new = False
+        while True:
+            try:
+                data = self.sock.recv(MAX_DATAGRAM + 1)
+            except (BlockingIOError, InterruptedError):
+                return new
+            except OSError as exc:
+                raise PlantIOError(
+                    f"lost link to the plant server at {self.where}: {exc}"
+                ) from None
+            now = self.clock.now()
+            try:
+                header, frame = decode_measurement(data, self.session_key)
+            except FrameError as exc:
+                self.rejections[exc.reason] += 1
+                continue
+            why = "session" if header.session != self.session else None
+            why = why or self.guard.check(frame.seq, header.t_sent, now)
+            if why is not None:
+                self.rejections[why] += 1
+                continue
+            self.guard.accept(frame.seq, header.t_sent, now)
+            self.frame = frame
+            new = True
+
+    def wait_echo(self, seq: int, timeout: float) -> MeasurementFrame:
+        """Wait (wall time) for a measurement that echoes command ``seq``."""
+        assert self.sock is not None
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                raise PlantIOError(
+                    f"the plant server at {self.where} did not answer command {seq} "
+                    f"within {timeout} s"
+                )
+            select.select([self.sock], [], [], remaining)
+            if self.drain():
+                assert self.frame is not None
+                if self.frame.echo_seq >= seq:
+                    return self.frame
+
+    def close(self) -> None:
+        sock, self.sock = self.sock, None
+        if sock is not None:
+            sock.close()
+
+
+def clear_watchdog(
+    host: str, port: int, *, key: bytes, timeout: float = 2.0
+) -> tuple[bool, MeasurementFrame]:
+    """Clear a plant server's latched watchdog trip: the operator's explicit re-arm.
+
+    Opens a session, sends ``CMD_CLEAR`` at 0 V and waits for the server's answer; the server is
+    left disarmed at 0 V, and the next run arms it.
+
+    Parameters
+    ----------
+    host, port : str, int
+        The plant server.
+    key : bytes
+        The pre-shared key.
+    timeout : float
+        Longest wall time to wait for each answer (s).
+
+    Returns
+    -------
+    was_tripped : bool
+        Whether the server had tripped (a measurement before the clear said so).
+    frame : MeasurementFrame
+        The server's answer to the clear.
+
+    Raises
+    ------
+    PlantIOError
+        If the server does not answer, or still reports a trip.
+    """
+    link = _Link((host, port), _check_key(key), MonotonicClock(spin_s=0.0), max_age=timeout)
+    link.connect(timeout)
+    try:
+        seq = link.send(0.0, 0.0, 0)
+        before = link.wait_echo(seq, timeout)
+        seq = link.send(0.0, 0.0, CMD_CLEAR | CMD_DISARM)
+        after = link.wait_echo(seq, timeout)
+    finally:
+        link.close()
+    if after.status & ST_WATCHDOG:
+        raise PlantIOError(f"the plant server at {link.where} still reports a watchdog trip")
+    return bool(before.status & ST_WATCHDOG), after
+
+
+def _check_key(key: bytes) -> bytes:
+    if not (isinstance(key, bytes) and len(key) == KEY_SIZE):
+        raise ConfigError(f"key must be {KEY_SIZE} bytes")
+    return key
+
+
 class NetworkIO(PlantIOBase):
-    """A :class:`~evoctl.io.base.PlantIO` that talks to a plant server over UDP.
+    """A :class:`~evoctl.io.base.PlantIO` that talks to a plant server over the authenticated link.
 
     Parameters
     ----------
@@ -78,22 +296,29 @@ class NetworkIO(PlantIOBase):
         Address of the plant server, e.g. ``"127.0.0.1"``.
     port : int
         Its UDP port, in [1, 65535].
+    key : bytes
+        The 32-byte pre-shared key (:func:`evoctl.io.auth.load_key`).
     ts : float
         Sample period of the server (s), in (0, 1]; the link check counts in these periods.
     timeout : float
-        Longest wall time :meth:`open` waits for the server's first measurement (s), in (0, 60].
+        Longest wall time :meth:`open` waits for each answer of the server (s), in (0, 60].
     stale_periods : float
         No new measurement for this many periods (on ``clock``) latches a lost-link fault; >= 1.
+        A measurement that took this much longer to arrive than the fastest one is stale.
+    rearm : bool
+        Whether :meth:`open` also clears a latched watchdog trip (``CMD_CLEAR``); default False:
+        a trip waits for the operator.
     clock : Clock, optional
-        Time source of the link check and of ``t_sent``; default
+        Time source of the link check and of the command time stamps; default
         :class:`~evoctl.clock.MonotonicClock`.
 
     Notes
     -----
-    :meth:`open` sends ``CMD_RESET | CMD_ARM`` at 0 V (a new run at rest on the lower stop, a
-    latched watchdog cleared) and waits for the first measurement that echoes it;
-    :meth:`close` sends ``CMD_DISARM`` at 0 V. A fault sends ``CMD_DISARM`` too, best effort;
-    the server's watchdog zeroes the motors anyway if that datagram is lost.
+    :meth:`open` opens a session and sends ``CMD_RESET | CMD_ARM`` at 0 V (a new run at rest),
+    then waits for the first measurement that echoes it; a server that reports a watchdog trip
+    or does not arm fails the open. :meth:`close` sends ``CMD_DISARM`` at 0 V. A fault sends
+    ``CMD_DISARM`` too, best effort; the server's watchdog zeroes the motors anyway if that
+    datagram is lost.
     """
 
     def __init__(
@@ -101,9 +326,11 @@ class NetworkIO(PlantIOBase):
         host: str,
         port: int,
         *,
+        key: bytes,
         ts: float = 0.01,
         timeout: float = 1.0,
         stale_periods: float = 3.0,
+        rearm: bool = False,
         clock: Clock | None = None,
     ) -> None:
         super().__init__()
@@ -115,135 +342,92 @@ class NetworkIO(PlantIOBase):
             raise ConfigError(f"timeout must be a time in (0, 60] s, got {timeout!r}")
         if not (isinstance(stale_periods, int | float) and 1.0 <= stale_periods < math.inf):
             raise ConfigError(f"stale_periods must be a number >= 1, got {stale_periods!r}")
-        self._addr = (host, port)
         self._ts = float(ts)
         self._timeout = float(timeout)
         self._stale = float(stale_periods) * float(ts)
+        self._rearm = bool(rearm)
         self._clock: Clock = clock if clock is not None else MonotonicClock()
-        self._sock: socket.socket | None = None
-        self._cmd_seq = 0
-        self._frame: MeasurementFrame | None = None
+        self._link = _Link((host, port), _check_key(key), self._clock, self._stale)
         self._sample = Sample(0.0, 0.0, 0.0, 0.0, 0.0, 0)
         self._t_new = 0.0
-        self._dropped = 0
-        self._stale_frames = 0
 
     @property
     def address(self) -> tuple[str, int]:
         """The plant server's ``(host, port)``."""
-        return self._addr
+        return self._link.addr
+
+    @property
+    def session(self) -> int:
+        """Id of the current session (0 before the first open)."""
+        return self._link.session
 
     @property
     def command_seq(self) -> int:
         """Sequence number of the last command sent."""
-        return self._cmd_seq
+        return self._link.seq
 
     @property
     def echo_seq(self) -> int:
-        """Sequence number of the last command the server reported as applied."""
-        return 0 if self._frame is None else self._frame.echo_seq
+        """Sequence number of the last command the server reported as accepted."""
+        frame = self._link.frame
+        return 0 if frame is None else frame.echo_seq
 
     @property
     def status(self) -> int:
         """Status bits of the newest measurement (``ST_ARMED``, ``ST_WATCHDOG``)."""
-        return 0 if self._frame is None else self._frame.status
+        frame = self._link.frame
+        return 0 if frame is None else frame.status
+
+    @property
+    def rejections(self) -> dict[str, int]:
+        """Datagrams refused by reason (size, malformed, version, tag, session, replay, stale)."""
+        return dict(self._link.rejections)
 
     @property
     def dropped_frames(self) -> int:
-        """Datagrams that did not decode (wrong size, CRC, magic, version, values)."""
-        return self._dropped
+        """Datagrams that did not authenticate or decode."""
+        r = self._link.rejections
+        return sum(r.values()) - r["replay"] - r["stale"]
 
     @property
     def stale_frames(self) -> int:
-        """Datagrams dropped because their seq was not newer than one already received."""
-        return self._stale_frames
-
-    def _send(self, v_pitch: float, v_yaw: float, flags: int) -> None:
-        assert self._sock is not None
-        self._cmd_seq += 1
-        data = encode_command(Command(self._cmd_seq, self._clock.now(), v_pitch, v_yaw, flags))
-        try:
-            self._sock.send(data)
-        except OSError as exc:
-            raise PlantIOError(f"cannot send to the plant server at {self._where}: {exc}") from None
+        """Authentic datagrams dropped as out of order, repeated or too old."""
+        return self._link.rejections["replay"] + self._link.rejections["stale"]
 
     @property
     def _where(self) -> str:
-        return f"udp://{self._addr[0]}:{self._addr[1]}"
-
-    def _drain(self) -> bool:
-        """Take in every waiting datagram; return whether a newer measurement arrived."""
-        assert self._sock is not None
-        new = False
-        while True:
-            try:
-                data = self._sock.recv(MEASUREMENT_SIZE + 1)
-            except (BlockingIOError, InterruptedError):
-                return new
-            except OSError as exc:
-                raise PlantIOError(
-                    f"lost link to the plant server at {self._where}: {exc}"
-                ) from None
-            try:
-                frame = decode_measurement(data)
-            except PlantIOError:
-                self._dropped += 1
-                continue
-            if self._frame is not None and frame.seq <= self._frame.seq:
-                self._stale_frames += 1
-                continue
-            self._frame = frame
-            new = True
+        return self._link.where
 
     def _accept(self) -> None:
         """Turn the newest frame into the current sample; raise on a server-side fault."""
-        frame = self._frame
+        frame = self._link.frame
         assert frame is not None
         self._t_new = self._clock.now()
         self._sample = Sample(
             frame.t_plant, frame.pitch, frame.yaw, frame.pitch_rate, frame.yaw_rate, frame.seq
         )
         if frame.status & ST_WATCHDOG:
-            raise PlantIOError(f"the plant server at {self._where} reports a watchdog trip")
+            raise PlantIOError(
+                f"the plant server at {self._where} reports a watchdog trip; it stays at 0 V "
+                f"until an operator clears it: evoctl plant-rearm {self._where}"
+            )
         if not frame.status & ST_ARMED:
             raise PlantIOError(f"the plant server at {self._where} is not armed")
 
     def _open(self) -> Sample:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        link = self._link
+        link.connect(self._timeout)
         try:
-            sock.connect(self._addr)
-        except OSError as exc:
-            sock.close()
-            raise PlantIOError(f"cannot reach the plant server at {self._where}: {exc}") from None
-        sock.setblocking(False)
-        self._sock = sock
-        self._cmd_seq = 0
-        self._frame = None
-        self._dropped = self._stale_frames = 0
-        try:
-            self._send(0.0, 0.0, CMD_RESET | CMD_ARM)
-            armed_seq = self._cmd_seq
-            # Wall-time wait: the clock may be simulated, the server is not.
-            deadline = time.monotonic() + self._timeout
-            while True:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    raise PlantIOError(
-                        f"no answer from the plant server at {self._where} within {self._timeout} s"
-                    )
-                select.select([sock], [], [], remaining)
-                if self._drain():
-                    assert self._frame is not None
-                    if self._frame.echo_seq >= armed_seq:
-                        self._accept()
-                        return self._sample
+            flags = CMD_RESET | CMD_ARM | (CMD_CLEAR if self._rearm else 0)
+            link.wait_echo(link.send(0.0, 0.0, flags), self._timeout)
+            self._accept()
+            return self._sample
         except BaseException:
-            self._sock = None
-            sock.close()
+            link.close()
             raise
 
     def _read(self) -> Sample:
-        if self._drain():
+        if self._link.drain():
             self._accept()
         elif self._clock.now() - self._t_new > self._stale:
             raise PlantIOError(
@@ -253,20 +437,18 @@ class NetworkIO(PlantIOBase):
         return self._sample
 
     def _write(self, v_pitch: float, v_yaw: float) -> None:
-        self._send(v_pitch, v_yaw, 0)
+        self._link.send(v_pitch, v_yaw, 0)
 
     def _safe_stop(self) -> None:
-        self._send(0.0, 0.0, CMD_DISARM)
+        self._link.send(0.0, 0.0, CMD_DISARM)
 
     def _close(self) -> None:
-        sock, self._sock = self._sock, None
-        if sock is None:
+        link = self._link
+        if link.sock is None:
             return
         try:
-            self._sock = sock
-            self._send(0.0, 0.0, CMD_DISARM)
+            link.send(0.0, 0.0, CMD_DISARM)
         except PlantIOError:
             pass
         finally:
-            self._sock = None
-            sock.close()
+            link.close()

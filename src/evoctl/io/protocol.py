@@ -1,98 +1,172 @@
-"""The wire format of the network HIL interface: two fixed-size little-endian UDP datagrams.
+"""The wire format of the network HIL link, version 2: authenticated little-endian UDP datagrams.
 
-Command (client -> plant server), 44 bytes::
+Every datagram is one header, a fixed payload for its type and a tag::
 
     offset size type  field
-         0    4 bytes magic  b"EVCM"
-         4    1 u8    version (1)
-         5    1 u8    flags  (CMD_ARM | CMD_DISARM | CMD_RESET; other bits must be 0)
-         6    2 u16   reserved, 0
-         8    8 u64   seq     command sequence number, increasing
-        16    8 f64   t_sent  client time of sending (s)
-        24    8 f64   v_pitch pitch motor voltage (V)
-        32    8 f64   v_yaw   yaw motor voltage (V)
-        40    4 u32   crc32 of bytes 0..39 (zlib.crc32)
+         0    4 bytes magic    b"EVOC"
+         4    1 u8    version  2
+         5    1 u8    type     HELLO 1, WELCOME 2, COMMAND 3, MEASUREMENT 4
+         6    1 u8    flags    COMMAND: CMD_* bits; MEASUREMENT: ST_* bits; else 0
+         7    1 u8    reserved 0
+         8    8 u64   session  session id (0 in HELLO)
+        16    8 u64   seq      per sender and session: 1, 2, 3, ...
+        24    8 f64   t_sent   sender's clock (s): HELLO and WELCOME Unix time, else monotonic
+        32    n       payload  (below)
+    32 + n   16 bytes tag      HMAC-SHA256(key, bytes 0 .. 31 + n), first 16 bytes
 
-Measurement (plant server -> client), 68 bytes::
+Payloads and sizes::
 
-         0    4 bytes magic  b"EVMS"
-         4    1 u8    version (1)
-         5    1 u8    status (ST_ARMED | ST_WATCHDOG; other bits must be 0)
-         6    2 u16   reserved, 0
-         8    8 u64   seq       measurement sequence number, increasing
-        16    8 u64   echo_seq  seq of the last command the server applied (0: none)
-        24    8 f64   t_plant   plant time of the measurement (s)
-        32    8 f64   pitch     (rad)
-        40    8 f64   yaw       (rad)
-        48    8 f64   pitch_rate (rad/s)
-        56    8 f64   yaw_rate  (rad/s)
-        64    4 u32   crc32 of bytes 0..63
+    HELLO        client -> server  16 B client nonce                              64 B in all
+    WELCOME      server -> client  16 B client nonce (echoed), 16 B server nonce  80 B
+    COMMAND      client -> server  f64 v_pitch, f64 v_yaw (V)                     64 B
+    MEASUREMENT  server -> client  u64 echo_seq, f64 t_plant (s), pitch, yaw      96 B
+                                   (rad), pitch_rate, yaw_rate (rad/s)
 
-The CRC makes a corrupted datagram fail to decode instead of becoming a plausible command
-(UDP's own 16-bit checksum is optional and weak). The decoders refuse a wrong size, magic,
-version, reserved field, unknown flag bits, a bad CRC and non-finite values, with a
-:class:`~evoctl.errors.PlantIOError` that says which. This module is the only place that
-knows the layout.
+HELLO and WELCOME are signed with the pre-shared key; COMMAND and MEASUREMENT with the session
+key (:func:`evoctl.io.auth.derive_session_key`). The decoders refuse, with a
+:class:`FrameError` whose ``reason`` names the rule, a wrong size (``"size"``: truncated or
+oversized), magic, type, reserved byte or unknown flag bits (``"malformed"``), another version
+(``"version"``), a tag that does not verify (``"tag"``: unauthenticated or forged) and
+non-finite values (``"malformed"``). The tag is checked before any field is trusted. Replay and
+age checks need the session's state and are in :class:`evoctl.io.auth.ReplayGuard`. This
+module is the only place that knows the layout.
+
+Version 1 (44-byte commands with a CRC and no authentication) is gone: a version 1 datagram is
+refused as ``"version"``.
 
 References
 ----------
-Quanser QUARC HIL watchdog (the ``ST_WATCHDOG`` status); MAVLink 2 framing (magic, CRC,
-sequence numbers); reliability.md section 3 ("Malicious or accidental input") and goal G12.
+MAVLink 2 framing and message signing (magic, sequence numbers, signed time stamps); Quanser
+QUARC HIL watchdog (the ``ST_WATCHDOG`` status); docs/protocol.md.
 """
 
 from __future__ import annotations
 
 import math
 import struct
-import zlib
 from typing import NamedTuple
 
 from evoctl.errors import PlantIOError
+from evoctl.io.auth import NONCE_SIZE, TAG_SIZE, make_tag, tag_ok
 
 __all__ = [
     "CMD_ARM",
+    "CMD_CLEAR",
     "CMD_DISARM",
     "CMD_RESET",
-    "COMMAND_SIZE",
-    "MEASUREMENT_SIZE",
+    "COMMAND",
+    "HELLO",
+    "MAX_DATAGRAM",
+    "MEASUREMENT",
+    "SIZES",
     "ST_ARMED",
     "ST_WATCHDOG",
     "VERSION",
+    "WELCOME",
     "Command",
+    "FrameError",
+    "Header",
+    "Hello",
     "MeasurementFrame",
+    "Welcome",
     "decode_command",
+    "decode_hello",
     "decode_measurement",
+    "decode_welcome",
     "encode_command",
+    "encode_hello",
     "encode_measurement",
+    "encode_welcome",
+    "parse_header",
 ]
 
-VERSION = 1
+VERSION = 2
 """Protocol version carried in every datagram."""
 
+HELLO = 1
+"""Datagram type: a client asks for a session."""
+WELCOME = 2
+"""Datagram type: the server opens the session."""
+COMMAND = 3
+"""Datagram type: motor voltages and flags, client to server."""
+MEASUREMENT = 4
+"""Datagram type: a plant measurement and status, server to client."""
+
 CMD_ARM = 0x01
-"""Command flag: arm (apply the voltages, start the watchdog)."""
+"""Command flag: arm (apply the voltages, start the watchdog); refused while tripped."""
 CMD_DISARM = 0x02
 """Command flag: disarm (motors to 0 V, watchdog off)."""
 CMD_RESET = 0x04
-"""Command flag: clear a latched watchdog trip and restart the plant at rest (new run)."""
-_CMD_FLAGS = CMD_ARM | CMD_DISARM | CMD_RESET
+"""Command flag: put the simulated plant back to its initial state; only while disarmed."""
+CMD_CLEAR = 0x08
+"""Command flag: clear a latched watchdog trip (the operator's explicit re-arm); stays disarmed."""
+_CMD_FLAGS = CMD_ARM | CMD_DISARM | CMD_RESET | CMD_CLEAR
 
 ST_ARMED = 0x01
 """Measurement status: the server is armed and applies the commanded voltages."""
 ST_WATCHDOG = 0x02
-"""Measurement status: the watchdog tripped; motors at 0 V until a ``CMD_RESET``."""
+"""Measurement status: the watchdog tripped; motors at 0 V until a ``CMD_CLEAR``."""
 _ST_FLAGS = ST_ARMED | ST_WATCHDOG
 
-_CMD_MAGIC = b"EVCM"
-_MEAS_MAGIC = b"EVMS"
-_CMD_BODY = struct.Struct("<4sBBHQddd")
-_MEAS_BODY = struct.Struct("<4sBBHQQddddd")
-_CRC = struct.Struct("<I")
-COMMAND_SIZE = _CMD_BODY.size + _CRC.size
-"""Size of a command datagram (bytes): 44."""
-MEASUREMENT_SIZE = _MEAS_BODY.size + _CRC.size
-"""Size of a measurement datagram (bytes): 68."""
+_MAGIC = b"EVOC"
+_HEADER = struct.Struct("<4sBBBBQQd")
+_PAYLOAD = {
+    HELLO: struct.Struct(f"<{NONCE_SIZE}s"),
+    WELCOME: struct.Struct(f"<{NONCE_SIZE}s{NONCE_SIZE}s"),
+    COMMAND: struct.Struct("<dd"),
+    MEASUREMENT: struct.Struct("<Qddddd"),
+}
+SIZES = {kind: _HEADER.size + p.size + TAG_SIZE for kind, p in _PAYLOAD.items()}
+"""Size of each datagram type (bytes): HELLO 64, WELCOME 80, COMMAND 64, MEASUREMENT 96."""
+MAX_DATAGRAM = max(SIZES.values())
+"""Largest datagram (bytes); a receiver reads one byte more to see an oversized one."""
 _U64_MAX = 2**64 - 1
+
+
+class FrameError(PlantIOError):
+    """A datagram refused by the decoder; ``reason`` is the rule (a counter's name)."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+class Header(NamedTuple):
+    """The header fields of a datagram."""
+
+    kind: int
+    """Datagram type (``HELLO``, ``WELCOME``, ``COMMAND``, ``MEASUREMENT``)."""
+    flags: int
+    """Flag or status bits."""
+    session: int
+    """Session id (u64)."""
+    seq: int
+    """Sequence number (u64)."""
+    t_sent: float
+    """Sender's time stamp (s)."""
+
+
+class Hello(NamedTuple):
+    """A decoded HELLO."""
+
+    seq: int
+    t_sent: float
+    """Client's Unix time (s)."""
+    nonce: bytes
+    """Client nonce."""
+
+
+class Welcome(NamedTuple):
+    """A decoded WELCOME."""
+
+    session: int
+    """The session id the server chose (non-zero)."""
+    seq: int
+    t_sent: float
+    client_nonce: bytes
+    """The client's nonce, echoed."""
+    server_nonce: bytes
+    """The server's nonce."""
 
 
 class Command(NamedTuple):
@@ -107,7 +181,7 @@ class Command(NamedTuple):
     v_yaw: float
     """Yaw motor voltage (V)."""
     flags: int = 0
-    """Bit set of ``CMD_ARM``, ``CMD_DISARM``, ``CMD_RESET``."""
+    """Bit set of ``CMD_ARM``, ``CMD_DISARM``, ``CMD_RESET``, ``CMD_CLEAR``."""
 
 
 class MeasurementFrame(NamedTuple):
@@ -116,7 +190,7 @@ class MeasurementFrame(NamedTuple):
     seq: int
     """Measurement sequence number (u64)."""
     echo_seq: int
-    """Sequence number of the last command the server applied (0: none yet)."""
+    """Sequence number of the last command the server accepted (0: none yet)."""
     t_plant: float
     """Plant time of the measurement (s)."""
     pitch: float
@@ -131,6 +205,9 @@ class MeasurementFrame(NamedTuple):
     """Bit set of ``ST_ARMED``, ``ST_WATCHDOG``."""
 
 
+# --- shared checks ------------------------------------------------------------------------------
+
+
 def _check_uint(name: str, value: int, top: int) -> None:
     if not (isinstance(value, int) and 0 <= value <= top):
         raise PlantIOError(f"{name} must be an integer in [0, {top}], got {value!r}")
@@ -139,27 +216,111 @@ def _check_uint(name: str, value: int, top: int) -> None:
 def _check_finite(kind: str, names: tuple[str, ...], values: tuple[float, ...]) -> None:
     for name, value in zip(names, values, strict=True):
         if not math.isfinite(value):
-            raise PlantIOError(f"{kind}: {name} must be finite, got {value!r}")
+            raise FrameError("malformed", f"{kind}: {name} must be finite, got {value!r}")
 
 
-def _check_frame(kind: str, data: bytes, size: int, magic: bytes, body: struct.Struct) -> tuple:
-    if len(data) != size:
-        raise PlantIOError(f"{kind} datagram must be {size} bytes, got {len(data)}")
-    (crc,) = _CRC.unpack_from(data, body.size)
-    if zlib.crc32(data[: body.size]) != crc:
-        raise PlantIOError(f"{kind} datagram has a bad CRC (corrupted)")
-    fields = body.unpack_from(data)
-    if fields[0] != magic:
-        raise PlantIOError(f"{kind} datagram has magic {fields[0]!r}, expected {magic!r}")
-    if fields[1] != VERSION:
-        raise PlantIOError(f"{kind} datagram has version {fields[1]}, expected {VERSION}")
-    if fields[3] != 0:
-        raise PlantIOError(f"{kind} datagram has a non-zero reserved field {fields[3]}")
-    return fields
+def _check_command_flags(flags: int) -> None:
+    if flags & ~_CMD_FLAGS:
+        raise FrameError("malformed", f"command flags {flags:#x} hold unknown bits")
+    if flags & CMD_ARM and flags & CMD_DISARM:
+        raise FrameError("malformed", "command flags must not hold both CMD_ARM and CMD_DISARM")
 
 
-def encode_command(cmd: Command) -> bytes:
-    """Encode a command into its 44-byte datagram.
+def parse_header(data: bytes) -> Header:
+    """Read and check the header of a datagram; the tag is not checked yet.
+
+    Raises
+    ------
+    FrameError
+        For a wrong size for its type (``"size"``), another version (``"version"``), or a wrong
+        magic, unknown type or non-zero reserved byte (``"malformed"``).
+    """
+    n = len(data)
+    if n < _HEADER.size or n > MAX_DATAGRAM:
+        raise FrameError("size", f"datagram of {n} bytes (a datagram has 64 to 96)")
+    magic, version, kind, flags, reserved, session, seq, t_sent = _HEADER.unpack_from(data)
+    if magic != _MAGIC:
+        if magic in (b"EVCM", b"EVMS"):  # the unauthenticated version 1
+            raise FrameError("version", "a version 1 datagram (unauthenticated); expected 2")
+        raise FrameError("malformed", f"datagram has magic {magic!r}, expected {_MAGIC!r}")
+    if version != VERSION:
+        raise FrameError("version", f"datagram has version {version}, expected {VERSION}")
+    size = SIZES.get(kind)
+    if size is None:
+        raise FrameError("malformed", f"datagram has unknown type {kind}")
+    if n != size:
+        raise FrameError("size", f"datagram of type {kind} must be {size} bytes, got {n}")
+    if reserved != 0:
+        raise FrameError("malformed", f"datagram has a non-zero reserved byte {reserved}")
+    return Header(kind, flags, session, seq, t_sent)
+
+
+def _open(data: bytes, key: bytes, kind: int, name: str) -> tuple[Header, tuple]:
+    header = parse_header(data)
+    if header.kind != kind:
+        raise FrameError("malformed", f"expected a {name} datagram, got type {header.kind}")
+    body = len(data) - TAG_SIZE
+    if not tag_ok(key, data[:body], data[body:]):
+        raise FrameError("tag", f"{name} datagram does not authenticate (bad tag)")
+    return header, _PAYLOAD[kind].unpack_from(data, _HEADER.size)
+
+
+def _seal(
+    kind: int, flags: int, session: int, seq: int, t_sent: float, payload: bytes, key: bytes
+) -> bytes:
+    _check_uint("session", session, _U64_MAX)
+    _check_uint("seq", seq, _U64_MAX)
+    if not math.isfinite(t_sent):
+        raise PlantIOError(f"t_sent must be finite, got {t_sent!r}")
+    body = _HEADER.pack(_MAGIC, VERSION, kind, flags, 0, session, seq, t_sent) + payload
+    return body + make_tag(key, body)
+
+
+def _check_nonce(name: str, nonce: bytes) -> None:
+    if not (isinstance(nonce, bytes) and len(nonce) == NONCE_SIZE):
+        raise PlantIOError(f"{name} must be {NONCE_SIZE} bytes")
+
+
+# --- the four datagrams -------------------------------------------------------------------------
+
+
+def encode_hello(hello: Hello, key: bytes) -> bytes:
+    """Encode and sign (pre-shared key) a HELLO."""
+    _check_nonce("nonce", hello.nonce)
+    payload = _PAYLOAD[HELLO].pack(hello.nonce)
+    return _seal(HELLO, 0, 0, hello.seq, float(hello.t_sent), payload, key)
+
+
+def decode_hello(data: bytes, key: bytes) -> Hello:
+    """Verify (pre-shared key) and decode a HELLO; raises :class:`FrameError`."""
+    header, (nonce,) = _open(data, key, HELLO, "hello")
+    if header.flags or header.session:
+        raise FrameError("malformed", "hello must have flags 0 and session 0")
+    _check_finite("hello", ("t_sent",), (header.t_sent,))
+    return Hello(header.seq, header.t_sent, nonce)
+
+
+def encode_welcome(welcome: Welcome, key: bytes) -> bytes:
+    """Encode and sign (pre-shared key) a WELCOME."""
+    _check_nonce("client_nonce", welcome.client_nonce)
+    _check_nonce("server_nonce", welcome.server_nonce)
+    if welcome.session == 0:
+        raise PlantIOError("a session id must not be 0")
+    payload = _PAYLOAD[WELCOME].pack(welcome.client_nonce, welcome.server_nonce)
+    return _seal(WELCOME, 0, welcome.session, welcome.seq, float(welcome.t_sent), payload, key)
+
+
+def decode_welcome(data: bytes, key: bytes) -> Welcome:
+    """Verify (pre-shared key) and decode a WELCOME; raises :class:`FrameError`."""
+    header, (client_nonce, server_nonce) = _open(data, key, WELCOME, "welcome")
+    if header.flags or header.session == 0:
+        raise FrameError("malformed", "welcome must have flags 0 and a session id")
+    _check_finite("welcome", ("t_sent",), (header.t_sent,))
+    return Welcome(header.session, header.seq, header.t_sent, client_nonce, server_nonce)
+
+
+def encode_command(cmd: Command, session: int, key: bytes) -> bytes:
+    """Encode and sign (session key) a command.
 
     Raises
     ------
@@ -167,74 +328,63 @@ def encode_command(cmd: Command) -> bytes:
         For a sequence number outside u64, unknown or contradictory flags (arm and disarm), or a
         non-finite time or voltage.
     """
-    _check_uint("seq", cmd.seq, _U64_MAX)
     _check_uint("flags", cmd.flags, 0xFF)
-    if cmd.flags & ~_CMD_FLAGS:
-        raise PlantIOError(f"command flags {cmd.flags:#x} hold unknown bits")
-    if cmd.flags & CMD_ARM and cmd.flags & CMD_DISARM:
-        raise PlantIOError("command flags must not hold both CMD_ARM and CMD_DISARM")
+    _check_command_flags(cmd.flags)
     values = (float(cmd.t_sent), float(cmd.v_pitch), float(cmd.v_yaw))
     _check_finite("command", ("t_sent", "v_pitch", "v_yaw"), values)
-    body = _CMD_BODY.pack(_CMD_MAGIC, VERSION, cmd.flags, 0, cmd.seq, *values)
-    return body + _CRC.pack(zlib.crc32(body))
+    payload = _PAYLOAD[COMMAND].pack(values[1], values[2])
+    return _seal(COMMAND, cmd.flags, session, cmd.seq, values[0], payload, key)
 
 
-def decode_command(data: bytes) -> Command:
-    """Decode a command datagram, refusing anything malformed.
+def decode_command(data: bytes, key: bytes) -> tuple[Header, Command]:
+    """Verify (session key) and decode a command; return its header and the command.
 
     Raises
     ------
-    PlantIOError
-        For a wrong size, bad CRC, wrong magic or version, a non-zero reserved field, unknown or
-        contradictory flags, or a non-finite time or voltage.
+    FrameError
+        As :func:`parse_header`, for a bad tag, unknown or contradictory flags, or a non-finite
+        time or voltage.
     """
-    _, _, flags, _, seq, t_sent, v_p, v_y = _check_frame(
-        "command", data, COMMAND_SIZE, _CMD_MAGIC, _CMD_BODY
-    )
-    if flags & ~_CMD_FLAGS:
-        raise PlantIOError(f"command flags {flags:#x} hold unknown bits")
-    if flags & CMD_ARM and flags & CMD_DISARM:
-        raise PlantIOError("command flags must not hold both CMD_ARM and CMD_DISARM")
-    _check_finite("command", ("t_sent", "v_pitch", "v_yaw"), (t_sent, v_p, v_y))
-    return Command(seq, t_sent, v_p, v_y, flags)
+    header, (v_p, v_y) = _open(data, key, COMMAND, "command")
+    _check_command_flags(header.flags)
+    _check_finite("command", ("t_sent", "v_pitch", "v_yaw"), (header.t_sent, v_p, v_y))
+    return header, Command(header.seq, header.t_sent, v_p, v_y, header.flags)
 
 
-def encode_measurement(frame: MeasurementFrame) -> bytes:
-    """Encode a measurement into its 68-byte datagram.
+def encode_measurement(frame: MeasurementFrame, session: int, t_sent: float, key: bytes) -> bytes:
+    """Encode and sign (session key) a measurement sent at ``t_sent`` (server clock, s).
 
     Raises
     ------
     PlantIOError
         For sequence numbers outside u64, unknown status bits or non-finite values.
     """
-    _check_uint("seq", frame.seq, _U64_MAX)
     _check_uint("echo_seq", frame.echo_seq, _U64_MAX)
     _check_uint("status", frame.status, 0xFF)
     if frame.status & ~_ST_FLAGS:
         raise PlantIOError(f"measurement status {frame.status:#x} holds unknown bits")
     values = tuple(float(v) for v in frame[2:7])
     _check_finite("measurement", MeasurementFrame._fields[2:7], values)
-    body = _MEAS_BODY.pack(
-        _MEAS_MAGIC, VERSION, frame.status, 0, frame.seq, frame.echo_seq, *values
-    )
-    return body + _CRC.pack(zlib.crc32(body))
+    payload = _PAYLOAD[MEASUREMENT].pack(frame.echo_seq, *values)
+    return _seal(MEASUREMENT, frame.status, session, frame.seq, float(t_sent), payload, key)
 
 
-def decode_measurement(data: bytes) -> MeasurementFrame:
-    """Decode a measurement datagram, refusing anything malformed.
+def decode_measurement(data: bytes, key: bytes) -> tuple[Header, MeasurementFrame]:
+    """Verify (session key) and decode a measurement; return its header and the frame.
 
     Raises
     ------
-    PlantIOError
-        For a wrong size, bad CRC, wrong magic or version, a non-zero reserved field, unknown
-        status bits, or non-finite values.
+    FrameError
+        As :func:`parse_header`, for a bad tag, unknown status bits or non-finite values.
     """
-    fields = _check_frame("measurement", data, MEASUREMENT_SIZE, _MEAS_MAGIC, _MEAS_BODY)
-    status, seq, echo = fields[2], fields[4], fields[5]
-    if status & ~_ST_FLAGS:
-        raise PlantIOError(f"measurement status {status:#x} holds unknown bits")
-    t_plant, pitch, yaw, pitch_rate, yaw_rate = fields[6:11]
-    _check_finite(
-        "measurement", MeasurementFrame._fields[2:7], (t_plant, pitch, yaw, pitch_rate, yaw_rate)
+    header, (echo, t_plant, pitch, yaw, pitch_rate, yaw_rate) = _open(
+        data, key, MEASUREMENT, "measurement"
     )
-    return MeasurementFrame(seq, echo, t_plant, pitch, yaw, pitch_rate, yaw_rate, status)
+    if header.flags & ~_ST_FLAGS:
+        raise FrameError("malformed", f"measurement status {header.flags:#x} holds unknown bits")
+    values = (t_plant, pitch, yaw, pitch_rate, yaw_rate)
+    _check_finite(
+        "measurement", ("t_sent", *MeasurementFrame._fields[2:7]), (header.t_sent, *values)
+    )
+    frame = MeasurementFrame(header.seq, echo, *values, status=header.flags)
+    return header, frame

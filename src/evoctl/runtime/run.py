@@ -104,6 +104,8 @@ class RunOptions:
     identification_range_deg : float
         The learner uses a window only when the pitch stays within this many degrees of hover
         throughout: the paper's model structure holds near theta = 0.
+    key_file : Path, optional
+        Key file of the plant server's link (``udp://`` plants); the default key file if None.
     """
 
     scenario: Scenario
@@ -119,6 +121,7 @@ class RunOptions:
     sensors: SensorConfig = ENCODER_SENSORS
     initial_gains: DecoupledGains = FALLBACK_GAINS
     identification_range_deg: float = 6.0
+    key_file: Path | None = None
 
     @property
     def run_duration(self) -> float:
@@ -215,13 +218,19 @@ class _Experiment:
             self.plant = Heli2DOF(params, sensors=options.sensors, rng=noise_rng)
             self.io = SimulatedIO(self.plant, self.clock, ts=Ts)
         else:
+            from evoctl.io.auth import load_key
             from evoctl.io.network import NetworkIO, parse_udp_url
 
             host, port = parse_udp_url(options.plant)
             # The link counts as lost after the plant server's own watchdog time (100 ms): on a
             # shared host, scheduling stalls of a few periods happen without a fault.
             self.io = NetworkIO(
-                host, port, ts=Ts, clock=self.clock, stale_periods=max(3.0, 0.1 / Ts)
+                host,
+                port,
+                key=load_key(options.key_file),
+                ts=Ts,
+                clock=self.clock,
+                stale_periods=max(3.0, 0.1 / Ts),
             )
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
