@@ -6,13 +6,16 @@ import os
 import re
 import select
 import signal
+import stat
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from evoctl.cli import main
+from evoctl.io.auth import load_key
 from evoctl.io.base import IOState
 from evoctl.io.network import NetworkIO
 from evoctl.plants.heli2dof import THETA_MIN
@@ -26,17 +29,53 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     return code, out, " ".join(err.split())
 
 
-def test_stops_by_itself_and_reports(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(["plant-server", "--port", "0", "--duration", "0.05"], capsys)
+@pytest.fixture(autouse=True)
+def _config_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default key file lives under the test's own directory."""
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+
+
+def test_stops_by_itself_and_reports(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    key_file = tmp_path / "k" / "plant.key"
+    argv = ["plant-server", "--port", "0", "--duration", "0.05", "--key-file", str(key_file)]
+    code, out, _ = _run(argv, capsys)
     assert code == 0
+    assert f"made a new key file {key_file} (mode 0600)" in out
+    assert stat.S_IMODE(key_file.stat().st_mode) == 0o600
+    key = load_key(key_file)
+    assert key.hex() not in out  # the key itself is never shown
     assert re.search(r"listening on udp://127\.0\.0\.1:\d+ \(params quanser-2006", out)
     assert re.search(r"served \d+ periods .* 0 commands, 0 rejected, 0 watchdog trips", out)
+    code, out, _ = _run(argv, capsys)  # an existing key file is used, not remade
+    assert code == 0 and "made a new key" not in out and load_key(key_file) == key
+
+
+def test_default_key_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, out, _ = _run(["plant-server", "--port", "0", "--duration", "0.02"], capsys)
+    assert code == 0 and str(tmp_path / "config" / "evoctl" / "plant.key") in out
+
+
+def test_key_file_readable_by_others_is_refused(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    key_file = tmp_path / "plant.key"
+    key_file.write_text("ab" * 32)
+    key_file.chmod(0o644)
+    code, out, err = _run(
+        ["plant-server", "--port", "0", "--duration", "0.02", "--key-file", str(key_file)], capsys
+    )
+    assert code == 2 and f"chmod 600 {key_file}" in err and "listening" not in out
+    code, out, err = _run(
+        ["plant-rearm", "udp://127.0.0.1:5860", "--key-file", str(key_file)], capsys
+    )
+    assert code == 2 and "chmod 600" in err
 
 
 @pytest.mark.parametrize(
     ("argv", "pattern"),
     [
         (["--host", "0.0.0.0"], "loopback addresses only"),
+        (["--host", "0.0.0.0", "--allow-remote"], "--allow-remote needs --key-file"),
         (["--params", "nope"], "unknown plant parameter preset"),
         (["--duration", "-1"], "--duration"),
         (["--watchdog", "0"], "watchdog"),
@@ -48,7 +87,19 @@ def test_bad_options(argv: list[str], pattern: str, capsys: pytest.CaptureFixtur
     assert code == 2 and pattern in err and "served" not in out
 
 
-def test_subprocess_server_flies_and_stops_on_interrupt() -> None:
+def test_rearm_without_a_server_fails_cleanly(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    key_file = tmp_path / "plant.key"
+    _run(["plant-server", "--port", "0", "--duration", "0.01", "--key-file", str(key_file)], capsys)
+    code, _, err = _run(["plant-rearm", "udp://127.0.0.1:9", "--key-file", str(key_file)], capsys)
+    assert code == 2 and "plant server at udp://127.0.0.1:9" in err
+    code, _, err = _run(["plant-rearm", "tcp://x", "--key-file", str(key_file)], capsys)
+    assert code == 2 and "udp://HOST:PORT" in err
+
+
+def test_subprocess_server_flies_and_stops_on_interrupt(tmp_path: Path) -> None:
+    key_file = tmp_path / "plant.key"
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "200"}
     proc = subprocess.Popen(
         [
@@ -62,6 +113,8 @@ def test_subprocess_server_flies_and_stops_on_interrupt() -> None:
             "120",
             "--watchdog",
             "5",
+            "--key-file",
+            str(key_file),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -73,9 +126,18 @@ def test_subprocess_server_flies_and_stops_on_interrupt() -> None:
         ready, _, _ = select.select([proc.stdout], [], [], DEADLINE)
         assert ready, "the server did not announce its address"
         line = proc.stdout.readline()
+        if "made a new key file" in line:
+            line = proc.stdout.readline()
         m = re.search(r"udp://(127\.0\.0\.1):(\d+)", line)
         assert m, line
-        io = NetworkIO(m.group(1), int(m.group(2)), ts=0.01, stale_periods=100, timeout=10.0)
+        io = NetworkIO(
+            m.group(1),
+            int(m.group(2)),
+            key=load_key(key_file),
+            ts=0.01,
+            stale_periods=100,
+            timeout=10.0,
+        )
         first = io.open()
         assert first.pitch == THETA_MIN
         s = first

@@ -11,20 +11,25 @@ import pytest
 
 from evoctl.clock import SimClock
 from evoctl.errors import ConfigError, PlantIOError
+from evoctl.io.auth import derive_session_key
 from evoctl.io.base import IOState, check_plant_io
-from evoctl.io.network import NetworkIO, parse_udp_url
+from evoctl.io.network import NetworkIO, clear_watchdog, parse_udp_url
 from evoctl.io.protocol import (
-    COMMAND_SIZE,
+    MAX_DATAGRAM,
     ST_ARMED,
     MeasurementFrame,
+    Welcome,
     decode_command,
+    decode_hello,
     encode_measurement,
+    encode_welcome,
 )
 from evoctl.io.server import PlantServer
 from evoctl.plants.heli2dof import THETA_MIN, Heli2DOF
 
 TS = 0.005
 STALE = 400  # 2 s at TS
+KEY = bytes(range(32))
 DEADLINE = 10.0  # wall-time bound of every wait below; reached only when something is broken
 
 
@@ -41,7 +46,7 @@ class RunningServer:
 
 
 def _serve(watchdog: float) -> Iterator[RunningServer]:
-    server = PlantServer(Heli2DOF(), port=0, ts=TS, watchdog=watchdog)
+    server = PlantServer(Heli2DOF(), key=KEY, port=0, ts=TS, watchdog=watchdog)
     rs = RunningServer(server)
     yield rs
     rs.stop()
@@ -76,7 +81,7 @@ def _until(cond: Callable[[], bool], step: Callable[[], None], max_count: int = 
 
 def _client(server: PlantServer, **kw: float) -> NetworkIO:
     host, port = server.address
-    return NetworkIO(host, port, ts=TS, **kw)  # type: ignore[arg-type]
+    return NetworkIO(host, port, key=KEY, ts=TS, **kw)  # type: ignore[arg-type]
 
 
 def test_contract_against_the_server(running: RunningServer) -> None:
@@ -123,8 +128,16 @@ def test_watchdog_trip_reaches_the_client(running: RunningServer) -> None:
     assert "watchdog" in errors[0] and io.state is IOState.FAULTED
     assert running.server.watchdog_tripped and running.server.held_voltage == (0.0, 0.0)
     io.close()
-    io.open()  # an explicit reset re-arms
-    assert not running.server.watchdog_tripped
+    with pytest.raises(PlantIOError, match="plant-rearm"):
+        io.open()  # a new client does not clear the trip by itself
+    assert running.server.watchdog_tripped and not running.server.armed
+    with pytest.raises(PlantIOError):
+        NetworkIO(*running.server.address, key=bytes(32), ts=TS, timeout=0.3).open()
+    assert running.server.watchdog_tripped
+    was_tripped, _ = clear_watchdog(*running.server.address, key=KEY, timeout=DEADLINE)
+    assert was_tripped and not running.server.watchdog_tripped and not running.server.armed
+    io.open()  # the operator cleared it: a run arms again
+    assert running.server.armed
     io.close()
 
 
@@ -153,39 +166,52 @@ def test_open_without_server_fails_and_stays_closed() -> None:
     probe.bind(("127.0.0.1", 0))
     port = probe.getsockname()[1]
     probe.close()  # nothing listens there now
-    io = NetworkIO("127.0.0.1", port, timeout=0.2)
+    io = NetworkIO("127.0.0.1", port, key=KEY, timeout=0.2)
     with pytest.raises(PlantIOError):
         io.open()
     assert io.state is IOState.CLOSED
 
 
-def test_stale_replayed_and_garbage_frames_are_dropped() -> None:
+def test_stale_replayed_forged_and_garbage_frames_are_dropped() -> None:
     fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake.bind(("127.0.0.1", 0))
     fake.settimeout(DEADLINE)
-
-    def frame(seq: int, pitch: float) -> bytes:
-        return encode_measurement(MeasurementFrame(seq, 1, 0.01 * seq, pitch, 0, 0, 0, ST_ARMED))
+    session = 77
 
     def script() -> None:
-        data, addr = fake.recvfrom(COMMAND_SIZE)
-        assert decode_command(data).seq == 1
+        data, addr = fake.recvfrom(MAX_DATAGRAM + 1)
+        hello = decode_hello(data, KEY)
+        server_nonce = b"s" * 16
+        fake.sendto(encode_welcome(Welcome(999, 1, 0.0, b"x" * 16, server_nonce), KEY), addr)
+        fake.sendto(encode_welcome(Welcome(session, 2, 0.0, hello.nonce, server_nonce), KEY), addr)
+        skey = derive_session_key(KEY, session, hello.nonce, server_nonce)
+        data, addr = fake.recvfrom(MAX_DATAGRAM + 1)
+        assert decode_command(data, skey)[1].seq == 1
+
+        def frame(seq: int, pitch: float, key: bytes = skey, sid: int = session) -> bytes:
+            m = MeasurementFrame(seq, 1, 0.01 * seq, pitch, 0, 0, 0, ST_ARMED)
+            return encode_measurement(m, sid, 0.01 * seq, key)
+
         fake.sendto(frame(5, -0.5), addr)
         fake.sendto(frame(3, 9.0), addr)  # older
-        fake.sendto(frame(5, 9.0), addr)  # replayed
-        fake.sendto(b"\x00" * 68, addr)  # garbage
+        fake.sendto(frame(5, 9.0), addr)  # replayed number
+        fake.sendto(frame(9, 9.0, key=bytes(32)), addr)  # forged
+        fake.sendto(frame(9, 9.0, sid=1), addr)  # the header names another session
+        fake.sendto(b"\x00" * 96, addr)  # garbage
         fake.sendto(frame(6, -0.4), addr)
 
     thread = threading.Thread(target=script)
     thread.start()
     clock = SimClock()
-    io = NetworkIO("127.0.0.1", fake.getsockname()[1], clock=clock, timeout=DEADLINE)
+    io = NetworkIO("127.0.0.1", fake.getsockname()[1], key=KEY, clock=clock, timeout=DEADLINE)
     try:
         first = io.open()
         samples = [first]
         _until(lambda: samples[-1].seq == 6, lambda: samples.append(io.read()), 10_000)
         assert all(s.pitch in (-0.5, -0.4) for s in samples)
-        assert io.stale_frames == 2 and io.dropped_frames == 1
+        # replays: the WELCOME to another nonce, the older and the repeated number
+        assert io.stale_frames == 3 and io.dropped_frames == 3
+        assert io.rejections == {"replay": 3, "tag": 1, "session": 1, "malformed": 1}
         # Simulated time passes with no new frame: 3 periods later the link is declared lost.
         clock.sleep_until(clock.now() + 0.02)
         assert io.read().seq == 6

@@ -12,7 +12,7 @@ import pytest
 
 from evoctl.clock import SimClock
 from evoctl.errors import ConfigError, PlantIOError
-from evoctl.io.auth import derive_session_key, make_tag, new_nonce
+from evoctl.io.auth import derive_session_key, new_nonce
 from evoctl.io.protocol import (
     CMD_ARM,
     CMD_CLEAR,

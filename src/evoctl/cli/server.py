@@ -1,5 +1,8 @@
-"""``evoctl plant-server`` and ``evoctl plant-rearm``: the simulated plant as an authenticated
-real-time HIL server over UDP, and the operator's explicit re-arm after a watchdog trip."""
+"""``evoctl plant-server`` and ``evoctl plant-rearm``: the HIL server and its re-arm.
+
+``plant-server`` serves the simulated plant in real time over the authenticated UDP link;
+``plant-rearm`` is the operator's explicit clear of a latched watchdog trip.
+"""
 
 from __future__ import annotations
 
