@@ -1,0 +1,52 @@
+"""The link rows of the fault matrix, flown over the real UDP server and a proxy on loopback."""
+
+from __future__ import annotations
+
+import pytest
+
+from evoctl.errors import ConfigError
+from evoctl.io.linkfaults import EXPECTED, HOVER_BAND_DEG, LINK_FAULTS, run_link_fault
+
+KEYS = {
+    "fault",
+    "detected",
+    "detected_ms",
+    "action",
+    "max_pitch_deg",
+    "hit_stop",
+    "samples_lost",
+    "expected",
+    "passed",
+}
+
+
+def test_the_interface() -> None:
+    assert LINK_FAULTS == (
+        "link_loss",
+        "link_delay",
+        "link_duplicate",
+        "link_reorder",
+        "forged_datagram",
+        "replayed_datagram",
+    )
+    assert set(EXPECTED) == set(LINK_FAULTS)
+    with pytest.raises(ConfigError, match="unknown link fault"):
+        run_link_fault("nope")
+    with pytest.raises(ConfigError, match="seed"):
+        run_link_fault("link_loss", seed=-1)
+
+
+@pytest.mark.parametrize("name", LINK_FAULTS)
+def test_each_link_fault_gets_its_expected_response(name: str) -> None:
+    row = run_link_fault(name, seed=1)
+    assert set(row) == KEYS and row["fault"] == name and row["expected"] == EXPECTED[name]
+    assert row["passed"], row
+    assert row["detected"] and isinstance(row["detected_ms"], float)
+    assert isinstance(row["samples_lost"], int) and row["samples_lost"] >= 0
+    if name in ("link_loss", "link_delay"):
+        # 0 V latched: the helicopter descends onto its stop, and stays there.
+        assert "watchdog 0 V" in str(row["action"]) and row["hit_stop"]
+        assert float(row["detected_ms"]) <= 130.0  # type: ignore[arg-type]
+    else:
+        assert "rejected" in str(row["action"]) and not row["hit_stop"]
+        assert float(row["max_pitch_deg"]) <= HOVER_BAND_DEG  # type: ignore[arg-type]
