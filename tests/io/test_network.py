@@ -136,8 +136,10 @@ def test_watchdog_trip_reaches_the_client(running: RunningServer) -> None:
     assert running.server.watchdog_tripped
     was_tripped, _ = clear_watchdog(*running.server.address, key=KEY, timeout=DEADLINE)
     assert was_tripped and not running.server.watchdog_tripped and not running.server.armed
-    io.open()  # the operator cleared it: a run arms again
-    assert running.server.armed
+    io.open()  # the operator cleared it: a run arms again, with its first command
+    assert not running.server.armed
+    io.write((0.0, 0.0))
+    _until(lambda: running.server.armed, lambda: None)
     io.close()
 
 

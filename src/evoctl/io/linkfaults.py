@@ -30,11 +30,13 @@ from __future__ import annotations
 
 import heapq
 import math
+import multiprocessing as mp
 import select
 import socket
 import struct
 import threading
 import zlib
+from multiprocessing.connection import Connection
 
 import numpy as np
 
@@ -311,6 +313,37 @@ class _RecordingServer(PlantServer):
         self.trace.append((self.clock.now(), float(self.plant.state[0])))
 
 
+def _serve(conn: Connection, key: bytes, rng: np.random.Generator, clock: Clock) -> None:
+    """Run the plant server's process: serve until told to stop, then report what happened."""
+    plant = Heli2DOF(rng=rng)
+    server = _RecordingServer(
+        plant, key=key, port=0, ts=TS, watchdog=WATCHDOG, initial_pitch=0.0, clock=clock
+    )
+    server.trace = []
+    conn.send(server.address)
+
+    def stop_on_request() -> None:
+        conn.poll(60.0)
+        server.shutdown()
+
+    threading.Thread(target=stop_on_request, daemon=True).start()
+    try:
+        server.serve(duration=60.0)
+    finally:
+        server.close()
+    conn.send(
+        {
+            "trace": server.trace,
+            "rejection_log": server.rejection_log,
+            "trips": server.trips,
+            "trip_time": server.trip_time,
+            "tripped": server.watchdog_tripped,
+            "held_voltage": server.held_voltage,
+            "clears": server.clears,
+        }
+    )
+
+
 def _hover_integrators() -> tuple[float, float]:
     """Integral states of the fallback PID that hold the hover voltages (rad s)."""
     hover = hover_voltages(get_params())
@@ -352,19 +385,19 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
         raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
     noise_rng, attack_rng, key_rng = np.random.default_rng(seed).spawn(3)
     key = key_rng.bytes(KEY_SIZE)
-    clock = MonotonicClock(spin_s=0.0)  # three threads share one core budget: no spinning
-    server = _RecordingServer(
-        Heli2DOF(rng=noise_rng),
-        key=key,
-        port=0,
-        ts=TS,
-        watchdog=WATCHDOG,
-        initial_pitch=0.0,
-        clock=clock,
+    # One clock for all: the forked server keeps its origin, and perf_counter is system-wide.
+    clock = MonotonicClock(spin_s=0.0)  # the machine may be shared: sleep, do not spin
+    # The server runs in its own process, as it does for real: its timing does not depend on
+    # this process's interpreter lock.
+    conn, child = mp.get_context("fork").Pipe()
+    serving = mp.get_context("fork").Process(
+        target=_serve, args=(child, key, noise_rng, clock), daemon=True
     )
-    server.trace = []
-    serving = threading.Thread(target=server.serve, kwargs={"duration": 30.0}, daemon=True)
-    proxy = LinkProxy(server.address, clock, attack_rng)
+    serving.start()
+    if not conn.poll(30.0):
+        serving.kill()
+        raise PlantIOError("the plant server process did not start")
+    proxy = LinkProxy(conn.recv(), clock, attack_rng)
     z0 = _hover_integrators()
     pid = DecoupledPID(FALLBACK_GAINS, TS, z0=z0)
     pid.step((0.0, 0.0), (0.0, 0.0))  # compiles its kernels now, not in the first period
@@ -373,10 +406,8 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
     healthy = False
     lost = 0
     try:
-        serving.start()
         proxy.start()
         sample = io.open()
-        baseline_trips = server.trips
         pid.reset(z0)
         t0 = clock.now()
         t_fault = t0 + PRE_FAULT
@@ -390,7 +421,7 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
                 break
             clock.sleep_until(deadline)
             if proxy.fault_time is None and clock.now() >= t_fault:
-                healthy = io.state is IOState.OPEN and server.trips == baseline_trips
+                healthy = io.state is IOState.OPEN
                 proxy.inject(name)
             if io.state is IOState.OPEN:
                 try:
@@ -408,16 +439,22 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
     finally:
         io.close()
         proxy.stop()
-        server.shutdown()
-        serving.join(timeout=5.0)
-        server.close()
+        conn.send("stop")
+        report = conn.recv() if conn.poll(10.0) else None
+        serving.join(timeout=10.0)
+        if serving.is_alive():
+            serving.kill()
+    if report is None:
+        raise PlantIOError("the plant server process did not report")
     t_inj = proxy.fault_time
     assert t_inj is not None
-    after = [p for t, p in server.trace if t >= t_inj]
+    after = [p for t, p in report["trace"] if t >= t_inj]
     max_pitch = max((abs(p) for p in after), default=0.0)
     hit_stop = any(p <= THETA_MIN + _STOP_MARGIN or p >= THETA_MAX - _STOP_MARGIN for p in after)
-    refusals = [(t, r) for t, r in server.rejection_log if t >= t_inj]
-    trip_time = server.trip_time
+    refusals = [(t, r) for t, r in report["rejection_log"] if t >= t_inj]
+    trip_time = report["trip_time"]
+    if trip_time is not None and trip_time < t_inj:
+        healthy = False  # tripped before the fault: the row says nothing about the fault
     trip = trip_time if trip_time is not None and trip_time >= t_inj else None
     signs = [t for t, _ in refusals] + [t for t in (trip, client_fault) if t is not None]
     detected_ms = (min(signs) - t_inj) * 1e3 if signs else None
@@ -440,10 +477,10 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
         and client_echo_gap <= 5  # the real client still drives the plant
         and math.degrees(max_pitch) <= HOVER_BAND_DEG
         and not hit_stop
-        and server.clears == 0
+        and report["clears"] == 0
     )
     bound_ms = (WATCHDOG + DETECT_SLACK) * 1e3
-    latched = trip is not None and server.watchdog_tripped and server.held_voltage == (0.0, 0.0)
+    latched = trip is not None and report["tripped"] and report["held_voltage"] == (0.0, 0.0)
     in_time = detected_ms is not None and detected_ms <= bound_ms
     if name == "link_loss":
         passed = latched and in_time

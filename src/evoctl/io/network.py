@@ -11,8 +11,10 @@ periods, a server whose watchdog tripped or that disarmed, or a socket error. Da
 not authenticate or decode, come out of order, repeat a sequence number or are older than the
 link's limit are dropped and counted by reason (:attr:`NetworkIO.rejections`), never used.
 
-Opening arms the server (``CMD_RESET | CMD_ARM``) but never clears a latched watchdog trip: that
-takes an operator's explicit :func:`clear_watchdog` (``evoctl plant-rearm``), or
+Opening resets the simulated plant (``CMD_RESET``); the first command arms the server
+(``CMD_ARM``, repeated until a measurement says armed), so the watchdog starts with the first
+command, not while the loop is still warming up. Neither ever clears a latched watchdog trip:
+that takes an operator's explicit :func:`clear_watchdog` (``evoctl plant-rearm``), or
 ``rearm=True``.
 
 References
@@ -314,9 +316,11 @@ class NetworkIO(PlantIOBase):
 
     Notes
     -----
-    :meth:`open` opens a session and sends ``CMD_RESET | CMD_ARM`` at 0 V (a new run at rest),
-    then waits for the first measurement that echoes it; a server that reports a watchdog trip
-    or does not arm fails the open. :meth:`close` sends ``CMD_DISARM`` at 0 V. A fault sends
+    :meth:`open` opens a session and sends ``CMD_RESET`` at 0 V (a new run at rest), then waits
+    for the first measurement that echoes it; a server that reports a watchdog trip fails the
+    open. Every :meth:`write` carries ``CMD_ARM`` until a measurement reports the server armed;
+    from then on a measurement without ``ST_ARMED`` is a fault. :meth:`close` sends
+    ``CMD_DISARM`` at 0 V. A fault sends
     ``CMD_DISARM`` too, best effort; the server's watchdog zeroes the motors anyway if that
     datagram is lost.
     """
@@ -350,6 +354,7 @@ class NetworkIO(PlantIOBase):
         self._link = _Link((host, port), _check_key(key), self._clock, self._stale)
         self._sample = Sample(0.0, 0.0, 0.0, 0.0, 0.0, 0)
         self._t_new = 0.0
+        self._armed = False  # a measurement has reported the server armed for this session
 
     @property
     def address(self) -> tuple[str, int]:
@@ -411,14 +416,17 @@ class NetworkIO(PlantIOBase):
                 f"the plant server at {self._where} reports a watchdog trip; it stays at 0 V "
                 f"until an operator clears it: evoctl plant-rearm {self._where}"
             )
-        if not frame.status & ST_ARMED:
+        if frame.status & ST_ARMED:
+            self._armed = True
+        elif self._armed:
             raise PlantIOError(f"the plant server at {self._where} is not armed")
 
     def _open(self) -> Sample:
         link = self._link
         link.connect(self._timeout)
         try:
-            flags = CMD_RESET | CMD_ARM | (CMD_CLEAR if self._rearm else 0)
+            self._armed = False
+            flags = CMD_RESET | (CMD_CLEAR if self._rearm else 0)
             link.wait_echo(link.send(0.0, 0.0, flags), self._timeout)
             self._accept()
             return self._sample
@@ -437,7 +445,7 @@ class NetworkIO(PlantIOBase):
         return self._sample
 
     def _write(self, v_pitch: float, v_yaw: float) -> None:
-        self._link.send(v_pitch, v_yaw, 0)
+        self._link.send(v_pitch, v_yaw, 0 if self._armed else CMD_ARM)
 
     def _safe_stop(self) -> None:
         self._link.send(0.0, 0.0, CMD_DISARM)
