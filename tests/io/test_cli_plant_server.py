@@ -157,3 +157,17 @@ def test_subprocess_server_flies_and_stops_on_interrupt(tmp_path: Path) -> None:
             proc.communicate(timeout=DEADLINE)
     assert proc.returncode == 0, err
     assert re.search(r"served \d+ periods", out) and "0 watchdog trips" in out
+
+
+def test_run_refuses_a_bad_key_file_before_writing(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    key_file = tmp_path / "plant.key"
+    key_file.write_text("ab" * 32)
+    key_file.chmod(0o640)
+    out_dir = tmp_path / "run"
+    argv = ["run", "--plant", "udp://127.0.0.1:9", "--duration", "1", "--out", str(out_dir)]
+    code, _, err = _run([*argv, "--key-file", str(key_file)], capsys)
+    assert code == 2 and f"chmod 600 {key_file}" in err and not out_dir.exists()
+    code, _, err = _run([*argv, "--key-file", str(tmp_path / "missing.key")], capsys)
+    assert code == 2 and "no key file" in err and not out_dir.exists()

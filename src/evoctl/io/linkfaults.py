@@ -10,6 +10,9 @@ PID (:data:`evoctl.control.tune.FALLBACK_GAINS`, integrators preloaded with the 
 over the real UDP server and the proxy, for :data:`PRE_FAULT` s before the fault and
 :data:`POST_FAULT` s after it, and returns one row of the fault matrix. Pitch is read from the
 server's own plant (the ground truth), so a lost link does not hide what the helicopter did.
+The server runs in its own process, as it would for real. A flight that trips or loses its
+link before the fault (a host too busy for a 10 ms loop) is flown again, up to
+:data:`ATTEMPTS` times; if none is healthy the row fails and its action says why.
 
 Expected responses (:data:`EXPECTED`):
 
@@ -63,6 +66,7 @@ from evoctl.io.server import PlantServer
 from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, Heli2DOF, get_params, hover_voltages
 
 __all__ = [
+    "ATTEMPTS",
     "EXPECTED",
     "HOVER_BAND_DEG",
     "LINK_FAULTS",
@@ -94,6 +98,8 @@ POST_FAULT = 1.2
 """Flight after the fault (s)."""
 HOVER_BAND_DEG = 3.0
 """A fault the link absorbs keeps |pitch - reference| within this band (deg)."""
+ATTEMPTS = 3
+"""Flights per fault at most, while the flight before the fault is not healthy."""
 DETECT_SLACK = 3 * TS
 """Wake-up and scheduling allowance of a detection bound (s)."""
 _STOP_MARGIN = math.radians(0.5)
@@ -383,6 +389,19 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
         raise ConfigError(f"unknown link fault {name!r}; expected one of {', '.join(LINK_FAULTS)}")
     if not (isinstance(seed, int) and seed >= 0):
         raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    # A flight that trips or loses its link before the fault (a host too busy to keep a 10 ms
+    # loop) says nothing about the fault: fly it again, at most ATTEMPTS times in all; the
+    # row of the last attempt says so if none was healthy.
+    row: dict[str, object] = {}
+    for _ in range(ATTEMPTS):
+        row, healthy = _fly(name, seed)
+        if healthy:
+            break
+    return row
+
+
+def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
+    """One flight of :func:`run_link_fault`; also return whether it was healthy before the fault."""
     noise_rng, attack_rng, key_rng = np.random.default_rng(seed).spawn(3)
     key = key_rng.bytes(KEY_SIZE)
     # One clock for all: the forked server keeps its origin, and perf_counter is system-wide.
@@ -456,7 +475,10 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
     if trip_time is not None and trip_time < t_inj:
         healthy = False  # tripped before the fault: the row says nothing about the fault
     trip = trip_time if trip_time is not None and trip_time >= t_inj else None
+    if client_fault is not None and client_fault < t_inj:
+        healthy = False
     signs = [t for t, _ in refusals] + [t for t in (trip, client_fault) if t is not None]
+    signs = [t for t in signs if t >= t_inj]
     detected_ms = (min(signs) - t_inj) * 1e3 if signs else None
     reasons = sorted({r for _, r in refusals})
     if trip is not None:
@@ -489,9 +511,10 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
     elif name in ("link_duplicate", "link_reorder"):
         passed = absorbed and "replay" in reasons
     else:
-        # Everything injected toward the server was refused (the real client's own datagrams
-        # are never refused in a healthy flight, so the count matches).
-        passed = absorbed and len(refusals) >= proxy.injected > 0
+        # Every datagram injected toward the server was refused, for the reason it should be.
+        why = ("tag", "session", "version") if name == "forged_datagram" else ("replay", "session")
+        refused = sum(r in why for _, r in refusals)
+        passed = absorbed and refused >= proxy.injected > 0
     passed = passed and healthy
     return {
         "fault": name,
@@ -503,4 +526,4 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
         "samples_lost": lost,
         "expected": EXPECTED[name],
         "passed": bool(passed),
-    }
+    }, healthy
