@@ -50,6 +50,11 @@ def test_stops_by_itself_and_reports(capsys: pytest.CaptureFixture[str], tmp_pat
     assert code == 0 and "made a new key" not in out and load_key(key_file) == key
 
 
+def test_allow_remote_needs_an_explicit_key_file(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = _run(["plant-server", "--host", "0.0.0.0", "--allow-remote"], capsys)
+    assert code == 2 and "--allow-remote needs --key-file" in err
+
+
 def test_default_key_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     code, out, _ = _run(["plant-server", "--port", "0", "--duration", "0.02"], capsys)
     assert code == 0 and str(tmp_path / "config" / "evoctl" / "plant.key") in out
@@ -75,16 +80,20 @@ def test_key_file_readable_by_others_is_refused(
     ("argv", "pattern"),
     [
         (["--host", "0.0.0.0"], "loopback addresses only"),
-        (["--host", "0.0.0.0", "--allow-remote"], "--allow-remote needs --key-file"),
+        (["--host", "0.0.0.0", "--allow-remote", "--port", "70000"], "port"),
         (["--params", "nope"], "unknown plant parameter preset"),
         (["--duration", "-1"], "--duration"),
         (["--watchdog", "0"], "watchdog"),
         (["--port", "70000"], "port"),
     ],
 )
-def test_bad_options(argv: list[str], pattern: str, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = _run(["plant-server", *argv], capsys)
+def test_bad_options(
+    argv: list[str], pattern: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    key_file = tmp_path / "plant.key"
+    code, out, err = _run(["plant-server", *argv, "--key-file", str(key_file)], capsys)
     assert code == 2 and pattern in err and "served" not in out
+    assert not key_file.exists()  # nothing written on error
 
 
 def test_rearm_without_a_server_fails_cleanly(

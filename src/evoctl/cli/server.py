@@ -78,7 +78,13 @@ def plant_server_command(
         )
     plant = Heli2DOF(get_params(params))
     key, path, created = load_or_create_key(None if key_file is None else Path(key_file))
-    with PlantServer(plant, key=key, host=host, port=port, ts=ts, watchdog=watchdog) as server:
+    try:
+        server = PlantServer(plant, key=key, host=host, port=port, ts=ts, watchdog=watchdog)
+    except BaseException:
+        if created:  # nothing written on error: a key made a moment ago has no holder yet
+            path.unlink(missing_ok=True)
+        raise
+    with server:
         bound_host, bound_port = server.address
         if created:
             _say(f"made a new key file {path} (mode 0600); clients need a copy of it")
