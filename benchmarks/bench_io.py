@@ -171,8 +171,10 @@ def bench_echo(n: int) -> dict[str, float]:
 
 
 def _serve(port_queue: mp.Queue, ts: float, duration: float) -> None:  # type: ignore[type-arg]
+    # A long watchdog: these servers measure latency and jitter, and a shared machine may
+    # stall a process for longer than the default 100 ms (bench_watchdog measures the watchdog).
     server = PlantServer(
-        Heli2DOF(), key=KEY, host=HOST, port=0, ts=ts, watchdog=0.5, initial_pitch=0.0
+        Heli2DOF(), key=KEY, host=HOST, port=0, ts=ts, watchdog=5.0, initial_pitch=0.0
     )
     with server:
         port_queue.put(server.address[1])
@@ -185,7 +187,7 @@ def bench_server_echo(n: int, ts: float) -> dict[str, float]:
     proc = ctx.Process(target=_serve, args=(q, ts, 60.0), daemon=True)
     proc.start()
     port = q.get(timeout=30)
-    io = NetworkIO(HOST, port, key=KEY, ts=ts, stale_periods=1000, timeout=10.0)
+    io = NetworkIO(HOST, port, key=KEY, ts=ts, stale_periods=5000, timeout=10.0)
     lat = []
     try:
         io.open()

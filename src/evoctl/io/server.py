@@ -113,7 +113,8 @@ class PlantServer:
         motors to 0 V, latched until ``CMD_CLEAR``.
     max_age : float, optional
         A command that took this much longer to arrive than the fastest one of its session is
-        stale and refused (s), in (0, ``watchdog``]; default ``watchdog / 2``.
+        stale and refused (s), in (0, ``watchdog``]; default ``max(watchdog / 2, 2 ts)``, at most
+        ``watchdog`` (the server takes commands in at its sample instants).
     initial_pitch : float
         Pitch (rad) of the plant at rest after a reset; default on the lower stop.
     clock : Clock, optional
@@ -154,7 +155,9 @@ class PlantServer:
             isinstance(watchdog, int | float) and math.isfinite(watchdog) and 0 < watchdog <= 10
         ):
             raise ConfigError(f"watchdog must be a time in (0, 10] s, got {watchdog!r}")
-        max_age = watchdog / 2 if max_age is None else max_age
+        if max_age is None:
+            # Commands are taken in at sample instants: allow two periods of that wait.
+            max_age = min(float(watchdog), max(watchdog / 2, 2 * ts))
         if not (isinstance(max_age, int | float) and 0 < max_age <= watchdog):
             raise ConfigError(f"max_age must be a time in (0, watchdog] s, got {max_age!r}")
         if not (isinstance(port, int) and 0 <= port <= 65535):
