@@ -354,3 +354,30 @@ def test_port_in_use_is_plant_io_error() -> None:
     with PlantServer(Heli2DOF(), key=KEY, port=0) as first:
         with pytest.raises(PlantIOError, match="cannot bind"):
             PlantServer(Heli2DOF(), key=KEY, port=first.address[1])
+
+
+def test_no_mutation_of_an_authentic_datagram_changes_anything(
+    rig: tuple[PlantServer, SimClock, Client],
+) -> None:
+    """Every bit flip, truncation or extension of real datagrams is refused and inert."""
+    import numpy as np
+
+    server, clock, client = rig
+    armed(server, client)
+    client.send(7.0, 1.0)
+    genuine = list(client.sent)
+    genuine.append(encode_command(Command(99, clock.now(), 24.0, 15.0, CMD_CLEAR), 0, KEY))
+    rng = np.random.default_rng(12)
+    for k in range(300):
+        data = bytearray(genuine[k % len(genuine)])
+        kind = k % 3
+        if kind == 0:
+            data[int(rng.integers(len(data)))] ^= int(rng.integers(1, 256))
+        elif kind == 1:
+            del data[int(rng.integers(len(data))) :]
+        else:
+            data += rng.bytes(int(rng.integers(1, 40)))
+        client.send_raw(bytes(data))
+    assert server.rejected == 300 and server.commands == 2
+    assert server.held_voltage == (7.0, 1.0) and server.armed and server.clears == 0
+    assert set(server.rejections) <= {"size", "tag", "session", "malformed", "version"}

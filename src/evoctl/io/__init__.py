@@ -3,10 +3,14 @@
 - :mod:`evoctl.io.base`: the :class:`PlantIO` protocol, :class:`Sample`, the shared state
   machine and command validation (:class:`PlantIOBase`), the :func:`check_plant_io` contract;
 - :mod:`evoctl.io.simulated`: :class:`SimulatedIO`, the in-process simulator on a clock;
-- :mod:`evoctl.io.protocol`: the UDP datagrams of the network HIL interface;
-- :mod:`evoctl.io.network`: :class:`NetworkIO`, the UDP client;
+- :mod:`evoctl.io.protocol`: the authenticated UDP datagrams of the network HIL link (version 2);
+- :mod:`evoctl.io.auth`: key files, HMAC tags, session keys and the replay guard;
+- :mod:`evoctl.io.network`: :class:`NetworkIO`, the UDP client, and ``clear_watchdog``
+  (``evoctl plant-rearm``);
 - :mod:`evoctl.io.server`: :class:`PlantServer`, the simulated plant as a HIL server with a
-  watchdog (``evoctl plant-server``);
+  latched watchdog (``evoctl plant-server``);
+- :mod:`evoctl.io.linkfaults`: link faults injected by a UDP proxy, the link rows of the fault
+  matrix;
 - :mod:`evoctl.io.replay`: :class:`ReplayIO`, a recorded data file played back.
 """
 
