@@ -70,6 +70,9 @@ def run_command(
         None, "--out", help="Run directory (default: runs/NAME-N, the first free number N)."
     ),
     plant: str = typer.Option("sim", "--plant", help="sim or udp://HOST:PORT."),
+    key_file: str | None = typer.Option(
+        None, "--key-file", help="Key file of a udp:// plant server (default ~/.config/evoctl)."
+    ),
     budget: float = typer.Option(
         1.0, "--budget", help="Scale of the GA budgets of Table 1 (populations, generations)."
     ),
@@ -161,6 +164,7 @@ def run_command(
         compute_latency=compute_latency,
         rt_priority=rt_priority,
         max_overruns=max_overruns,
+        key_file=None if key_file is None else Path(key_file),
     )
     try:
         summary = _run(options, as_json, run_experiment, Live)

@@ -156,6 +156,8 @@ class RunOptions:
     max_overruns : int, optional
         End the run (exit 4) after this many overrunning steps in a row; 0 = no limit. Default:
         10 for a network plant, no limit for the simulator.
+    key_file : Path, optional
+        Key file of the plant server's link (``udp://`` plants); the default key file if None.
     """
 
     scenario: Scenario
@@ -174,6 +176,7 @@ class RunOptions:
     compute_latency: float | None = None
     rt_priority: int = 0
     max_overruns: int | None = None
+    key_file: Path | None = None
 
     @property
     def run_duration(self) -> float:
@@ -272,13 +275,19 @@ class _Experiment:
             self.plant = Heli2DOF(params, sensors=options.sensors, rng=noise_rng)
             self.io = SimulatedIO(self.plant, self.clock, ts=Ts)
         else:
+            from evoctl.io.auth import load_key
             from evoctl.io.network import NetworkIO, parse_udp_url
 
             host, port = parse_udp_url(options.plant)
             # The link counts as lost after the plant server's own watchdog time (100 ms): on a
             # shared host, scheduling stalls of a few periods happen without a fault.
             self.io = NetworkIO(
-                host, port, ts=Ts, clock=self.clock, stale_periods=max(3.0, 0.1 / Ts)
+                host,
+                port,
+                key=load_key(options.key_file),
+                ts=Ts,
+                clock=self.clock,
+                stale_periods=max(3.0, 0.1 / Ts),
             )
         if options.scenario.faults:  # injected behind the seam: the loop cannot tell
             from evoctl.io.faulty import FaultyIO
