@@ -5,14 +5,16 @@ from __future__ import annotations
 import json
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from evoctl.cli import main
 from evoctl.cli.tune import _gain_bounds
-from evoctl.control.gainsfile import read_gains
-from evoctl.control.tune import DEFAULT_BOUNDS
+from evoctl.control.gainsfile import gains_validated, read_gains
+from evoctl.control.tune import DEFAULT_BOUNDS, GAIN_LIMITS
 from evoctl.errors import ConfigError
 from evoctl.models.linear import from_params
-from evoctl.models.modelfile import ModelRecord, write_model
+from evoctl.models.modelfile import TS_MAX, TS_MIN, ModelRecord, write_model
 from evoctl.plants.heli2dof import HeliParams
 
 
@@ -108,3 +110,117 @@ def test_bad_options(capsys, model_file):
     assert "population_size" in capsys.readouterr().err
     assert main(["tune", "--model", str(model_file), "--params", "nope", "--validate"]) == 2
     assert "preset" in capsys.readouterr().err
+
+
+_GOOD_MODEL = {
+    "structure": "paper", "k11": 2.36, "k12": 0.08, "k21": 0.24, "k22": 0.79,
+    "a_p": 9.3, "a_y": 3.5, "Ts": 0.01,
+}  # fmt: skip
+_HYP = settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+
+
+@_HYP
+@given(
+    change=st.one_of(
+        st.tuples(
+            st.sampled_from(["k11", "k22", "a_p", "a_y"]),
+            st.floats(max_value=0.0, allow_nan=False, allow_infinity=False),
+        ),
+        st.tuples(
+            st.just("Ts"),
+            st.floats(allow_nan=False, allow_infinity=False).filter(
+                lambda v: not TS_MIN <= v <= TS_MAX
+            ),
+        ),
+    )
+)
+def test_non_physical_models_exit_2_naming_the_field_and_write_nothing(capsys, tmp_path, change):
+    field, value = change
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(_GOOD_MODEL | {field: value}), encoding="utf-8")
+    out = tmp_path / "gains.json"
+    out.unlink(missing_ok=True)
+    assert main(["tune", "--model", str(path), "--json", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and f"'{field}'" in captured.err
+    assert not out.exists()
+
+
+_GENES = ["pitch.kp", "pitch.ki", "pitch.kd", "yaw.kp", "yaw.ki", "yaw.kd"]
+
+
+def _bad_bounds():
+    gene = st.sampled_from(range(6))
+    finite = st.floats(-1e300, 1e300)
+    negative_low = st.tuples(gene, st.floats(max_value=-1e-9, min_value=-1e300), st.just(1.0))
+    inverted = st.tuples(gene, st.just(0.5), st.floats(-1e300, 0.5))
+    too_high = st.tuples(gene, st.just(0.0), st.floats(min_value=2001.0, max_value=1e308))
+    special = st.tuples(
+        gene, st.sampled_from([0.0, float("nan")]), st.sampled_from([float("inf"), float("nan")])
+    )
+    del finite
+    return st.one_of(negative_low, inverted, too_high, special)
+
+
+@_HYP
+@given(bad=_bad_bounds())
+def test_bad_bounds_exit_2_naming_the_gain_before_any_compute(capsys, model_file, tmp_path, bad):
+    index, low, high = bad
+    out = tmp_path / "gains.json"
+    out.unlink(missing_ok=True)
+    argv = ["tune", "--model", str(model_file), "--out", str(out)]
+    assert main([*argv, "--bound", f"{_GENES[index]}={low!r}:{high!r}"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and _GENES[index] in captured.err
+    assert not out.exists()
+
+
+def test_the_gain_limits_are_documented_bounds():
+    assert _gain_bounds([f"pitch.kp=0:{GAIN_LIMITS[0]}"])[0] == (0.0, GAIN_LIMITS[0])
+    with pytest.raises(ConfigError, match="pitch.kd"):
+        _gain_bounds([f"pitch.kd=0:{GAIN_LIMITS[2] * 2}"])
+
+
+# Bounds so low that no gain set holds the loop with a margin: validation must fail.
+_HOPELESS = ["--bound", "pitch.kp=0:0.01", "--bound", "yaw.kp=0:0.01", "--generations", "2"]
+
+
+def test_gains_that_fail_validation_are_refused(capsys, model_file, tmp_path):
+    out = tmp_path / "gains.json"
+    argv = ["tune", "--model", str(model_file), "--json", "--out", str(out), *_HOPELESS]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    obj = json.loads(captured.out)
+    assert obj["validated"] is False and obj["failures"]
+    assert "failed validation" in captured.err and "nothing written" in captured.err
+    assert not out.exists()
+    # Without --out the verdict is the same.
+    assert main(["tune", "--model", str(model_file), *_HOPELESS]) == 2
+    assert "failed validation" in capsys.readouterr().err
+
+
+def test_force_writes_failed_gains_marked_unvalidated(capsys, model_file, tmp_path):
+    out = tmp_path / "gains.json"
+    argv = ["tune", "--model", str(model_file), "--out", str(out), "--force", *_HOPELESS]
+    assert main(argv) == 0
+    assert "validated" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["validated"] is False and gains_validated(data) is False
+    assert read_gains(out).pitch.kp <= 0.01  # still a readable gains file
+    # --force means nothing without a file to write, and is refused before any compute.
+    assert main(["tune", "--model", str(model_file), "--force"]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_validated_gains_are_marked_and_old_files_still_read(capsys, model_file, tmp_path):
+    out = tmp_path / "gains.json"
+    assert main(["tune", "--model", str(model_file), "--out", str(out), "--generations", "3"]) == 0
+    data = json.loads(out.read_text())
+    assert data["validated"] is True
+    del data["validated"]  # a file written before the key existed
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(data))
+    assert gains_validated(json.loads(old.read_text())) is True
+    assert read_gains(old) == read_gains(out)

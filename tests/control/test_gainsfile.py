@@ -26,6 +26,7 @@ def test_contract_layout(tmp_path):
         "form": "ideal",
         "pitch": {"kp": 20.0, "ki": 1.0, "kd": 0.2},
         "yaw": {"kp": 8.0, "ki": 0.5, "kd": 0.4},
+        "validated": True,
     }
     assert read_gains(path) == gains
     assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind

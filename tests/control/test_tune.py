@@ -173,9 +173,10 @@ def test_designed_gains_respect_the_bounds_and_degenerate_models():
     b[:, 1] = (50.0, 0.5, 0.01, 50.0, 0.5, 0.01)
     g = design_gains(MODEL, b)
     assert g is not None and np.all(g >= b[:, 0]) and np.all(g <= b[:, 1])
-    b[0] = (-10.0, 0.0)  # no positive pitch kp allowed: nothing to design on
-    assert design_gains(MODEL, b) is None
-    r = tune(MODEL, rng=np.random.default_rng(0), bounds=b, generations=1)
+    b[0] = (0.0, 10.0)
+    flipped = MODEL._replace(k11=-MODEL.k11)  # a thrust the wrong way: nothing to design on
+    assert design_gains(flipped, b) is None
+    r = tune(flipped, rng=np.random.default_rng(0), bounds=b, generations=1)
     # Neither the fallback (kp 20 V/rad) nor a designed set lies within these bounds.
     assert r.n_injected == 0 and r.design_itae is None and any("designed" in n for n in r.notes)
     off = tune(MODEL, rng=np.random.default_rng(0), design=False, generations=1)

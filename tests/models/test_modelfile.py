@@ -2,7 +2,7 @@ import json
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError, DataFileError
@@ -15,6 +15,7 @@ from evoctl.models import (
     read_model,
     write_model,
 )
+from evoctl.models.modelfile import TS_MAX, TS_MIN
 from evoctl.plants.heli2dof import HeliParams
 
 NOMINAL = from_params(HeliParams())
@@ -55,10 +56,15 @@ _finite = st.floats(allow_nan=False, allow_infinity=False)
 @given(
     structure=st.sampled_from(["paper", "extended"]),
     values=st.lists(_finite, min_size=6, max_size=6),
-    ts=st.floats(min_value=1e-9, max_value=1e3),
+    ts=st.floats(min_value=TS_MIN, max_value=TS_MAX),
 )
 def test_round_trip_is_exact(structure, values, ts):
-    record = ModelRecord(structure, LinearModel(*values), ts)
+    # Physical values (k11, k22, a_p, a_y > 0), which reading requires.
+    k11, k12, k21, k22, a_p, a_y = values
+    positive = [max(abs(v), 1e-300) for v in (k11, k22, a_p, a_y)]
+    record = ModelRecord(
+        structure, LinearModel(positive[0], k12, k21, positive[1], *positive[2:]), ts
+    )
     text = json.dumps(model_to_dict(record))
     assert model_from_dict(json.loads(text)) == record
 
@@ -82,8 +88,13 @@ def test_integers_are_numbers():
         ({"k21": True}, "'k21' must be a finite number"),
         ({"a_p": math.nan}, "'a_p' must be a finite number"),
         ({"k11": 10**400}, "'k11' must be a finite number"),
-        ({"Ts": 0.0}, "'Ts' must be a finite positive number"),
-        ({"Ts": -0.01}, "'Ts' must be a finite positive number"),
+        ({"Ts": 0.0}, "'Ts' must be in"),
+        ({"Ts": -0.01}, "'Ts' must be in"),
+        ({"Ts": 1e6}, "'Ts' must be in"),
+        ({"k11": 0.0}, "'k11' must be > 0"),
+        ({"k22": -0.5}, "'k22' must be > 0"),
+        ({"a_p": 0.0}, "'a_p' must be > 0"),
+        ({"a_y": -3.0}, "'a_y' must be > 0"),
     ],
 )
 def test_bad_fields_are_named(change, match):
@@ -141,3 +152,36 @@ def test_invalid_record_writes_nothing(tmp_path):
 def test_unwritable_place(tmp_path):
     with pytest.raises(DataFileError, match="cannot write"):
         write_model(tmp_path / "no" / "such" / "m.json", ModelRecord("paper", NOMINAL, 0.01))
+
+
+_POSITIVE = ("k11", "k22", "a_p", "a_y")
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    field=st.sampled_from(_POSITIVE),
+    value=st.floats(max_value=0.0, allow_nan=False, allow_infinity=False),
+)
+def test_non_physical_values_are_refused_with_the_field_named(field, value):
+    with pytest.raises(DataFileError, match=f"'{field}' must be > 0"):
+        model_from_dict(GOOD | {field: value})
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    ts=st.floats(allow_nan=False, allow_infinity=False).filter(lambda v: not TS_MIN <= v <= TS_MAX)
+)
+def test_sample_times_outside_the_range_are_refused(ts):
+    with pytest.raises(DataFileError, match="'Ts' must be in"):
+        model_from_dict(GOOD | {"Ts": ts})
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    k12=st.floats(-10.0, 10.0),
+    k21=st.floats(-10.0, 10.0),
+    ts=st.floats(TS_MIN, TS_MAX),
+)
+def test_cross_gains_of_either_sign_and_sane_sample_times_are_accepted(k12, k21, ts):
+    record = model_from_dict(GOOD | {"k12": k12, "k21": k21, "Ts": ts})
+    assert record.model.k12 == k12 and record.Ts == ts

@@ -12,9 +12,17 @@ from evoctl.errors import ConfigError
 
 
 def _gain_bounds(specs: list[str]) -> list[tuple[float, float]]:
-    """Default gain bounds with ``NAME=LOW:HIGH`` overrides (NAME like pitch.kp)."""
+    """Default gain bounds with ``NAME=LOW:HIGH`` overrides (NAME like pitch.kp), checked.
+
+    Raises
+    ------
+    ConfigError
+        For a malformed spec, or bounds that :func:`evoctl.control.tune.check_bounds` refuses
+        (negative, not finite, low >= high, beyond :data:`~evoctl.control.tune.GAIN_LIMITS`);
+        the message names the gain.
+    """
     from evoctl.control.closed_loop import GENE_NAMES
-    from evoctl.control.tune import DEFAULT_BOUNDS
+    from evoctl.control.tune import DEFAULT_BOUNDS, check_bounds
 
     bounds = [tuple(b) for b in DEFAULT_BOUNDS]
     for spec in specs:
@@ -30,6 +38,10 @@ def _gain_bounds(specs: list[str]) -> list[tuple[float, float]]:
                 f"--bound {spec!r}: expected NAME=LOW:HIGH, e.g. pitch.kp=0:200, with NAME one "
                 f"of {' '.join(GENE_NAMES)}"
             ) from None
+    try:
+        check_bounds(bounds)
+    except ConfigError as exc:
+        raise ConfigError(f"--bound: {exc}") from None
     return bounds  # type: ignore[return-value]
 
 
@@ -61,7 +73,17 @@ def tune_command(
             help="Gain bound NAME=LOW:HIGH (repeatable), e.g. --bound pitch.kp=0:200.",
         ),
     ] = None,
-    out: str | None = typer.Option(None, "--out", help="Write the gains to this JSON file."),
+    out: str | None = typer.Option(
+        None,
+        "--out",
+        help="Write the gains to this JSON file (CONTRACT gains format), only if they pass "
+        "validation.",
+    ),
+    force: bool = typer.Option(
+        False,
+        "--force",
+        help='With --out: write gains that failed validation too, marked "validated": false.',
+    ),
 ) -> None:
     """Tune the decoupled PID gains on a linear model with the genetic algorithm (paper 3.3).
 
@@ -71,16 +93,25 @@ def tune_command(
     genetic loop), the step metrics on the model and the go-live validation. --validate also runs
     the same steps on the nonlinear simulated plant from a settled hover, beside Quanser's
     FF+LQR+I controller.
+
+    The model file is checked for physical values first (positive input gains and damping
+    rates, a sample time in [1e-4, 1] s) and the bounds too (0 <= low < high, finite, within
+    the documented limits). Gains that fail validation (on the model; with --validate also
+    on the plant) are not written: the command prints the result and exits 2. --force writes
+    them nonetheless, marked "validated": false in the file.
     """
     import numpy as np
-    from rich.table import Table
 
     from evoctl.control.closed_loop import ReferenceScenario
-    from evoctl.control.gainsfile import gains_to_dict, write_gains
+    from evoctl.control.gainsfile import write_gains
     from evoctl.control.tune import tune
     from evoctl.models.modelfile import read_model
 
+    # Everything the user gave is checked before any compute.
     record = read_model(model)
+    bounds = _gain_bounds(bound or [])
+    if force and out is None:
+        raise ConfigError("--force only applies to --out: give --out GAINS.json")
     scenario = ReferenceScenario(ts=record.Ts)
     if validate:  # check the preset before the work
         from evoctl.plants.heli2dof import get_params
@@ -91,10 +122,11 @@ def tune_command(
         rng=np.random.default_rng(seed),
         population_size=population,
         generations=generations,
-        bounds=_gain_bounds(bound or []),
+        bounds=bounds,
         scenario=scenario,
     )
     plant: dict[str, Any] | None = None
+    runs: dict[str, Any] | None = None
     if validate:
         from evoctl.control.experiment import StepExperiment, run_step_experiment
         from evoctl.control.lqr import quanser_lqri
@@ -118,8 +150,48 @@ def tune_command(
                 for name, r in runs.items()
             },
         }
+    failures = list(res.validation.reasons)
+    if runs is not None and not runs["pid"].stable:
+        failures.append("the gains do not hold the nonlinear plant (unstable or diverged)")
+    passed = not failures
+    if out is not None and (passed or force):
+        write_gains(out, res.gains, validated=passed)
+    _report(res, runs, plant, params, seed, as_json, passed, failures)
     if out is not None:
-        write_gains(out, res.gains)
+        if passed:
+            if not as_json:
+                console.print(f"wrote the gains to {out}", highlight=False, markup=False)
+        elif force:
+            if not as_json:
+                console.print(
+                    f'wrote the gains to {out}, marked "validated": false (--force)',
+                    highlight=False,
+                    markup=False,
+                )
+    if not passed and not force:
+        where = f"; nothing written to {out}" if out is not None else ""
+        raise ConfigError(
+            f"the tuned gains failed validation ({'; '.join(failures)}){where}; "
+            "--force writes them marked unvalidated"
+        )
+
+
+def _report(
+    res: Any,
+    runs: dict[str, Any] | None,
+    plant: dict[str, Any] | None,
+    params: str,
+    seed: int,
+    as_json: bool,
+    passed: bool,
+    failures: list[str],
+) -> None:
+    """Print the tuning result as JSON or as tables."""
+    from rich.table import Table
+
+    from evoctl.control.gainsfile import gains_to_dict
+
+    validate = runs is not None
     if as_json:
         obj: dict[str, Any] = {
             "gains": gains_to_dict(res.gains),
@@ -127,6 +199,8 @@ def tune_command(
             "T_C": res.T_C,
             "metrics": {"pitch": _metrics_dict(res.run.pitch), "yaw": _metrics_dict(res.run.yaw)},
             "validation": res.validation.as_dict(),
+            "validated": passed,
+            "failures": failures,
             "fallback_itae": res.fallback_itae,
             "nfev": res.nfev,
             "seed": seed,
@@ -150,7 +224,7 @@ def tune_command(
         soft_wrap=True,
     )
     rows: list[tuple[str, Any, Any, float]] = [("model", res.run.pitch, res.run.yaw, res.itae)]
-    if validate:
+    if runs is not None:
         rows += [
             ("plant, PID", runs["pid"].pitch, runs["pid"].yaw, runs["pid"].itae),
             ("plant, LQR+I", runs["lqr"].pitch, runs["lqr"].yaw, runs["lqr"].itae),
@@ -170,12 +244,10 @@ def tune_command(
         )
     console.print(steps)
     v = res.validation
-    verdict = "passed" if v.passed else "failed: " + "; ".join(v.reasons)
+    verdict = "passed" if passed else "failed: " + "; ".join(failures)
     console.print(
         f"validation {verdict} (max |pole| {v.max_pole_modulus:.4f})",
         highlight=False,
         markup=False,
         soft_wrap=True,
     )
-    if out is not None:
-        console.print(f"wrote the gains to {out}", highlight=False, markup=False)

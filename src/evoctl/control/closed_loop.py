@@ -28,7 +28,8 @@ default) is what every candidate gain set is rated on:
 References
 ----------
 Tan, Cheong and Peng, "A Genetic Approach for Real-Time Identification and Control of a Helicopter
-System", eq. 6-9 and section 3.3. PLANT.md (amplifier limits, hover voltages, linear model).
+System", eq. 6-9 and section 3.3. Quanser, 2 DOF Helicopter user manual (amplifier limits,
+hover voltages, linear model).
 """
 
 from __future__ import annotations

@@ -1,8 +1,14 @@
-"""Read and write the PID gains JSON file (DESIGN.md, CONTRACT: files).
+"""Read and write the PID gains JSON file (docs/tuning.md).
 
-Format: ``{"form": "ideal", "pitch": {"kp", "ki", "kd"}, "yaw": {"kp", "ki", "kd"}}`` with the
-gains of the paper's eq. 6, ``u = kp (e + ki z + kd (e(k) - e(k-1)) / T)``. Unknown keys are
-ignored on reading, so that files written by later versions with extra fields still load.
+Format: ``{"form": "ideal", "pitch": {"kp", "ki", "kd"}, "yaw": {"kp", "ki", "kd"},
+"validated": true}`` with the gains of the paper's eq. 6,
+``u = kp (e + ki z + kd (e(k) - e(k-1)) / T)``. Unknown keys are ignored on reading, so that files
+written by later versions with extra fields still load.
+
+``validated`` (a compatible extension) says whether the gains passed the go-live validation when
+they were written; ``false`` only for gains that ``evoctl tune --force`` wrote although their
+validation failed. A file without the key (written before it existed) counts as validated:
+:func:`gains_validated` reads it.
 
 References
 ----------
@@ -79,13 +85,36 @@ def gains_from_dict(obj: Any) -> DecoupledGains:
     return DecoupledGains(axes[0], axes[1])
 
 
-def gains_to_dict(gains: DecoupledGains) -> dict[str, Any]:
+def gains_validated(obj: Any) -> bool:
+    """Return whether the decoded gains file ``obj`` is marked validated (True without the key).
+
+    Parameters
+    ----------
+    obj : Any
+        The decoded JSON object of a gains file.
+
+    Raises
+    ------
+    DataFileError
+        If ``validated`` is present but not a boolean.
+    """
+    if not isinstance(obj, dict) or "validated" not in obj:
+        return True
+    value = obj["validated"]
+    if not isinstance(value, bool):
+        raise DataFileError(f"gains file: field 'validated' must be true or false, got {value!r}")
+    return value
+
+
+def gains_to_dict(gains: DecoupledGains, *, validated: bool | None = None) -> dict[str, Any]:
     """Return the JSON object of a gains file for ``gains``.
 
     Parameters
     ----------
     gains : DecoupledGains
         Finite gains.
+    validated : bool or None
+        Value of the ``validated`` key; None leaves the key out.
 
     Returns
     -------
@@ -102,6 +131,8 @@ def gains_to_dict(gains: DecoupledGains) -> dict[str, Any]:
     out: dict[str, Any] = {"form": FORM}
     for axis, g in zip(_AXES, gains, strict=True):
         out[axis] = validate_gains(g, axis)._asdict()
+    if validated is not None:
+        out["validated"] = bool(validated)
     return out
 
 
@@ -134,7 +165,9 @@ def read_gains(path: str | os.PathLike[str]) -> DecoupledGains:
     return gains_from_dict(obj)
 
 
-def write_gains(path: str | os.PathLike[str], gains: DecoupledGains) -> None:
+def write_gains(
+    path: str | os.PathLike[str], gains: DecoupledGains, *, validated: bool = True
+) -> None:
     """Write a PID gains JSON file atomically (a reader never sees a half-written file).
 
     Parameters
@@ -143,9 +176,18 @@ def write_gains(path: str | os.PathLike[str], gains: DecoupledGains) -> None:
         File to write (replaced if present).
     gains : DecoupledGains
         Finite gains.
+    validated : bool
+        Whether the gains passed their validation (the file's ``validated`` key).
     """
-    text = json.dumps(gains_to_dict(gains), indent=2) + "\n"
+    text = json.dumps(gains_to_dict(gains, validated=validated), indent=2) + "\n"
     write_text_atomic(Path(path), text)
 
 
-__all__ = ["FORM", "gains_from_dict", "gains_to_dict", "read_gains", "write_gains"]
+__all__ = [
+    "FORM",
+    "gains_from_dict",
+    "gains_to_dict",
+    "gains_validated",
+    "read_gains",
+    "write_gains",
+]

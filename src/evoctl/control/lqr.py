@@ -1,6 +1,6 @@
 """Quanser's FF + LQR + I controller, the baseline the tuned PID is compared with.
 
-The control law of Quanser's lab controller (PLANT.md, "Baseline to beat")::
+The control law of Quanser's lab controller::
 
     u = K[:, :4] [theta_d - theta, psi_d - psi, -theta', -psi'] + v + [V_ff, 0]
     v' = K[:, 4:] [theta_d - theta, psi_d - psi] + (sat(u) - u) / T_r
@@ -19,7 +19,7 @@ where :meth:`evoctl.control.pid.DecoupledPID.step` reads only the first two.
 
 References
 ----------
-Quanser, ``d_heli_2d_lqr_i.m`` and ``setup_lab_heli_2d.m`` (2005-2006), as collected in PLANT.md.
+Quanser, ``d_heli_2d_lqr_i.m`` and ``setup_lab_heli_2d.m`` (2005-2006).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def lqr_gain(
 
     References
     ----------
-    Quanser, ``d_heli_2d_lqr_i.m``; PLANT.md, "Baseline to beat".
+    Quanser, ``d_heli_2d_lqr_i.m``.
     """
     qa = np.asarray(q, dtype=np.float64)
     ra = np.asarray(r, dtype=np.float64)

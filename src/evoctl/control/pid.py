@@ -46,9 +46,9 @@ from evoctl.errors import ConfigError
 from evoctl.plants.heli2dof import HeliParams
 
 PITCH_LIMIT_V = 24.0
-"""Amplifier limit of the pitch motor, |V_p| <= 24 V (PLANT.md)."""
+"""Amplifier limit of the pitch motor, |V_p| <= 24 V (Quanser 2 DOF Helicopter user manual)."""
 YAW_LIMIT_V = 15.0
-"""Amplifier limit of the yaw motor, |V_y| <= 15 V (PLANT.md)."""
+"""Amplifier limit of the yaw motor, |V_y| <= 15 V (Quanser 2 DOF Helicopter user manual)."""
 
 
 class PIDGains(NamedTuple):
@@ -63,7 +63,7 @@ class PIDGains(NamedTuple):
 
 
 class DecoupledGains(NamedTuple):
-    """Gains of the paper's two decoupled PID loops (the PID gains JSON file of DESIGN.md)."""
+    """Gains of the paper's two decoupled PID loops (the PID gains JSON file, docs/tuning.md)."""
 
     pitch: PIDGains
     """Pitch loop: pitch error -> V_p."""

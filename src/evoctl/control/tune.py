@@ -366,24 +366,55 @@ def kp_scale(model: LinearModel) -> FloatArray:
     return out
 
 
+GAIN_LIMITS: tuple[float, float, float] = (2000.0, 100.0, 10.0)
+"""Largest upper bound a user may give for kp (V/rad), ki (1/s) and kd (s), on each axis.
+
+Far beyond any useful gain of the rig (:data:`DEFAULT_BOUNDS` stops at 300, 5 and 1): at
+kp = 2000 V/rad one encoder count of pitch (0.088 deg) already moves the voltage by 3 V, and
+the amplifiers saturate at +-24 V. A bound beyond it is a typing error, not a design choice.
+"""
+
+
 def check_bounds(bounds: npt.ArrayLike) -> FloatArray:
-    """Return gain bounds as an array (6, 2), or raise :class:`ConfigError`.
+    """Return gain bounds as an array (6, 2), or raise :class:`ConfigError` naming the gain.
 
     Parameters
     ----------
     bounds : array_like, shape (6, 2)
-        ``(low, high)`` of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``, finite, low < high.
+        ``(low, high)`` of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``: finite, ``0 <= low < high``
+        (a negative gain is positive feedback) and ``high`` at most the gain's limit of
+        :data:`GAIN_LIMITS`.
 
     Returns
     -------
     ndarray, shape (6, 2)
     """
-    b = as_bounds(bounds)
+    try:
+        b = np.array(bounds, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"bounds must be an array (6, 2) of (low, high) numbers: {exc}") from None
     if b.shape != (len(GENE_NAMES), 2):
         raise ConfigError(
             f"bounds must give (low, high) for the 6 gains {list(GENE_NAMES)}, got shape {b.shape}"
         )
-    return b
+    for name, row, limit in zip(GENE_NAMES, b, GAIN_LIMITS * 2, strict=True):
+        low, high = float(row[0]), float(row[1])
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise ConfigError(f"bound of {name}: both bounds must be finite, got {low!r}:{high!r}")
+        if not low < high:
+            raise ConfigError(
+                f"bound of {name}: the lower bound must be below the upper, got {low!r}:{high!r}"
+            )
+        if low < 0.0:
+            raise ConfigError(
+                f"bound of {name}: the lower bound must be >= 0 (a negative gain is positive "
+                f"feedback), got {low!r}"
+            )
+        if high > limit:
+            raise ConfigError(
+                f"bound of {name}: the upper bound must be at most {limit:g}, got {high!r}"
+            )
+    return as_bounds(b)
 
 
 def _within(row: FloatArray, bounds: FloatArray) -> bool:
@@ -743,6 +774,7 @@ __all__ = [
     "DESIGN_DAMPING",
     "DESIGN_TI_OVER_TD",
     "FALLBACK_GAINS",
+    "GAIN_LIMITS",
     "TuneResult",
     "TuningLoop",
     "check_bounds",

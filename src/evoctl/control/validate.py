@@ -16,9 +16,10 @@ The result names every failed check, so that a supervisor can log why it kept th
 
 References
 ----------
-shared/references/reliability.md, section 2.2 (epsilon-hysteresis switching, Morse, Mayne and
-Goodwin) and 2.3 (model-based checks before a controller goes live: discrete closed-loop poles
-with a margin). Tan, Cheong and Peng, eq. 6-8 (the discrete PID whose loop is checked).
+Morse, Mayne and Goodwin, "Applications of hysteresis switching in parameter adaptive control",
+IEEE TAC 37(9), 1992 (epsilon-hysteresis switching); model-based checks before a controller goes
+live (discrete closed-loop poles with a margin). Tan, Cheong and Peng, eq. 6-8 (the discrete
+PID whose loop is checked).
 """
 
 from __future__ import annotations

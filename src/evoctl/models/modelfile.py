@@ -6,8 +6,15 @@ The file is one JSON object::
      "a_p": 9.2602, "a_y": 3.4872, "Ts": 0.01}
 
 ``structure`` is a name of :data:`evoctl.models.structures.STRUCTURES`; the six model values are
-finite numbers; ``Ts`` (s) is the sample time the model is meant for, finite and positive. Other
-keys are allowed and ignored on reading, so that files can carry extra information compatibly.
+finite numbers; ``Ts`` (s) is the sample time the model is meant for. Other keys are allowed and
+ignored on reading, so that files can carry extra information compatibly.
+
+Reading also checks that the model is physically possible for the rig, because a controller is
+tuned on it (:data:`PHYSICAL_RANGES`): the direct input gains ``k11``, ``k22`` and the damping
+rates ``a_p``, ``a_y`` are positive (a thrust that pushes the wrong way or an undamped axis is
+not the helicopter, and tuning on it gives positive feedback), the cross gains ``k12``, ``k21``
+are finite of either sign, and ``Ts`` lies in [:data:`TS_MIN`, :data:`TS_MAX`] s. A file that
+breaks a range is refused with a message naming the field.
 """
 
 from __future__ import annotations
@@ -24,6 +31,24 @@ from evoctl.errors import ConfigError, DataFileError
 from evoctl.models.discretize import check_sample_time
 from evoctl.models.linear import LinearModel, check_model
 from evoctl.models.structures import STRUCTURES
+
+TS_MIN = 1.0e-4
+"""Smallest sample time (s) a model file may give: 10 kHz, beyond any rig's loop rate."""
+
+TS_MAX = 1.0
+"""Largest sample time (s) a model file may give: the rig's pitch pole (a_p about 9 1/s) asks
+for far faster sampling; at 1 s a discrete PID cannot hold the helicopter."""
+
+PHYSICAL_RANGES: dict[str, str] = {
+    "k11": "> 0",
+    "k12": "finite",
+    "k21": "finite",
+    "k22": "> 0",
+    "a_p": "> 0",
+    "a_y": "> 0",
+    "Ts": f"in [{TS_MIN:g}, {TS_MAX:g}] s",
+}
+"""What reading a model file requires of each value (module docstring)."""
 
 
 class ModelRecord(NamedTuple):
@@ -112,12 +137,52 @@ def model_from_dict(data: Any, *, source: str = "linear model") -> ModelRecord:
             f"{source}: field 'structure' must be one of {allowed}, got {structure!r}"
         )
     values = [_number(data, f, source, "a finite number") for f in LinearModel._fields]
-    ts = _number(data, "Ts", source, "a finite positive number of seconds")
-    if ts <= 0.0:
-        raise DataFileError(
-            f"{source}: field 'Ts' must be a finite positive number of seconds, got {ts!r}"
-        )
-    return ModelRecord(structure=structure, model=LinearModel(*values), Ts=ts)
+    ts = _number(data, "Ts", source, f"a finite number of seconds {PHYSICAL_RANGES['Ts']}")
+    record = ModelRecord(structure=structure, model=LinearModel(*values), Ts=ts)
+    check_physical(record, source=source)
+    return record
+
+
+def check_physical(record: ModelRecord, *, source: str = "linear model") -> ModelRecord:
+    """Return ``record`` if its values are physically possible (:data:`PHYSICAL_RANGES`), or raise.
+
+    Parameters
+    ----------
+    record : ModelRecord
+        A model with finite values.
+    source : str, optional
+        Name of the origin for the message.
+
+    Returns
+    -------
+    ModelRecord
+        ``record`` itself.
+
+    Raises
+    ------
+    DataFileError
+        Naming the first field out of its range, the range and the value.
+    """
+    values = {**record.model._asdict(), "Ts": record.Ts}
+    for name, value in values.items():
+        rule = PHYSICAL_RANGES[name]
+        bad = not math.isfinite(value)
+        if rule == "> 0":
+            bad = bad or not value > 0.0
+        elif name == "Ts":
+            bad = bad or not TS_MIN <= value <= TS_MAX
+        if bad:
+            why = {
+                "k11": "the pitch thrust gain must be positive",
+                "k22": "the yaw torque gain must be positive",
+                "a_p": "the pitch damping rate must be positive",
+                "a_y": "the yaw damping rate must be positive",
+            }.get(name, "out of range")
+            raise DataFileError(
+                f"{source}: field {name!r} must be {rule}, got {value!r} ({why}; a controller "
+                f"tuned on this model could not hold the helicopter)"
+            )
+    return record
 
 
 def read_model(path: str | os.PathLike[str]) -> ModelRecord:
@@ -176,4 +241,14 @@ def write_model(path: str | os.PathLike[str], record: ModelRecord) -> None:
         raise DataFileError(f"{p}: cannot write the linear model file: {exc.strerror}") from None
 
 
-__all__ = ["ModelRecord", "model_from_dict", "model_to_dict", "read_model", "write_model"]
+__all__ = [
+    "PHYSICAL_RANGES",
+    "TS_MAX",
+    "TS_MIN",
+    "ModelRecord",
+    "check_physical",
+    "model_from_dict",
+    "model_to_dict",
+    "read_model",
+    "write_model",
+]
