@@ -9,7 +9,7 @@ trivial fitness).
 
 Usage::
 
-    python benchmarks/bench_ga.py            # full run (30 seeds), about a minute
+    python benchmarks/bench_ga.py            # full run (20 seeds), about a minute
     python benchmarks/bench_ga.py --quick    # 10 seeds
     python benchmarks/bench_ga.py --json     # one JSON object on stdout
 
@@ -18,11 +18,11 @@ The peers are optional (``pip install .[bench]``); a missing one is skipped with
 Settings of the peers
 ---------------------
 DEAP
-    ``eaSimple`` (no elitism; a ``HallOfFame(1)`` reports the best ever), ``cxBlend(alpha=0.5)``
-    with children clipped into the bounds (the DEAP documentation's ``checkBounds`` idiom),
-    ``selTournament(tournsize=2)``, ``cxpb=0.8``, ``mutpb=1.0`` with a per-gene uniform reset of
-    probability 0.02 (the same operator as evoctl's); per-individual pure-Python fitness, as DEAP
-    evaluates one individual at a time.
+    ``eaSimple``'s generation loop (``selTournament(tournsize=2)``, ``varAnd`` with ``cxpb=0.8``
+    and ``mutpb=1.0``) with ``cxBlend(alpha=0.5)`` clipped into the bounds (the DEAP
+    documentation's ``checkBounds`` idiom), ``mutPolynomialBounded(eta=20, indpb=1/G)`` and
+    elitism by hall of fame (P - 1 offspring plus the ``HallOfFame(1)``'s best); only changed
+    individuals are evaluated, one at a time in pure Python, as DEAP does.
 PyGAD
     ``parent_selection_type="tournament"``, ``K_tournament=2``, ``keep_elitism=1``,
     ``crossover_probability=0.8`` (``single_point``, its default; it has no blend crossover),
@@ -66,7 +66,9 @@ from evoctl.ga import GeneticAlgorithm, MaxGenerations, evolve  # noqa: E402
 from evoctl.ga import _kernels as ga_kernels  # noqa: E402
 
 N_GENES = 6
-SETTINGS = ((30, 20), (10, 5))  # (population size, generations): Table 1 of the paper
+# (population size, generations): Table 1 of the paper (tuning, identification loops) and the
+# longer run that compares the engines as optimisers.
+SETTINGS = ((30, 20), (10, 5), (30, 50))
 CROSSOVER_RATE = 0.8
 MUTATION_RATE = 0.02
 
@@ -119,7 +121,7 @@ def run_evoctl(problem: str, size: int, generations: int, seed: int) -> float:
         generations=generations,
         rng=np.random.default_rng(seed),
     )
-    return float(res.fun)
+    return float(res.fun), int(res.nfev)
 
 
 def _bounds(problem: str) -> np.ndarray:
@@ -127,21 +129,24 @@ def _bounds(problem: str) -> np.ndarray:
     return np.array([(-h, h)] * N_GENES)
 
 
-def run_deap(problem: str, size: int, generations: int, seed: int) -> float:
-    # evoctl.peers sets DEAP up as the module docstring says; the fitness is the scalar function.
-    return peers.run_deap(
+def run_deap(problem: str, size: int, generations: int, seed: int) -> tuple[float, int]:
+    # evoctl.peers sets DEAP up as the module docstring says (polynomial mutation at 1 / G);
+    # the fitness is the scalar function.
+    count: list[int] = []
+    best = peers.run_deap(
         PROBLEMS[problem][1],
         _bounds(problem),
         population_size=size,
         generations=generations,
         seed=seed,
         crossover_rate=CROSSOVER_RATE,
-        mutation_rate=MUTATION_RATE,
+        count=count,
     )
+    return best, count[0]
 
 
-def run_pygad(problem: str, size: int, generations: int, seed: int) -> float:
-    return peers.run_pygad(
+def run_pygad(problem: str, size: int, generations: int, seed: int) -> tuple[float, int]:
+    best = peers.run_pygad(
         PROBLEMS[problem][0],
         _bounds(problem),
         population_size=size,
@@ -151,13 +156,16 @@ def run_pygad(problem: str, size: int, generations: int, seed: int) -> float:
         mutation_rate=MUTATION_RATE,
         batch=True,
     )
+    return best, size * (generations + 1)  # PyGAD rates every individual of each generation
 
 
 def _probe(name: str) -> Callable[[], Any]:
     return lambda: True if peers.available()[name] else None
 
 
-LIBRARIES: dict[str, tuple[Callable[[], Any], Callable[[str, int, int, int], float]]] = {
+LIBRARIES: dict[
+    str, tuple[Callable[[], Any], Callable[[str, int, int, int], tuple[float, int]]]
+] = {
     "evoctl": (lambda: True, run_evoctl),
     "DEAP": (_probe("deap"), run_deap),
     "PyGAD": (_probe("pygad"), run_pygad),
@@ -188,11 +196,13 @@ def compare(
             for name, run in available.items():
                 for k in range(warmup):
                     run(problem, size, generations, 10_000 + k)
-                times, bests = [], []
+                times, bests, evals = [], [], []
                 for seed in range(n_seeds):
                     t0 = time.perf_counter()
-                    bests.append(run(problem, size, generations, seed))
+                    best, nfev = run(problem, size, generations, seed)
                     times.append(time.perf_counter() - t0)
+                    bests.append(best)
+                    evals.append(nfev)
                 records.append(
                     {
                         "problem": problem,
@@ -201,6 +211,7 @@ def compare(
                         "library": name,
                         "time": summarize(times).as_dict(),
                         "median_best": median(bests),
+                        "median_evaluations": median(evals),
                     }
                 )
     return records, notes
@@ -279,17 +290,21 @@ def print_report(
     by = {(r["problem"], r["population_size"], r["generations"], r["library"]): r for r in records}
     n = records[0]["time"]["n"] if records else 0
     header = (
-        ["problem", "P x gens"] + [f"{lib} time" for lib in libs] + [f"{lib} best" for lib in libs]
+        ["problem", "P x gens"]
+        + [f"{lib} time" for lib in libs]
+        + [f"{lib} best" for lib in libs]
+        + [f"{lib} evals" for lib in libs]
     )
     rows = []
     for problem, size, gens in cases:
         row = [problem, f"{size} x {gens}"]
         row += [format_seconds(by[(problem, size, gens, lib)]["time"]["median_s"]) for lib in libs]
         row += [format_number(by[(problem, size, gens, lib)]["median_best"]) for lib in libs]
+        row += [f"{by[(problem, size, gens, lib)]['median_evaluations']:.0f}" for lib in libs]
         rows.append(row)
     print_table(
-        f"GA, 6 genes, crossover 0.8, mutation 0.02 per gene: median time per run and median "
-        f"best fitness over {n} seeds",
+        f"GA, 6 genes, crossover 0.8 (mutation: evoctl and PyGAD uniform 0.02 per gene, DEAP "
+        f"polynomial 1/G): median time per run, best fitness and evaluations over {n} seeds",
         header,
         rows,
         plain=plain,
@@ -321,7 +336,7 @@ def print_report(
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="10 seeds instead of 30")
+    parser.add_argument("--quick", action="store_true", help="10 seeds instead of 20")
     parser.add_argument(
         "--smoke", action="store_true", help="a few seconds: 2 seeds, one problem (tests)"
     )
@@ -332,7 +347,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     problems: Sequence[str] = list(PROBLEMS)
     settings: Sequence[tuple[int, int]] = SETTINGS
-    n_seeds, warmup, ov_gens, ov_repeat = 30, 2, 2000, 20
+    n_seeds, warmup, ov_gens, ov_repeat = 20, 2, 2000, 20
     if args.quick:
         n_seeds, ov_repeat = 10, 10
     if args.smoke:

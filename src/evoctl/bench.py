@@ -170,7 +170,7 @@ def time_peers(*, repeat: int = 10, warmup: int = 1, seed: int = 0) -> list[Timi
     ident_fitness, ident_bounds = _ident_peer_fitness(seed)
     tune_fitness, tune_bounds = _tune_peer_fitness(from_params(get_params()))
     fallback = [*FALLBACK_GAINS.pitch, *FALLBACK_GAINS.yaw]
-    runners = {"deap": peers.run_deap, "pygad": peers.run_pygad}
+    runners: dict[str, Callable[..., float]] = {"deap": peers.run_deap, "pygad": peers.run_pygad}
     for name, runner in runners.items():
         if not installed[name]:
             continue

@@ -3,11 +3,13 @@
 Both are optional (``pip install evoctl[bench]``); :func:`available` says which are installed.
 The settings mirror the paper's Table 1 as far as each library allows:
 
-- DEAP: ``eaSimple`` with ``cxBlend(alpha=0.5)`` clipped into the bounds (DEAP's own bounds
-  idiom), binary tournaments (``selTournament(tournsize=2)``), crossover probability 0.8, and a
-  per-gene uniform reset of probability 0.02 (evoctl's mutation written in DEAP's style); no
-  elitism (eaSimple has none), a ``HallOfFame(1)`` reports the best. Fitness is evaluated per
-  individual, as DEAP does.
+- DEAP: the generation loop of ``eaSimple`` (``selTournament(tournsize=2)``, then ``varAnd``
+  with crossover probability 0.8 and mutation probability 1) with ``cxBlend(alpha=0.5)``
+  clipped into the bounds (DEAP's own bounds idiom) and ``mutPolynomialBounded(eta=20)`` with a
+  per-gene probability of ``1 / G`` (Deb's recommendation) unless given; elitism by hall of fame:
+  each generation breeds ``P - 1`` offspring and the ``HallOfFame(1)``'s best joins them, as
+  evoctl keeps one elite. Only changed individuals are evaluated, as ``eaSimple`` does, one at a
+  time.
 - PyGAD: tournament selection with K = 2, one elite, single-point crossover of probability 0.8 (it
   has no blend crossover), random mutation by replacement of probability 0.02 within the bounds.
 
@@ -45,9 +47,11 @@ def run_deap(
     seed: int,
     initial: Sequence[Sequence[float]] = (),
     crossover_rate: float = 0.8,
-    mutation_rate: float = 0.02,
+    mutation_rate: float | None = None,
+    eta: float = 20.0,
+    count: list[int] | None = None,
 ) -> float:
-    """Run DEAP's ``eaSimple`` on ``fitness`` and return the best value found.
+    """Run DEAP's ``eaSimple`` loop with hall-of-fame elitism and return the best value found.
 
     Parameters
     ----------
@@ -61,13 +65,24 @@ def run_deap(
         Seed of Python's global ``random`` module, which DEAP draws from.
     initial : sequence of gene vectors
         Individuals that replace the first random ones (the guarantee policy).
-    crossover_rate, mutation_rate : float
-        Table 1: 0.8 and 0.02 (the mutation rate is per gene).
+    crossover_rate : float
+        Probability that a pair is crossed (Table 1: 0.8).
+    mutation_rate : float or None
+        Per-gene probability of the polynomial mutation; None for ``1 / G``.
+    eta : float
+        Distribution index of the polynomial mutation (20, the usual choice).
+    count : list of int, optional
+        If given, the number of fitness evaluations is appended to it.
 
     Returns
     -------
     float
         The hall of fame's best fitness.
+
+    References
+    ----------
+    K. Deb and M. Goyal, "A combined genetic adaptive search (GeneAS) for engineering design",
+    Computer Science and Informatics 26(4), 1996 (polynomial mutation).
     """
     from deap import algorithms, base, creator, tools
 
@@ -76,18 +91,13 @@ def run_deap(
         creator.create("EvoctlIndividual", list, fitness=creator.EvoctlFitnessMin)
     lows = [float(b) for b in bounds[:, 0]]
     highs = [float(b) for b in bounds[:, 1]]
+    indpb = 1.0 / len(lows) if mutation_rate is None else float(mutation_rate)
     random.seed(seed)
 
     def individual() -> Any:
         return creator.EvoctlIndividual(
             random.uniform(lo, hi) for lo, hi in zip(lows, highs, strict=True)
         )
-
-    def mutate(ind: list[float]) -> tuple[list[float]]:
-        for i in range(len(ind)):
-            if random.random() < mutation_rate:
-                ind[i] = random.uniform(lows[i], highs[i])
-        return (ind,)
 
     def mate(a: list[float], b: list[float]) -> tuple[list[float], list[float]]:
         tools.cxBlend(a, b, alpha=0.5)
@@ -100,21 +110,30 @@ def run_deap(
     toolbox.register("population", tools.initRepeat, list, individual)
     toolbox.register("evaluate", lambda ind: (fitness(ind),))
     toolbox.register("mate", mate)
-    toolbox.register("mutate", mutate)
+    toolbox.register("mutate", tools.mutPolynomialBounded, eta=eta, low=lows, up=highs, indpb=indpb)
     toolbox.register("select", tools.selTournament, tournsize=2)
     population = toolbox.population(n=population_size)
     for ind, genes in zip(population, initial, strict=False):
         ind[:] = list(genes)
     hall = tools.HallOfFame(1)
-    algorithms.eaSimple(
-        population,
-        toolbox,
-        cxpb=crossover_rate,
-        mutpb=1.0,  # every offspring goes through `mutate`, which applies the per-gene rate
-        ngen=generations,
-        halloffame=hall,
-        verbose=False,
-    )
+    n_eval = 0
+    for ind in population:
+        ind.fitness.values = toolbox.evaluate(ind)
+    n_eval += len(population)
+    hall.update(population)
+    for _ in range(generations):
+        # eaSimple's generation (select, varAnd, evaluate the changed), plus the elite.
+        offspring = toolbox.select(population, len(population) - 1)
+        offspring = algorithms.varAnd(offspring, toolbox, cxpb=crossover_rate, mutpb=1.0)
+        changed = [ind for ind in offspring if not ind.fitness.valid]
+        for ind in changed:
+            ind.fitness.values = toolbox.evaluate(ind)
+        n_eval += len(changed)
+        offspring.append(toolbox.clone(hall[0]))
+        hall.update(offspring)
+        population[:] = offspring
+    if count is not None:
+        count.append(n_eval)
     return float(hall[0].fitness.values[0])
 
 

@@ -757,6 +757,57 @@ def tune(
     return loop.run(model, live=live, trim=trim)
 
 
+def start_gains(
+    model: LinearModel,
+    *,
+    rng: np.random.Generator,
+    fallback: DecoupledGains = FALLBACK_GAINS,
+    population_size: int = 30,
+    generations: int = 20,
+    bounds: npt.ArrayLike = DEFAULT_BOUNDS,
+    scenario: ReferenceScenario = REFERENCE_SCENARIO,
+) -> tuple[DecoupledGains, TuneResult]:
+    """Tune on the prior model before a run starts, so that the take-off flies evolved gains.
+
+    One tuning instance (Table 1 by default) costs about a millisecond, so a run need not wait
+    for its first data window to fly evolved gains: it tunes on the model it starts with (the
+    nominal one). The gains are used only if they pass the go-live validation; otherwise
+    ``fallback`` flies, as before.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The prior model.
+    rng : numpy.random.Generator
+        The only source of randomness (a run derives it from its seed: deterministic).
+    fallback : DecoupledGains
+        Gains for the case that validation fails; injected into the search as well.
+    population_size, generations : int
+        The tuning budget (Table 1: 30 and 20).
+    bounds : array_like, shape (6, 2)
+        Search bounds (:data:`DEFAULT_BOUNDS`).
+    scenario : ReferenceScenario
+        Fitness scenario (the reference scenario by default).
+
+    Returns
+    -------
+    gains : DecoupledGains
+        The tuned gains if validated, else ``fallback``.
+    result : TuneResult
+        The instance (its ``validation`` says which).
+    """
+    res = tune(
+        model,
+        rng=rng,
+        population_size=population_size,
+        generations=generations,
+        bounds=bounds,
+        fallback=fallback,
+        scenario=scenario,
+    )
+    return (res.gains if res.validation.passed else fallback), res
+
+
 def tuning_instance(model: LinearModel, rng: np.random.Generator) -> float:
     """Run one tuning instance at the paper's setting and return its wall time T_C (s).
 
@@ -779,6 +830,7 @@ __all__ = [
     "TuningLoop",
     "check_bounds",
     "design_gains",
+    "start_gains",
     "tune",
     "tuning_instance",
 ]

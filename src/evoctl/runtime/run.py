@@ -41,7 +41,7 @@ from evoctl.clock import Clock, MonotonicClock, SimClock
 from evoctl.control.gainsfile import gains_to_dict
 from evoctl.control.lqr import LQRI, quanser_lqri
 from evoctl.control.pid import DecoupledGains, DecoupledPID, integral_state_for
-from evoctl.control.tune import FALLBACK_GAINS
+from evoctl.control.tune import FALLBACK_GAINS, start_gains
 from evoctl.errors import ConfigError
 from evoctl.ident.criterion import criterion_batch, prepare_window
 from evoctl.io.base import PlantIOBase
@@ -100,7 +100,11 @@ class RunOptions:
     sensors : SensorConfig
         Sensor model of the simulated plant.
     initial_gains : DecoupledGains
-        Gains at take-off (a known-good set; the fallback of the tuning loop too).
+        Known-good gains: the take-off's when ``tune_at_start`` is off or its gains fail
+        validation.
+    tune_at_start : bool
+        Tune on the prior (nominal) model before the start and fly those gains from the first
+        sample if they pass validation (:func:`evoctl.control.tune.start_gains`).
     identification_range_deg : float
         The learner uses a window only when the pitch stays within this many degrees of hover
         throughout: the paper's model structure holds near theta = 0.
@@ -119,6 +123,7 @@ class RunOptions:
     sensors: SensorConfig = ENCODER_SENSORS
     initial_gains: DecoupledGains = FALLBACK_GAINS
     identification_range_deg: float = 6.0
+    tune_at_start: bool = True
 
     @property
     def run_duration(self) -> float:
@@ -209,6 +214,11 @@ class _Experiment:
         noise_rng, excitation_rng, learner_rng = rng.spawn(3)
         params = options.scenario.params()
         self.nominal_model = from_params(params)
+        if options.tune_at_start:  # the generator's fourth child: the other three stay as they were
+            gains, _ = start_gains(
+                self.nominal_model, rng=rng.spawn(1)[0], fallback=options.initial_gains
+            )
+            options = self.o = replace(options, initial_gains=gains)
         self.io: PlantIOBase
         self.plant: Heli2DOF | None = None
         if options.plant == "sim":
