@@ -16,8 +16,9 @@ bounds widened by ``BOUND_MARGIN``, the gains clipped into the bounds, as evoctl
 - ``DEAP`` / ``PyGAD``, ``evoctl kernel``: the same libraries calling evoctl's kernel once per
   individual.
 
-DEAP runs ``eaSimple`` with ``cxBlend(0.5)`` clipped into the bounds, binary tournaments, a
-per-gene uniform reset of probability 0.02 (no elitism; a hall of fame keeps the best); PyGAD
+DEAP runs ``eaSimple``'s loop with ``cxBlend(0.5)`` clipped into the bounds, binary
+tournaments, ``mutPolynomialBounded`` (eta 20, 1/G per gene) and the hall of fame's best kept
+as one elite; PyGAD
 runs tournament selection (K = 2), one elite, single-point crossover 0.8 and random mutation by
 replacement 0.02; both run through :mod:`evoctl.peers`. Every case includes its set-up.
 
@@ -86,7 +87,7 @@ FALLBACK = np.array([*FALLBACK_GAINS.pitch, *FALLBACK_GAINS.yaw])
 
 def batch_fitness(genes: np.ndarray) -> np.ndarray:
     out = np.empty(genes.shape[0])
-    K.itae_batch_kernel(np.clip(genes, LO, HI), ARGS.plant, ARGS.scen, out)
+    K.itae_batch_kernel(np.clip(genes, LO, HI), ARGS.plant, ARGS.scen, ARGS.noise, out)
     return out
 
 
@@ -94,17 +95,22 @@ def kernel_fitness_1(genes: Any) -> float:
     """evoctl's kernel on one individual."""
     out = np.empty(1)
     K.itae_batch_kernel(
-        np.clip(np.asarray(genes, dtype=np.float64), LO, HI)[None, :], ARGS.plant, ARGS.scen, out
+        np.clip(np.asarray(genes, dtype=np.float64), LO, HI)[None, :],
+        ARGS.plant,
+        ARGS.scen,
+        ARGS.noise,
+        out,
     )
     return float(out[0])
 
 
 _SC = scenario_array(REFERENCE_SCENARIO)
 _PLANT = [float(v) for v in ARGS.plant]
+_NOISE = ARGS.noise.tolist()
 
 
 def python_fitness_1(genes: Any) -> float:
-    """The closed loop of one individual in plain Python: eq. 6-8, the ZOH model, eq. 9."""
+    """One individual's closed loop in plain Python: encoders, noise, eq. 6-8, ZOH, eq. 9 + du."""
     g = [min(max(float(x), lo), hi) for x, lo, hi in zip(genes, LO, HI, strict=True)]
     a01p, a11p, g11, g12, b11, b12, a01y, a11y, g21, g22, b21, b22 = _PLANT
     ts, n = _SC[K.S_TS], int(_SC[K.S_N])
@@ -114,12 +120,19 @@ def python_fitness_1(genes: Any) -> float:
     bound = (_SC[K.S_BOUND_P], _SC[K.S_BOUND_Y])
     k_dist, dist = int(_SC[K.S_K_DIST]), (_SC[K.S_D_P], _SC[K.S_D_Y])
     check = int(_SC[K.S_CHECK])
+    q = (_SC[K.S_Q_P], _SC[K.S_Q_Y])
     th = thd = ps = psd = 0.0
     z = [0.0, 0.0]
     e_prev = [0.0, 0.0]
-    acc = 0.0
+    u_prev = [0.0, 0.0]
+    acc = du = 0.0
     for k in range(n):
-        e = (ref[0] - th, ref[1] - ps)
+        seen = [
+            (q[a] * math.floor(x * (1.0 / q[a])) if q[a] > 0.0 else x) + _NOISE[k][a]
+            for a, x in ((0, th), (1, ps))
+        ]
+        e = (ref[0] - seen[0], ref[1] - seen[1])
+        true_e = (abs(ref[0] - th), abs(ref[1] - ps))
         u = [0.0, 0.0]
         for a in range(2):
             kp, ki, kd = g[3 * a : 3 * a + 3]
@@ -131,17 +144,19 @@ def python_fitness_1(genes: Any) -> float:
                 zlo, zhi = sorted((lo / gi, hi / gi))
                 z[a] = min(max(z[a] + ts * e[a], zlo), zhi)
             e_prev[a] = e[a]
+        du += abs(u[0] - u_prev[0]) + abs(u[1] - u_prev[1])
+        u_prev = list(u)
         if k >= k_dist:
             u = [u[0] + dist[0], u[1] + dist[1]]
         th, thd = th + a01p * thd + g11 * u[0] + g12 * u[1], a11p * thd + b11 * u[0] + b12 * u[1]
         ps, psd = ps + a01y * psd + g21 * u[0] + g22 * u[1], a11y * psd + b21 * u[0] + b22 * u[1]
         tk = k * ts
-        acc += (tk * w[0]) * abs(e[0]) + (tk * w[1]) * abs(e[1])
+        acc += (tk * w[0]) * true_e[0] + (tk * w[1]) * true_e[1]
         if (k + 1) % check == 0 and not (
             abs(ref[0] - th) <= bound[0] and abs(ref[1] - ps) <= bound[1]
         ):
             return 1e9 * (2.0 - (k + 1) / n)
-    return acc * ts
+    return acc * ts + _SC[K.S_W_DU] * (du * ts)
 
 
 # -- one tuning instance per library -------------------------------------------------------------
@@ -176,7 +191,6 @@ def run_deap(fitness_1: Callable[[Any], float], seed: int) -> float:
         seed=seed,
         initial=[FALLBACK],
         crossover_rate=CROSSOVER_RATE,
-        mutation_rate=MUTATION_RATE,
     )
 
 
@@ -189,7 +203,6 @@ def run_pygad(fitness_1: Callable[[Any], float], seed: int) -> float:
         seed=seed,
         initial=[FALLBACK],
         crossover_rate=CROSSOVER_RATE,
-        mutation_rate=MUTATION_RATE,
     )
 
 
@@ -254,11 +267,11 @@ def kernel_speed() -> dict[str, float]:
         x = rng.uniform(LO, HI, size=(n, 6))
         x[:, [0, 3]] = rng.uniform(100.0, 300.0, size=(n, 2))  # stable, not diverging early
         f = np.empty(n)
-        K.itae_batch_kernel(x, ARGS.plant, ARGS.scen, f)
+        K.itae_batch_kernel(x, ARGS.plant, ARGS.scen, ARGS.noise, f)
         ts = []
         for _ in range(200 if n == 32 else 20):
             t0 = time.perf_counter()
-            K.itae_batch_kernel(x, ARGS.plant, ARGS.scen, f)
+            K.itae_batch_kernel(x, ARGS.plant, ARGS.scen, ARGS.noise, f)
             ts.append(time.perf_counter() - t0)
         out[f"ns_per_candidate_step_{n}"] = median(ts) / (n * REFERENCE_SCENARIO.n_steps) * 1e9
     return out

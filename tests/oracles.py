@@ -417,15 +417,31 @@ def ident_decode_oracle(genes, columns, log, fixed):
 
 
 def closed_loop_itae_oracle(
-    gains, model, ts, n_steps, ref, limits, tf, weights, bounds, check_every, k_dist, dist
+    gains,
+    model,
+    ts,
+    n_steps,
+    ref,
+    limits,
+    tf,
+    weights,
+    bounds,
+    check_every,
+    k_dist,
+    dist,
+    quantization=(0.0, 0.0),
+    noise=None,
+    du_weight=0.0,
 ):
-    """ITAE of one gain set (eq. 9) on the linear model, by plain loops over the 4x4 ZOH model.
+    """Fitness of one gain set (eq. 9 plus control variation) on the linear model, plain loops.
 
     From a settled hover at zero (a primed PID with e(-1) = 0) the references step to ``ref`` at
-    sample 0; each sample: e = ref - angle (eq. 7), the PID law of ``pid_step_oracle`` per axis
+    sample 0; each sample: the encoders read ``q floor(angle / q)`` (exact angles for q = 0)
+    plus ``noise[k]``, e = ref - reading (eq. 7), the PID law of ``pid_step_oracle`` per axis
     (limits ``limits`` = [lo_p, hi_p, lo_y, hi_y]), the input disturbance ``dist`` added from
-    sample ``k_dist`` on, x <- Ad x + Bd u. ITAE = sum_k k ts (w_p |e_p| + w_y |e_y|) ts. Every
-    ``check_every`` samples: an |e| beyond ``bounds`` (or NaN) ends the run with the fitness
+    sample ``k_dist`` on, x <- Ad x + Bd u. Fitness = sum_k k ts (w_p |ep| + w_y |ey|) ts on
+    the true errors + du_weight ts sum_k (|du_p| + |du_y|), u[-1] = 0. Every ``check_every``
+    samples: an |e| beyond ``bounds`` (or NaN) ends the run with the fitness
     1e9 (2 - k / n_steps), k the samples simulated.
     """
     import math
@@ -435,23 +451,33 @@ def closed_loop_itae_oracle(
     x = [0.0, 0.0, 0.0, 0.0]
     pid = [[0.0, 0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0, 1.0]]  # primed, e(-1) = 0
     acc = 0.0
+    variation = 0.0
+    u_prev = [0.0, 0.0]
     for k in range(n_steps):
-        e = [ref[0] - x[0], ref[1] - x[1]]
+        reading = []
+        for a in range(2):
+            q = quantization[a]
+            y = q * math.floor(x[a] / q) if q > 0.0 else x[a]
+            reading.append(y + (0.0 if noise is None else noise[k][a]))
+        e = [ref[0] - reading[0], ref[1] - reading[1]]
         u = [
             pid_step_oracle(pid[a], *gains[3 * a : 3 * a + 3], e[a], ts, limits[2 * a],
                             limits[2 * a + 1], tf[a], 0.0)
             for a in range(2)
         ]  # fmt: skip
+        variation += abs(u[0] - u_prev[0]) + abs(u[1] - u_prev[1])
+        u_prev = list(u)
+        true_e = [abs(ref[0] - x[0]), abs(ref[1] - x[1])]
         if k >= k_dist:
             u = [u[0] + dist[0], u[1] + dist[1]]
         x = [
             sum(ad[i][j] * x[j] for j in range(4)) + sum(bd[i][j] * u[j] for j in range(2))
             for i in range(4)
         ]
-        acc += k * ts * (weights[0] * abs(e[0]) + weights[1] * abs(e[1]))
+        acc += k * ts * (weights[0] * true_e[0] + weights[1] * true_e[1])
         done = k + 1
         if done % check_every == 0 or done == n_steps:
             ep, ey = abs(ref[0] - x[0]), abs(ref[1] - x[1])
             if not (ep <= bounds[0] and ey <= bounds[1]) or math.isnan(ep + ey):
                 return 1e9 * (2.0 - done / n_steps)
-    return acc * ts
+    return acc * ts + du_weight * variation * ts

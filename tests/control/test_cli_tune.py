@@ -55,13 +55,13 @@ def test_validate_runs_the_plant_beside_the_baseline(capsys, model_file, tmp_pat
     assert plant["params"] == "quanser-2006"
     assert plant["pid"]["stable"] and plant["lqr"]["stable"]
     assert plant["pid"]["itae"] < plant["lqr"]["itae"]
-    assert plant["pid"]["pitch"]["overshoot"] < 25.0
+    assert plant["pid"]["pitch"]["overshoot"] < 60.0  # noise-aware: less damping (docs)
     g = read_gains(out)
     assert g.pitch.kp == obj["gains"]["pitch"]["kp"]
 
 
 def test_text_output(capsys, model_file):
-    assert main(["tune", "--model", str(model_file), "--validate", "--generations", "3"]) == 0
+    assert main(["tune", "--model", str(model_file), "--validate"]) == 0
     text = capsys.readouterr().out
     for word in ("pitch", "yaw", "ITAE", "T_C", "LQR+I", "validation"):
         assert word in text
@@ -216,7 +216,7 @@ def test_force_writes_failed_gains_marked_unvalidated(capsys, model_file, tmp_pa
 
 def test_validated_gains_are_marked_and_old_files_still_read(capsys, model_file, tmp_path):
     out = tmp_path / "gains.json"
-    assert main(["tune", "--model", str(model_file), "--out", str(out), "--generations", "3"]) == 0
+    assert main(["tune", "--model", str(model_file), "--out", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["validated"] is True
     del data["validated"]  # a file written before the key existed

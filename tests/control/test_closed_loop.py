@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from evoctl.control.closed_loop import (
     check_population,
     gains_to_row,
     itae,
+    noise_array,
     plant_coefficients,
     row_to_gains,
     scenario_array,
@@ -51,6 +53,9 @@ def _oracle(gains, model, sc):
         sc.check_every,
         int(arr[K.S_K_DIST]),
         sc.disturbance,
+        sc.quantization,
+        noise_array(sc).tolist(),
+        sc.du_weight,
     )
 
 
@@ -71,8 +76,10 @@ def _population(rng, n):
         REFERENCE_SCENARIO,
         ReferenceScenario(tf=(0.02, 0.0)),
         ReferenceScenario(disturbance=(0.0, 0.0), trim=(10.0, 2.0), n_steps=600),
+        ReferenceScenario(quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0),
+        ReferenceScenario(noise_std=(1e-3, 2e-3), noise_seed=7, du_weight=2.5),
     ],
-    ids=["reference", "filter", "no-disturbance"],
+    ids=["reference", "filter", "no-disturbance", "eq9-exact-sensors", "noisy-heavy-du"],
 )
 def test_batch_kernel_agrees_with_oracle(rng, scenario):
     pop = _population(rng, 10)
@@ -86,9 +93,11 @@ def test_batch_kernel_agrees_with_oracle(rng, scenario):
 
 @pytest.mark.parametrize("n", [1, 5, 31, 32, 33, 70])
 @pytest.mark.parametrize("tf", [(0.0, 0.0), (0.0, 0.03)])
-def test_batch_kernel_equals_pid_step_loop_to_the_bit(rng, n, tf):
+@pytest.mark.parametrize("sensors", ["rig", "exact"])
+def test_batch_kernel_equals_pid_step_loop_to_the_bit(rng, n, tf, sensors):
     # The batch kernel inlines pid_step's law; simulate_closed_loop calls pid_step itself.
-    scenario = ReferenceScenario(tf=tf)
+    exact = {"quantization": (0.0, 0.0), "noise_std": (0.0, 0.0), "du_weight": 0.0}
+    scenario = ReferenceScenario(tf=tf, **(exact if sensors == "exact" else {}))
     pop = _population(rng, max(n, 4))[:n]
     got = itae(pop, MODEL, scenario)
     for i, row in enumerate(pop):
@@ -153,23 +162,52 @@ def test_fallback_gains_track_the_reference_scenario():
 
 
 def test_itae_definition_on_a_trajectory():
-    # ITAE = sum_k t_k (|e_p| / 10 deg + |e_y| / 30 deg) Ts, from the run's own trajectory.
+    # Fitness = sum_k t_k (|e_p| / 10 deg + |e_y| / 30 deg) Ts on the true angles
+    # + w_du Ts sum_k |dV|, from the run's own trajectory and voltages.
     run = simulate_closed_loop(FALLBACK_GAINS, MODEL)
     sc = REFERENCE_SCENARIO
     e = np.abs(run.reference[:, :2] - run.states[:, :2]) / [sc.pitch_step, sc.yaw_step]
-    want = float(np.sum(run.t * e.sum(axis=1)) * sc.ts)
-    assert run.itae == pytest.approx(want, rel=1e-12)
+    itae_part = float(np.sum(run.t * e.sum(axis=1)) * sc.ts)
+    dv = np.diff(np.vstack([np.array(sc.trim), run.voltages]), axis=0)
+    du_part = sc.du_weight * sc.ts * float(np.abs(dv).sum())
+    assert run.itae == pytest.approx(itae_part + du_part, rel=1e-9)
+    assert np.allclose(run.mean_du, np.abs(dv).mean(axis=0))
+    exact = ReferenceScenario(quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0)
+    run = simulate_closed_loop(FALLBACK_GAINS, MODEL, exact)
+    e = np.abs(run.reference[:, :2] - run.states[:, :2]) / [sc.pitch_step, sc.yaw_step]
+    assert run.itae == pytest.approx(float(np.sum(run.t * e.sum(axis=1)) * sc.ts), rel=1e-12)
+
+
+def test_the_noise_is_seeded_and_shared_and_the_variation_punishes_chatter():
+    sc = REFERENCE_SCENARIO
+    np.testing.assert_array_equal(noise_array(sc), noise_array(ReferenceScenario()))
+    assert noise_array(sc).std() == pytest.approx(math.radians(0.02), rel=0.1)
+    assert not np.array_equal(noise_array(sc), noise_array(ReferenceScenario(noise_seed=1)))
+    # A high derivative gain turns counts and noise into voltage chatter at hover: the same
+    # gains with a tenth of kd move the voltages far less per sample once the steps settled.
+    high = np.array([300.0, 3.0, 0.15, 300.0, 3.0, 0.15])
+    low = high.copy()
+    low[[2, 5]] = 0.01
+    quiet = ReferenceScenario(pitch_step=1e-9, yaw_step=1e-9, disturbance=(0.0, 0.0))
+    du_high = simulate_closed_loop(high, MODEL, quiet).mean_du
+    du_low = simulate_closed_loop(low, MODEL, quiet).mean_du
+    assert du_high[0] > 5 * du_low[0] and du_high[1] > 5 * du_low[1] and du_low[0] > 0.1
+    # ... and the exact-sensor model sees no chatter at all.
+    exact = replace(quiet, quantization=(0.0, 0.0), noise_std=(0.0, 0.0))
+    assert max(simulate_closed_loop(high, MODEL, exact).mean_du) < 1e-6
 
 
 def test_the_disturbance_needs_integral_action():
     with_i = np.array([300.0, 3.0, 0.04, 300.0, 3.0, 0.08])  # gains like the tuned ones
     without_i = with_i.copy()
     without_i[[1, 4]] = 0.0
-    quiet = ReferenceScenario(disturbance=(0.0, 0.0))
+    # The ITAE of eq. 9 alone, with exact sensors.
+    eq9 = ReferenceScenario(quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0)
+    quiet = replace(eq9, disturbance=(0.0, 0.0))
     # Without the load step the integral only costs on the (integrating) model ...
     assert itae(without_i, MODEL, quiet)[0] < itae(with_i, MODEL, quiet)[0]
     # ... with it, a loop without integral keeps an offset that the time weight punishes.
-    assert itae(without_i, MODEL)[0] > 5 * itae(with_i, MODEL)[0]
+    assert itae(without_i, MODEL, eq9)[0] > 5 * itae(with_i, MODEL, eq9)[0]
 
 
 def test_plant_coefficients_are_the_zoh_matrices():

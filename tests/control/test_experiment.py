@@ -14,6 +14,7 @@ from evoctl.control.tune import FALLBACK_GAINS, tune
 from evoctl.errors import ConfigError
 from evoctl.models.linear import from_params
 from evoctl.plants.heli2dof import HeliParams, hover_voltages
+from evoctl.plants.sensors import SensorConfig
 
 MODEL = from_params(HeliParams())
 PITCH_ONLY = StepExperiment(yaw_step=0.0)
@@ -33,14 +34,47 @@ def baseline():
 @pytest.mark.parametrize("experiment", [StepExperiment(), PITCH_ONLY, YAW_ONLY],
                          ids=["both", "pitch", "yaw"])  # fmt: skip
 def test_tuned_gains_on_the_nonlinear_plant(tuned, experiment):
-    # A 10 deg pitch step and a 30 deg yaw step from a settled hover: stable, overshoot < 25 %.
+    # A 10 deg pitch step and a 30 deg yaw step from a settled hover: stable and settled fast.
+    # The noise-aware fitness drops most derivative action, so the steps overshoot more than
+    # LQR+I's 15 % (docs/tuning.md); the bound keeps that cost in check.
     for gains in tuned:
         run = run_step_experiment(DecoupledPID(gains), experiment=experiment)
         assert run.stable
         for m, step in ((run.pitch, experiment.pitch_step), (run.yaw, experiment.yaw_step)):
             if step != 0.0:
-                assert m.overshoot < 25.0
-                assert m.settling_time < 3.0
+                assert m.overshoot < 60.0
+                assert m.settling_time < 3.5
+
+
+RIG_SENSORS = SensorConfig(noise_std=(math.radians(0.02), math.radians(0.02)))
+HOVER = StepExperiment(pitch_step=0.0, yaw_step=0.0)
+
+
+def _mean_du(controller, seed):
+    run = run_step_experiment(
+        controller, experiment=HOVER, sensors=RIG_SENSORS, rng=np.random.default_rng(seed)
+    )
+    return np.abs(np.diff(run.voltages, axis=0)).mean(axis=0)
+
+
+def _axis_itae(controller, seed):
+    ex = StepExperiment()
+    run = run_step_experiment(
+        controller, experiment=ex, sensors=RIG_SENSORS, rng=np.random.default_rng(seed)
+    )
+    e = np.abs(run.reference - run.states[:, :2]) / [ex.pitch_step, ex.yaw_step]
+    return (run.t[:, None] * e).sum(axis=0) * ex.ts
+
+
+def test_noise_aware_gains_chatter_no_more_than_lqr_and_track_better(tuned):
+    # On the nonlinear plant with the rig's encoders and 0.02 deg of noise: at hover the tuned
+    # PID moves its voltages at most 1.2 times as much per sample as LQR+I, and in the steps its
+    # ITAE is at most half of LQR+I's on each axis (the goal of the noise-aware fitness).
+    lqr_du = _mean_du(quanser_lqri(), 1)
+    lqr_itae = _axis_itae(quanser_lqri(), 2)
+    for gains in tuned:
+        assert np.all(_mean_du(DecoupledPID(gains), 1) <= 1.2 * lqr_du)
+        assert np.all(_axis_itae(DecoupledPID(gains), 2) <= 0.5 * lqr_itae)
 
 
 def test_tuned_gains_beat_the_lqr_baseline_on_itae(tuned, baseline):

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from evoctl.control.closed_loop import REFERENCE_SCENARIO, gains_to_row, itae
+from evoctl.control.closed_loop import (
+    REFERENCE_SCENARIO,
+    ReferenceScenario,
+    gains_to_row,
+    itae,
+    simulate_closed_loop,
+)
 from evoctl.control.pid import DecoupledGains, PIDGains
 from evoctl.control.tune import (
     BOUND_MARGIN,
@@ -25,6 +31,8 @@ from evoctl.plants.heli2dof import HeliParams, get_params
 
 MODEL = from_params(HeliParams())
 BOUNDS = np.array(DEFAULT_BOUNDS)
+# The ITAE of eq. 9 alone, on exact angles (no quantisation, noise or control-variation term).
+EQ9 = ReferenceScenario(quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +54,8 @@ def test_defaults_are_table_1(results):
 def test_tuned_gains_beat_the_initial_population_and_the_fallback(results):
     for r in results:
         best_random = float(np.min(r.initial_fitness[r.n_injected :]))
-        assert r.itae < 0.6 * best_random
-        assert r.itae < 0.1 * r.fallback_itae
+        assert r.itae < 0.8 * best_random
+        assert r.itae < 0.2 * r.fallback_itae
         assert r.itae <= r.design_itae  # guarantee policy: never worse than an injected set
         assert r.validation.passed, r.validation.reasons
         # The reported ITAE is the gains' own (the history's last best and a fresh evaluation).
@@ -59,8 +67,21 @@ def test_tuned_gains_lie_within_the_bounds_and_behave_on_the_model(results):
     for r in results:
         row = gains_to_row(r.gains)
         assert np.all(row >= BOUNDS[:, 0]) and np.all(row <= BOUNDS[:, 1])
-        assert r.run.pitch.overshoot < 25.0 and r.run.yaw.overshoot < 25.0
-        assert r.run.pitch.settling_time < 2.0 and r.run.yaw.settling_time < 2.0
+        # Noise-aware: little voltage chatter, paid for with less damping (docs/tuning.md).
+        assert max(r.run.mean_du) < 0.3
+        assert r.run.pitch.overshoot < 60.0 and r.run.yaw.overshoot < 60.0
+        assert r.run.pitch.settling_time < 3.5 and r.run.yaw.settling_time < 3.5
+
+
+def test_noise_aware_gains_chatter_less_than_eq9_gains():
+    # On exact angles the ITAE of eq. 9 drives kp to its bound with derivative action; with
+    # the rig's encoders and noise that loop moves its voltages far more per sample.
+    plain = tune(MODEL, rng=np.random.default_rng(0), scenario=EQ9)
+    aware = tune(MODEL, rng=np.random.default_rng(0))
+    rig = simulate_closed_loop(plain.gains, MODEL)
+    assert plain.gains.pitch.kp == BOUNDS[0, 1]
+    assert max(aware.run.mean_du) < 0.3 * min(rig.mean_du)
+    assert aware.itae < rig.itae  # the rig's fitness of the eq. 9 gains
 
 
 def _engine_run(seed, memo_bounds, generations=20):
@@ -165,7 +186,7 @@ def test_designed_gains_place_the_poles_of_each_axis():
         np.testing.assert_allclose(-poles.real / np.abs(poles), DESIGN_DAMPING, rtol=1e-9)
         # Ziegler-Nichols: Ti = 4 Td, clipped into the ki bound (pitch: 6.2 1/s -> 5 1/s).
         assert ki == pytest.approx(min(1.0 / (4.0 * kd), BOUNDS[3 * axis + 1, 1]))
-    assert itae(g, MODEL)[0] < 0.1 * itae(gains_to_row(FALLBACK_GAINS), MODEL)[0]
+    assert itae(g, MODEL, EQ9)[0] < 0.1 * itae(gains_to_row(FALLBACK_GAINS), MODEL, EQ9)[0]
 
 
 def test_designed_gains_respect_the_bounds_and_degenerate_models():
@@ -185,8 +206,8 @@ def test_designed_gains_respect_the_bounds_and_degenerate_models():
 
 def test_the_trim_moves_the_voltage_limits():
     # A trim close to the upper pitch limit leaves little room to pitch up: a worse ITAE.
-    nominal = tune(MODEL, rng=np.random.default_rng(2), generations=5)
-    tight = tune(MODEL, rng=np.random.default_rng(2), generations=5, trim=(22.0, 0.0))
+    nominal = tune(MODEL, rng=np.random.default_rng(2), generations=5, scenario=EQ9)
+    tight = tune(MODEL, rng=np.random.default_rng(2), generations=5, trim=(22.0, 0.0), scenario=EQ9)
     assert tight.itae > nominal.itae
     with pytest.raises(ConfigError, match="trim"):
         tune(MODEL, rng=np.random.default_rng(2), trim=(30.0, 0.0))

@@ -14,9 +14,17 @@ with the twelve coefficients packed, in this order, in the ``plant`` array (:dat
 ``Ad`` and ``Bd`` of :func:`evoctl.models.discretize`). ``U = u + d`` is the PID's voltage plus an
 input disturbance ``d`` (V) that acts from sample ``k_dist`` on (0 before).
 
-At every sample ``k`` the PID law of :func:`evoctl.control._kernels.pid_step` (eq. 6-8 with
-conditional-integration anti-windup and the clamp of the integral voltage) turns the errors
-``e = r - y`` into the voltages ``u``, which act over the sample. The batch kernel inlines that
+The PID does not see the true angles but what a rig's sensors give (noise-aware tuning): the
+encoder reading ``q floor(theta / q)`` (whole counts of ``q`` rad from the hover angle, as
+:func:`evoctl.plants._kernels.quantize`; ``q = 0`` for exact angles) plus the measurement noise
+``n[k]`` of the ``noise`` array (n_steps, 2) (rad), one sequence shared by every candidate so that
+the fitness stays a deterministic function of the gains. At every sample ``k`` the PID law of
+:func:`evoctl.control._kernels.pid_step` (eq. 6-8 with conditional-integration anti-windup and
+the clamp of the integral voltage) turns the measured errors ``e = r - y_meas`` into the voltages
+``u``, which act over the sample. The ITAE counts the true errors ``r - theta``. The fitness adds
+the control variation, ``w_du Ts sum_k (|u_p[k] - u_p[k-1]| + |u_y[k] - u_y[k-1]|)`` with
+``u[-1] = 0`` (the settled hover), so that gains that turn sensor noise into voltage chatter pay
+for it. The batch kernel inlines that
 law in a structure-of-arrays form, expression for expression, so that it gives the same numbers
 to the last bit as a loop over :func:`pid_step` (:func:`simulate_kernel` is such a loop; the
 tests compare both). The batch kernel keeps the time loop outside and the candidates inside, so
@@ -38,6 +46,7 @@ System", eq. 6-9. Quanser, ``HELI_2D_ABCD_eqns.m`` (the linear model).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -59,7 +68,9 @@ S_BOUND_P, S_BOUND_Y = 12, 13  # divergence bounds on |e| (rad)
 S_CHECK = 14  # samples between divergence checks
 S_K_DIST = 15  # first sample of the input disturbance
 S_D_P, S_D_Y = 16, 17  # input disturbance (V)
-N_SCEN = 18
+S_Q_P, S_Q_Y = 18, 19  # encoder resolutions (rad per count), 0 for exact angles
+S_W_DU = 20  # weight of the control variation (s/V)
+N_SCEN = 21
 """Length of the ``scen`` array."""
 
 DIVERGED = 1.0e9
@@ -76,15 +87,17 @@ _TH, _THD, _PS, _PSD = 0, 1, 2, 3  # plant: theta, theta_dot, psi, psi_dot (devi
 _Z_P, _Z_Y = 4, 5  # integrals of the errors (rad s)
 _E0_P, _E0_Y = 6, 7  # previous errors (rad)
 _D_P, _D_Y = 8, 9  # (filtered) error derivatives (rad/s)
-_ACC = 10  # sum of t_k (w_p |e_p| + w_y |e_y|)
-_N_STATE_ROWS = 11
+_ACC = 10  # sum of t_k (w_p |e_p| + w_y |e_y|), true errors
+_U0_P, _U0_Y = 11, 12  # previous outputs (V)
+_DU = 13  # sum of |u_p[k] - u_p[k-1]| + |u_y[k] - u_y[k-1]|
+_N_STATE_ROWS = 14
 
 LANES = 32
 """Candidates simulated side by side in one chunk.
 
 The state of a chunk is an array (rows, LANES) with a row stride fixed at compile time: LLVM then
 sees that the rows cannot overlap and vectorises across candidates without run-time alias checks
-(with a run-time stride it gives up: too many checks for eleven rows).
+(with a run-time stride it gives up: too many checks for fourteen rows).
 """
 _VECTOR = 4  # float64 lanes of an AVX2 vector: the lanes run are rounded up to a multiple
 
@@ -142,7 +155,9 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
     # `filtered` is a compile-time constant of each kernel: the loop without derivative filter
     # carries no filter code at all (a run-time branch in it stops LLVM vectorising).
     @njit
-    def kernel(gains: np.ndarray, plant: np.ndarray, scen: np.ndarray, out: np.ndarray) -> None:
+    def kernel(
+        gains: np.ndarray, plant: np.ndarray, scen: np.ndarray, noise: np.ndarray, out: np.ndarray
+    ) -> None:
         n = gains.shape[0]
         c = np.empty((_N_CONST, LANES))
         s = np.empty((_N_STATE_ROWS, LANES))
@@ -177,6 +192,15 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
         bound_y = scen[S_BOUND_Y]
         check_every = max(int(scen[S_CHECK]), 1)
         k_dist = int(scen[S_K_DIST])
+        # Encoder reading q floor(theta / q) without a branch: with q = 0 the quantised part is
+        # 0 and `keep` 1, so the reading is theta to the last bit.
+        q_p = scen[S_Q_P]
+        q_y = scen[S_Q_Y]
+        iq_p = 1.0 / q_p if q_p > 0.0 else 0.0
+        iq_y = 1.0 / q_y if q_y > 0.0 else 0.0
+        keep_p = 0.0 if q_p > 0.0 else 1.0
+        keep_y = 0.0 if q_y > 0.0 else 1.0
+        w_du = scen[S_W_DU]
         for first in range(0, n, LANES):
             n_alive = min(LANES, n - first)
             _fill_chunk(gains, first, n_alive, scen, c, s)
@@ -193,6 +217,8 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
                     twy = tk * w_y
                     dist_p = scen[S_D_P] if kk >= k_dist else 0.0
                     dist_y = scen[S_D_Y] if kk >= k_dist else 0.0
+                    n_p = noise[kk, 0]
+                    n_y = noise[kk, 1]
                     for i in range(m):
                         th = s[_TH, i]
                         thd = s[_THD, i]
@@ -202,9 +228,9 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
                         zy = s[_Z_Y, i]
                         kp_p = c[_KP_P, i]
                         kp_y = c[_KP_Y, i]
-                        # Errors (eq. 7) and derivatives, as pid_step computes them.
-                        ep = r_p - th
-                        ey = r_y - ps
+                        # Measured errors (eq. 7) and derivatives, as pid_step computes them.
+                        ep = r_p - ((q_p * math.floor(th * iq_p) + keep_p * th) + n_p)
+                        ey = r_y - ((q_y * math.floor(ps * iq_y) + keep_y * ps) + n_y)
                         dp = (ep - s[_E0_P, i]) / ts
                         dy = (ey - s[_E0_Y, i]) / ts
                         if filtered:
@@ -237,6 +263,9 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
                         s[_Z_Y, i] = zy if wind_y else zny
                         s[_E0_P, i] = ep
                         s[_E0_Y, i] = ey
+                        s[_DU, i] += abs(up - s[_U0_P, i]) + abs(uy - s[_U0_Y, i])
+                        s[_U0_P, i] = up
+                        s[_U0_Y, i] = uy
                         # The plant over the sample (zero-order hold), disturbance added.
                         up = up + dist_p
                         uy = uy + dist_y
@@ -244,7 +273,7 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
                         s[_THD, i] = a11p * thd + b11 * up + b12 * uy
                         s[_PS, i] = ps + a01y * psd + g21 * up + g22 * uy
                         s[_PSD, i] = a11y * psd + b21 * up + b22 * uy
-                        s[_ACC, i] += twp * abs(ep) + twy * abs(ey)
+                        s[_ACC, i] += twp * abs(r_p - th) + twy * abs(r_y - ps)
                 k = k_end
                 j = 0
                 while j < n_alive:
@@ -262,7 +291,7 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
                         slot[j] = slot[n_alive]
                     _clear_lane(c, s, n_alive)
             for j in range(n_alive):
-                out[slot[j]] = s[_ACC, j] * ts
+                out[slot[j]] = s[_ACC, j] * ts + w_du * (s[_DU, j] * ts)
 
     return kernel
 
@@ -273,9 +302,9 @@ _itae_filtered = _make_itae_kernel(True)
 
 @njit
 def itae_batch_kernel(
-    gains: np.ndarray, plant: np.ndarray, scen: np.ndarray, out: np.ndarray
+    gains: np.ndarray, plant: np.ndarray, scen: np.ndarray, noise: np.ndarray, out: np.ndarray
 ) -> None:
-    """ITAE of the closed loop for a population of gain sets, into ``out`` (P,).
+    """Fitness (ITAE plus control variation) of a population of gain sets, into ``out`` (P,).
 
     Parameters
     ----------
@@ -283,17 +312,19 @@ def itae_batch_kernel(
         Rows ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]`` (ideal form, eq. 6), finite.
     plant : ndarray, shape (12,)
         Discrete model coefficients (module docstring).
-    scen : ndarray, shape (18,)
+    scen : ndarray, shape (21,)
         The scenario (``S_*`` indices): from a settled hover at zero (a primed PID with
         e(-1) = 0, so the steps give eq. 6's derivative kick), the references step at sample 0.
+    noise : ndarray, shape (n_steps, 2)
+        Measurement noise of pitch and yaw at each sample (rad), shared by all candidates.
     out : ndarray, shape (P,)
-        ``sum_k t_k (w_p |e_p[k]| + w_y |e_y[k]|) ts`` with ``t_k = k ts``, or the diverged
-        fitness (module docstring).
+        ``sum_k t_k (w_p |e_p[k]| + w_y |e_y[k]|) ts + w_du ts sum_k |du[k]|`` with
+        ``t_k = k ts`` and the true errors, or the diverged fitness (module docstring).
     """
     if scen[S_TF_P] > 0.0 or scen[S_TF_Y] > 0.0:
-        _itae_filtered(gains, plant, scen, out)
+        _itae_filtered(gains, plant, scen, noise, out)
     else:
-        _itae_plain(gains, plant, scen, out)
+        _itae_plain(gains, plant, scen, noise, out)
 
 
 @njit
@@ -301,18 +332,20 @@ def simulate_kernel(
     gains: np.ndarray,
     plant: np.ndarray,
     scen: np.ndarray,
+    noise: np.ndarray,
     ref: np.ndarray,
     states: np.ndarray,
     voltages: np.ndarray,
 ) -> float:
-    """Simulate one gain set with :func:`pid_step` and return the ITAE of the run.
+    """Simulate one gain set with :func:`pid_step` and return the fitness of the run.
 
     Parameters
     ----------
     gains : ndarray, shape (6,)
         ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``.
-    plant, scen
-        As for :func:`itae_batch_kernel`; the references of ``scen`` are not used.
+    plant, scen, noise
+        As for :func:`itae_batch_kernel`; the references of ``scen`` are not used; ``noise``
+        has at least ``n`` rows.
     ref : ndarray, shape (n, 2)
         Pitch and yaw references (rad) at each sample; the loop was settled at zero before
         sample 0 (primed PID with e(-1) = 0).
@@ -324,11 +357,17 @@ def simulate_kernel(
     Returns
     -------
     float
-        ``sum_k t_k (w_p |e_p[k]| + w_y |e_y[k]|) ts``, the quantity of the batch kernel (not
-        subject to a divergence check).
+        ``sum_k t_k (w_p |e_p[k]| + w_y |e_y[k]|) ts + w_du ts sum_k |du[k]|``, the quantity
+        of the batch kernel (not subject to a divergence check).
     """
     n = ref.shape[0]
     ts = scen[S_TS]
+    q_p = scen[S_Q_P]
+    q_y = scen[S_Q_Y]
+    iq_p = 1.0 / q_p if q_p > 0.0 else 0.0  # the batch kernel's expressions, bit for bit
+    iq_y = 1.0 / q_y if q_y > 0.0 else 0.0
+    keep_p = 0.0 if q_p > 0.0 else 1.0
+    keep_y = 0.0 if q_y > 0.0 else 1.0
     k_dist = int(scen[S_K_DIST])
     pid_p = np.zeros(N_STATE)
     pid_y = np.zeros(N_STATE)
@@ -343,13 +382,19 @@ def simulate_kernel(
     ps = 0.0
     psd = 0.0
     acc = 0.0
+    du = 0.0
+    u0p = 0.0
+    u0y = 0.0
     for k in range(n):
         states[k, 0] = th
         states[k, 1] = ps
         states[k, 2] = thd
         states[k, 3] = psd
-        ep = ref[k, 0] - th
-        ey = ref[k, 1] - ps
+        # What the encoders give (module docstring), then the measured errors.
+        meas_p = (q_p * math.floor(th * iq_p) + keep_p * th) + noise[k, 0]
+        meas_y = (q_y * math.floor(ps * iq_y) + keep_y * ps) + noise[k, 1]
+        ep = ref[k, 0] - meas_p
+        ey = ref[k, 1] - meas_y
         up = pid_step(
             pid_p, gains[0], gains[1], gains[2], ep, ts, scen[S_LO_P], scen[S_HI_P],
             scen[S_TF_P], 0.0,
@@ -360,6 +405,9 @@ def simulate_kernel(
         )  # fmt: skip
         voltages[k, 0] = up
         voltages[k, 1] = uy
+        du += abs(up - u0p) + abs(uy - u0y)
+        u0p = up
+        u0y = uy
         up = up + (scen[S_D_P] if k >= k_dist else 0.0)
         uy = uy + (scen[S_D_Y] if k >= k_dist else 0.0)
         th_new = th + plant[0] * thd + plant[2] * up + plant[3] * uy
@@ -369,8 +417,10 @@ def simulate_kernel(
         th = th_new
         ps = ps_new
         tk = k * ts
-        acc += (tk * scen[S_W_P]) * abs(ep) + (tk * scen[S_W_Y]) * abs(ey)
-    return acc * ts
+        acc += (tk * scen[S_W_P]) * abs(ref[k, 0] - states[k, 0]) + (tk * scen[S_W_Y]) * abs(
+            ref[k, 1] - states[k, 1]
+        )
+    return acc * ts + scen[S_W_DU] * (du * ts)
 
 
 __all__ = [

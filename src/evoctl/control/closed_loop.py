@@ -18,9 +18,17 @@ default) is what every candidate gain set is rated on:
   no integral action for the steps alone (the plant integrates), and gains tuned without the
   disturbance lose the integral, which on the rig has to carry the hover voltage;
 - N = 1000 samples (10 s);
-- ``ITAE = sum_k t_k (|e_p[k]| / 10 deg + |e_y[k]| / 30 deg) Ts`` with ``t_k = k Ts``: the
-  rectangle rule of eq. 9 on both axes, each axis' error normalised by its step size so that both
-  count alike (the value is dimensionless, in s^2);
+- the PID sees what the rig's sensors give, not the true angles (noise-aware tuning): the
+  encoders' whole counts (4096 per revolution on pitch, 8192 on yaw) plus Gaussian measurement
+  noise of 0.02 deg on each axis, one seeded sequence shared by every candidate;
+- ``ITAE = sum_k t_k (|e_p[k]| / 10 deg + |e_y[k]| / 30 deg) Ts`` with ``t_k = k Ts`` on the true
+  errors: the rectangle rule of eq. 9 on both axes, each axis' error normalised by its step size
+  so that both count alike (the value is dimensionless, in s^2);
+- the fitness is the ITAE plus the control variation
+  ``w_du Ts sum_k (|V_p[k] - V_p[k-1]| + |V_y[k] - V_y[k-1]|)`` (:data:`DU_WEIGHT`): on a
+  noise-free model the ITAE rewards gain without limit, while on the rig a high derivative gain
+  turns every encoder count and the noise into voltage chatter; the term makes the search pay for
+  it, as LQR-type costs weigh the control effort;
 - a candidate whose error leaves ``divergence_factor`` times the step size (checked every 50
   samples) stops and gets the finite fitness ``1e9 (2 - k / N)``, ``k`` the samples it lasted:
   worse than any surviving candidate, never NaN.
@@ -49,6 +57,7 @@ from evoctl.metrics import StepMetrics, step_metrics
 from evoctl.models.discretize import check_sample_time, discretize
 from evoctl.models.linear import LinearModel, check_model
 from evoctl.plants.heli2dof import HeliParams, hover_voltages
+from evoctl.plants.sensors import PITCH_COUNTS_PER_REV, YAW_COUNTS_PER_REV
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -57,6 +66,22 @@ GENE_NAMES = ("pitch.kp", "pitch.ki", "pitch.kd", "yaw.kp", "yaw.ki", "yaw.kd")
 
 DIVERGED = _k.DIVERGED
 """Scale of the fitness of a diverged candidate (its fitness lies in [1e9, 2e9])."""
+
+ENCODER_RESOLUTION = (2.0 * math.pi / PITCH_COUNTS_PER_REV, 2.0 * math.pi / YAW_COUNTS_PER_REV)
+"""Angle of one encoder count (rad) of pitch and yaw: the rig's 4096 and 8192 counts per rev."""
+
+NOISE_STD = (math.radians(0.02), math.radians(0.02))
+"""Assumed standard deviation of the angle measurement noise (rad): 0.02 deg on each axis."""
+
+DU_WEIGHT = 0.2
+"""Default weight ``w_du`` (s/V) of the control variation in the fitness (module docstring).
+
+Chosen by measurement on the nonlinear plant with quantised, noisy sensors (docs/tuning.md):
+at 0.1 one of five tuning seeds still moved the yaw voltage 1.3 times as much per sample at
+hover as Quanser's LQR+I; at 0.2 all five stay below 0.5 times, with a step ITAE about a
+tenth of LQR+I's. The price is damping: the search drops most of the derivative gain, whose
+differences of encoder counts are the chatter, and the steps overshoot more (docs/tuning.md).
+"""
 
 _NOMINAL_TRIM = tuple(float(v) for v in hover_voltages(HeliParams()))
 
@@ -106,6 +131,17 @@ class ReferenceScenario:
         A candidate whose error exceeds this many step sizes is stopped as diverged, > 1.
     check_every : int
         Samples between divergence checks, >= 1.
+    quantization : tuple of float
+        Angle of one encoder count (pitch, yaw) (rad), >= 0; 0 for exact angles
+        (:data:`ENCODER_RESOLUTION` by default).
+    noise_std : tuple of float
+        Standard deviation of the measurement noise (pitch, yaw) (rad), >= 0
+        (:data:`NOISE_STD` by default).
+    noise_seed : int
+        Seed of the noise sequence (the same for every candidate and every instance).
+    du_weight : float
+        Weight of the control variation in the fitness (s/V), >= 0 (:data:`DU_WEIGHT`); 0 for
+        the ITAE of eq. 9 alone.
     """
 
     n_steps: int = 1000
@@ -120,6 +156,10 @@ class ReferenceScenario:
     disturbance_time: float = 5.0
     divergence_factor: float = 10.0
     check_every: int = 50
+    quantization: tuple[float, float] = ENCODER_RESOLUTION
+    noise_std: tuple[float, float] = NOISE_STD
+    noise_seed: int = 0
+    du_weight: float = DU_WEIGHT
 
     def __post_init__(self) -> None:
         for name in ("n_steps", "check_every"):
@@ -133,8 +173,21 @@ class ReferenceScenario:
             if v == 0.0:
                 raise ConfigError(f"scenario {name} must be a non-zero angle (rad), got 0")
             object.__setattr__(self, name, v)
-        for name in ("trim", "pitch_limits", "yaw_limits", "tf", "disturbance"):
+        for name in (
+            "trim", "pitch_limits", "yaw_limits", "tf", "disturbance", "quantization", "noise_std"
+        ):  # fmt: skip
             object.__setattr__(self, name, _pair(getattr(self, name), f"scenario {name}"))
+        for name in ("quantization", "noise_std"):
+            if min(getattr(self, name)) < 0.0:
+                raise ConfigError(f"scenario {name} must be >= 0 rad, got {getattr(self, name)!r}")
+        seed = self.noise_seed
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ConfigError(f"scenario noise_seed must be an integer >= 0, got {seed!r}")
+        object.__setattr__(self, "noise_seed", int(seed))
+        w = _finite(self.du_weight, "scenario du_weight")
+        if w < 0.0:
+            raise ConfigError(f"scenario du_weight must be >= 0 s/V, got {w!r}")
+        object.__setattr__(self, "du_weight", w)
         for axis, (lo, hi), v in (
             ("pitch", self.pitch_limits, self.trim[0]),
             ("yaw", self.yaw_limits, self.trim[1]),
@@ -262,6 +315,7 @@ def plant_coefficients(model: LinearModel, ts: float) -> FloatArray:
 class _KernelArgs(NamedTuple):
     plant: FloatArray
     scen: FloatArray
+    noise: FloatArray
 
 
 def scenario_array(scenario: ReferenceScenario) -> FloatArray:
@@ -273,7 +327,7 @@ def scenario_array(scenario: ReferenceScenario) -> FloatArray:
 
     Returns
     -------
-    ndarray, shape (18,)
+    ndarray, shape (21,)
         Layout of the ``S_*`` indices of :mod:`evoctl.control._closed_loop_kernels`.
     """
     if not isinstance(scenario, ReferenceScenario):
@@ -293,12 +347,35 @@ def scenario_array(scenario: ReferenceScenario) -> FloatArray:
     sc[_k.S_K_DIST] = math.ceil(scenario.disturbance_time / scenario.ts - 1e-9)
     sc[_k.S_D_P] = scenario.disturbance[0]
     sc[_k.S_D_Y] = scenario.disturbance[1]
+    sc[_k.S_Q_P], sc[_k.S_Q_Y] = scenario.quantization
+    sc[_k.S_W_DU] = scenario.du_weight
     return sc
+
+
+def noise_array(scenario: ReferenceScenario) -> FloatArray:
+    """Return the scenario's measurement noise (n_steps, 2) (rad), drawn from its ``noise_seed``.
+
+    Parameters
+    ----------
+    scenario : ReferenceScenario
+
+    Returns
+    -------
+    ndarray, shape (n_steps, 2)
+        Gaussian, standard deviations ``scenario.noise_std``; zeros without noise.
+    """
+    std = np.array(scenario.noise_std)
+    if not np.any(std > 0.0):
+        return np.zeros((scenario.n_steps, 2))
+    rng = np.random.default_rng(scenario.noise_seed)
+    return np.ascontiguousarray(rng.standard_normal((scenario.n_steps, 2)) * std)
 
 
 def _kernel_args(model: LinearModel, scenario: ReferenceScenario) -> _KernelArgs:
     scen = scenario_array(scenario)
-    return _KernelArgs(plant=plant_coefficients(model, scenario.ts), scen=scen)
+    return _KernelArgs(
+        plant=plant_coefficients(model, scenario.ts), scen=scen, noise=noise_array(scenario)
+    )
 
 
 def itae(
@@ -387,7 +464,9 @@ class ModelRun:
         Absolute PID output voltages ``[V_p, V_y]`` (trim plus the PID's deviation; the
         scenario's disturbance is not included) (V).
     itae : float
-        The ITAE of the run (as :func:`itae`, without the divergence check).
+        The fitness of the run (as :func:`itae`, without the divergence check).
+    mean_du : tuple of float
+        Mean ``|V[k] - V[k-1]|`` per sample of pitch and yaw (V), from the settled hover on.
     pitch : StepMetrics
         Step metrics of the pitch response to its reference step, from the samples before the
         load disturbance.
@@ -402,6 +481,7 @@ class ModelRun:
     itae: float
     pitch: StepMetrics
     yaw: StepMetrics
+    mean_du: tuple[float, float] = (math.nan, math.nan)
 
 
 def simulate_closed_loop(
@@ -435,7 +515,7 @@ def simulate_closed_loop(
     ref = np.tile(np.array([scenario.pitch_step, scenario.yaw_step]), (n, 1))
     states = np.empty((n, 4))
     volts = np.empty((n, 2))
-    value = _k.simulate_kernel(row, args.plant, args.scen, ref, states, volts)
+    value = _k.simulate_kernel(row, args.plant, args.scen, args.noise, ref, states, volts)
     t = np.arange(n, dtype=np.float64) * scenario.ts
     volts += np.array(scenario.trim)
     finite = bool(np.all(np.isfinite(states)))
@@ -450,9 +530,15 @@ def simulate_closed_loop(
         states=states,
         voltages=volts,
         itae=float(value),
+        mean_du=_mean_du(volts - np.array(scenario.trim)),
         pitch=_metrics(t[:k], states[:k, 0], scenario.pitch_step, finite),
         yaw=_metrics(t[:k], states[:k, 1], scenario.yaw_step, finite),
     )
+
+
+def _mean_du(volts: FloatArray) -> tuple[float, float]:
+    du = np.abs(np.diff(np.vstack([np.zeros((1, 2)), volts]), axis=0)).mean(axis=0)
+    return (float(du[0]), float(du[1]))
 
 
 def _metrics(t: FloatArray, y: FloatArray, step: float, finite: bool) -> StepMetrics:
@@ -466,7 +552,10 @@ def _metrics(t: FloatArray, y: FloatArray, step: float, finite: bool) -> StepMet
 
 __all__ = [
     "DIVERGED",
+    "DU_WEIGHT",
+    "ENCODER_RESOLUTION",
     "GENE_NAMES",
+    "NOISE_STD",
     "REFERENCE_SCENARIO",
     "ModelRun",
     "ReferenceScenario",
@@ -474,6 +563,7 @@ __all__ = [
     "check_population",
     "gains_to_row",
     "itae",
+    "noise_array",
     "plant_coefficients",
     "row_to_gains",
     "scenario_array",

@@ -244,6 +244,7 @@ def _rate_offspring(
     buf_out: np.ndarray,
     plant: np.ndarray,
     scen: np.ndarray,
+    noise: np.ndarray,
     out: np.ndarray,
 ) -> int:
     # With memo, gain sets equal to a parent's take its fitness (the fitness is static within an
@@ -271,7 +272,7 @@ def _rate_offspring(
             todo[m] = i
             m += 1
     if m > 0:
-        _k.itae_batch_kernel(buf[:m], plant, scen, buf_out[:m])
+        _k.itae_batch_kernel(buf[:m], plant, scen, noise, buf_out[:m])
         for r in range(m):
             out[todo[r]] = buf_out[r]
     return m
@@ -290,6 +291,7 @@ def _evolve_kernel(
     memo: bool,
     plant: np.ndarray,
     scen: np.ndarray,
+    noise: np.ndarray,
     fitness: np.ndarray,
     initial_fitness: np.ndarray,
     hist_best: np.ndarray,
@@ -313,7 +315,7 @@ def _evolve_kernel(
     buf_out = np.empty(n)
     vals = np.empty(n)
     _to_gains(cur_pop, gain_bounds, cur_gain)
-    _k.itae_batch_kernel(cur_gain, plant, scen, vals)
+    _k.itae_batch_kernel(cur_gain, plant, scen, noise, vals)
     nfev = n
     initial_fitness[:] = vals
     best, fun, mean = store_fitness_kernel(cur_fit, 0, vals)
@@ -327,7 +329,16 @@ def _evolve_kernel(
         )  # fmt: skip
         _to_gains(nxt_pop, gain_bounds, nxt_gain)
         nfev += _rate_offspring(
-            nxt_gain[n_elite:], cur_gain, cur_fit, memo, buf, buf_out, plant, scen, vals[:m]
+            nxt_gain[n_elite:],
+            cur_gain,
+            cur_fit,
+            memo,
+            buf,
+            buf_out,
+            plant,
+            scen,
+            noise,
+            vals[:m],
         )
         best, fun, mean = store_fitness_kernel(nxt_fit, n_elite, vals[:m])
         hist_best[gen + 1] = fun
@@ -673,7 +684,7 @@ class TuningLoop:
 
 def _evaluate(x: FloatArray, args: _KernelArgs) -> FloatArray:
     out = np.empty(x.shape[0])
-    _k.itae_batch_kernel(np.ascontiguousarray(x), args.plant, args.scen, out)
+    _k.itae_batch_kernel(np.ascontiguousarray(x), args.plant, args.scen, args.noise, out)
     return out
 
 
