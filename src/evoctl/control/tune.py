@@ -244,6 +244,7 @@ def _rate_offspring(
     buf_out: np.ndarray,
     plant: np.ndarray,
     scen: np.ndarray,
+    noise: np.ndarray,
     out: np.ndarray,
 ) -> int:
     # With memo, gain sets equal to a parent's take its fitness (the fitness is static within an
@@ -271,7 +272,7 @@ def _rate_offspring(
             todo[m] = i
             m += 1
     if m > 0:
-        _k.itae_batch_kernel(buf[:m], plant, scen, buf_out[:m])
+        _k.itae_batch_kernel(buf[:m], plant, scen, noise, buf_out[:m])
         for r in range(m):
             out[todo[r]] = buf_out[r]
     return m
@@ -290,6 +291,7 @@ def _evolve_kernel(
     memo: bool,
     plant: np.ndarray,
     scen: np.ndarray,
+    noise: np.ndarray,
     fitness: np.ndarray,
     initial_fitness: np.ndarray,
     hist_best: np.ndarray,
@@ -313,7 +315,7 @@ def _evolve_kernel(
     buf_out = np.empty(n)
     vals = np.empty(n)
     _to_gains(cur_pop, gain_bounds, cur_gain)
-    _k.itae_batch_kernel(cur_gain, plant, scen, vals)
+    _k.itae_batch_kernel(cur_gain, plant, scen, noise, vals)
     nfev = n
     initial_fitness[:] = vals
     best, fun, mean = store_fitness_kernel(cur_fit, 0, vals)
@@ -327,7 +329,16 @@ def _evolve_kernel(
         )  # fmt: skip
         _to_gains(nxt_pop, gain_bounds, nxt_gain)
         nfev += _rate_offspring(
-            nxt_gain[n_elite:], cur_gain, cur_fit, memo, buf, buf_out, plant, scen, vals[:m]
+            nxt_gain[n_elite:],
+            cur_gain,
+            cur_fit,
+            memo,
+            buf,
+            buf_out,
+            plant,
+            scen,
+            noise,
+            vals[:m],
         )
         best, fun, mean = store_fitness_kernel(nxt_fit, n_elite, vals[:m])
         hist_best[gen + 1] = fun
@@ -366,24 +377,55 @@ def kp_scale(model: LinearModel) -> FloatArray:
     return out
 
 
+GAIN_LIMITS: tuple[float, float, float] = (2000.0, 100.0, 10.0)
+"""Largest upper bound a user may give for kp (V/rad), ki (1/s) and kd (s), on each axis.
+
+Far beyond any useful gain of the rig (:data:`DEFAULT_BOUNDS` stops at 300, 5 and 1): at
+kp = 2000 V/rad one encoder count of pitch (0.088 deg) already moves the voltage by 3 V, and
+the amplifiers saturate at +-24 V. A bound beyond it is a typing error, not a design choice.
+"""
+
+
 def check_bounds(bounds: npt.ArrayLike) -> FloatArray:
-    """Return gain bounds as an array (6, 2), or raise :class:`ConfigError`.
+    """Return gain bounds as an array (6, 2), or raise :class:`ConfigError` naming the gain.
 
     Parameters
     ----------
     bounds : array_like, shape (6, 2)
-        ``(low, high)`` of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``, finite, low < high.
+        ``(low, high)`` of ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]``: finite, ``0 <= low < high``
+        (a negative gain is positive feedback) and ``high`` at most the gain's limit of
+        :data:`GAIN_LIMITS`.
 
     Returns
     -------
     ndarray, shape (6, 2)
     """
-    b = as_bounds(bounds)
+    try:
+        b = np.array(bounds, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"bounds must be an array (6, 2) of (low, high) numbers: {exc}") from None
     if b.shape != (len(GENE_NAMES), 2):
         raise ConfigError(
             f"bounds must give (low, high) for the 6 gains {list(GENE_NAMES)}, got shape {b.shape}"
         )
-    return b
+    for name, row, limit in zip(GENE_NAMES, b, GAIN_LIMITS * 2, strict=True):
+        low, high = float(row[0]), float(row[1])
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise ConfigError(f"bound of {name}: both bounds must be finite, got {low!r}:{high!r}")
+        if not low < high:
+            raise ConfigError(
+                f"bound of {name}: the lower bound must be below the upper, got {low!r}:{high!r}"
+            )
+        if low < 0.0:
+            raise ConfigError(
+                f"bound of {name}: the lower bound must be >= 0 (a negative gain is positive "
+                f"feedback), got {low!r}"
+            )
+        if high > limit:
+            raise ConfigError(
+                f"bound of {name}: the upper bound must be at most {limit:g}, got {high!r}"
+            )
+    return as_bounds(b)
 
 
 def _within(row: FloatArray, bounds: FloatArray) -> bool:
@@ -642,7 +684,7 @@ class TuningLoop:
 
 def _evaluate(x: FloatArray, args: _KernelArgs) -> FloatArray:
     out = np.empty(x.shape[0])
-    _k.itae_batch_kernel(np.ascontiguousarray(x), args.plant, args.scen, out)
+    _k.itae_batch_kernel(np.ascontiguousarray(x), args.plant, args.scen, args.noise, out)
     return out
 
 
@@ -726,6 +768,57 @@ def tune(
     return loop.run(model, live=live, trim=trim)
 
 
+def start_gains(
+    model: LinearModel,
+    *,
+    rng: np.random.Generator,
+    fallback: DecoupledGains = FALLBACK_GAINS,
+    population_size: int = 30,
+    generations: int = 20,
+    bounds: npt.ArrayLike = DEFAULT_BOUNDS,
+    scenario: ReferenceScenario = REFERENCE_SCENARIO,
+) -> tuple[DecoupledGains, TuneResult]:
+    """Tune on the prior model before a run starts, so that the take-off flies evolved gains.
+
+    One tuning instance (Table 1 by default) costs about a millisecond, so a run need not wait
+    for its first data window to fly evolved gains: it tunes on the model it starts with (the
+    nominal one). The gains are used only if they pass the go-live validation; otherwise
+    ``fallback`` flies, as before.
+
+    Parameters
+    ----------
+    model : LinearModel
+        The prior model.
+    rng : numpy.random.Generator
+        The only source of randomness (a run derives it from its seed: deterministic).
+    fallback : DecoupledGains
+        Gains for the case that validation fails; injected into the search as well.
+    population_size, generations : int
+        The tuning budget (Table 1: 30 and 20).
+    bounds : array_like, shape (6, 2)
+        Search bounds (:data:`DEFAULT_BOUNDS`).
+    scenario : ReferenceScenario
+        Fitness scenario (the reference scenario by default).
+
+    Returns
+    -------
+    gains : DecoupledGains
+        The tuned gains if validated, else ``fallback``.
+    result : TuneResult
+        The instance (its ``validation`` says which).
+    """
+    res = tune(
+        model,
+        rng=rng,
+        population_size=population_size,
+        generations=generations,
+        bounds=bounds,
+        fallback=fallback,
+        scenario=scenario,
+    )
+    return (res.gains if res.validation.passed else fallback), res
+
+
 def tuning_instance(model: LinearModel, rng: np.random.Generator) -> float:
     """Run one tuning instance at the paper's setting and return its wall time T_C (s).
 
@@ -743,10 +836,12 @@ __all__ = [
     "DESIGN_DAMPING",
     "DESIGN_TI_OVER_TD",
     "FALLBACK_GAINS",
+    "GAIN_LIMITS",
     "TuneResult",
     "TuningLoop",
     "check_bounds",
     "design_gains",
+    "start_gains",
     "tune",
     "tuning_instance",
 ]
