@@ -50,4 +50,4 @@ def _root(
 
 
 # The commands, in the order of `evoctl --help`.
-from evoctl.cli import plant, identify, server, tune, bench, run, report  # noqa: E402, F401, I001
+from evoctl.cli import plant, identify, server, tune, bench, run, report, sweep  # noqa: E402, F401, I001

@@ -1,0 +1,296 @@
+"""Run a campaign on Dask: one task per cell, results written as they arrive, resumable.
+
+Without a scheduler address the driver starts a :class:`distributed.LocalCluster` on loopback
+with one single-threaded worker process per core (the runs are Python-bound and hold the GIL;
+numba is kept to one thread per worker with ``NUMBA_NUM_THREADS=1``). With an address it joins
+an existing cluster (``dask scheduler`` / ``dask worker``) after checking that the client, the
+scheduler and the workers run the same package versions and the same evoctl.
+
+One task per cell: a fast-mode ``paper`` run takes seconds, against a scheduler overhead of about
+a millisecond per task, so batching cells would only make the progress coarser. The number of
+tasks handed to Dask at a time is bounded (twice the worker threads) and topped up as cells
+finish; each batch of finished cells becomes one atomic Parquet part before the next ones are
+handed out, so a driver killed at any moment loses only the cells in flight
+(:mod:`evoctl.campaign.store`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from evoctl import __version__
+from evoctl.campaign.spec import CampaignSpec, Cell
+from evoctl.campaign.store import ResultStore, campaign_meta, results_schema
+from evoctl.campaign.task import run_cell, worker_info
+from evoctl.errors import ConfigError
+
+__all__ = ["CampaignProgress", "CampaignResult", "connect", "run_campaign", "warm_up"]
+
+FAILED_STATUSES = ("error", "crashed")
+"""Statuses counted as failed: the cell produced no run (``fault`` is a run that ended early)."""
+
+
+@dataclass(frozen=True)
+class CampaignProgress:
+    """A snapshot for a progress display (counts of this invocation)."""
+
+    total: int
+    """Cells to run in this invocation (the spec's cells less the skipped ones)."""
+    done: int
+    """Cells finished with a run (status ok or fault)."""
+    failed: int
+    """Cells that raised or whose worker died."""
+    elapsed_s: float
+    """Wall time since the first task was handed out (s)."""
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """What :func:`run_campaign` did."""
+
+    cells: int
+    """Cells of the spec."""
+    done: int
+    """Cells run to a result in this invocation (ok or fault)."""
+    skipped: int
+    """Cells found finished in the directory."""
+    failed: int
+    """Cells that failed in this invocation (error or crashed)."""
+    wall_time_s: float
+    """Wall time of the invocation (s), cluster start included."""
+    workers: int
+    """Worker threads used."""
+    results: Path
+    """The results file."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the ``--json`` output."""
+        return {
+            "cells": self.cells,
+            "done": self.done,
+            "skipped": self.skipped,
+            "failed": self.failed,
+            "wall_time_s": self.wall_time_s,
+        }
+
+
+def warm_up() -> dict[str, Any]:
+    """Import the run machinery on a worker (seconds: numba kernels); return :func:`worker_info`."""
+    import evoctl.report.build  # noqa: F401  (the LQR+I baseline)
+    import evoctl.runtime.run  # noqa: F401
+
+    return {**worker_info(), "numba_threads": os.environ.get("NUMBA_NUM_THREADS")}
+
+
+def _check_workers(client: Any) -> None:
+    """Import evoctl on every worker (one pinned task each) and check its version."""
+    workers = list(client.scheduler_info()["workers"])
+    futures = [
+        client.submit(warm_up, workers=[w], allow_other_workers=False, pure=False) for w in workers
+    ]
+    try:
+        infos = client.gather(futures)
+    except Exception as exc:
+        raise ConfigError(
+            f"the Dask workers cannot run evoctl: {type(exc).__name__}: {exc}"
+        ) from None
+    bad = sorted({i["evoctl"] for i in infos if i["evoctl"] != __version__})
+    if bad:
+        raise ConfigError(
+            f"Dask workers run evoctl {', '.join(bad)}, this driver {__version__}: install the same"
+        )
+
+
+@contextlib.contextmanager
+def connect(
+    scheduler: str | None = None, workers: int | None = None, *, processes: bool = True
+) -> Iterator[Any]:
+    """Yield a :class:`distributed.Client` on a new LocalCluster or on an existing scheduler.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        ``tcp://HOST:PORT``, or the path of a scheduler file (``dask scheduler
+        --scheduler-file``). Without it, a LocalCluster on 127.0.0.1.
+    workers : int, optional
+        LocalCluster worker processes (one thread each); the usable cores by default.
+    processes : bool
+        LocalCluster workers as processes (True) or as threads of this process (tests).
+
+    Raises
+    ------
+    ConfigError
+        If the scheduler cannot be reached, has no workers within 60 s, or runs other versions.
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            if Path(scheduler).is_file():
+                client = Client(scheduler_file=scheduler, timeout=30)
+            else:
+                client = Client(scheduler, timeout=30)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ConfigError(
+                f"cannot connect to the Dask scheduler {scheduler!r}: {exc}"
+            ) from None
+        try:
+            try:
+                client.wait_for_workers(1, timeout=60)
+            except TimeoutError:
+                raise ConfigError(f"the Dask scheduler {scheduler!r} has no workers") from None
+            try:
+                client.get_versions(check=True)
+            except ValueError as exc:
+                raise ConfigError(f"Dask cluster versions differ: {exc}") from None
+            _check_workers(client)
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers if workers is not None else len(os.sched_getaffinity(0))
+    if n < 1:
+        raise ConfigError(f"--workers must be >= 1, got {n}")
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ["NUMBA_NUM_THREADS"] = 1
+    with (
+        dask.config.set({"distributed.nanny.pre-spawn-environ": environ}),
+        LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=processes,
+            # in-process workers talk over inproc://, which takes no host
+            **({"host": "127.0.0.1"} if processes else {}),
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        _check_workers(client)
+        yield client
+
+
+def _crashed_row(cell: Cell, exc: BaseException) -> dict[str, Any]:
+    return {
+        "cell_id": cell.cell_id,
+        "cell_index": cell.index,
+        "seed": cell.seed,
+        **{k: (list(v) if isinstance(v, tuple) else v) for k, v in cell.values.items()},
+        "status": "crashed",
+        "error": f"{type(exc).__name__}: {exc}"[:2000],
+        "evoctl": __version__,
+    }
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    out: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    keep_runs: bool = False,
+    processes: bool = True,
+    on_progress: Callable[[CampaignProgress], None] | None = None,
+) -> CampaignResult:
+    """Run the cells of ``spec`` that ``out`` does not hold yet; compact the results.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+    out : str or Path
+        Campaign directory (created; an existing one of the same campaign is resumed).
+    scheduler, workers, processes
+        As for :func:`connect`.
+    keep_runs : bool
+        Keep each cell's run directory in ``out/runs/<cell_id>`` (the workers must see ``out``).
+    on_progress : callable, optional
+        Called with a :class:`CampaignProgress` at the start and after each batch of results.
+
+    Returns
+    -------
+    CampaignResult
+
+    Raises
+    ------
+    ConfigError
+        For a directory of another campaign or an unusable cluster (nothing is run).
+    """
+    from distributed import as_completed
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    cells = spec.cells()
+    store = ResultStore(out, results_schema(spec))
+    store.open(campaign_meta(spec))
+    finished = store.finished()
+    todo = [c for c in cells if c.cell_id not in finished]
+    skipped = len(cells) - len(todo)
+    runs_dir = None
+    if keep_runs:
+        (out / "runs").mkdir(exist_ok=True)
+        runs_dir = str((out / "runs").resolve())
+    done = failed = 0
+    n_threads = 0
+    if todo:
+        with connect(scheduler, workers, processes=processes) as client:
+            n_threads = sum(client.nthreads().values())
+            pending = iter(todo)
+            by_key: dict[str, Cell] = {}
+            t0 = time.perf_counter()
+
+            def submit(cell: Cell) -> Any:
+                key = f"cell-{cell.cell_id}"
+                by_key[key] = cell
+                return client.submit(run_cell, cell, runs_dir, key=key, pure=False)
+
+            def report() -> None:
+                if on_progress is not None:
+                    elapsed = time.perf_counter() - t0
+                    on_progress(CampaignProgress(len(todo), done, failed, elapsed))
+
+            report()
+            in_flight = max(2 * n_threads, n_threads + 2)
+            first = [submit(c) for _, c in zip(range(in_flight), pending, strict=False)]
+            queue = as_completed(first)
+            try:
+                for batch in queue.batches():
+                    rows = []
+                    for fut in batch:
+                        cell = by_key.pop(fut.key)
+                        try:
+                            row = fut.result()
+                        except Exception as exc:  # the worker died or the cluster went away
+                            row = _crashed_row(cell, exc)
+                        fut.release()
+                        rows.append(row)
+                        if row["status"] in FAILED_STATUSES:
+                            failed += 1
+                        else:
+                            done += 1
+                    store.write_part(rows)
+                    for _ in rows:
+                        nxt = next(pending, None)
+                        if nxt is not None:
+                            queue.add(submit(nxt))
+                    report()
+            except BaseException:  # Ctrl-C: what is on disk stays; the rest runs on resume
+                client.cancel(list(getattr(queue, "futures", ())))
+                raise
+    store.compact([c.cell_id for c in cells])
+    return CampaignResult(
+        cells=len(cells),
+        done=done,
+        skipped=skipped,
+        failed=failed,
+        wall_time_s=time.perf_counter() - t_start,
+        workers=n_threads,
+        results=out / "results.parquet",
+    )

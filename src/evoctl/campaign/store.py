@@ -1,0 +1,275 @@
+"""The results of a campaign on disk: atomic Parquet parts, resume, compaction.
+
+Layout of a campaign directory (docs/campaigns.md)::
+
+    DIR/
+      campaign.json        the spec, the cells' keys and segments, the schema version
+      results.parquet      one row per cell (written by compaction)
+      part-*.parquet       rows not yet compacted (one file per batch of finished cells)
+      runs/<cell_id>/      run directories (only with --keep-runs)
+
+The driver is the only writer. Each batch of finished cells goes to a hidden ``.part-*.tmp``
+file that is then renamed to ``part-*.parquet`` (rename is atomic on POSIX), so a reader, or a
+resume after the driver was killed, never meets a half-written file: a killed campaign loses
+only the cells in flight. Compaction writes ``results.parquet`` atomically and then removes the
+parts it merged; a row that appears twice (a kill between the two steps, a cell re-run after its
+worker crashed) is kept once, the last written. ``results.parquet`` holds the cells of the spec
+last run into the directory.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import time
+import typing
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from evoctl._atomic import atomic_path, write_text_atomic
+from evoctl.campaign.spec import _TYPES, CampaignSpec
+from evoctl.campaign.task import MODEL_FIELDS
+from evoctl.errors import ConfigError, DataFileError
+from evoctl.runtime.metrics import segments
+
+__all__ = [
+    "CAMPAIGN_FILE",
+    "CAMPAIGN_FORMAT",
+    "RESULTS_FILE",
+    "ResultStore",
+    "campaign_meta",
+    "read_campaign",
+    "results_schema",
+]
+
+CAMPAIGN_FORMAT = "evoctl-campaign/1"
+CAMPAIGN_FILE = "campaign.json"
+RESULTS_FILE = "results.parquet"
+_PART_GLOB = "part-*.parquet"
+
+_STR = ("status", "error", "traceback", "fault", "worker", "evoctl")
+_INT = (
+    "samples",
+    "instances",
+    "model_replacements",
+    "retunes",
+    "overruns",
+    "fallback_engagements",
+    "segments_beating_lqri",
+)
+_FLOAT = (
+    "wall_time_s",
+    "run_wall_time_s",
+    "fallback_time_s",
+    "mean_abs_du_pitch",
+    "mean_abs_du_yaw",
+    "adaptation_latency_s",
+    "itae_pitch",
+    "itae_yaw",
+    "lqri_itae_pitch",
+    "lqri_itae_yaw",
+    "itae_ratio",
+    "max_abs_error_pitch_deg",
+    "max_abs_error_yaw_deg",
+    *(f"final_{k}" for k in MODEL_FIELDS),
+    *(f"true_{k}" for k in MODEL_FIELDS),
+    "model_error",
+)
+
+
+def _key_type(key: str) -> pa.DataType:
+    tp = _TYPES[key]
+    if tp is float:
+        return pa.float64()
+    if tp is int:
+        return pa.int64()
+    if tp is str:
+        return pa.string()
+    assert typing.get_origin(tp) is tuple
+    return pa.list_(pa.float64())
+
+
+def results_schema(spec: CampaignSpec) -> pa.Schema:
+    """Return the columns of ``results.parquet`` for a spec (docs/campaigns.md lists them)."""
+    fields = [
+        pa.field("cell_id", pa.string(), nullable=False),
+        pa.field("cell_index", pa.int64(), nullable=False),
+        pa.field("seed", pa.int64(), nullable=False),
+    ]
+    fields += [pa.field(k, _key_type(k)) for k in spec.keys]
+    fields += [pa.field(k, pa.string()) for k in _STR]
+    fields += [pa.field(k, pa.int64()) for k in _INT]
+    fields += [pa.field(k, pa.float64()) for k in _FLOAT]
+    n_seg = len(segments(spec.scenario, spec.duration))
+    for i in range(n_seg):
+        fields += [pa.field(f"seg{i}_itae_{a}", pa.float64()) for a in ("pitch", "yaw")]
+        if spec.baseline:
+            fields += [pa.field(f"seg{i}_lqri_itae_{a}", pa.float64()) for a in ("pitch", "yaw")]
+    return pa.schema(fields)
+
+
+def campaign_meta(spec: CampaignSpec) -> dict[str, Any]:
+    """Return what ``campaign.json`` holds for a spec."""
+    from evoctl import __version__
+
+    return {
+        "format": CAMPAIGN_FORMAT,
+        "evoctl": __version__,
+        "scenario": spec.scenario.name,
+        "duration": spec.duration,
+        "baseline": spec.baseline,
+        "keys": list(spec.keys),
+        "grid_keys": [k for k, _ in spec.grid],
+        "random_keys": [k for k, _ in spec.random],
+        "segments": [
+            {"name": s.name, "t0": s.t0, "t1": s.t1} for s in segments(spec.scenario, spec.duration)
+        ],
+        "cells": spec.n_cells,
+        "spec": spec.doc,
+    }
+
+
+def read_campaign(directory: str | Path) -> dict[str, Any]:
+    """Read ``campaign.json`` of a campaign directory.
+
+    Raises
+    ------
+    DataFileError
+        If it is missing, unreadable or of another format.
+    """
+    path = Path(directory) / CAMPAIGN_FILE
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DataFileError(
+            f"{str(directory)!r} is not a campaign directory: no {CAMPAIGN_FILE}"
+        ) from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataFileError(f"cannot read {str(path)!r}: {exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != CAMPAIGN_FORMAT:
+        raise DataFileError(f"{str(path)!r} is not an {CAMPAIGN_FORMAT} file")
+    return meta
+
+
+class ResultStore:
+    """Rows of one campaign directory.
+
+    Parameters
+    ----------
+    directory : Path
+        The campaign directory (created if missing).
+    schema : pyarrow.Schema
+        From :func:`results_schema`.
+    """
+
+    def __init__(self, directory: Path, schema: pa.Schema):
+        self.directory = Path(directory)
+        self.schema = schema
+        self._seq = itertools.count()
+
+    def open(self, meta: dict[str, Any]) -> None:
+        """Create the directory or check that it holds the same kind of campaign; write meta.
+
+        Raises
+        ------
+        ConfigError
+            When the directory holds a campaign with other keys, scenario or segments (its
+            rows could not share one table), or is a non-empty directory of something else.
+        """
+        d = self.directory
+        if d.exists() and not d.is_dir():
+            raise ConfigError(f"campaign directory {str(d)!r} is a file")
+        path = d / CAMPAIGN_FILE
+        if path.exists():
+            old = read_campaign(d)
+            for key in ("scenario", "keys", "segments", "baseline"):
+                if old.get(key) != meta[key]:
+                    raise ConfigError(
+                        f"campaign directory {str(d)!r} holds another campaign ({key} "
+                        f"{old.get(key)!r}, this spec {meta[key]!r}); use a new --out"
+                    )
+        elif d.exists() and any(d.iterdir()):
+            raise ConfigError(f"{str(d)!r} is not empty and holds no {CAMPAIGN_FILE}")
+        d.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(path, json.dumps(meta, indent=2) + "\n")
+
+    def parts(self) -> list[Path]:
+        """Return the part files, oldest first."""
+        return sorted(self.directory.glob(_PART_GLOB))
+
+    def _read(self, path: Path, columns: list[str] | None = None) -> pa.Table:
+        try:
+            table = pq.read_table(path, columns=columns)
+        except (OSError, pa.ArrowException) as exc:
+            raise DataFileError(f"cannot read {str(path)!r}: {exc}") from None
+        if columns is None:
+            table = table.select(self.schema.names).cast(self.schema)
+        return table
+
+    def _files(self) -> list[Path]:
+        results = self.directory / RESULTS_FILE
+        return ([results] if results.exists() else []) + self.parts()
+
+    def finished(self) -> set[str]:
+        """Ids of the cells with a result (a crashed worker's cells are not finished)."""
+        done: set[str] = set()
+        for path in self._files():
+            t = self._read(path, ["cell_id", "status"]).to_pydict()
+            for cid, status in zip(t["cell_id"], t["status"], strict=True):
+                if status == "crashed":
+                    done.discard(cid)
+                else:
+                    done.add(cid)
+        return done
+
+    def write_part(self, rows: list[dict[str, Any]]) -> Path | None:
+        """Write finished rows as one new part file, atomically; return its path."""
+        if not rows:
+            return None
+        table = pa.Table.from_pylist(
+            [{k: r.get(k) for k in self.schema.names} for r in rows], schema=self.schema
+        )
+        name = f"part-{time.time_ns():020d}-{os.getpid()}-{next(self._seq):06d}.parquet"
+        path = self.directory / name
+        with atomic_path(path) as tmp:
+            pq.write_table(table, tmp)
+        return path
+
+    def compact(self, cell_ids: list[str] | None = None) -> pa.Table:
+        """Merge results.parquet and the parts into results.parquet; remove the parts merged.
+
+        Parameters
+        ----------
+        cell_ids : list of str, optional
+            Keep only these cells (the current spec's); all by default.
+
+        Returns
+        -------
+        pyarrow.Table
+            The rows written, one per cell, sorted by ``cell_index``.
+        """
+        parts = self.parts()
+        tables = [self._read(p) for p in self._files()]
+        if not tables:
+            table = self.schema.empty_table()
+        else:
+            table = pa.concat_tables(tables)
+        rows: dict[str, dict[str, Any]] = {}
+        for r in table.to_pylist():  # later files win: parts are newer than the results
+            old = rows.get(r["cell_id"])
+            if old is None or r["status"] != "crashed" or old["status"] == "crashed":
+                rows[r["cell_id"]] = r
+        if cell_ids is not None:
+            keep = set(cell_ids)
+            rows = {k: v for k, v in rows.items() if k in keep}
+        ordered = sorted(rows.values(), key=lambda r: r["cell_index"])
+        out = pa.Table.from_pylist(ordered, schema=self.schema)
+        with atomic_path(self.directory / RESULTS_FILE) as tmp:
+            pq.write_table(out, tmp)
+        for p in parts:
+            p.unlink(missing_ok=True)
+        return out

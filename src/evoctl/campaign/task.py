@@ -1,0 +1,202 @@
+"""The work of one cell: a fast-mode run, its metrics and the LQR+I baseline, as one result row.
+
+:func:`run_cell` is what the Dask workers execute. It never raises: an exception in the run
+becomes a row with ``status = "error"``, the message and the traceback, so that one bad cell
+cannot stop a campaign and Dask's retries have nothing to do. Workers import this module (the
+function is pickled by reference), so they need the same evoctl installed.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import shutil
+import socket
+import tempfile
+import time
+import traceback
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evoctl import __version__
+from evoctl.campaign.spec import Cell, unit_scenario
+from evoctl.models import LinearModel, from_params
+from evoctl.record.rundir import read_run
+from evoctl.runtime.metrics import segment_metrics, segments
+from evoctl.runtime.scenario import PlantEvent, Scenario
+
+__all__ = ["MODEL_FIELDS", "ROW_STATUSES", "run_cell", "worker_info"]
+
+MODEL_FIELDS = LinearModel._fields
+"""The model parameters, in order (k11, k12, k21, k22, a_p, a_y)."""
+
+ROW_STATUSES = ("ok", "fault", "error", "crashed")
+"""``ok``: the run completed; ``fault``: the loop latched a fault and the run ended early;
+``error``: the cell raised; ``crashed``: its worker died (a resume runs it again)."""
+
+_MAX_ERROR_CHARS = 2000
+_MAX_TRACEBACK_CHARS = 8000
+
+
+def worker_info() -> dict[str, Any]:
+    """Return what a worker runs: evoctl version, host and process (checked before a campaign)."""
+    return {"evoctl": __version__, "host": socket.gethostname(), "pid": os.getpid()}
+
+
+@functools.lru_cache(maxsize=64)
+def _baseline(scenario: Scenario, Ts: float, n: int) -> np.ndarray:
+    """Per-segment LQR+I ITAE, shape (n_segments, 2); cached because seeds share it."""
+    from evoctl.report.build import simulate_baseline
+
+    t, angles = simulate_baseline(scenario, scenario.params(), Ts, n)
+    refs = np.array([scenario.reference_at(float(tk)) for tk in t])
+    parts = segments(scenario, n * Ts)
+    rows = segment_metrics(t, refs - angles, parts)
+    return np.array([[r["itae_pitch"], r["itae_yaw"]] for r in rows], dtype=np.float64)
+
+
+def _model_error(final: LinearModel, true: LinearModel) -> float:
+    """Largest relative error over the six model parameters."""
+    f = np.asarray(final, dtype=np.float64)
+    t = np.asarray(true, dtype=np.float64)
+    return float(np.max(np.abs(f - t) / np.abs(t)))
+
+
+def _metrics(
+    cell: Cell, scenario: Scenario, summary: dict[str, Any], run_dir: Path
+) -> dict[str, Any]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = read_run(run_dir)
+    s = run.samples
+    row: dict[str, Any] = {}
+    Ts = cell.run_settings()["Ts"]
+    n = int(s["t"].shape[0])
+    fault = [e for e in run.events if e.get("kind") == "fault"]
+    row["status"] = "fault" if fault else "ok"
+    row["fault"] = str(fault[0].get("reason", "")) if fault else None
+    row["samples"] = n
+    row["instances"] = len(summary.get("instances", []))
+    row["model_replacements"] = int(summary.get("model_replacements", 0))
+    row["retunes"] = int(summary.get("retunes", 0))
+    row["overruns"] = int(summary.get("loop", {}).get("overruns", 0))
+    row["run_wall_time_s"] = float(summary.get("wall_time_s", math.nan))
+    row["fallback_time_s"] = float(np.count_nonzero(s["controller"] == "fallback")) * Ts
+    row["fallback_engagements"] = sum(1 for e in run.events if e.get("kind") == "fallback_engaged")
+    # Voltage activity: mean |u[k] - u[k-1]| per sample (V).
+    for axis in ("pitch", "yaw"):
+        v = s[f"v_{axis}"]
+        row[f"mean_abs_du_{axis}"] = float(np.mean(np.abs(np.diff(v)))) if n > 1 else math.nan
+    # Adaptation latency: plant changes after the start only (factors at t = 0 describe the
+    # unit, not a change to adapt to); the longest of them.
+    lat = list(summary.get("adaptation_latency_s", []))
+    plant_times = [e.t for e in scenario.events if isinstance(e, PlantEvent) and e.t < (n - 1) * Ts]
+    own = [x for x, t in zip(lat, plant_times, strict=False) if t > 0.0]
+    row["adaptation_latency_s"] = float(max(own)) if own else math.nan
+    # Tracking per segment, the run and (optionally) the baseline.
+    segs = summary.get("segments", [])
+    totals = np.zeros(2)
+    peak = np.zeros(2)
+    for i, seg in enumerate(segs):
+        for j, axis in enumerate(("pitch", "yaw")):
+            value = float(seg[f"itae_{axis}"])
+            row[f"seg{i}_itae_{axis}"] = value
+            totals[j] += value
+            if i > 0:  # the take-off starts 40 deg away from the set point
+                peak[j] = max(peak[j], float(seg[f"max_abs_error_{axis}_deg"]))
+    row["itae_pitch"], row["itae_yaw"] = float(totals[0]), float(totals[1])
+    if len(segs) < 2:  # no segment after the take-off
+        peak[:] = math.nan
+    row["max_abs_error_pitch_deg"], row["max_abs_error_yaw_deg"] = float(peak[0]), float(peak[1])
+    if cell.baseline:
+        base = _baseline(scenario, Ts, n)
+        beats = 0
+        for i in range(min(len(segs), base.shape[0])):
+            row[f"seg{i}_lqri_itae_pitch"] = float(base[i, 0])
+            row[f"seg{i}_lqri_itae_yaw"] = float(base[i, 1])
+            ours = row[f"seg{i}_itae_pitch"] + row[f"seg{i}_itae_yaw"]
+            beats += int(ours < base[i, 0] + base[i, 1])
+        lp, ly = float(base[:, 0].sum()), float(base[:, 1].sum())
+        row["lqri_itae_pitch"], row["lqri_itae_yaw"] = lp, ly
+        row["itae_ratio"] = (row["itae_pitch"] + row["itae_yaw"]) / (lp + ly)
+        row["segments_beating_lqri"] = beats
+    # The final model against the true linearisation at the end of the run.
+    final = LinearModel(**{k: float(v) for k, v in summary["final_model"].items()})
+    true = from_params(scenario.params_at((n - 1) * Ts))
+    for k in MODEL_FIELDS:
+        row[f"final_{k}"] = float(getattr(final, k))
+        row[f"true_{k}"] = float(getattr(true, k))
+    row["model_error"] = _model_error(final, true)
+    return row
+
+
+def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
+    """Run one cell in fast mode and return its result row; never raises.
+
+    Parameters
+    ----------
+    cell : Cell
+    runs_dir : str, optional
+        Keep the run directory as ``runs_dir/<cell_id>``; without it the run goes to a temporary
+        directory that is removed.
+
+    Returns
+    -------
+    dict
+        The row (:mod:`evoctl.campaign.store` has the columns); metrics are absent when
+        ``status`` is ``"error"``.
+    """
+    from evoctl.runtime.run import RunOptions, run_experiment
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {
+        "cell_id": cell.cell_id,
+        "cell_index": cell.index,
+        "seed": cell.seed,
+        **{k: (list(v) if isinstance(v, tuple) else v) for k, v in cell.values.items()},
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "evoctl": __version__,
+        "error": None,
+        "traceback": None,
+    }
+    tmp = None
+    try:
+        if cell.config.get("evoctl") != __version__:
+            raise RuntimeError(
+                f"this worker runs evoctl {__version__}, the campaign {cell.config.get('evoctl')}"
+            )
+        if runs_dir is None:
+            tmp = tempfile.mkdtemp(prefix="evoctl-cell-")
+            out = Path(tmp) / "run"
+        else:
+            out = Path(runs_dir) / cell.cell_id
+            shutil.rmtree(out, ignore_errors=True)  # left by an attempt that was killed
+        scenario = unit_scenario(cell.scenario, cell.plant_scales())
+        settings = cell.run_settings()
+        options = RunOptions(
+            scenario=scenario,
+            out=out,
+            mode="fast",
+            seed=cell.seed,
+            duration=cell.duration,
+            Ts=settings["Ts"],
+            learner=cell.learner(),
+            supervisor=cell.supervisor(),
+            monitor_interval=settings["monitor_interval"],
+            identification_range_deg=settings["identification_range_deg"],
+        )
+        summary = run_experiment(options)
+        row.update(_metrics(cell, scenario, summary, out))
+    except Exception as exc:  # a failing cell is a result, not the end of the campaign
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}"[:_MAX_ERROR_CHARS]
+        row["traceback"] = traceback.format_exc()[-_MAX_TRACEBACK_CHARS:]
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
