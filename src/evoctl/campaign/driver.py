@@ -169,7 +169,7 @@ def connect(
             processes=processes,
             # in-process workers talk over inproc://, which takes no host
             **({"host": "127.0.0.1"} if processes else {}),
-            dashboard_address=None,
+            dashboard_address="127.0.0.1:0",  # any free port on loopback, never 8787
             silence_logs=logging.ERROR,
         ) as cluster,
         Client(cluster) as client,

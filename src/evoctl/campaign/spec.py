@@ -85,11 +85,28 @@ MAX_SCALE = 100.0
 PLANT_KEYS = tuple(f"{name}_scale" for name in HeliParams._fields)
 """Plant factors a campaign may vary: ``NAME_scale`` for every HeliParams field."""
 
+_PAIR = tuple[float, float]
+_SUPPORTED = (float, int, str, _PAIR)
+
+
+def _settings(cls: type, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Return the fields of a settings dataclass a spec can give: numbers, strings, pairs."""
+    hints = typing.get_type_hints(cls)
+    return {
+        f.name: hints[f.name]
+        for f in dataclasses.fields(cls)
+        if f.name not in skip and hints.get(f.name) in _SUPPORTED
+    }
+
+
 # The learner's decimation follows from Ts and is not a setting.
-LEARNER_KEYS = tuple(f.name for f in dataclasses.fields(LearnerConfig) if f.name != "decimation")
+_LEARNER = _settings(LearnerConfig, skip=("decimation",))
+_SUPERVISOR = _settings(SupervisorConfig)
+
+LEARNER_KEYS = tuple(_LEARNER)
 """LearnerConfig fields a campaign may vary (window and genetic budgets)."""
 
-SUPERVISOR_KEYS = tuple(f.name for f in dataclasses.fields(SupervisorConfig))
+SUPERVISOR_KEYS = tuple(_SUPERVISOR)
 """SupervisorConfig fields a campaign may vary (decision thresholds)."""
 
 RUN_KEYS = ("Ts", "monitor_interval", "identification_range_deg")
@@ -101,21 +118,15 @@ _RUN_DEFAULTS: dict[str, float] = {
     "identification_range_deg": 6.0,
 }
 _TOP_KEYS = ("scenario", "seeds", "duration", "baseline", "description", "grid", "random")
-_ALL_KEYS = PLANT_KEYS + LEARNER_KEYS + SUPERVISOR_KEYS + RUN_KEYS
-assert len(set(_ALL_KEYS)) == len(_ALL_KEYS), "setting names must be unique across the configs"
-
-
-def _field_types() -> dict[str, Any]:
-    types: dict[str, Any] = {k: float for k in PLANT_KEYS}
-    types.update({k: float for k in RUN_KEYS})
-    for cls in (LearnerConfig, SupervisorConfig):
-        hints = typing.get_type_hints(cls)
-        for f in dataclasses.fields(cls):
-            types[f.name] = hints[f.name]
-    return types
-
-
-_TYPES = _field_types()
+_TYPES: dict[str, Any] = {
+    **{k: float for k in PLANT_KEYS},
+    **_LEARNER,
+    **_SUPERVISOR,
+    **{k: float for k in RUN_KEYS},
+}
+assert len(_TYPES) == len(PLANT_KEYS) + len(_LEARNER) + len(_SUPERVISOR) + len(RUN_KEYS), (
+    "setting names must be unique across the configs"
+)
 
 
 def canonical_json(obj: Any) -> str:
@@ -269,13 +280,19 @@ class CampaignSpec:
             "duration": self.duration,
             "seed": seed,
             "plant_scales": cell.plant_scales(),
-            "learner": dataclasses.asdict(cell.learner()),
-            "supervisor": dataclasses.asdict(cell.supervisor()),
+            "learner": _plain(dataclasses.asdict(cell.learner())),
+            "supervisor": _plain(dataclasses.asdict(cell.supervisor())),
             "run": cell.run_settings(),
             "baseline": self.baseline,
         }
         cell_id = hashlib.sha256(canonical_json(config).encode()).hexdigest()
         return dataclasses.replace(cell, cell_id=cell_id, config=config)
+
+
+def _plain(d: dict[str, Any]) -> dict[str, Any]:
+    """Return settings as JSON values; anything else (an object a setting holds) by repr."""
+    ok = (type(None), bool, int, float, str, list, tuple)
+    return {k: v if isinstance(v, ok) else repr(v) for k, v in d.items()}
 
 
 def unit_scenario(scenario: Scenario, scales: dict[str, float]) -> Scenario:

@@ -63,6 +63,7 @@ _INT = (
 )
 _FLOAT = (
     "wall_time_s",
+    "cpu_time_s",
     "run_wall_time_s",
     "fallback_time_s",
     "mean_abs_du_pitch",

@@ -153,6 +153,7 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
     from evoctl.runtime.run import RunOptions, run_experiment
 
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     row: dict[str, Any] = {
         "cell_id": cell.cell_id,
         "cell_index": cell.index,
@@ -199,4 +200,6 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     row["wall_time_s"] = time.perf_counter() - t0
+    # CPU time of the worker process: the cost of a cell even on a machine shared with others
+    row["cpu_time_s"] = time.process_time() - cpu0
     return row
