@@ -156,7 +156,7 @@ def connect(
         finally:
             client.close()
         return
-    n = workers if workers is not None else len(os.sched_getaffinity(0))
+    n = workers if workers is not None else _usable_cores()
     if n < 1:
         raise ConfigError(f"--workers must be >= 1, got {n}")
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
@@ -176,6 +176,13 @@ def connect(
     ):
         _check_workers(client)
         yield client
+
+
+def _usable_cores() -> int:
+    """Cores this process may run on (its affinity mask where the system has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def _crashed_row(cell: Cell, exc: BaseException) -> dict[str, Any]:
