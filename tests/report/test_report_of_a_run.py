@@ -6,10 +6,13 @@ import json
 import math
 from html.parser import HTMLParser
 
+import numpy as np
 import pytest
 
+from evoctl.record import read_run
 from evoctl.record.export import export_run
 from evoctl.report.build import build_report
+from evoctl.report.html import LONG_TABLE_ROWS
 from evoctl.runtime.run import RunOptions, run_experiment
 from evoctl.runtime.scenario import load_scenario
 
@@ -106,3 +109,52 @@ def test_summary_and_report_agree_on_every_segment(paper_run):
     # the PID moves its voltages: mean |du| is positive somewhere on both axes
     assert max(s["mean_abs_du_pitch"] for s in segs) > 0.0
     assert max(s["mean_abs_du_yaw"] for s in segs) > 0.0
+
+
+ALWAYS = {
+    "fig6_bode.png",
+    "fig7_step.png",
+    "params_timeline.png",
+    "convergence.png",
+    "loop_timing.png",
+}
+SCENARIO_FIGURES = {  # Figure 8 needs disturbances, Figure 9 set-point changes after the start
+    "takeoff": set(),
+    "setpoints": {"fig9_setpoints.png"},
+    "disturbances": {"fig8_disturbance.png"},
+    "plant-change": {"fig9_setpoints.png"},
+}
+
+
+def _check_report(result, expected: set[str]) -> None:
+    from matplotlib.image import imread
+
+    written = {p.name for p in result.files} - {"report.html"}
+    assert written == ALWAYS | expected
+    assert not [w for w in result.warnings if "could not be drawn" in w], result.warnings
+    html = result.html.read_text(encoding="utf-8")
+    assert html.count("data:image/png;base64,") == len(written)
+    # figures come before the tables; the long per-instance table is collapsed
+    assert html.index("<figure") < html.index('id="tables"')
+    n_inst = len(
+        [e for e in read_run(result.out_dir.parent / "run").events if e["kind"] == "instance"]
+    )
+    collapsed = "<details><summary><h2>Tuning time per instance" in html
+    assert collapsed == (n_inst > LONG_TABLE_ROWS)
+    assert "<details open><summary><h2>Tracking per segment" in html
+    for name in written:  # drawn, not blank: a good share of the pixels is not background
+        img = imread(result.out_dir / name)
+        ink = np.mean(np.any(img[..., :3] < 0.9, axis=-1))
+        assert ink > 0.03, (name, ink)
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIO_FIGURES))
+def test_each_builtin_scenario_gets_the_figures_it_has_data_for(name, tmp_path):
+    run_dir = tmp_path / "run"
+    run_experiment(RunOptions(scenario=load_scenario(name), out=run_dir, seed=2))
+    _check_report(build_report(run_dir, tmp_path / "report"), SCENARIO_FIGURES[name])
+
+
+def test_the_paper_scenario_gets_both_tracking_figures(paper_run):
+    _, result = paper_run
+    _check_report(result, {"fig8_disturbance.png", "fig9_setpoints.png"})

@@ -62,7 +62,8 @@ FIGURE_FILES = (
     "convergence.png",
     "loop_timing.png",
 )
-"""The figures a report writes, in page order."""
+"""The figures a report can write, in page order: ``fig8_disturbance.png`` only for a scenario
+with disturbances, ``fig9_setpoints.png`` only for one with set-point changes."""
 
 PAPER_T = {"N Ts": 10.0, "T_M": 20.0, "T_C": 30.0, "T": 60.0}
 """The paper's tuning time per instance (s): N = 1000 samples at Ts = 0.01 s, T_M, T_C."""
@@ -383,39 +384,44 @@ def build_report(
     baseline: ClosedLoopRun | None = None
     if scenario is not None and n >= 2:
         baseline = simulate_baseline(scenario, p0, Ts, n)
-    dist_times = (
-        [e.t for e in scenario.events if isinstance(e, DisturbanceEvent) and e.t <= t_end]
-        if scenario
-        else []
-    )
-    set_times = (
-        [e.t for e in scenario.events if isinstance(e, SetEvent) and 0.0 < e.t <= t_end]
-        if scenario
-        else []
-    )
+    events_in_run = [e for e in scenario.events if e.t <= t_end] if scenario else []
+    pushes = [
+        figures.Push(e.t, e.axis, e.torque, e.duration)
+        for e in events_in_run
+        if isinstance(e, DisturbanceEvent)
+    ]
+    set_times = [e.t for e in events_in_run if isinstance(e, SetEvent) and e.t > 0.0]
+    plant_times = [e.t for e in events_in_run if isinstance(e, PlantEvent)]
+    base_angles = None if baseline is None else (baseline.t, baseline.measured)
 
-    def tracking(times: list[float], before: float, after: float, kind: str) -> Figure:
-        if n < 2:
-            raise ValueError("no samples")
-        t0, t1 = (
-            (max(0.0, times[0] - before), min(t_end, times[-1] + after)) if times else (0.0, t_end)
+    # Figure 8 only for a scenario with disturbances, Figure 9 only for one with set-point changes.
+    if pushes and n >= 2:
+        add(
+            "fig8_disturbance.png",
+            "Each disturbance on its own axes: the pushed axis from 2 s before to 6 s after the "
+            "push (shaded), the evolved PID in blue, Quanser's LQR+I on the same scenario in "
+            "green; a plant change inside a panel is marked.",
+            lambda: figures.disturbance_figure(
+                t, angles, refs, pushes, baseline=base_angles, plant_changes=plant_times
+            ),
         )
+    if set_times and n >= 2:
+        t0, t1 = max(0.0, set_times[0] - 2.0), min(t_end, set_times[-1] + 7.0)
         sel = _window(t, t0, t1)
-        b = None if baseline is None else (baseline.t[sel], baseline.measured[sel])
-        f = figures.disturbance_figure if kind == "d" else figures.setpoint_figure
-        return f(t[sel], angles[sel], refs[sel], times, baseline=b)
-
-    add(
-        "fig8_disturbance.png",
-        "Pitch and yaw with their set points during the disturbance segment, disturbance "
-        "starts marked, LQR+I baseline on the same scenario in green.",
-        lambda: tracking(dist_times, 2.0, 6.0, "d"),
-    )
-    add(
-        "fig9_setpoints.png",
-        "Tracking of changing set points, pitch and yaw, with the LQR+I baseline.",
-        lambda: tracking(set_times, 2.0, 7.0, "s"),
-    )
+        base_sel = None if baseline is None else (baseline.t[sel], baseline.measured[sel])
+        add(
+            "fig9_setpoints.png",
+            "Tracking of changing set points, pitch and yaw, with the LQR+I baseline; set-point "
+            "changes (red) and plant changes (brown) marked.",
+            lambda: figures.setpoint_figure(
+                t[sel],
+                angles[sel],
+                refs[sel],
+                set_times,
+                baseline=base_sel,
+                plant_changes=plant_times,
+            ),
+        )
 
     # Parameters and gains over time.
     def timeline() -> Figure:
@@ -457,6 +463,7 @@ def build_report(
             candidates=[c[1] for c in cand_ok if c[1] is not None],
             true_times=np.array([*tt, max(t_end, tt[-1])]) if simulated else None,
             true_models=[*true_ms, true_ms[-1]] if simulated else [],
+            plant_changes=plant_times,
         )
 
     add(
@@ -475,8 +482,12 @@ def build_report(
     ]
     add(
         "convergence.png",
-        "GA best (solid) and mean (dashed) per generation of every instance, both loops.",
-        lambda: figures.convergence_figure(histories),
+        "GA convergence of both loops: best (solid) and mean (dashed) per generation of the "
+        "first, a middle and the last instance; below, the best per generation of every "
+        "instance at its end time as a colour map (plant changes marked).",
+        lambda: figures.convergence_figure(
+            histories, [float(e["t"]) for e in inst], plant_changes=plant_times
+        ),
     )
     fast = config.get("mode") == "fast"
     overruns = int(np.sum(s["overrun"])) if n else 0
@@ -484,8 +495,10 @@ def build_report(
     t_c = np.array([float(e.get("details", {}).get("T_C", np.nan)) for e in inst])
     add(
         "loop_timing.png",
-        "Loop period histogram with overruns (fast mode: simulated clock, so the compute time "
-        "charged per instance instead), and T_M, T_C per instance.",
+        "Loop timing. Left: the loop periods on the wall clock (real time), or in fast mode "
+        "T_M + T_C per instance against one sample period, within which an outcome acts at the "
+        "next sample. Right: T_M and T_C of every instance over time, against Ts and the "
+        "paper's 20 s and 30 s.",
         lambda: figures.loop_timing_figure(
             None if fast or n < 2 else np.diff(t),
             Ts,
@@ -493,15 +506,17 @@ def build_report(
             instance_times=np.array([float(e["t"]) for e in inst]),
             T_M=t_m,
             T_C=t_c,
+            paper_T_M=PAPER_T["T_M"],
+            paper_T_C=PAPER_T["T_C"],
             note=f"Loop timing ({'fast mode, simulated clock' if fast else 'wall clock'})",
         ),
     )
 
     tables = [
-        _timing_table(inst, config, Ts),
         _tracking_table(_segments(run, scenario, t_end, Ts), t, angles, refs, volts, baseline),
-        _params_table(p0, scenario),
         _budget_table(config),
+        _params_table(p0, scenario),
+        _timing_table(inst, config, Ts),
     ]
     facts = _facts(run, scenario, p0, n, t_end)
     page = render_report(

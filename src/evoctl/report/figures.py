@@ -19,7 +19,6 @@ from typing import Any, BinaryIO, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -30,6 +29,7 @@ __all__ = [
     "CHANNELS",
     "GAIN_NAMES",
     "InstanceHistory",
+    "Push",
     "bode_figure",
     "convergence_figure",
     "disturbance_figure",
@@ -185,44 +185,39 @@ def step_figure(
     return fig
 
 
-def _tracking_figure(
-    t: FloatArray,
-    angles: FloatArray,
-    refs: FloatArray,
-    marks: Sequence[float],
-    mark_label: str,
-    baseline: tuple[FloatArray, FloatArray] | None,
-    title: str,
-) -> Figure:
-    fig = Figure(figsize=(12, 7), dpi=_DPI, layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True)
-    for k, name in enumerate(("pitch", "yaw")):
-        ax = axes[k]
-        ax.plot(t, _deg(refs[:, k]), color="k", lw=1.0, ls="--", label=f"{name} set point")
-        ax.plot(t, _deg(angles[:, k]), color="tab:blue", lw=1.6, label=f"{name}, evolved PID")
-        if baseline is not None:
-            tb, yb = baseline
-            ax.plot(tb, _deg(yb[:, k]), color="tab:green", lw=1.0, alpha=0.8, label="LQR+I")
-        _mark(ax, marks, "tab:red", mark_label)
-        ax.set_ylabel(f"{name} (deg)")
-        ax.set_title(f"({'ab'[k]}) {name}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[1].set_xlabel("time (s)")
-    fig.suptitle(title)
-    return fig
+def _mark_plant_changes(ax: Any, times: Sequence[float], lo: float, hi: float) -> None:
+    """Mark the plant changes that fall inside ``[lo, hi]`` (s) on ``ax``."""
+    inside = [t for t in times if lo <= t <= hi]
+    for i, t in enumerate(inside):
+        ax.axvline(t, color="tab:brown", lw=1.4, ls="-.", label="plant change" if i == 0 else None)
+
+
+class Push(NamedTuple):
+    """A disturbance of the scenario, for :func:`disturbance_figure`."""
+
+    t: float
+    """Start (s)."""
+    axis: str
+    """``"pitch"`` or ``"yaw"``."""
+    torque: float
+    """Torque (N m)."""
+    duration: float
+    """Length (s)."""
 
 
 def disturbance_figure(
     t: FloatArray,
     angles: FloatArray,
     refs: FloatArray,
-    disturbance_times: Sequence[float],
+    pushes: Sequence[Push],
     *,
     baseline: tuple[FloatArray, FloatArray] | None = None,
+    plant_changes: Sequence[float] = (),
+    before: float = 2.0,
+    after: float = 6.0,
     title: str = "",
 ) -> Figure:
-    """Pitch and yaw with their set points during the disturbance segment (paper's Figure 8).
+    """Each disturbance on its own axes: the pushed axis around it, PID and LQR+I (Figure 8).
 
     Parameters
     ----------
@@ -232,25 +227,54 @@ def disturbance_figure(
         Measured ``[pitch, yaw]`` (rad).
     refs : ndarray, shape (n, 2)
         ``[pitch_ref, yaw_ref]`` (rad).
-    disturbance_times : sequence of float
-        Start times of the disturbances (s), marked by vertical lines.
+    pushes : sequence of Push
+        The disturbances, one panel each; the push is shaded.
     baseline : tuple (t_b, angles_b), optional
         The LQR+I baseline on the same scenario: times (s) and ``[pitch, yaw]`` (rad).
+    plant_changes : sequence of float
+        Times of plant changes (s), marked where they fall inside a panel.
+    before, after : float
+        Span shown before and after each push's start (s).
     title : str, optional
 
     Returns
     -------
     Figure
+
+    Raises
+    ------
+    ValueError
+        Without pushes or samples.
     """
-    return _tracking_figure(
-        t,
-        angles,
-        refs,
-        disturbance_times,
-        "disturbance",
-        baseline,
-        title or "Evolved controller under external disturbances",
-    )
+    if not pushes or t.size < 2:
+        raise ValueError("no disturbance within the run")
+    ncols = min(4, len(pushes))
+    nrows = -(-len(pushes) // ncols)
+    fig = Figure(figsize=(3.6 * ncols + 1.0, 3.2 * nrows + 0.8), dpi=_DPI, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    for ax, push in zip(axes, pushes, strict=False):
+        k = 0 if push.axis == "pitch" else 1
+        lo, hi = push.t - before, push.t + after
+        sel = (t >= lo) & (t <= hi)
+        ax.plot(t[sel] - push.t, _deg(refs[sel, k]), color="k", lw=1.0, ls="--", label="set point")
+        ax.plot(
+            t[sel] - push.t, _deg(angles[sel, k]), color="tab:blue", lw=1.6, label="evolved PID"
+        )
+        if baseline is not None:
+            tb, yb = baseline
+            sb = (tb >= lo) & (tb <= hi)
+            ax.plot(tb[sb] - push.t, _deg(yb[sb, k]), color="tab:green", lw=1.2, label="LQR+I")
+        ax.axvspan(0.0, push.duration, color="tab:red", alpha=0.15, label="push")
+        _mark_plant_changes(ax, [x - push.t for x in plant_changes], -before, after)
+        ax.set_title(f"{push.axis} {push.torque:+g} N m at {push.t:g} s", fontsize=10)
+        ax.set_xlabel("time from the push (s)")
+        ax.set_ylabel(f"{push.axis} (deg)")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[len(pushes) :]:
+        ax.set_axis_off()
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(title or "Disturbance rejection: each push, evolved PID against LQR+I")
+    return fig
 
 
 def setpoint_figure(
@@ -260,22 +284,51 @@ def setpoint_figure(
     set_times: Sequence[float],
     *,
     baseline: tuple[FloatArray, FloatArray] | None = None,
+    plant_changes: Sequence[float] = (),
     title: str = "",
 ) -> Figure:
     """Tracking of changing set points, pitch and yaw (paper's Figure 9).
 
-    Parameters are those of :func:`disturbance_figure`, with the set-point change times
-    ``set_times`` (s) marked.
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Time (s).
+    angles : ndarray, shape (n, 2)
+        Measured ``[pitch, yaw]`` (rad).
+    refs : ndarray, shape (n, 2)
+        ``[pitch_ref, yaw_ref]`` (rad).
+    set_times : sequence of float
+        Times of the set-point changes (s), marked.
+    baseline : tuple (t_b, angles_b), optional
+        The LQR+I baseline on the same scenario: times (s) and ``[pitch, yaw]`` (rad).
+    plant_changes : sequence of float
+        Times of plant changes (s), marked where they fall inside the plot.
+    title : str, optional
+
+    Returns
+    -------
+    Figure
     """
-    return _tracking_figure(
-        t,
-        angles,
-        refs,
-        set_times,
-        "set-point change",
-        baseline,
-        title or "Evolved controller tracking changing set points",
-    )
+    if not len(set_times) or t.size < 2:
+        raise ValueError("no set-point change within the run")
+    fig = Figure(figsize=(12, 7), dpi=_DPI, layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
+    for k, name in enumerate(("pitch", "yaw")):
+        ax = axes[k]
+        ax.plot(t, _deg(refs[:, k]), color="k", lw=1.0, ls="--", label=f"{name} set point")
+        ax.plot(t, _deg(angles[:, k]), color="tab:blue", lw=1.6, label=f"{name}, evolved PID")
+        if baseline is not None:
+            tb, yb = baseline
+            ax.plot(tb, _deg(yb[:, k]), color="tab:green", lw=1.0, alpha=0.8, label="LQR+I")
+        _mark(ax, set_times, "tab:red", "set-point change")
+        _mark_plant_changes(ax, plant_changes, float(t[0]), float(t[-1]))
+        ax.set_ylabel(f"{name} (deg)")
+        ax.set_title(f"({'ab'[k]}) {name}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[1].set_xlabel("time (s)")
+    fig.suptitle(title or "Evolved controller tracking changing set points")
+    return fig
 
 
 def params_timeline_figure(
@@ -291,6 +344,7 @@ def params_timeline_figure(
     candidates: Sequence[LinearModel] = (),
     true_times: FloatArray | None = None,
     true_models: Sequence[LinearModel] = (),
+    plant_changes: Sequence[float] = (),
 ) -> Figure:
     """Model parameters k11..a_y and the PID gains over time, replacements and retunes marked.
 
@@ -310,6 +364,8 @@ def params_timeline_figure(
         The best model of every instance (markers).
     true_times, true_models : optional
         The plant's true linearisation over time (a dashed line).
+    plant_changes : sequence of float
+        Times of plant changes (s), marked on every panel.
 
     Returns
     -------
@@ -345,6 +401,7 @@ def params_timeline_figure(
                 label="plant (true)",
             )
         _mark(ax, replacement_times, "tab:purple")
+        _mark_plant_changes(ax, plant_changes, 0.0, end_time)
         ax.set_ylabel(f"{name} ({units[k]})")
         ax.grid(True, alpha=0.3)
     axes.flat[0].legend(fontsize=7, loc="best")
@@ -359,12 +416,14 @@ def params_timeline_figure(
             else:
                 ax.text(0.5, 0.5, "no gains recorded", ha="center", transform=ax.transAxes)
             _mark(ax, retune_times, "tab:olive")
+            _mark_plant_changes(ax, plant_changes, 0.0, end_time)
             ax.set_ylabel(f"{axis_name} {gname} ({gain_units[gname]})")
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(
-        "Model parameters and gains over time (purple: model replaced, olive: gains applied)"
+        "Model parameters and gains over time (purple: model replaced, olive: gains applied, "
+        "brown: plant changed)"
     )
     return fig
 
@@ -380,55 +439,106 @@ class InstanceHistory(NamedTuple):
     """Control-tuning loop ``{"best": [...], "mean": [...]}`` per generation, or None."""
 
 
-def convergence_figure(histories: Sequence[InstanceHistory]) -> Figure:
-    """GA best and mean fitness per generation of every instance, both loops.
+def _best_matrix(
+    histories: Sequence[InstanceHistory], key: str
+) -> tuple[list[int], FloatArray] | None:
+    """Best fitness per generation (rows) of the instances that ran loop ``key`` (columns)."""
+    cols = [
+        (k, np.asarray(getattr(h, key)["best"], dtype=float))
+        for k, h in enumerate(histories)
+        if getattr(h, key) and getattr(h, key).get("best")
+    ]
+    if not cols:
+        return None
+    n_gen = max(c.shape[0] for _, c in cols)
+    out = np.full((n_gen, len(cols)), np.nan)
+    for j, (_, c) in enumerate(cols):
+        out[: c.shape[0], j] = c
+    return [k for k, _ in cols], out
+
+
+def convergence_figure(
+    histories: Sequence[InstanceHistory],
+    times: Sequence[float] | None = None,
+    *,
+    plant_changes: Sequence[float] = (),
+) -> Figure:
+    """GA convergence of both loops: three instances in full, and every instance as a colour map.
 
     Parameters
     ----------
     histories : sequence of InstanceHistory
+        In time order.
+    times : sequence of float, optional
+        End time (s) of each instance; instance order by default.
+    plant_changes : sequence of float
+        Times of plant changes (s), marked on the colour maps.
 
     Returns
     -------
     Figure
-        Left: identification (criterion, lower is better); right: tuning (ITAE).
+        Columns: identification (eq. 5 criterion, lower is better), tuning (ITAE, log scale).
+        Top: best and mean per generation of the first, a middle and the last instance.
+        Bottom: best per generation (rows) of every instance (columns, at its time), coloured.
     """
-    fig = Figure(figsize=(12, 5), dpi=_DPI, layout="constrained")
-    axes = fig.subplots(1, 2)
-    n = max(1, len(histories))
-    cmap = colormaps["viridis"]
-    for ax, key, name in (
-        (axes[0], "ident", "identification loop: criterion"),
-        (axes[1], "tune", "control-tuning loop: ITAE"),
+    from matplotlib.colors import LogNorm
+
+    fig = Figure(figsize=(13, 8), dpi=_DPI, layout="constrained")
+    axes = fig.subplots(2, 2)
+    x_all = np.asarray(
+        times if times is not None else np.arange(len(histories)), dtype=float
+    ).reshape(-1)
+    for col, key, name in (
+        (0, "ident", "identification loop: criterion (eq. 5)"),
+        (1, "tune", "control-tuning loop: ITAE (eq. 9)"),
     ):
-        drawn = False
-        for k, h in enumerate(histories):
-            hist = getattr(h, key)
-            if not hist or not hist.get("best"):
-                continue
-            color = cmap(k / max(1, n - 1))
-            best = np.asarray(hist["best"], dtype=float)
-            gens = np.arange(best.shape[0])
-            ax.plot(gens, best, color=color, lw=1.5, label="best" if not drawn else None)
+        top, bottom = axes[0, col], axes[1, col]
+        found = _best_matrix(histories, key)
+        if found is None:
+            for ax in (top, bottom):
+                ax.text(0.5, 0.5, "no GA history recorded", ha="center", transform=ax.transAxes)
+            top.set_title(name)
+            continue
+        idx, best = found
+        picks = sorted({idx[0], idx[len(idx) // 2], idx[-1]})
+        for k, color in zip(picks, ("tab:blue", "tab:orange", "tab:green"), strict=False):
+            hist = getattr(histories[k], key)
+            label = f"instance {histories[k].instance} (t = {x_all[k]:.1f} s)"
+            b = np.asarray(hist["best"], dtype=float)
+            top.plot(np.arange(b.size), b, color=color, lw=1.6, label=label + ", best")
             if hist.get("mean"):
-                mean = np.asarray(hist["mean"], dtype=float)
-                ax.plot(
-                    np.arange(mean.shape[0]),
-                    mean,
-                    color=color,
-                    lw=0.8,
-                    ls="--",
-                    label="mean" if not drawn else None,
-                )
-            drawn = True
-        if not drawn:
-            ax.text(0.5, 0.5, "no GA history recorded", ha="center", transform=ax.transAxes)
-        ax.set_title(name)
-        ax.set_xlabel("generation")
-        ax.set_ylabel("fitness (criterion)" if key == "ident" else "ITAE (rad s$^2$)")
-        ax.grid(True, alpha=0.3)
-        if drawn:
-            ax.legend(fontsize=8, title=f"{len(histories)} instances (colour: index)")
-    fig.suptitle("GA convergence per instance")
+                m = np.asarray(hist["mean"], dtype=float)
+                top.plot(np.arange(m.size), m, color=color, lw=0.9, ls="--", label="mean")
+        if key == "tune":
+            top.set_yscale("log")
+        top.set_title(name)
+        top.set_xlabel("generation")
+        top.set_ylabel("fitness")
+        top.grid(True, alpha=0.3)
+        top.legend(fontsize=7, loc="best")
+        x = x_all[idx]
+        edges = np.concatenate(
+            [
+                [x[0] - 0.5 * (x[1] - x[0]) if x.size > 1 else x[0] - 0.5],
+                0.5 * (x[1:] + x[:-1]),
+                [x[-1] + 0.5 * (x[-1] - x[-2]) if x.size > 1 else x[-1] + 0.5],
+            ]
+        )
+        finite = best[np.isfinite(best)]
+        norm = None
+        if key == "tune" and finite.size and np.all(finite > 0):
+            norm = LogNorm(vmin=float(finite.min()), vmax=float(finite.max()))
+        mesh = bottom.pcolormesh(
+            edges, np.arange(best.shape[0] + 1) - 0.5, best, cmap="viridis_r", norm=norm
+        )
+        fig.colorbar(mesh, ax=bottom, label="best fitness (darker is better)")
+        _mark_plant_changes(bottom, plant_changes, float(edges[0]), float(edges[-1]))
+        bottom.set_xlabel("instance end time (s)" if times is not None else "instance")
+        bottom.set_ylabel("generation")
+        bottom.set_title(f"best per generation, {len(idx)} instances")
+        if any(edges[0] <= x <= edges[-1] for x in plant_changes):
+            bottom.legend(fontsize=7, loc="upper right")
+    fig.suptitle("GA convergence")
     return fig
 
 
@@ -440,9 +550,11 @@ def loop_timing_figure(
     instance_times: FloatArray | None = None,
     T_M: FloatArray | None = None,
     T_C: FloatArray | None = None,
+    paper_T_M: float = 20.0,
+    paper_T_C: float = 30.0,
     note: str = "",
 ) -> Figure:
-    """Loop period histogram with overruns, or the charged compute time in fast mode.
+    """Loop timing: the periods (real time) or the compute per instance (fast mode), and T_M, T_C.
 
     Parameters
     ----------
@@ -454,16 +566,23 @@ def loop_timing_figure(
     overruns : int
         Cycles missed in the run.
     instance_times, T_M, T_C : ndarray, shape (k,), optional
-        End time (s) and charged compute times (s) of each instance, drawn as bars.
+        End time (s) and compute times (s) of each instance.
+    paper_T_M, paper_T_C : float
+        The paper's times per instance (s), marked for comparison.
     note : str, optional
         A line of text written on the figure.
 
     Returns
     -------
     Figure
+        Right: T_M and T_C of each instance over time (log scale) against one sample period
+        (the budget within which an outcome acts at the next sample) and the paper's times.
+        Left, real time: histogram of the loop periods; fast mode: histogram of
+        ``T_M + T_C`` per instance against ``Ts``.
     """
     fig = Figure(figsize=(12, 4.5), dpi=_DPI, layout="constrained")
     axes = fig.subplots(1, 2)
+    have = instance_times is not None and T_M is not None and T_C is not None and T_M.size > 0
     ax = axes[0]
     if periods is not None and periods.size:
         ax.hist(periods * 1e3, bins=60, color="tab:blue", log=True)
@@ -471,32 +590,38 @@ def loop_timing_figure(
         ax.set_xlabel("period (ms)")
         ax.set_ylabel("samples")
         ax.legend(fontsize=8)
-        ax.set_title(f"loop period, {overruns} overruns")
-    else:
-        ax.text(
-            0.5,
-            0.5,
-            "fast mode: simulated clock,\nno wall-clock loop periods"
-            f"\n({overruns} overruns recorded)",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-        )
-        ax.set_xlabel("period (ms)")
-        ax.set_ylabel("samples")
-        ax.set_title("loop period")
-    ax = axes[1]
-    if instance_times is not None and T_M is not None and T_C is not None and T_M.size:
-        idx = np.arange(T_M.shape[0])
-        ax.bar(idx - 0.2, T_M * 1e3, width=0.4, label="T_M (identification)")
-        ax.bar(idx + 0.2, T_C * 1e3, width=0.4, label="T_C (tuning)")
-        ax.set_xlabel("instance")
+        ax.set_title(f"loop period (wall clock), {overruns} overruns")
+    elif have:
+        assert T_M is not None and T_C is not None
+        total = (np.nan_to_num(T_M) + np.nan_to_num(T_C)) * 1e3
+        over = int(np.count_nonzero(total > Ts * 1e3))
+        ax.hist(total, bins=40, color="tab:blue")
+        ax.axvline(Ts * 1e3, color="k", ls="--", lw=1, label=f"budget: Ts = {Ts * 1e3:g} ms")
+        ax.set_xlabel("T_M + T_C per instance (ms)")
+        ax.set_ylabel("instances")
         ax.legend(fontsize=8)
+        ax.set_title(f"compute per instance (simulated clock): {over} of {total.size} over Ts")
+    else:
+        ax.text(0.5, 0.5, "no loop periods and no instances", ha="center", transform=ax.transAxes)
+        ax.set_title("loop timing")
+    ax = axes[1]
+    if have:
+        assert instance_times is not None and T_M is not None and T_C is not None
+        ax.semilogy(instance_times, T_M, ".", color="tab:orange", label="T_M (identification)")
+        tuned = T_C > 0
+        ax.semilogy(instance_times[tuned], T_C[tuned], ".", color="tab:green", label="T_C (tuning)")
+        ax.axhline(Ts, color="k", ls="--", lw=1, label=f"one period Ts = {Ts:g} s")
+        ax.axhline(
+            paper_T_M, color="tab:orange", ls=":", lw=1, label=f"paper T_M = {paper_T_M:g} s"
+        )
+        ax.axhline(paper_T_C, color="tab:green", ls=":", lw=1, label=f"paper T_C = {paper_T_C:g} s")
+        ax.set_xlabel("instance end time (s)")
+        ax.legend(fontsize=7, loc="center right")
     else:
         ax.text(0.5, 0.5, "no instance ended", ha="center", transform=ax.transAxes)
-        ax.set_xlabel("instance")
-    ax.set_ylabel("charged compute time (ms)")
-    ax.set_title("compute time per instance (paper: T_M = 20 s, T_C = 30 s)")
-    ax.grid(True, alpha=0.3)
+        ax.set_xlabel("instance end time (s)")
+    ax.set_ylabel("compute time (s)")
+    ax.set_title("T_M and T_C per instance")
+    ax.grid(True, alpha=0.3, which="both")
     fig.suptitle(note or "Loop timing")
     return fig

@@ -53,6 +53,7 @@ th { background: #eee; } td:first-child, th:first-child { text-align: left; }
 figure { margin: 1em 0 2em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; }
 .warn { background: #fff3cd; border: 1px solid #e0b000; padding: 0.6em 1em; }
+summary { cursor: pointer; } summary h2 { display: inline; }
 .note { font-size: 0.85em; color: #555; } code { background: #f4f4f4; padding: 0 0.2em; }
 """
 
@@ -61,13 +62,22 @@ def _e(text: object) -> str:
     return html.escape(str(text), quote=True)
 
 
+LONG_TABLE_ROWS = 20
+"""Tables with more rows than this are shown collapsed (``<details>`` without ``open``)."""
+
+
 def _table(t: Table) -> str:
     head = "".join(f"<th>{_e(h)}</th>" for h in t.header)
     body = "\n".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in t.rows)
     if not t.rows:
         body = f'<tr><td colspan="{len(t.header)}">(none)</td></tr>'
     note = f'<p class="note">{_e(t.note)}</p>' if t.note else ""
-    return f"<h2>{_e(t.title)}</h2>\n<table>\n<tr>{head}</tr>\n{body}\n</table>\n{note}"
+    is_open = "" if len(t.rows) > LONG_TABLE_ROWS else " open"
+    rows = f" ({len(t.rows)} rows)" if len(t.rows) > LONG_TABLE_ROWS else ""
+    return (
+        f"<details{is_open}><summary><h2>{_e(t.title)}{rows}</h2></summary>\n"
+        f"<table>\n<tr>{head}</tr>\n{body}\n</table>\n{note}</details>"
+    )
 
 
 def _figure(f: FigureEntry) -> str:
@@ -95,12 +105,14 @@ def render_report(
     title : str
         Page title.
     facts : sequence of (name, value)
-        What ran (scenario, seed, version, mode, ...), shown first.
+        What ran (scenario, seed, version, mode, ...), shown last, after the tables.
     warnings : sequence of str
         Shown in a box at the top (e.g. the run was cut short).
     figures : sequence of FigureEntry
         Embedded as data URIs, linked to their files.
     tables : sequence of Table
+        After the figures, each in a ``<details>`` element, collapsed when it has more than
+        :data:`LONG_TABLE_ROWS` rows.
 
     Returns
     -------
@@ -117,13 +129,14 @@ def render_report(
     if warnings:
         items = "".join(f"<li>{_e(w)}</li>" for w in warnings)
         parts.append(f'<div class="warn"><b>Warnings</b><ul>{items}</ul></div>')
-    rows = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in facts)
-    parts.append(f"<h2>Run</h2><table>{rows}</table>")
     parts.append("<h2>Contents</h2><ul>")
     parts.extend(f'<li><a href="#{_e(f.file_name)}">{_e(f.file_name)}</a></li>' for f in figures)
-    parts.append("</ul>")
-    parts.extend(_table(t) for t in tables)
+    parts.append('<li><a href="#tables">tables</a></li></ul>')
     parts.append("<h2>Figures</h2>")
     parts.extend(_figure(f) for f in figures)
+    parts.append('<h2 id="tables">Tables</h2>')
+    parts.extend(_table(t) for t in tables)
+    rows = "".join(f"<tr><th>{_e(k)}</th><td>{_e(v)}</td></tr>" for k, v in facts)
+    parts.append(f"<details open><summary><h2>Run</h2></summary><table>{rows}</table></details>")
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
