@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from evoctl import schema
+from evoctl import datafile, schema
 from evoctl.record import rundir
 from evoctl.runtime import window
 
@@ -30,15 +30,8 @@ def test_window_rows_are_taken_from_sample_rows_by_name():
     w = row[schema.WINDOW_FROM_SAMPLE]
     for i, name in enumerate(schema.WINDOW_COLUMNS):
         assert w[i] == row[schema.COLUMN_INDEX[name]]
-    assert schema.WINDOW_COLUMNS == (
-        "t",
-        "v_pitch",
-        "v_yaw",
-        "pitch",
-        "yaw",
-        "pitch_ref",
-        "yaw_ref",
-    )
+    # a window row holds the columns of a data file, in the data file's order
+    assert schema.WINDOW_COLUMNS == datafile.COLUMNS
 
 
 def test_one_definition_shared_by_the_writer_and_the_window():

@@ -11,20 +11,12 @@ import pytest
 
 from evoctl.record import read_run
 from evoctl.record.export import export_run
-from evoctl.report.build import build_report
+from evoctl.report.build import FIGURE_FILES, build_report
 from evoctl.report.html import LONG_TABLE_ROWS
 from evoctl.runtime.run import RunOptions, run_experiment
 from evoctl.runtime.scenario import load_scenario
 
-FIGURES = (
-    "fig6_bode.png",
-    "fig7_step.png",
-    "fig8_disturbance.png",
-    "fig9_setpoints.png",
-    "params_timeline.png",
-    "convergence.png",
-    "loop_timing.png",
-)
+FIGURES = FIGURE_FILES  # the paper scenario has disturbances and set points: every figure
 
 pytestmark = pytest.mark.slow
 

@@ -289,25 +289,14 @@ def setpoint_figure(
 ) -> Figure:
     """Tracking of changing set points, pitch and yaw (paper's Figure 9).
 
-    Parameters
-    ----------
-    t : ndarray, shape (n,)
-        Time (s).
-    angles : ndarray, shape (n, 2)
-        Measured ``[pitch, yaw]`` (rad).
-    refs : ndarray, shape (n, 2)
-        ``[pitch_ref, yaw_ref]`` (rad).
-    set_times : sequence of float
-        Times of the set-point changes (s), marked.
-    baseline : tuple (t_b, angles_b), optional
-        The LQR+I baseline on the same scenario: times (s) and ``[pitch, yaw]`` (rad).
-    plant_changes : sequence of float
-        Times of plant changes (s), marked where they fall inside the plot.
-    title : str, optional
+    ``t``, ``angles``, ``refs``, ``baseline``, ``plant_changes`` and ``title`` are those of
+    :func:`disturbance_figure`, on one time axis for the whole stretch; the set-point change
+    times ``set_times`` (s) are marked.
 
-    Returns
-    -------
-    Figure
+    Raises
+    ------
+    ValueError
+        Without set-point changes or samples.
     """
     if not len(set_times) or t.size < 2:
         raise ValueError("no set-point change within the run")
