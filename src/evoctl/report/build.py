@@ -63,8 +63,8 @@ FIGURE_FILES = (
     "convergence.png",
     "loop_timing.png",
 )
-"""The figures a report can write, in page order: fig8 only when the scenario has disturbances,
-fig9 only when it changes set points."""
+"""The figures a report can write, in page order: ``fig8_disturbance.png`` only for a scenario
+with disturbances, ``fig9_setpoints.png`` only for one with set-point changes."""
 
 PAPER_T = {"N Ts": 10.0, "T_M": 20.0, "T_C": 30.0, "T": 60.0}
 """The paper's tuning time per instance (s): N = 1000 samples at Ts = 0.01 s, T_M, T_C."""
@@ -385,42 +385,36 @@ def build_report(
     baseline: ClosedLoopRun | None = None
     if scenario is not None and n >= 2:
         baseline = simulate_baseline(scenario, p0, Ts, n)
-    disturbances = (
-        [
-            (e.t, f"{e.axis} {e.torque:+g} N m for {e.duration:g} s")
-            for e in scenario.events
-            if isinstance(e, DisturbanceEvent) and e.t <= t_end
-        ]
-        if scenario
-        else []
-    )
-    set_times = (
-        [e.t for e in scenario.events if isinstance(e, SetEvent) and 0.0 < e.t <= t_end]
-        if scenario
-        else []
-    )
-    plant_times = [e.t for e in scenario.events if isinstance(e, PlantEvent)] if scenario else []
-    base_angles = None if baseline is None else baseline.measured
+    events_in_run = [e for e in scenario.events if e.t <= t_end] if scenario else []
+    pushes = [
+        figures.Push(e.t, e.axis, e.torque, e.duration)
+        for e in events_in_run
+        if isinstance(e, DisturbanceEvent)
+    ]
+    set_times = [e.t for e in events_in_run if isinstance(e, SetEvent) and e.t > 0.0]
+    plant_times = [e.t for e in events_in_run if isinstance(e, PlantEvent)]
+    base_angles = None if baseline is None else (baseline.t, baseline.measured)
 
-    # Figure 8 and 9 answer one question each, and exist only when the scenario asks it.
-    if disturbances and n >= 2:
+    # Figure 8 only for a scenario with disturbances, Figure 9 only for one with set-point changes.
+    if pushes and n >= 2:
         add(
             "fig8_disturbance.png",
-            "Each disturbance on its own axes, from 1 s before to 5 s after its start, pitch "
-            "(top) and yaw (bottom), with the LQR+I baseline on the same scenario (green) and "
-            "any plant change marked (purple).",
+            "Each disturbance on its own axes: the pushed axis from 2 s before to 6 s after the "
+            "push (shaded), the evolved PID in blue, Quanser's LQR+I on the same scenario in "
+            "green; a plant change inside a panel is marked.",
             lambda: figures.disturbance_figure(
-                t, angles, refs, disturbances, baseline=base_angles, plant_changes=plant_times
+                t, angles, refs, pushes, baseline=base_angles, plant_changes=plant_times
             ),
         )
     if set_times and n >= 2:
+        base_all = None if baseline is None else (baseline.t, baseline.measured)
         add(
             "fig9_setpoints.png",
             "Tracking of changing set points, pitch and yaw, each sequence of changes in a "
-            "column of its own, with the LQR+I baseline (green); set-point changes red, plant "
-            "changes purple.",
+            "column of its own, with the LQR+I baseline; set-point changes (red) and plant "
+            "changes (brown) marked.",
             lambda: figures.setpoint_figure(
-                t, angles, refs, set_times, baseline=base_angles, plant_changes=plant_times
+                t, angles, refs, set_times, baseline=base_all, plant_changes=plant_times
             ),
         )
 
@@ -464,6 +458,7 @@ def build_report(
             candidates=[c[1] for c in cand_ok if c[1] is not None],
             true_times=np.array([*tt, max(t_end, tt[-1])]) if simulated else None,
             true_models=[*true_ms, true_ms[-1]] if simulated else [],
+            plant_changes=plant_times,
         )
 
     add(
@@ -480,50 +475,43 @@ def build_report(
         )
         for k, e in enumerate(inst)
     ]
-    if not inst:
-        notes.append("no optimisation instance ended in this run: no convergence figure")
-    if inst:
-        add(
-            "convergence.png",
-            "Top: the best fitness each optimisation instance ended with, over the run (colour: "
-            "time). Bottom: best (solid) and mean (dashed) per generation of the first, a middle "
-            "and the last instance of each loop.",
-            lambda: figures.convergence_figure(histories, [float(e["t"]) for e in inst]),
-        )
+    add(
+        "convergence.png",
+        "GA convergence of both loops: best (solid) and mean (dashed) per generation of the "
+        "first, a middle and the last instance; below, the best per generation of every "
+        "instance at its end time as a colour map (plant changes marked).",
+        lambda: figures.convergence_figure(
+            histories, [float(e["t"]) for e in inst], plant_changes=plant_times
+        ),
+    )
     fast = config.get("mode") == "fast"
-    loop_stats = None if fast else ((run.summary or {}).get("loop", {}) or {}).get("details")
     overruns = int(np.sum(s["overrun"])) if n else 0
     t_m = np.array([float(e.get("details", {}).get("T_M", np.nan)) for e in inst])
     t_c = np.array([float(e.get("details", {}).get("T_C", np.nan)) for e in inst])
-    budget = config.get("compute_latency", Ts if fast else None)
-    if inst or loop_stats:  # a fast run without instances has no timing to show
-        add(
-            "loop_timing.png",
-            (
-                "Measured compute time of each instance (T_M identification, T_C tuning) against "
-                "the latency charged to simulated time (fast mode: the loop period is Ts by "
-                "construction)."
-                if fast
-                else "Release jitter and the read, compute and write phases of the loop "
-                "(median, p99, max; wall clock), and the measured compute time of each instance."
-            ),
-            lambda: figures.loop_timing_figure(
-                Ts=Ts,
-                overruns=overruns,
-                loop_stats=loop_stats,
-                instance_times=np.array([float(e["t"]) for e in inst]),
-                T_M=t_m,
-                T_C=t_c,
-                budget=None if budget is None else float(budget),
-                note=f"Loop timing ({'fast mode, simulated clock' if fast else 'wall clock'})",
-            ),
-        )
+    add(
+        "loop_timing.png",
+        "Loop timing. Left: the loop periods on the wall clock (real time), or in fast mode "
+        "T_M + T_C per instance against one sample period, within which an outcome acts at the "
+        "next sample. Right: T_M and T_C of every instance over time, against Ts and the "
+        "paper's 20 s and 30 s.",
+        lambda: figures.loop_timing_figure(
+            None if fast or n < 2 else np.diff(t),
+            Ts,
+            overruns,
+            instance_times=np.array([float(e["t"]) for e in inst]),
+            T_M=t_m,
+            T_C=t_c,
+            paper_T_M=PAPER_T["T_M"],
+            paper_T_C=PAPER_T["T_C"],
+            note=f"Loop timing ({'fast mode, simulated clock' if fast else 'wall clock'})",
+        ),
+    )
 
     tables = [
-        _timing_table(inst, config, Ts),
         _tracking_table(_segments(run, scenario, t_end, Ts), t, angles, refs, volts, baseline),
-        _params_table(p0, scenario),
         _budget_table(config),
+        _params_table(p0, scenario),
+        _timing_table(inst, config, Ts),
     ]
     facts = _facts(run, scenario, p0, n, t_end)
     page = render_report(

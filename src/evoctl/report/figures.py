@@ -19,7 +19,6 @@ from typing import Any, BinaryIO, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -30,6 +29,7 @@ __all__ = [
     "CHANNELS",
     "GAIN_NAMES",
     "InstanceHistory",
+    "Push",
     "bode_figure",
     "convergence_figure",
     "disturbance_figure",
@@ -186,39 +186,38 @@ def step_figure(
 
 
 def _mark_plant_changes(ax: Any, times: Sequence[float], lo: float, hi: float) -> None:
-    inside = [x for x in times if lo <= x <= hi]
-    _mark(ax, inside, "tab:purple", "plant change" if inside else None)
+    """Mark the plant changes that fall inside ``[lo, hi]`` (s) on ``ax``."""
+    inside = [t for t in times if lo <= t <= hi]
+    for i, t in enumerate(inside):
+        ax.axvline(t, color="tab:brown", lw=1.4, ls="-.", label="plant change" if i == 0 else None)
 
 
-def _tracking_axes(
-    ax: Any,
-    t: FloatArray,
-    angle: FloatArray,
-    ref: FloatArray,
-    baseline: tuple[FloatArray, FloatArray] | None,
-    name: str,
-) -> None:
-    ax.plot(t, _deg(ref), color="k", lw=1.0, ls="--", label=f"{name} set point")
-    ax.plot(t, _deg(angle), color="tab:blue", lw=1.6, label="evolved PID")
-    if baseline is not None:
-        ax.plot(baseline[0], _deg(baseline[1]), color="tab:green", lw=1.0, alpha=0.8, label="LQR+I")
-    ax.set_ylabel(f"{name} (deg)")
-    ax.grid(True, alpha=0.3)
+class Push(NamedTuple):
+    """A disturbance of the scenario, for :func:`disturbance_figure`."""
+
+    t: float
+    """Start (s)."""
+    axis: str
+    """``"pitch"`` or ``"yaw"``."""
+    torque: float
+    """Torque (N m)."""
+    duration: float
+    """Length (s)."""
 
 
 def disturbance_figure(
     t: FloatArray,
     angles: FloatArray,
     refs: FloatArray,
-    disturbances: Sequence[tuple[float, str]],
+    pushes: Sequence[Push],
     *,
-    baseline: FloatArray | None = None,
+    baseline: tuple[FloatArray, FloatArray] | None = None,
     plant_changes: Sequence[float] = (),
-    before: float = 1.0,
-    after: float = 5.0,
+    before: float = 2.0,
+    after: float = 6.0,
     title: str = "",
 ) -> Figure:
-    """Each disturbance on its own axes, a few seconds around it (paper's Figure 8).
+    """Each disturbance on its own axes: the pushed axis around it, PID and LQR+I (Figure 8).
 
     Parameters
     ----------
@@ -228,41 +227,53 @@ def disturbance_figure(
         Measured ``[pitch, yaw]`` (rad).
     refs : ndarray, shape (n, 2)
         ``[pitch_ref, yaw_ref]`` (rad).
-    disturbances : sequence of (float, str)
-        Start time (s) and a label (axis and torque) of each disturbance: one column each.
-    baseline : ndarray, shape (n, 2), optional
-        ``[pitch, yaw]`` (rad) of the LQR+I baseline on the same scenario, at the times ``t``.
+    pushes : sequence of Push
+        The disturbances, one panel each; the push is shaded.
+    baseline : tuple (t_b, angles_b), optional
+        The LQR+I baseline on the same scenario: times (s) and ``[pitch, yaw]`` (rad).
     plant_changes : sequence of float
-        Times (s) of plant changes, marked where they fall inside a column.
+        Times of plant changes (s), marked where they fall inside a panel.
     before, after : float
-        Span shown before and after each disturbance start (s).
+        Span shown before and after each push's start (s).
     title : str, optional
 
     Returns
     -------
     Figure
-        Two rows (pitch, yaw), one column per disturbance.
+
+    Raises
+    ------
+    ValueError
+        Without pushes or samples.
     """
-    if not disturbances:
-        raise ValueError("no disturbances to show")
-    k = len(disturbances)
-    fig = Figure(figsize=(max(6.0, 3.6 * k), 6.5), dpi=_DPI, layout="constrained")
-    axes = np.asarray(fig.subplots(2, k, squeeze=False))
-    for j, (t0, label) in enumerate(disturbances):
-        sel = (t >= t0 - before) & (t <= t0 + after)
-        for row, name in enumerate(("pitch", "yaw")):
-            ax = axes[row, j]
-            b = None if baseline is None else (t[sel], baseline[sel, row])
-            _tracking_axes(ax, t[sel], angles[sel, row], refs[sel, row], b, name)
-            _mark(ax, [t0], "tab:red", "disturbance")
-            _mark_plant_changes(ax, plant_changes, t0 - before, t0 + after)
-            if row == 0:
-                ax.set_title(f"{label} at {t0:g} s", fontsize=10)
-            else:
-                ax.set_xlabel("time (s)")
-            if j == 0 and row == 0:
-                ax.legend(loc="best", fontsize=7)
-    fig.suptitle(title or "Evolved controller under external disturbances")
+    if not pushes or t.size < 2:
+        raise ValueError("no disturbance within the run")
+    ncols = min(4, len(pushes))
+    nrows = -(-len(pushes) // ncols)
+    fig = Figure(figsize=(3.6 * ncols + 1.0, 3.2 * nrows + 0.8), dpi=_DPI, layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    for ax, push in zip(axes, pushes, strict=False):
+        k = 0 if push.axis == "pitch" else 1
+        lo, hi = push.t - before, push.t + after
+        sel = (t >= lo) & (t <= hi)
+        ax.plot(t[sel] - push.t, _deg(refs[sel, k]), color="k", lw=1.0, ls="--", label="set point")
+        ax.plot(
+            t[sel] - push.t, _deg(angles[sel, k]), color="tab:blue", lw=1.6, label="evolved PID"
+        )
+        if baseline is not None:
+            tb, yb = baseline
+            sb = (tb >= lo) & (tb <= hi)
+            ax.plot(tb[sb] - push.t, _deg(yb[sb, k]), color="tab:green", lw=1.2, label="LQR+I")
+        ax.axvspan(0.0, push.duration, color="tab:red", alpha=0.15, label="push")
+        _mark_plant_changes(ax, [x - push.t for x in plant_changes], -before, after)
+        ax.set_title(f"{push.axis} {push.torque:+g} N m at {push.t:g} s", fontsize=10)
+        ax.set_xlabel("time from the push (s)")
+        ax.set_ylabel(f"{push.axis} (deg)")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[len(pushes) :]:
+        ax.set_axis_off()
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(title or "Disturbance rejection: each push, evolved PID against LQR+I")
     return fig
 
 
@@ -272,7 +283,7 @@ def setpoint_figure(
     refs: FloatArray,
     set_times: Sequence[float],
     *,
-    baseline: FloatArray | None = None,
+    baseline: tuple[FloatArray, FloatArray] | None = None,
     plant_changes: Sequence[float] = (),
     before: float = 2.0,
     after: float = 7.0,
@@ -281,32 +292,20 @@ def setpoint_figure(
 ) -> Figure:
     """Tracking of changing set points, pitch and yaw (paper's Figure 9).
 
-    Set-point changes less than ``gap`` apart form one sequence, drawn in a column of its own
+    ``t``, ``angles``, ``refs``, ``baseline``, ``plant_changes`` and ``title`` are those of
+    :func:`disturbance_figure`; the set-point change times ``set_times`` (s) are marked.
+    Changes less than ``gap`` seconds apart form one sequence, drawn in a column of its own
     from ``before`` seconds before its first change to ``after`` seconds after its last, so
-    that what happens between sequences (disturbances, a plant change) stays out of view.
+    that what happens between sequences (pushes, a plant change) stays out of this figure.
 
-    Parameters
-    ----------
-    t, angles, refs
-        As for :func:`disturbance_figure`.
-    set_times : sequence of float
-        Times (s) of the set-point changes, marked.
-    baseline : ndarray, shape (n, 2), optional
-        The LQR+I baseline's ``[pitch, yaw]`` (rad) at the times ``t``.
-    plant_changes : sequence of float
-        Times (s) of plant changes, marked where they fall inside a column.
-    before, after, gap : float
-        Spans (s), see above.
-    title : str, optional
-
-    Returns
-    -------
-    Figure
-        Two rows (pitch, yaw), one column per sequence of set-point changes.
+    Raises
+    ------
+    ValueError
+        Without set-point changes or samples.
     """
-    if not set_times:
-        raise ValueError("no set-point changes to show")
-    times = sorted(set_times)
+    if not len(set_times) or t.size < 2:
+        raise ValueError("no set-point change within the run")
+    times = sorted(float(x) for x in set_times)
     groups: list[list[float]] = [[times[0]]]
     for x in times[1:]:
         if x - groups[-1][-1] <= gap:
@@ -321,16 +320,22 @@ def setpoint_figure(
     for j, g in enumerate(groups):
         lo, hi = g[0] - before, g[-1] + after
         sel = (t >= lo) & (t <= hi)
-        for row, name in enumerate(("pitch", "yaw")):
-            ax = axes[row, j]
-            b = None if baseline is None else (t[sel], baseline[sel, row])
-            _tracking_axes(ax, t[sel], angles[sel, row], refs[sel, row], b, name)
+        for k, name in enumerate(("pitch", "yaw")):
+            ax = axes[k, j]
+            ax.plot(t[sel], _deg(refs[sel, k]), color="k", lw=1.0, ls="--", label="set point")
+            ax.plot(t[sel], _deg(angles[sel, k]), color="tab:blue", lw=1.6, label="evolved PID")
+            if baseline is not None:
+                tb, yb = baseline
+                bsel = (tb >= lo) & (tb <= hi)
+                ax.plot(tb[bsel], _deg(yb[bsel, k]), color="tab:green", lw=1.0, label="LQR+I")
             _mark(ax, g, "tab:red", "set-point change")
             _mark_plant_changes(ax, plant_changes, lo, hi)
-            if row == 1:
+            ax.set_ylabel(f"{name} (deg)")
+            ax.grid(True, alpha=0.3)
+            if k == 1:
                 ax.set_xlabel("time (s)")
             if j == 0:
-                ax.set_title(f"({'ab'[row]}) {name}", loc="left")
+                ax.set_title(f"({'ab'[k]}) {name}", loc="left")
                 ax.legend(loc="best", fontsize=7)
     fig.suptitle(title or "Evolved controller tracking changing set points")
     return fig
@@ -349,6 +354,7 @@ def params_timeline_figure(
     candidates: Sequence[LinearModel] = (),
     true_times: FloatArray | None = None,
     true_models: Sequence[LinearModel] = (),
+    plant_changes: Sequence[float] = (),
 ) -> Figure:
     """Model parameters k11..a_y and the PID gains over time, replacements and retunes marked.
 
@@ -368,6 +374,8 @@ def params_timeline_figure(
         The best model of every instance (markers).
     true_times, true_models : optional
         The plant's true linearisation over time (a dashed line).
+    plant_changes : sequence of float
+        Times of plant changes (s), marked on every panel.
 
     Returns
     -------
@@ -403,6 +411,7 @@ def params_timeline_figure(
                 label="plant (true)",
             )
         _mark(ax, replacement_times, "tab:purple")
+        _mark_plant_changes(ax, plant_changes, 0.0, end_time)
         ax.set_ylabel(f"{name} ({units[k]})")
         ax.grid(True, alpha=0.3)
     axes.flat[0].legend(fontsize=7, loc="best")
@@ -417,12 +426,14 @@ def params_timeline_figure(
             else:
                 ax.text(0.5, 0.5, "no gains recorded", ha="center", transform=ax.transAxes)
             _mark(ax, retune_times, "tab:olive")
+            _mark_plant_changes(ax, plant_changes, 0.0, end_time)
             ax.set_ylabel(f"{axis_name} {gname} ({gain_units[gname]})")
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(
-        "Model parameters and gains over time (purple: model replaced, olive: gains applied)"
+        "Model parameters and gains over time (purple: model replaced, olive: gains applied, "
+        "brown: plant changed)"
     )
     return fig
 
@@ -438,147 +449,189 @@ class InstanceHistory(NamedTuple):
     """Control-tuning loop ``{"best": [...], "mean": [...]}`` per generation, or None."""
 
 
-def _final_best(hist: dict[str, list[float]] | None) -> float:
-    if not hist or not hist.get("best"):
-        return float("nan")
-    return float(hist["best"][-1])
+def _best_matrix(
+    histories: Sequence[InstanceHistory], key: str
+) -> tuple[list[int], FloatArray] | None:
+    """Best fitness per generation (rows) of the instances that ran loop ``key`` (columns)."""
+    cols = [
+        (k, np.asarray(getattr(h, key)["best"], dtype=float))
+        for k, h in enumerate(histories)
+        if getattr(h, key) and getattr(h, key).get("best")
+    ]
+    if not cols:
+        return None
+    n_gen = max(c.shape[0] for _, c in cols)
+    out = np.full((n_gen, len(cols)), np.nan)
+    for j, (_, c) in enumerate(cols):
+        out[: c.shape[0], j] = c
+    return [k for k, _ in cols], out
 
 
-def convergence_figure(histories: Sequence[InstanceHistory], times: Sequence[float]) -> Figure:
-    """How the two genetic loops converge: per instance over the run, and within instances.
+def convergence_figure(
+    histories: Sequence[InstanceHistory],
+    times: Sequence[float] | None = None,
+    *,
+    plant_changes: Sequence[float] = (),
+) -> Figure:
+    """GA convergence of both loops: three instances in full, and every instance as a colour map.
 
     Parameters
     ----------
     histories : sequence of InstanceHistory
-        One per instance, in the order of ``times``.
-    times : sequence of float
-        The time (s) each instance ended.
+        In time order.
+    times : sequence of float, optional
+        End time (s) of each instance; instance order by default.
+    plant_changes : sequence of float
+        Times of plant changes (s), marked on the colour maps.
 
     Returns
     -------
     Figure
-        Top row: the best fitness each instance ended with, against time (identification
-        criterion left, tuning ITAE right). Bottom row: best (solid) and mean (dashed) per
-        generation of the first, a middle and the last instance of each loop, coloured by time.
+        Columns: identification (eq. 5 criterion, lower is better), tuning (ITAE, log scale).
+        Top: best and mean per generation of the first, a middle and the last instance.
+        Bottom: best per generation (rows) of every instance (columns, at its time), coloured.
     """
-    if len(histories) != len(times):
-        raise ValueError("one time per instance history is needed")
-    fig = Figure(figsize=(12, 7.5), dpi=_DPI, layout="constrained")
+    from matplotlib.colors import LogNorm
+
+    fig = Figure(figsize=(13, 8), dpi=_DPI, layout="constrained")
     axes = fig.subplots(2, 2)
-    tt = np.asarray(times, dtype=float)
-    t_end = float(tt.max()) if tt.size else 1.0
-    cmap = colormaps["viridis"]
-    for col, key, name, unit in (
-        (0, "ident", "identification loop", "criterion (nat)"),
-        (1, "tune", "control-tuning loop", "ITAE (rad s$^2$)"),
+    x_all = np.asarray(
+        times if times is not None else np.arange(len(histories)), dtype=float
+    ).reshape(-1)
+    for col, key, name in (
+        (0, "ident", "identification loop: criterion (eq. 5)"),
+        (1, "tune", "control-tuning loop: ITAE (eq. 9)"),
     ):
-        have = [
-            k for k, h in enumerate(histories) if getattr(h, key) and getattr(h, key).get("best")
-        ]
         top, bottom = axes[0, col], axes[1, col]
-        if not have:
+        found = _best_matrix(histories, key)
+        if found is None:
             for ax in (top, bottom):
                 ax.text(0.5, 0.5, "no GA history recorded", ha="center", transform=ax.transAxes)
-        else:
-            best = np.array([_final_best(getattr(histories[k], key)) for k in have])
-            sc = top.scatter(tt[have], best, c=tt[have], cmap=cmap, vmin=0.0, vmax=t_end, s=10)
-            top.set_title(f"{name}: final best of {len(have)} instances")
-            top.set_xlabel("time (s)")
-            picks = sorted({have[0], have[len(have) // 2], have[-1]})
-            for k in picks:
-                hist = getattr(histories[k], key)
-                color = cmap(tt[k] / max(t_end, 1e-9))
-                b = np.asarray(hist["best"], dtype=float)
-                bottom.plot(np.arange(b.size), b, color=color, lw=1.6, label=f"t = {tt[k]:.1f} s")
-                if hist.get("mean"):
-                    m = np.asarray(hist["mean"], dtype=float)
-                    bottom.plot(np.arange(m.size), m, color=color, lw=0.8, ls="--")
-            bottom.set_title(f"{name}: per generation")
-            if key == "tune":  # the mean of a tuning population spans decades above the best
-                bottom.set_yscale("log")
-            bottom.legend(fontsize=8, title="solid: best, dashed: mean", title_fontsize=8)
-            fig.colorbar(sc, ax=[top, bottom], label="time (s)", shrink=0.8)
-        top.set_ylabel(unit)
-        bottom.set_ylabel(unit)
-        bottom.set_xlabel("generation")
-        for ax in (top, bottom):
-            ax.grid(True, alpha=0.3)
+            top.set_title(name)
+            continue
+        idx, best = found
+        picks = sorted({idx[0], idx[len(idx) // 2], idx[-1]})
+        for k, color in zip(picks, ("tab:blue", "tab:orange", "tab:green"), strict=False):
+            hist = getattr(histories[k], key)
+            label = f"instance {histories[k].instance} (t = {x_all[k]:.1f} s)"
+            b = np.asarray(hist["best"], dtype=float)
+            top.plot(np.arange(b.size), b, color=color, lw=1.6, label=label + ", best")
+            if hist.get("mean"):
+                m = np.asarray(hist["mean"], dtype=float)
+                top.plot(np.arange(m.size), m, color=color, lw=0.9, ls="--", label="mean")
+        if key == "tune":
+            top.set_yscale("log")
+        top.set_title(name)
+        top.set_xlabel("generation")
+        top.set_ylabel("fitness")
+        top.grid(True, alpha=0.3)
+        top.legend(fontsize=7, loc="best")
+        x = x_all[idx]
+        edges = np.concatenate(
+            [
+                [x[0] - 0.5 * (x[1] - x[0]) if x.size > 1 else x[0] - 0.5],
+                0.5 * (x[1:] + x[:-1]),
+                [x[-1] + 0.5 * (x[-1] - x[-2]) if x.size > 1 else x[-1] + 0.5],
+            ]
+        )
+        finite = best[np.isfinite(best)]
+        norm = None
+        if key == "tune" and finite.size and np.all(finite > 0):
+            norm = LogNorm(vmin=float(finite.min()), vmax=float(finite.max()))
+        mesh = bottom.pcolormesh(
+            edges, np.arange(best.shape[0] + 1) - 0.5, best, cmap="viridis_r", norm=norm
+        )
+        fig.colorbar(mesh, ax=bottom, label="best fitness (darker is better)")
+        _mark_plant_changes(bottom, plant_changes, float(edges[0]), float(edges[-1]))
+        bottom.set_xlabel("instance end time (s)" if times is not None else "instance")
+        bottom.set_ylabel("generation")
+        bottom.set_title(f"best per generation, {len(idx)} instances")
+        if any(edges[0] <= x <= edges[-1] for x in plant_changes):
+            bottom.legend(fontsize=7, loc="upper right")
     fig.suptitle("GA convergence")
     return fig
 
 
-_PHASES = (
-    ("release jitter", "jitter_p50", "jitter_p99", "jitter_max"),
-    ("read", "read_p50", None, "read_max"),
-    ("compute", "compute_p50", None, "compute_max"),
-    ("write", "write_p50", None, "write_max"),
-)
-
-
 def loop_timing_figure(
-    *,
+    periods: FloatArray | None,
     Ts: float,
     overruns: int,
-    loop_stats: dict[str, Any] | None = None,
+    *,
     instance_times: FloatArray | None = None,
     T_M: FloatArray | None = None,
     T_C: FloatArray | None = None,
-    budget: float | None = None,
+    paper_T_M: float = 20.0,
+    paper_T_C: float = 30.0,
     note: str = "",
 ) -> Figure:
-    """Loop timing: deadlines and phases in real time, the compute per instance in both modes.
+    """Loop timing: the periods (real time) or the compute per instance (fast mode), and T_M, T_C.
 
     Parameters
     ----------
+    periods : ndarray, shape (n,), or None
+        Measured periods between samples (s); None in fast mode (a simulated clock has no
+        wall-clock periods).
     Ts : float
-        Nominal period (s).
+        Nominal period (s), marked.
     overruns : int
         Cycles missed in the run.
-    loop_stats : dict, optional
-        The loop statistics of a wall-clock run (``summary.json`` ``loop.details``: release
-        jitter and read/compute/write durations, s). None in fast mode, where the clock is
-        simulated and every period is ``Ts`` by construction: only the compute panel is drawn.
     instance_times, T_M, T_C : ndarray, shape (k,), optional
-        End time (s) and measured compute times (s) of each instance.
-    budget : float, optional
-        The compute time an instance is allowed (s): in fast mode the modelled latency charged
-        to simulated time; drawn as a line.
+        End time (s) and compute times (s) of each instance.
+    paper_T_M, paper_T_C : float
+        The paper's times per instance (s), marked for comparison.
     note : str, optional
-        The figure's title.
+        A line of text written on the figure.
 
     Returns
     -------
     Figure
+        Right: T_M and T_C of each instance over time (log scale) against one sample period
+        (the budget within which an outcome acts at the next sample) and the paper's times.
+        Left, real time: histogram of the loop periods; fast mode: histogram of
+        ``T_M + T_C`` per instance against ``Ts``.
     """
-    fig = Figure(figsize=(12 if loop_stats else 8, 4.5), dpi=_DPI, layout="constrained")
-    axes: list[Any] = list(np.ravel(fig.subplots(1, 2 if loop_stats else 1, squeeze=False)))
-    if loop_stats:
-        ax = axes.pop(0)
-        x = np.arange(len(_PHASES))
-        for offset, col, label in ((-0.27, 1, "median"), (0.0, 2, "p99"), (0.27, 3, "max")):
-            keys = [row[col] for row in _PHASES]
-            values = [float(loop_stats.get(k, np.nan)) * 1e6 if k else np.nan for k in keys]
-            ax.bar(x + offset, values, width=0.27, label=label)
-        ax.axhline(Ts * 1e6, color="k", ls="--", lw=1, label=f"Ts = {Ts * 1e3:g} ms")
-        ax.set_xticks(x, [row[0] for row in _PHASES])
-        ax.set_yscale("log")
-        ax.set_ylabel("time (us)")
-        ax.set_title(f"deadlines and phases (wall clock): {overruns} overruns")
-        ax.legend(fontsize=8)
-        ax.grid(True, axis="y", alpha=0.3)
+    fig = Figure(figsize=(12, 4.5), dpi=_DPI, layout="constrained")
+    axes = fig.subplots(1, 2)
+    have = instance_times is not None and T_M is not None and T_C is not None and T_M.size > 0
     ax = axes[0]
-    if instance_times is not None and T_M is not None and T_C is not None and T_M.size:
-        ax.plot(instance_times, T_M * 1e3, ".", ms=4, label="T_M (identification)")
-        ax.plot(instance_times, T_C * 1e3, "o", ms=5, mfc="none", label="T_C (tuning)")
-        if budget is not None:
-            ax.axhline(budget * 1e3, color="tab:red", ls="--", lw=1, label="charged latency")
-        ax.set_yscale("log")
+    if periods is not None and periods.size:
+        ax.hist(periods * 1e3, bins=60, color="tab:blue", log=True)
+        ax.axvline(Ts * 1e3, color="k", ls="--", lw=1, label=f"Ts = {Ts * 1e3:g} ms")
+        ax.set_xlabel("period (ms)")
+        ax.set_ylabel("samples")
         ax.legend(fontsize=8)
+        ax.set_title(f"loop period (wall clock), {overruns} overruns")
+    elif have:
+        assert T_M is not None and T_C is not None
+        total = (np.nan_to_num(T_M) + np.nan_to_num(T_C)) * 1e3
+        over = int(np.count_nonzero(total > Ts * 1e3))
+        ax.hist(total, bins=40, color="tab:blue")
+        ax.axvline(Ts * 1e3, color="k", ls="--", lw=1, label=f"budget: Ts = {Ts * 1e3:g} ms")
+        ax.set_xlabel("T_M + T_C per instance (ms)")
+        ax.set_ylabel("instances")
+        ax.legend(fontsize=8)
+        ax.set_title(f"compute per instance (simulated clock): {over} of {total.size} over Ts")
+    else:
+        ax.text(0.5, 0.5, "no loop periods and no instances", ha="center", transform=ax.transAxes)
+        ax.set_title("loop timing")
+    ax = axes[1]
+    if have:
+        assert instance_times is not None and T_M is not None and T_C is not None
+        ax.semilogy(instance_times, T_M, ".", color="tab:orange", label="T_M (identification)")
+        tuned = T_C > 0
+        ax.semilogy(instance_times[tuned], T_C[tuned], ".", color="tab:green", label="T_C (tuning)")
+        ax.axhline(Ts, color="k", ls="--", lw=1, label=f"one period Ts = {Ts:g} s")
+        ax.axhline(
+            paper_T_M, color="tab:orange", ls=":", lw=1, label=f"paper T_M = {paper_T_M:g} s"
+        )
+        ax.axhline(paper_T_C, color="tab:green", ls=":", lw=1, label=f"paper T_C = {paper_T_C:g} s")
+        ax.set_xlabel("instance end time (s)")
+        ax.legend(fontsize=7, loc="center right")
     else:
         ax.text(0.5, 0.5, "no instance ended", ha="center", transform=ax.transAxes)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("compute time per instance (ms)")
-    ax.set_title("measured compute per instance (paper: T_M = 20 s, T_C = 30 s)")
-    ax.grid(True, alpha=0.3)
+        ax.set_xlabel("instance end time (s)")
+    ax.set_ylabel("compute time (s)")
+    ax.set_title("T_M and T_C per instance")
+    ax.grid(True, alpha=0.3, which="both")
     fig.suptitle(note or "Loop timing")
     return fig
