@@ -219,3 +219,15 @@ def test_cli_rejects_an_invalid_spec_without_writing(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
     assert tomllib.loads(spec.read_text())["seeds"] == [0]
+
+
+def test_cli_lists_the_commands_and_refuses_a_directory_without_campaign(tmp_path, capsys):
+    from evoctl.cli import main
+
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert "sweep" in out and "sweep-report" in out
+    assert main(["sweep-report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "campaign.json" in err and "Traceback" not in err
+    assert not (tmp_path / "report").exists()
