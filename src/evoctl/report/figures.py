@@ -518,7 +518,7 @@ def convergence_figure(
         if key == "tune" and finite.size and np.all(finite > 0):
             norm = LogNorm(vmin=float(finite.min()), vmax=float(finite.max()))
         mesh = bottom.pcolormesh(
-            edges, np.arange(best.shape[0] + 1) - 0.5, best, cmap="viridis_r", norm=norm
+            edges, np.arange(best.shape[0] + 1) - 0.5, best, cmap="viridis", norm=norm
         )
         fig.colorbar(mesh, ax=bottom, label="best fitness (darker is better)")
         _mark_plant_changes(bottom, plant_changes, float(edges[0]), float(edges[-1]))
@@ -584,9 +584,14 @@ def loop_timing_figure(
         assert T_M is not None and T_C is not None
         total = (np.nan_to_num(T_M) + np.nan_to_num(T_C)) * 1e3
         over = int(np.count_nonzero(total > Ts * 1e3))
-        ax.hist(total, bins=40, color="tab:blue")
+        # log-spaced bins: the first instances (kernels loading) take 100x the others
+        pos = total[total > 0]
+        lo = min(float(pos.min()) if pos.size else Ts * 1e3, Ts * 1e3) / 2
+        hi = max(float(total.max()), Ts * 1e3) * 2
+        ax.hist(np.clip(total, lo, None), bins=np.geomspace(lo, hi, 40), color="tab:blue")
+        ax.set_xscale("log")
         ax.axvline(Ts * 1e3, color="k", ls="--", lw=1, label=f"budget: Ts = {Ts * 1e3:g} ms")
-        ax.set_xlabel("T_M + T_C per instance (ms)")
+        ax.set_xlabel("T_M + T_C per instance (ms, log scale)")
         ax.set_ylabel("instances")
         ax.legend(fontsize=8)
         ax.set_title(f"compute per instance (simulated clock): {over} of {total.size} over Ts")
