@@ -384,44 +384,16 @@ def build_report(
     baseline: ClosedLoopRun | None = None
     if scenario is not None and n >= 2:
         baseline = simulate_baseline(scenario, p0, Ts, n)
-    events_in_run = [e for e in scenario.events if e.t <= t_end] if scenario else []
-    pushes = [
-        figures.Push(e.t, e.axis, e.torque, e.duration)
-        for e in events_in_run
-        if isinstance(e, DisturbanceEvent)
-    ]
-    set_times = [e.t for e in events_in_run if isinstance(e, SetEvent) and e.t > 0.0]
-    plant_times = [e.t for e in events_in_run if isinstance(e, PlantEvent)]
-    base_angles = None if baseline is None else (baseline.t, baseline.measured)
-
-    # Figure 8 only for a scenario with disturbances, Figure 9 only for one with set-point changes.
-    if pushes and n >= 2:
-        add(
-            "fig8_disturbance.png",
-            "Each disturbance on its own axes: the pushed axis from 2 s before to 6 s after the "
-            "push (shaded), the evolved PID in blue, Quanser's LQR+I on the same scenario in "
-            "green; a plant change inside a panel is marked.",
-            lambda: figures.disturbance_figure(
-                t, angles, refs, pushes, baseline=base_angles, plant_changes=plant_times
-            ),
-        )
-    if set_times and n >= 2:
-        t0, t1 = max(0.0, set_times[0] - 2.0), min(t_end, set_times[-1] + 7.0)
-        sel = _window(t, t0, t1)
-        base_sel = None if baseline is None else (baseline.t[sel], baseline.measured[sel])
-        add(
-            "fig9_setpoints.png",
-            "Tracking of changing set points, pitch and yaw, with the LQR+I baseline; set-point "
-            "changes (red) and plant changes (brown) marked.",
-            lambda: figures.setpoint_figure(
-                t[sel],
-                angles[sel],
-                refs[sel],
-                set_times,
-                baseline=base_sel,
-                plant_changes=plant_times,
-            ),
-        )
+    plant_times = (
+        [e.t for e in scenario.events if isinstance(e, PlantEvent) and e.t <= t_end]
+        if scenario
+        else []
+    )
+    if n >= 2 and scenario is not None:
+        for name, caption, make in _tracking_figures(
+            t, angles, refs, scenario, baseline, plant_times
+        ):
+            add(name, caption, make)
 
     # Parameters and gains over time.
     def timeline() -> Figure:
@@ -535,6 +507,58 @@ def build_report(
     write_text_atomic(html_path, page)
     written.append(html_path)
     return ReportResult(out, html_path, tuple(written), tuple(notes))
+
+
+def _tracking_figures(
+    t: FloatArray,
+    angles: FloatArray,
+    refs: FloatArray,
+    scenario: Scenario,
+    baseline: ClosedLoopRun | None,
+    plant_times: list[float],
+) -> list[tuple[str, str, Any]]:
+    """(file, caption, maker) of Figure 8 if the run has disturbances, of Figure 9 if set points."""
+    t_end = float(t[-1])
+    events = [e for e in scenario.events if e.t <= t_end]
+    pushes = [
+        figures.Push(e.t, e.axis, e.torque, e.duration)
+        for e in events
+        if isinstance(e, DisturbanceEvent)
+    ]
+    set_times = [e.t for e in events if isinstance(e, SetEvent) and e.t > 0.0]
+    out: list[tuple[str, str, Any]] = []
+    if pushes:
+        base = None if baseline is None else (baseline.t, baseline.measured)
+        out.append(
+            (
+                "fig8_disturbance.png",
+                "Each disturbance on its own axes: the pushed axis from 2 s before to 6 s after "
+                "the push (shaded), the evolved PID in blue, Quanser's LQR+I on the same scenario "
+                "in green; a plant change inside a panel is marked.",
+                lambda: figures.disturbance_figure(
+                    t, angles, refs, pushes, baseline=base, plant_changes=plant_times
+                ),
+            )
+        )
+    if set_times:
+        sel = _window(t, max(0.0, set_times[0] - 2.0), min(t_end, set_times[-1] + 7.0))
+        base_sel = None if baseline is None else (baseline.t[sel], baseline.measured[sel])
+        out.append(
+            (
+                "fig9_setpoints.png",
+                "Tracking of changing set points, pitch and yaw, with the LQR+I baseline; "
+                "set-point changes (red) and plant changes (brown) marked.",
+                lambda: figures.setpoint_figure(
+                    t[sel],
+                    angles[sel],
+                    refs[sel],
+                    set_times,
+                    baseline=base_sel,
+                    plant_changes=plant_times,
+                ),
+            )
+        )
+    return out
 
 
 def _chosen_model(
