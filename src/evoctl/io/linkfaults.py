@@ -11,8 +11,10 @@ over the real UDP server and the proxy, for :data:`PRE_FAULT` s before the fault
 :data:`POST_FAULT` s after it, and returns one row of the fault matrix. Pitch is read from the
 server's own plant (the ground truth), so a lost link does not hide what the helicopter did.
 The server runs in its own process, as it would for real. A flight that trips or loses its
-link before the fault (a host too busy for a 10 ms loop) is flown again, up to
-:data:`ATTEMPTS` times; if none is healthy the row fails and its action says why.
+link before the fault, or in which the flight loop or the server falls more than
+:data:`STALL` behind its schedule (a host too busy for a 10 ms loop: that is not a link fault),
+is flown again, up to :data:`ATTEMPTS` times; if none is healthy the row fails and its action
+says why.
 
 Expected responses (:data:`EXPECTED`):
 
@@ -68,6 +70,7 @@ from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, Heli2DOF, get_params, h
 __all__ = [
     "ATTEMPTS",
     "EXPECTED",
+    "STALL",
     "HOVER_BAND_DEG",
     "LINK_FAULTS",
     "POST_FAULT",
@@ -99,7 +102,9 @@ POST_FAULT = 1.2
 HOVER_BAND_DEG = 3.0
 """A fault the link absorbs keeps |pitch - reference| within this band (deg)."""
 ATTEMPTS = 3
-"""Flights per fault at most, while the flight before the fault is not healthy."""
+"""Flights per fault at most, while a flight is not healthy."""
+STALL = 0.04
+"""A flight loop or server late by more than this (s) stalled: the flight says nothing."""
 DETECT_SLACK = 3 * TS
 """Wake-up and scheduling allowance of a detection bound (s)."""
 _STOP_MARGIN = math.radians(0.5)
@@ -389,9 +394,9 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
         raise ConfigError(f"unknown link fault {name!r}; expected one of {', '.join(LINK_FAULTS)}")
     if not (isinstance(seed, int) and seed >= 0):
         raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
-    # A flight that trips or loses its link before the fault (a host too busy to keep a 10 ms
-    # loop) says nothing about the fault: fly it again, at most ATTEMPTS times in all; the
-    # row of the last attempt says so if none was healthy.
+    # A flight that trips or loses its link before the fault, or whose processes stall (a host
+    # too busy to keep a 10 ms loop), says nothing about the fault: fly it again, at most
+    # ATTEMPTS times in all; the row of the last attempt says so if none was healthy.
     row: dict[str, object] = {}
     for _ in range(ATTEMPTS):
         row, healthy = _fly(name, seed)
@@ -401,7 +406,7 @@ def run_link_fault(name: str, *, seed: int = 0) -> dict[str, object]:
 
 
 def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
-    """One flight of :func:`run_link_fault`; also return whether it was healthy before the fault."""
+    """One flight of :func:`run_link_fault`; also return whether the flight was healthy."""
     noise_rng, attack_rng, key_rng = np.random.default_rng(seed).spawn(3)
     key = key_rng.bytes(KEY_SIZE)
     # One clock for all: the forked server keeps its origin, and perf_counter is system-wide.
@@ -423,6 +428,7 @@ def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
     io = NetworkIO(*proxy.address, key=key, ts=TS, timeout=2.0, stale_periods=10, clock=clock)
     client_fault: float | None = None
     healthy = False
+    loop_late = 0.0
     lost = 0
     try:
         proxy.start()
@@ -439,6 +445,7 @@ def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
             if deadline > end:
                 break
             clock.sleep_until(deadline)
+            loop_late = max(loop_late, clock.now() - deadline)
             if proxy.fault_time is None and clock.now() >= t_fault:
                 healthy = io.state is IOState.OPEN
                 proxy.inject(name)
@@ -477,6 +484,9 @@ def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
     trip = trip_time if trip_time is not None and trip_time >= t_inj else None
     if client_fault is not None and client_fault < t_inj:
         healthy = False
+    times = [t for t, _ in report["trace"]]
+    server_late = max((b - a - TS for a, b in zip(times, times[1:], strict=False)), default=0.0)
+    stalled = max(loop_late, server_late) > STALL
     signs = [t for t, _ in refusals] + [t for t in (trip, client_fault) if t is not None]
     signs = [t for t in signs if t >= t_inj]
     detected_ms = (min(signs) - t_inj) * 1e3 if signs else None
@@ -493,6 +503,12 @@ def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
         action += ", client latched link fault"
     if not healthy:
         action = "flight not healthy before the fault (a trip or a lost link): " + action
+    elif stalled:
+        action = (
+            f"host stalled (flight loop {loop_late * 1e3:.0f} ms, server "
+            f"{server_late * 1e3:.0f} ms late): " + action
+        )
+        healthy = False
     absorbed = (
         trip is None
         and client_open
