@@ -414,7 +414,8 @@ class NetworkIO(PlantIOBase):
         if frame.status & ST_WATCHDOG:
             raise PlantIOError(
                 f"the plant server at {self._where} reports a watchdog trip; it stays at 0 V "
-                f"until an operator clears it: evoctl plant-rearm {self._where}"
+                f"until an operator clears it: evoctl plant-rearm {self._where} (with the same "
+                "--key-file)"
             )
         if frame.status & ST_ARMED:
             self._armed = True
