@@ -7,7 +7,7 @@ import stat
 from pathlib import Path
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
@@ -83,6 +83,7 @@ def test_tags_and_session_keys() -> None:
     assert k1 != derive_session_key(key, 2, b"a" * 16, b"b" * 16)
 
 
+@settings(deadline=None)  # a loaded machine is slow, not wrong
 @given(st.lists(st.integers(1, 50), min_size=1, max_size=40))
 def test_replay_guard_accepts_only_increasing(seqs: list[int]) -> None:
     guard = ReplayGuard(1.0)

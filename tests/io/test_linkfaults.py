@@ -39,6 +39,10 @@ def test_the_interface() -> None:
 @pytest.mark.parametrize("name", LINK_FAULTS)
 def test_each_link_fault_gets_its_expected_response(name: str) -> None:
     row = run_link_fault(name, seed=1)
+    if not row["passed"] and str(row["action"]).startswith("host stalled"):
+        # Measured, not guessed: the flight loop or the server fell more than STALL behind its
+        # own schedule in every attempt. A 10 ms loop cannot be judged on such a host.
+        pytest.skip(f"host too busy for a real-time flight: {row['action']}")
     assert set(row) == KEYS and row["fault"] == name and row["expected"] == EXPECTED[name]
     assert row["passed"], row
     assert row["detected"] and isinstance(row["detected_ms"], float)

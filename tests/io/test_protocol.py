@@ -63,6 +63,7 @@ def test_sizes() -> None:
     assert SIZES == {1: 64, 2: 80, 3: 64, 4: 96} and MAX_DATAGRAM == 96
 
 
+@settings(deadline=None)  # a loaded machine is slow, not wrong
 @given(commands, u64)
 def test_command_round_trip(cmd: Command, session: int) -> None:
     data = encode_command(cmd, session, KEY)
@@ -71,6 +72,7 @@ def test_command_round_trip(cmd: Command, session: int) -> None:
     assert back == cmd and header.session == session
 
 
+@settings(deadline=None)  # a loaded machine is slow, not wrong
 @given(frames, u64, finite)
 def test_measurement_round_trip(frame: MeasurementFrame, session: int, t: float) -> None:
     data = encode_measurement(frame, session, t, KEY)
@@ -86,6 +88,7 @@ def test_handshake_round_trip() -> None:
     assert decode_welcome(encode_welcome(welcome, KEY), KEY) == welcome
 
 
+@settings(deadline=None)  # a loaded machine is slow, not wrong
 @given(commands, frames)
 def test_wrong_key_never_decodes(cmd: Command, frame: MeasurementFrame) -> None:
     with pytest.raises(FrameError) as err:
@@ -95,7 +98,7 @@ def test_wrong_key_never_decodes(cmd: Command, frame: MeasurementFrame) -> None:
         decode_measurement(encode_measurement(frame, 5, 0.0, KEY), OTHER)
 
 
-@settings(max_examples=500)
+@settings(max_examples=500, deadline=None)
 @given(st.binary(max_size=200))
 def test_garbage_never_decodes(data: bytes) -> None:
     for decode in (decode_command, decode_measurement, decode_hello, decode_welcome):
@@ -103,7 +106,7 @@ def test_garbage_never_decodes(data: bytes) -> None:
             decode(data, KEY)
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(commands, st.data())
 def test_any_bit_flip_of_a_command_is_refused(cmd: Command, data: st.DataObject) -> None:
     raw = bytearray(encode_command(cmd, 7, KEY))
@@ -113,6 +116,7 @@ def test_any_bit_flip_of_a_command_is_refused(cmd: Command, data: st.DataObject)
         decode_command(bytes(raw), KEY)
 
 
+@settings(deadline=None)  # a loaded machine is slow, not wrong
 @given(commands, st.binary(min_size=1, max_size=64))
 def test_truncated_or_oversized_command_is_refused(cmd: Command, extra: bytes) -> None:
     raw = encode_command(cmd, 7, KEY)

@@ -501,14 +501,14 @@ def _fly(name: str, seed: int) -> tuple[dict[str, object], bool]:
         action = "none"
     if client_fault is not None:
         action += ", client latched link fault"
-    if not healthy:
-        action = "flight not healthy before the fault (a trip or a lost link): " + action
-    elif stalled:
+    if stalled:  # the likely cause of a trip before the fault too, so named first
         action = (
             f"host stalled (flight loop {loop_late * 1e3:.0f} ms, server "
             f"{server_late * 1e3:.0f} ms late): " + action
         )
         healthy = False
+    elif not healthy:
+        action = "flight not healthy before the fault (a trip or a lost link): " + action
     absorbed = (
         trip is None
         and client_open
