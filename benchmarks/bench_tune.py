@@ -52,10 +52,11 @@ from evoctl import peers  # noqa: E402
 from evoctl.control import _closed_loop_kernels as K  # noqa: E402
 from evoctl.control.closed_loop import (  # noqa: E402
     REFERENCE_SCENARIO,
+    ReferenceScenario,
     _kernel_args,
     scenario_array,
 )
-from evoctl.control.experiment import run_step_experiment  # noqa: E402
+from evoctl.control.experiment import StepExperiment, run_step_experiment  # noqa: E402
 from evoctl.control.lqr import quanser_lqri  # noqa: E402
 from evoctl.control.pid import DecoupledPID  # noqa: E402
 from evoctl.control.tune import (  # noqa: E402
@@ -69,6 +70,7 @@ from evoctl.control.tune import (  # noqa: E402
 from evoctl.ga import GeneticAlgorithm  # noqa: E402
 from evoctl.models import from_params  # noqa: E402
 from evoctl.plants.heli2dof import HeliParams  # noqa: E402
+from evoctl.plants.sensors import SensorConfig  # noqa: E402
 
 POP, GENS = 30, 20
 CROSSOVER_RATE, MUTATION_RATE = 0.8, 0.02
@@ -341,6 +343,58 @@ def plant(quick: bool) -> dict[str, Any]:
     return {"pid": rows, "lqr": base}
 
 
+RIG_SENSORS = SensorConfig(noise_std=(math.radians(0.02), math.radians(0.02)))
+"""The rig's encoders (4096 and 8192 counts per rev) and 0.02 deg of noise on each angle."""
+EQ9 = ReferenceScenario(quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0)
+"""The fitness of eq. 9 alone on exact angles (the tuning before it became noise-aware)."""
+
+
+def _chatter_and_itae(make: Callable[[], Any], seed: int) -> tuple[list[float], list[float]]:
+    # Mean |dV| per sample over 10 s of hover, and the ITAE of each axis in the steps, on the
+    # nonlinear plant with RIG_SENSORS.
+    hover = StepExperiment(pitch_step=0.0, yaw_step=0.0)
+    r = run_step_experiment(
+        make(), experiment=hover, sensors=RIG_SENSORS, rng=np.random.default_rng(seed)
+    )
+    du = np.abs(np.diff(r.voltages, axis=0)).mean(axis=0)
+    ex = StepExperiment()
+    r = run_step_experiment(
+        make(), experiment=ex, sensors=RIG_SENSORS, rng=np.random.default_rng(1000 + seed)
+    )
+    e = np.abs(r.reference - r.states[:, :2]) / [ex.pitch_step, ex.yaw_step]
+    itae_axes = (r.t[:, None] * e).sum(axis=0) * ex.ts
+    return [float(v) for v in du], [float(v) for v in itae_axes]
+
+
+def chatter(quick: bool) -> dict[str, Any]:
+    """Noise-aware tuning against eq. 9 alone and LQR+I: chatter at hover, ITAE per axis."""
+    seeds = range(2 if quick else 5)
+    out: dict[str, Any] = {}
+    lqr = [_chatter_and_itae(quanser_lqri, s) for s in seeds]
+    out["LQR+I"] = lqr
+    for name, scenario in (("PID, noise-aware", REFERENCE_SCENARIO), ("PID, eq. 9 only", EQ9)):
+        rows = []
+        for s in seeds:
+            g = tune(MODEL, rng=np.random.default_rng(s), scenario=scenario).gains
+            rows.append(_chatter_and_itae(lambda g=g: DecoupledPID(g), s))
+        out[name] = rows
+    summary = {}
+    base_du = np.median([r[0] for r in lqr], axis=0)
+    base_itae = np.median([r[1] for r in lqr], axis=0)
+    for name, rows in out.items():
+        du = np.median([r[0] for r in rows], axis=0)
+        it = np.median([r[1] for r in rows], axis=0)
+        worst_du = np.max([np.array(r[0]) / base_du for r in rows], axis=0)
+        worst_it = np.max([np.array(r[1]) / base_itae for r in rows], axis=0)
+        summary[name] = {
+            "mean_du": du.tolist(),
+            "itae": it.tolist(),
+            "worst_du_over_lqr": worst_du.tolist(),
+            "worst_itae_over_lqr": worst_it.tolist(),
+        }
+    return {"n_seeds": len(seeds), "summary": summary}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions and seeds")
@@ -358,6 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     speed = kernel_speed()
     q = quality(args.quick)
     p = plant(args.quick)
+    c = chatter(args.quick)
     t_c = records[0]["time"]["median_s"]
     if args.json:
         json.dump(
@@ -368,6 +423,7 @@ def main(argv: list[str] | None = None) -> int:
                 "kernel": speed,
                 "quality": q,
                 "plant": p,
+                "chatter": c,
                 "notes": notes,
             },
             sys.stdout,
@@ -411,6 +467,24 @@ def main(argv: list[str] | None = None) -> int:
         ["controller", "ITAE", "pitch OS %", "settle s", "yaw OS %", "settle s", "stable"],
         prow,
     )
+    crow = []
+    for name, v in c["summary"].items():
+        crow.append(
+            [
+                name,
+                *(f"{x:.3f}" for x in v["mean_du"]),
+                *(f"{x:.3f}" for x in v["itae"]),
+                *(f"{x:.2f}" for x in v["worst_du_over_lqr"]),
+                *(f"{x:.3f}" for x in v["worst_itae_over_lqr"]),
+            ]
+        )
+    print_table(
+        f"Nonlinear plant, encoders + 0.02 deg noise: mean |dV| per sample at hover (V) and step "
+        f"ITAE per axis, medians over {c['n_seeds']} seeds; worst seed / LQR+I",
+        ["controller", "dV pitch", "dV yaw", "ITAE pitch", "ITAE yaw",
+         "dV/LQR p", "dV/LQR y", "ITAE/LQR p", "ITAE/LQR y"],
+        crow,
+    )  # fmt: skip
     return 0
 
 
