@@ -65,3 +65,33 @@ def test_paper_settings_improve_on_the_initial_population() -> None:
         )
         ratios.append(res.fun / res.history.best[0])
     assert np.median(ratios) < 0.1
+
+
+def test_not_worse_than_deap_easimple_at_equal_evaluations():
+    # DEAP's eaSimple loop as evoctl.peers sets it up (cxBlend 0.5, polynomial bounded mutation,
+    # binary tournaments, hall-of-fame elitism) against evoctl's defaults, 30 x 50, 20 seeds.
+    # Measured medians when written: Rastrigin-6 evoctl 4.87, DEAP 8.19; Rosenbrock-6 evoctl
+    # 3.76, DEAP 3.48 (over 100 seeds 4.05 against 4.11: within the spread of 20 seeds).
+    pytest.importorskip("deap")
+    from evoctl import peers
+
+    for f, half, slack in ((rastrigin, 5.12, 1.0), (rosenbrock, 2.048, 1.25)):
+        bounds = np.array([(-half, half)] * N_GENES)
+        ours, theirs, counts = [], [], []
+        for seed in range(20):
+            res = evolve(
+                f, bounds, population_size=30, generations=50, rng=np.random.default_rng(seed)
+            )
+            ours.append(res.fun)
+            theirs.append(
+                peers.run_deap(
+                    lambda x, f=f: float(f(np.asarray(x)[None, :])[0]),
+                    bounds,
+                    population_size=30,
+                    generations=50,
+                    seed=seed,
+                    count=counts,
+                )
+            )
+            assert counts[-1] <= res.nfev  # DEAP evaluates only what changed: never more
+        assert np.median(ours) <= slack * np.median(theirs), f.__name__
