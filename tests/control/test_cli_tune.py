@@ -224,3 +224,10 @@ def test_validated_gains_are_marked_and_old_files_still_read(capsys, model_file,
     old.write_text(json.dumps(data))
     assert gains_validated(json.loads(old.read_text())) is True
     assert read_gains(old) == read_gains(out)
+
+
+def test_an_unwritable_out_is_refused_before_any_compute(capsys, model_file, tmp_path):
+    out = tmp_path / "no" / "such" / "gains.json"
+    assert main(["tune", "--model", str(model_file), "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "does not exist" in captured.err

@@ -112,6 +112,12 @@ def tune_command(
     bounds = _gain_bounds(bound or [])
     if force and out is None:
         raise ConfigError("--force only applies to --out: give --out GAINS.json")
+    if out is not None:
+        from pathlib import Path
+
+        folder = Path(out).resolve().parent
+        if not folder.is_dir():
+            raise ConfigError(f"--out {out!r}: the folder {str(folder)!r} does not exist")
     scenario = ReferenceScenario(ts=record.Ts)
     if validate:  # check the preset before the work
         from evoctl.plants.heli2dof import get_params

@@ -178,9 +178,18 @@ def write_gains(
         Finite gains.
     validated : bool
         Whether the gains passed their validation (the file's ``validated`` key).
+
+    Raises
+    ------
+    DataFileError
+        If the file cannot be written (nothing is left behind).
     """
     text = json.dumps(gains_to_dict(gains, validated=validated), indent=2) + "\n"
-    write_text_atomic(Path(path), text)
+    p = Path(path)
+    try:
+        write_text_atomic(p, text)
+    except OSError as exc:
+        raise DataFileError(f"{p}: cannot write the gains file: {exc.strerror}") from None
 
 
 __all__ = [
