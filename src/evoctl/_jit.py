@@ -58,7 +58,7 @@ def _use_cache_dir() -> None:
         where.mkdir(parents=True, exist_ok=True)
     except OSError:
         return  # not writable: numba's own choice (beside the sources, or no cache)
-    numba.config.CACHE_DIR = str(where)
+    numba.config.CACHE_DIR = str(where)  # type: ignore[attr-defined]
     old = sorted(
         (p for p in where.parent.iterdir() if p.is_dir() and p != where),
         key=lambda p: p.stat().st_mtime,
