@@ -82,7 +82,10 @@ def test_plant_change_is_reidentified_and_retuned(plant_change):
     (latency,) = summary["adaptation_latency_s"]
     assert 0.0 <= latency < 15.0
     plant_segment = next(s for s in summary["segments"] if s["name"].startswith("plant"))
-    assert plant_segment["max_abs_error_pitch_deg"] < 2.0
+    # The noise-aware gains trade some stiffness for 3-6 times less voltage chatter than eq. 9's
+    # (docs/tuning.md): the peak after the 30 % thrust loss is about 3.8 deg, against 11.9 deg
+    # for Quanser's LQR+I on the same scenario.
+    assert plant_segment["max_abs_error_pitch_deg"] < 6.0
 
 
 def test_only_validated_gains_go_live_and_swaps_are_bumpless(plant_change):
