@@ -39,10 +39,14 @@ policy: the running model and gains are injected into every instance); reliabili
 
 from __future__ import annotations
 
+import collections
 import copy
 import math
 import multiprocessing
 import multiprocessing.connection
+import os
+import pickle
+import struct
 import threading
 import time
 import traceback
@@ -691,6 +695,56 @@ def _worker_main(
         win.close()
 
 
+class _Inbox:
+    """Messages from the worker, read without ever waiting for the rest of one.
+
+    ``Connection.recv`` returns only a whole message: once a result larger than the socket's
+    buffer has begun to arrive, it waits until the worker has written the rest, and a worker at
+    the lowest priority on a busy CPU can take hundreds of milliseconds for that (measured:
+    a 621 ms stall of a SCHED_FIFO loop at 100 Hz). Here the bytes available are read into a
+    buffer (non-blocking) and only complete frames (``multiprocessing``'s 4-byte big-endian
+    length, then the pickle) are unpickled.
+    """
+
+    _CHUNK = 1 << 20
+
+    def __init__(self, conn: multiprocessing.connection.Connection) -> None:
+        self._fd = conn.fileno()
+        os.set_blocking(self._fd, False)
+        self._buf = bytearray()
+        self.messages: collections.deque[Any] = collections.deque()
+
+    def pull(self) -> None:
+        """Read what is available and queue the complete messages; EOFError once closed."""
+        while True:
+            try:
+                chunk = os.read(self._fd, self._CHUNK)
+            except BlockingIOError:
+                break
+            if not chunk:
+                self._frames()
+                raise EOFError("the learner process closed its pipe")
+            self._buf += chunk
+            if len(chunk) < self._CHUNK:
+                break
+        self._frames()
+
+    def _frames(self) -> None:
+        buf = self._buf
+        while len(buf) >= 4:
+            (n,) = struct.unpack("!i", buf[:4])
+            start = 4
+            if n == -1:  # a frame of 2 GiB or more: an 8-byte length follows
+                if len(buf) < 12:
+                    return
+                (n,) = struct.unpack("!Q", buf[4:12])
+                start = 12
+            if len(buf) < start + n:
+                return
+            self.messages.append(pickle.loads(bytes(buf[start : start + n])))
+            del buf[: start + n]
+
+
 @dataclass(frozen=True)
 class RestartPolicy:
     """When a learner worker counts as hung, and how it is restarted.
@@ -793,6 +847,7 @@ class LearnerProcess:
         self._heartbeat = self._ctx.Value("Q", 0, lock=False)
         self._proc: Any = None
         self._conn: multiprocessing.connection.Connection | None = None
+        self._inbox: _Inbox | None = None
         self._state: dict[str, Any] | None = None
         self._pending: tuple[Any, ...] | None = None
         self._next_id = 1
@@ -830,8 +885,8 @@ class LearnerProcess:
                     f"the learner process did not start within {self._start_timeout} s"
                 )
             try:
-                if conn.poll(min(remaining, 0.1)) and conn.recv()[0] == "ready":
-                    self._ready = True
+                if conn.poll(min(remaining, 0.1)):
+                    self._take_ready()
             except (EOFError, OSError):
                 self._terminate()
                 raise ConfigError("the learner process died while starting") from None
@@ -862,6 +917,7 @@ class LearnerProcess:
         self._last_beat_time = None
         self._ready = False
         self._launched_at = time.monotonic()
+        self._inbox = _Inbox(parent)
         self._proc = proc
         self._conn = parent
 
@@ -879,22 +935,24 @@ class LearnerProcess:
         """Consume a restarted worker's "ready" without waiting; True once it is ready."""
         if self._ready:
             return True
-        if self._restarter is not None:
+        inbox = self._inbox
+        if self._restarter is not None or inbox is None:
             return False
-        conn = self._conn
         try:
-            while conn is not None and conn.poll(0):
-                if conn.recv()[0] == "ready":
-                    self._ready = True
-                    t0 = self._restart_t0
-                    if t0 is not None:
-                        self.restart_times.append(time.monotonic() - t0)
-                        self._restart_t0 = None
-                    if self._pending is not None:
-                        self._send(self._pending)  # the request that was in flight
-                    return True
+            inbox.pull()
         except (EOFError, OSError):
             pass  # died while starting: watch() sees it
+        while inbox.messages:
+            if inbox.messages.popleft()[0] != "ready":
+                continue
+            self._ready = True
+            t0 = self._restart_t0
+            if t0 is not None:
+                self.restart_times.append(time.monotonic() - t0)
+                self._restart_t0 = None
+            if self._pending is not None:
+                self._send(self._pending)  # the request that was in flight
+            return True
         return False
 
     def _send(self, msg: tuple[Any, ...]) -> bool:
@@ -909,6 +967,7 @@ class LearnerProcess:
         proc, conn = self._proc, self._conn
         self._proc = None
         self._conn = None
+        self._inbox = None
         self._ready = False
         if proc is not None:
             if proc.is_alive():
@@ -1016,27 +1075,28 @@ class LearnerProcess:
     def poll(self, now: float = 0.0) -> Any:
         """Return the outcome of the pending request if it has arrived, else None.
 
-        Never waits for the worker to compute (at most for the rest of a message being
-        written). A request the worker failed on is dropped and its text kept in
+        Never waits, neither for the worker to compute nor for the rest of a message being
+        written (:class:`_Inbox`). A request the worker failed on is dropped and its text kept in
         :attr:`last_error`.
         """
-        conn = self._conn
-        if conn is None or self._pending is None or not self._take_ready():
+        inbox = self._inbox
+        if inbox is None or self._pending is None or not self._take_ready():
             return None
         try:
-            while conn.poll(0):
-                msg = conn.recv()
-                if msg[0] not in ("result", "error") or msg[1] != self._pending[1]:
-                    continue  # a stale answer (e.g. "ready") or one for an older request
-                self._pending = None
-                if msg[0] == "error":
-                    self.last_error = str(msg[2])
-                    return None
-                if msg[3] is not None:
-                    self._state = msg[3]
-                return msg[2]
+            inbox.pull()
         except (EOFError, OSError):
-            return None  # the worker died mid-message: watch() restarts it
+            pass  # the worker died: watch() restarts it; complete messages still count
+        while inbox.messages:
+            msg = inbox.messages.popleft()
+            if msg[0] not in ("result", "error") or msg[1] != self._pending[1]:
+                continue  # a stale answer (e.g. "ready") or one for an older request
+            self._pending = None
+            if msg[0] == "error":
+                self.last_error = str(msg[2])
+                return None
+            if msg[3] is not None:
+                self._state = msg[3]
+            return msg[2]
         return None
 
     def watch(self, now: float) -> LearnerIncident | None:
