@@ -265,3 +265,39 @@ def test_in_process_backend_hands_over_after_the_modelled_latency(data: np.ndarr
     assert isinstance(rating, Rating) and rating.criterion == pytest.approx(
         Learner(LearnerConfig(), rng=np.random.default_rng(0)).rate(data[:1000], MODEL0).criterion
     )
+
+
+def test_the_inbox_never_waits_for_the_rest_of_a_message() -> None:
+    """A message written in parts is taken only once complete; reading never blocks."""
+    import multiprocessing
+
+    from evoctl.runtime.learner import _Inbox
+
+    parent, child = multiprocessing.Pipe(duplex=True)
+    try:
+        inbox = _Inbox(parent)
+        big = ("result", 7, np.arange(40_000.0), None)  # 320 kB: more than a socket buffer
+        import pickle
+        import struct
+
+        payload = pickle.dumps(big)
+        frame = struct.pack("!i", len(payload)) + payload
+        fd = child.fileno()
+        half = len(frame) // 2
+        sent = 0
+        while sent < half:  # the first half, in chunks the socket buffer always takes
+            sent += os.write(fd, frame[sent : min(half, sent + 16384)])
+            inbox.pull()
+        assert not inbox.messages  # incomplete: nothing taken, and pull() returned
+        while sent < len(frame):
+            sent += os.write(fd, frame[sent : sent + 16384])
+            inbox.pull()
+        inbox.pull()
+        (msg,) = inbox.messages
+        assert msg[0] == "result" and msg[1] == 7
+        np.testing.assert_array_equal(msg[2], big[2])
+        child.close()
+        with pytest.raises(EOFError):
+            inbox.pull()
+    finally:
+        parent.close()
