@@ -924,12 +924,14 @@ class LearnerProcess:
     def _restart(self, delay: float) -> None:
         """Body of the restart thread: kill the old worker, back off, start a new one."""
         t0 = time.monotonic()
-        self._terminate()
-        time.sleep(delay)
-        if self._started:
-            self._launch()
-            self._restart_t0 = t0
-        self._restarter = None
+        try:
+            self._terminate()
+            time.sleep(delay)
+            if self._started:
+                self._launch()
+                self._restart_t0 = t0
+        finally:  # whatever happened, watch() may look again (and restart again)
+            self._restarter = None
 
     def _take_ready(self) -> bool:
         """Consume a restarted worker's "ready" without waiting; True once it is ready."""
@@ -973,7 +975,8 @@ class LearnerProcess:
             if proc.is_alive():
                 proc.kill()
             proc.join(timeout=5.0)
-            proc.close()
+            if proc.exitcode is not None:  # else (a very loaded host) it is reaped later
+                proc.close()
         if conn is not None:
             conn.close()
 
