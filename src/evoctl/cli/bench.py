@@ -9,7 +9,9 @@ from evoctl.cli._app import app, console, format_seconds, nullcontext, print_jso
 
 @app.command("bench")
 def bench_command(
-    repeat: int = typer.Option(30, "--repeat", min=1, help="Timed instances per loop."),
+    repeat: int = typer.Option(
+        30, "--repeat", min=1, max=10_000, help="Timed instances per loop (1 to 10000)."
+    ),
     peers: bool = typer.Option(
         True, "--peers/--no-peers", help="Also time DEAP and PyGAD where installed."
     ),

@@ -9,7 +9,7 @@ from evoctl.cli._app import app, console, err_console, print_json
 
 @app.command("faults")
 def faults_command(
-    seed: int = typer.Option(0, "--seed", min=0, max=2**32 - 1, help="Seed of noise and faults."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the noise and the faults."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Inject each sensor, actuator (and link) fault in a short fast run from hover.
@@ -20,7 +20,10 @@ def faults_command(
     """
     from rich.table import Table
 
+    from evoctl.cli._validate import check_seed
     from evoctl.faults import ROW_KEYS, fault_matrix
+
+    check_seed(seed)
 
     rows, note = fault_matrix(seed=seed)
     failed = [r["fault"] for r in rows if not r["passed"]]

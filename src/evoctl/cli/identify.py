@@ -43,10 +43,18 @@ def identify_command(
         None, "--plot", help="Write a Bode figure (model vs. data) to this image file."
     ),
     population: int = typer.Option(
-        60, "--population", help="Population size (offline default 60; the paper's on-line 10)."
+        60,
+        "--population",
+        min=2,
+        max=10_000,
+        help="Population size, 2 to 10000 (offline default 60; the paper's on-line 10).",
     ),
     generations: int = typer.Option(
-        150, "--generations", help="Generations (offline default 150; the paper's on-line 5)."
+        150,
+        "--generations",
+        min=1,
+        max=100_000,
+        help="Generations, 1 to 100000 (offline default 150; the paper's on-line 5).",
     ),
     bound: Annotated[
         list[str] | None,
@@ -72,11 +80,10 @@ def identify_command(
     ``python -c "from evoctl.ident import closed_loop_data; ..."`` (see docs/identification.md),
     then ``evoctl identify data.csv --structure extended --plot bode.png``.
     """
-    from pathlib import Path
-
     import numpy as np
     from rich.progress import Progress
 
+    from evoctl.cli._validate import check_input_file, check_number, check_output_file, check_seed
     from evoctl.datafile import read_data
     from evoctl.errors import ConfigError
     from evoctl.ident.fit import empirical_frequency_response
@@ -87,10 +94,11 @@ def identify_command(
 
     if structure not in ("paper", "extended"):
         raise ConfigError(f"--structure must be paper or extended, got {structure!r}")
+    check_seed(seed)
+    check_number(high_hz, "--high-hz", 0.0, 1e4, lo_open=True, unit="Hz")
+    check_input_file(data, "DATA")
     if plot is not None:
-        parent = Path(plot).parent
-        if not (parent if str(parent) else Path(".")).is_dir():
-            raise ConfigError(f"--plot {plot}: directory {str(parent)!r} does not exist")
+        check_output_file(plot, "--plot")
     bounds = _parse_bounds(bound or [])
     fixed = from_params(get_params(params))
     for name, value in (("a_p", a_p), ("a_y", a_y)):

@@ -89,12 +89,18 @@ def simulate_command(
 
     import numpy as np
 
+    from evoctl.cli._validate import check_input_file, check_number, check_output_file, check_seed
     from evoctl.datafile import INPUT_COLUMNS, SUFFIXES, DataTable, read_data, write_data
     from evoctl.errors import DataFileError
     from evoctl.plants.heli2dof import get_params, simulate
     from evoctl.plants.sensors import IDEAL_SENSORS, SensorConfig, measure_angles
 
-    out_path = Path(out)
+    check_seed(seed)
+    check_input_file(inputs, "--inputs")
+    check_number(dt, "--dt", 1e-6, 0.1, unit="s")
+    if motor_lag is not None:
+        check_number(motor_lag, "--motor-lag", 0.0, 10.0, lo_open=True, unit="s")
+    out_path = check_output_file(out, "--out")
     if out_path.suffix.lower() not in SUFFIXES:
         raise DataFileError(f"--out {out}: unknown file type; allowed suffixes: {list(SUFFIXES)}")
     if not (out_path.parent if str(out_path.parent) else Path(".")).is_dir():

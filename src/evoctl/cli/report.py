@@ -7,6 +7,15 @@ import typer
 from evoctl.cli._app import app, console, err_console
 
 
+def _check_run_dir(run_dir: str) -> None:
+    from pathlib import Path
+
+    from evoctl.errors import ConfigError
+
+    if not Path(run_dir).is_dir():
+        raise ConfigError(f"RUN_DIR {run_dir!r} is not a directory")
+
+
 @app.command("report")
 def report_command(
     run_dir: str = typer.Argument(..., help="The run directory (meta.json, samples.arrows, ...)."),
@@ -15,8 +24,12 @@ def report_command(
     ),
 ) -> None:
     """Write the figures and a self-contained report.html of a run."""
+    from evoctl.cli._validate import check_output_dir
     from evoctl.report import build_report
 
+    _check_run_dir(run_dir)
+    if out is not None:
+        check_output_dir(out, "--out", empty=False)
     result = build_report(run_dir, out)
     for w in result.warnings:
         err_console.print(f"warning: {w}", style="yellow", markup=False, soft_wrap=True)
@@ -33,7 +46,12 @@ def export_command(
     """Write the samples and events of a run as csv, mat (MATLAB/Octave) or parquet files."""
     import warnings
 
+    from evoctl.cli._validate import check_output_dir
     from evoctl.record.export import export_run
+
+    _check_run_dir(run_dir)
+    if out is not None:
+        check_output_dir(out, "--out", empty=False)
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

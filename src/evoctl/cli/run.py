@@ -10,6 +10,11 @@ import typer
 from evoctl.cli._app import app, console, print_json
 from evoctl.errors import ConfigError
 
+MAX_RUN_DURATION = 3600.0
+"""Longest run (s): the recorder and the excitation hold every sample (the paper's runs: 120 s)."""
+MAX_BUDGET = 10.0
+"""Largest --budget: ten times Table 1's populations and generations."""
+
 
 def _status_table(status: Any) -> Any:
     from rich.table import Table
@@ -80,20 +85,39 @@ def run_command(
 
     from rich.live import Live
 
+    from evoctl.cli._validate import check_number, check_output_dir, check_seed
     from evoctl.runtime.learner import LearnerConfig
     from evoctl.runtime.run import RunOptions, run_experiment
     from evoctl.runtime.scenario import load_scenario
 
     if fast and realtime:
         raise ConfigError("--fast and --realtime exclude each other")
+    check_seed(seed)
+    check_number(ts, "--ts", 1e-4, 0.01, unit="s")
+    if not math.isclose(round(0.01 / ts) * ts, 0.01, rel_tol=1e-9):
+        raise ConfigError(f"--ts must divide the learner's 0.01 s period (e.g. 0.001), got {ts!r}")
+    if duration is not None:
+        check_number(duration, "--duration", 0.0, MAX_RUN_DURATION, lo_open=True, unit="s")
+    check_number(budget, "--budget", 0.0, MAX_BUDGET, lo_open=True)
+    if plant != "sim":
+        from evoctl.io.network import parse_udp_url
+
+        parse_udp_url(plant)
+        if fast:
+            raise ConfigError(
+                f"--fast needs --plant sim: a network plant ({plant}) runs on the wall clock"
+            )
     mode: Literal["fast", "realtime"] = (
         "realtime" if realtime or (not fast and plant != "sim") else "fast"
     )
-    if not (math.isfinite(budget) and budget > 0):
-        raise ConfigError(f"--budget must be a factor > 0, got {budget!r}")
     spec = load_scenario(scenario)
+    if duration is None and spec.duration > MAX_RUN_DURATION:
+        raise ConfigError(
+            f"scenario {spec.name!r} lasts {spec.duration:g} s; a run lasts at most "
+            f"{MAX_RUN_DURATION:g} s (--duration)"
+        )
     if out is not None:
-        run_dir = Path(out)
+        run_dir = check_output_dir(out, "--out", empty=False)  # a non-empty one: refused below
     else:  # the first free name, so that running the same command again just works
         base = Path("runs") / f"{spec.name}-{seed}"
         run_dir = base

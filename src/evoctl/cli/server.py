@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import sys
 
 import typer
@@ -13,7 +12,9 @@ from evoctl.errors import ConfigError
 
 @app.command("plant-server")
 def plant_server_command(
-    port: int = typer.Option(5860, "--port", help="UDP port; 0 picks a free one."),
+    port: int = typer.Option(
+        5860, "--port", min=0, max=65535, help="UDP port; 0 picks a free one."
+    ),
     params: str = typer.Option(
         "quanser-2006", "--params", help="Parameter preset: quanser-2006 or reidentified."
     ),
@@ -40,11 +41,14 @@ def plant_server_command(
     """
     import ipaddress
 
+    from evoctl.cli._validate import MAX_DURATION, check_number
     from evoctl.io.server import PlantServer
     from evoctl.plants.heli2dof import Heli2DOF, get_params
 
-    if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ConfigError(f"--duration must be a finite time > 0 (s), got {duration}")
+    if duration is not None:
+        check_number(duration, "--duration", 0.0, MAX_DURATION, lo_open=True, unit="s")
+    check_number(ts, "--ts", 1e-4, 1.0, unit="s")
+    check_number(watchdog, "--watchdog", 0.0, 10.0, lo_open=True, unit="s")
     try:
         loopback = ipaddress.ip_address(host).is_loopback
     except ValueError:

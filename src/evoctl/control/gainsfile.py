@@ -127,10 +127,14 @@ def read_gains(path: str | os.PathLike[str]) -> DecoupledGains:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise DataFileError(f"cannot read gains file {str(p)!r}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise DataFileError(f"gains file {str(p)!r} must be UTF-8 JSON text") from None
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
         raise DataFileError(f"gains file {str(p)!r} is not valid JSON: {exc}") from None
+    except RecursionError:  # nesting deeper than the decoder's stack
+        raise DataFileError(f"gains file {str(p)!r}: JSON nested too deeply") from None
     return gains_from_dict(obj)
 
 

@@ -149,6 +149,8 @@ def read_model(path: str | os.PathLike[str]) -> ModelRecord:
         raise DataFileError(
             f"{p}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})"
         ) from None
+    except RecursionError:  # nesting deeper than the decoder's stack
+        raise DataFileError(f"{p}: JSON nested too deeply for a linear model file") from None
     return model_from_dict(data, source=str(p))
 
 

@@ -381,6 +381,23 @@ def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
     return out, intact
 
 
+def _check_meta(meta: dict[str, Any], where: str) -> None:
+    """Refuse a meta.json whose known keys have the wrong types (readers rely on them)."""
+    for key in ("config", "versions"):
+        if key in meta and not isinstance(meta[key], dict):
+            raise DataFileError(f"{where!r}: {key!r} must be a JSON object")
+    config = meta.get("config", {})
+    for key in ("plant", "budget", "supervisor"):
+        if key in config and not isinstance(config[key], dict | type(None)):
+            raise DataFileError(f"{where!r}: 'config.{key}' must be a JSON object")
+    ts = meta.get("Ts", 0.01)
+    if isinstance(ts, bool) or not isinstance(ts, int | float) or not 0 < ts < math.inf:
+        raise DataFileError(f"{where!r}: 'Ts' must be a sample period > 0 (s), got {ts!r}")
+    seed = meta.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+        raise DataFileError(f"{where!r}: 'seed' must be an integer, got {seed!r}")
+
+
 def read_run(path: str | os.PathLike[str]) -> Run:
     """Read a run directory, also one whose writer died.
 
@@ -410,9 +427,19 @@ def read_run(path: str | os.PathLike[str]) -> Run:
         raise DataFileError(f"{str(p)!r} is not a run directory: {META_FILE} is missing")
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON or not UTF-8
         raise DataFileError(f"cannot read {str(meta_path)!r}: {exc}") from None
-    samples, intact = _read_samples(p / meta.get("samples_file", SAMPLES_FILE))
+    except RecursionError:
+        raise DataFileError(f"cannot read {str(meta_path)!r}: JSON nested too deeply") from None
+    if not isinstance(meta, dict):
+        raise DataFileError(
+            f"{str(meta_path)!r} must hold a JSON object, got {type(meta).__name__}"
+        )
+    _check_meta(meta, str(meta_path))
+    samples_file = meta.get("samples_file", SAMPLES_FILE)
+    if not isinstance(samples_file, str) or Path(samples_file).name != samples_file:
+        raise DataFileError(f"{str(meta_path)!r}: samples_file must be a file name in the run")
+    samples, intact = _read_samples(p / samples_file)
     problems: list[str] = []
     if not intact:
         problems.append(
@@ -421,19 +448,20 @@ def read_run(path: str | os.PathLike[str]) -> Run:
     events: list[dict[str, Any]] = []
     ev_path = p / EVENTS_FILE
     if ev_path.is_file():
-        for i, line in enumerate(ev_path.read_text(encoding="utf-8").splitlines()):
+        ev_text = ev_path.read_text(encoding="utf-8", errors="replace")
+        for i, line in enumerate(ev_text.splitlines()):
             if not line.strip():
                 continue
             try:
                 events.append(json.loads(line))
-            except json.JSONDecodeError:
+            except (ValueError, RecursionError):
                 problems.append(f"events.jsonl line {i + 1} is incomplete and was skipped")
     summary = None
     sum_path = p / SUMMARY_FILE
     if sum_path.is_file():
         try:
             summary = json.loads(sum_path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError, RecursionError):
             problems.append("summary.json is unreadable")
     else:
         problems.append("summary.json is missing")

@@ -662,9 +662,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(f"cannot read scenario file {key!r}: {exc}") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"scenario file {key!r} is not UTF-8 text (a binary file?)") from None
         name = path.stem
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"scenario {key!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"scenario {key!r}: TOML nested too deeply") from None
     return parse_scenario(doc, name)
