@@ -200,7 +200,7 @@ def test_simulate_bad_inputs(
         (["--noise-deg", "-1"], "--noise-deg"),
         (["--params", "nope"], "unknown plant parameter preset"),
         (["--dt", "0"], "dt"),
-        (["--motor-lag", "-0.1"], "motor_lag_tau"),
+        (["--motor-lag", "-0.1"], "--motor-lag"),
     ],
 )
 def test_simulate_bad_options(

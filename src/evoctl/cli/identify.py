@@ -83,7 +83,7 @@ def identify_command(
     import numpy as np
     from rich.progress import Progress
 
-    from evoctl.cli._validate import check_input_file, check_number, check_output_file, check_seed
+    from evoctl.cli._validate import check_number, check_output_file, check_seed
     from evoctl.datafile import read_data
     from evoctl.errors import ConfigError
     from evoctl.ident.fit import empirical_frequency_response
@@ -96,7 +96,6 @@ def identify_command(
         raise ConfigError(f"--structure must be paper or extended, got {structure!r}")
     check_seed(seed)
     check_number(high_hz, "--high-hz", 0.0, 1e4, lo_open=True, unit="Hz")
-    check_input_file(data, "DATA")
     if plot is not None:
         check_output_file(plot, "--plot")
     bounds = _parse_bounds(bound or [])

@@ -7,15 +7,6 @@ import typer
 from evoctl.cli._app import app, console, err_console
 
 
-def _check_run_dir(run_dir: str) -> None:
-    from pathlib import Path
-
-    from evoctl.errors import ConfigError
-
-    if not Path(run_dir).is_dir():
-        raise ConfigError(f"RUN_DIR {run_dir!r} is not a directory")
-
-
 @app.command("report")
 def report_command(
     run_dir: str = typer.Argument(..., help="The run directory (meta.json, samples.arrows, ...)."),
@@ -27,7 +18,6 @@ def report_command(
     from evoctl.cli._validate import check_output_dir
     from evoctl.report import build_report
 
-    _check_run_dir(run_dir)
     if out is not None:
         check_output_dir(out, "--out", empty=False)
     result = build_report(run_dir, out)
@@ -49,7 +39,6 @@ def export_command(
     from evoctl.cli._validate import check_output_dir
     from evoctl.record.export import export_run
 
-    _check_run_dir(run_dir)
     if out is not None:
         check_output_dir(out, "--out", empty=False)
 

@@ -75,14 +75,13 @@ def tune_command(
     import numpy as np
     from rich.table import Table
 
-    from evoctl.cli._validate import check_input_file, check_output_file, check_seed
+    from evoctl.cli._validate import check_output_file, check_seed
     from evoctl.control.closed_loop import ReferenceScenario
     from evoctl.control.gainsfile import gains_to_dict, write_gains
     from evoctl.control.tune import tune
     from evoctl.models.modelfile import read_model
 
     check_seed(seed)
-    check_input_file(model, "--model")
     if out is not None:
         check_output_file(out, "--out")
     record = read_model(model)
