@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from evoctl.cli import main
@@ -149,3 +150,26 @@ def test_cli_prints_the_matrix_as_json_and_exits_by_its_verdict(capsys, monkeypa
     monkeypatch.setattr(faults, "FAULT_MATRIX", (bad,))
     assert main(["faults", "--json"]) == 1
     assert json.loads(capsys.readouterr().out)["failed"] == ["pitch_nan"]
+
+
+def test_a_run_with_a_persistent_nan_sensor_latches_and_still_writes_its_summary(tmp_path):
+    """Fast mode, through `evoctl run`: the NaN no longer reaches the learner; 0 V, an event."""
+    scenario = tmp_path / "nan.toml"
+    scenario.write_text(
+        "duration = 4.0\n[[events]]\nt = 0.0\nset = { pitch_ref_deg = 0.0 }\n"
+        '[[events]]\nt = 3.0\nfault = { target = "pitch_sensor", kind = "nan", duration = 10.0 }\n'
+    )
+    out = tmp_path / "run"
+    assert main(["run", "--fast", "--scenario", str(scenario), "--out", str(out), "--json"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sensor_guard"]["latched"]["sensor"] == "pitch_sensor"
+    assert summary["sensor_guard"]["latched"]["rule"] == "finite"
+    assert summary["slew_limit"]["limited"] == 0
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    (fault,) = [e for e in events if e["kind"] == "fault"]
+    assert "pitch_sensor failed rule finite" in fault["reason"]
+    assert 3.0 <= fault["t"] <= 3.06
+    from evoctl.record.rundir import read_run
+
+    run = read_run(out)
+    assert np.all(np.isfinite(run.samples["pitch"]))  # bridged values are recorded, never NaN

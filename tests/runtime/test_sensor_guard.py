@@ -240,3 +240,10 @@ def test_in_the_loop_a_2pi_glitch_gives_no_voltage_kick_and_nan_latches():
     writes, loop = fly(nan_at=set(range(20, 60)))
     assert loop.faulted and "pitch_sensor" in loop.fault_reason
     assert np.all(writes[-1] == 0.0) and len(writes) < 30  # 0 V, stopped
+
+
+def test_faster_loops_get_a_slew_limit_that_never_binds():
+    from evoctl.runtime.sensor_guard import default_slew
+
+    assert default_slew(0.01) == DEFAULT_SLEW and default_slew(0.02) == DEFAULT_SLEW
+    assert default_slew(0.001) == (48.0, 30.0)

@@ -68,7 +68,7 @@ from evoctl.runtime.scenario import (
     SetEvent,
     event_to_doc,
 )
-from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
+from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, default_slew
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
 from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow, decimate_rows
 
@@ -238,7 +238,7 @@ class _Experiment:
 
             self.io = FaultyIO(self.io, options.scenario.faults, self.clock, seed=options.seed)
         self.guard = SensorGuard(Ts)
-        self.slew = CommandSlewLimiter()
+        self.slew = CommandSlewLimiter(default_slew(Ts))
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
         self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()

@@ -59,7 +59,7 @@ set-point change is the operator's intent, and the PID's proportional and deriva
 that one sample is exempt. The default was measured against normal flight: over the 120 s
 ``paper`` scenario (seed 0, fast mode, Ts = 0.01 s) the largest per-sample change outside the
 set-point samples is 14.8 V on pitch and 7.7 V on yaw; on the set-point samples themselves up
-to 41.9 V and 20.7 V.
+to 41.9 V and 20.7 V. Faster loops get the full range by default (:func:`default_slew`).
 
 Both run inside :class:`~evoctl.runtime.loop.ControlLoop`, identical in fast mode and in real
 time.
@@ -90,6 +90,7 @@ __all__ = [
     "CommandSlewLimiter",
     "GuardConfig",
     "SensorGuard",
+    "default_slew",
 ]
 
 SENSORS = ("pitch_sensor", "yaw_sensor")
@@ -372,6 +373,19 @@ class SensorGuard:
             "persist_samples": self.persist,
             "stuck_samples": self.stuck_n,
         }
+
+
+def default_slew(Ts: float) -> tuple[float, float]:
+    """Return the default slew limits (V per sample) for the loop period ``Ts`` (s).
+
+    :data:`DEFAULT_SLEW` at 100 Hz and slower. Faster loops get the full range (twice the
+    amplifier limits, which never binds): at 1 kHz the PID's derivative on the quantised
+    encoders steps the command by up to 29.1 V per sample in normal flight (``setpoints``,
+    30 s, seed 0), so no lower limit stays clear of normal flight there.
+    """
+    if Ts >= 0.01 - 1e-12:
+        return DEFAULT_SLEW
+    return (2 * V_P_MAX, 2 * V_Y_MAX)
 
 
 class CommandSlewLimiter:
