@@ -287,21 +287,34 @@ def test_random_hostile_arguments_never_crash(root, data):
     assert outcome in ("0", "2"), (argv, outcome, text[-500:])
 
 
-def _main() -> None:  # pragma: no cover - the measuring entry point
-    counts: Counter[str] = Counter()
+def _main(n_random: int = 300) -> None:  # pragma: no cover - the measuring entry point
+    """Run the catalogue and ``n_random`` seeded random mixes; print the counts as JSON."""
+    import random
+
+    rnd = random.Random(0)
+    counts: dict[str, Counter[str]] = {"catalogue": Counter(), "random": Counter()}
     failures = []
+    junk = ["nan", "inf", "-1", "0", "1e12", "1e-300", "", "--", "-", "=", "--json", "\x00", "é"]
     with tempfile.TemporaryDirectory() as tmp:
         r = Path(tmp)
-        _make_fixture_dir(r)
+        d = _make_fixture_dir(r)
         (r / "work").mkdir()
-        for argv in catalogue(r / "in", r / "work"):
-            print(" ".join(argv)[-150:], file=sys.stderr, flush=True)
-            outcome, text = run_case(argv, r)
-            counts[outcome] += 1
-            if outcome != "2":
-                failures.append({"argv": argv[:6], "outcome": outcome, "stderr": text[-200:]})
-    json.dump({"cases": sum(counts.values()), "outcomes": counts, "failures": failures},
-              sys.stdout, indent=1, default=str)  # fmt: skip
+        cases = catalogue(d, r / "work")
+        files = [_p(d, n) for n in FILES] + [_p(d, n) for n in RUN_DIRS]
+        options = ["--seed", "--out", "--ts", "--json", "--duration", "--budget", "--fast"]
+        mixes = [
+            [*rnd.choice(cases), *rnd.choices(junk + files + options, k=rnd.randint(0, 4))]
+            for _ in range(n_random)
+        ]
+        for stage, argvs in (("catalogue", cases), ("random", mixes)):
+            for argv in argvs:
+                print(" ".join(argv)[-150:], file=sys.stderr, flush=True)
+                outcome, text = run_case(argv, r)
+                counts[stage][outcome] += 1
+                if outcome not in ("0", "2") or (stage == "catalogue" and outcome != "2"):
+                    failures.append({"argv": argv[:8], "outcome": outcome, "stderr": text[-200:]})
+    json.dump({"cases": {k: sum(v.values()) for k, v in counts.items()}, "outcomes": counts,
+               "failures": failures}, sys.stdout, indent=1, default=str)  # fmt: skip
     print()
 
 
