@@ -15,8 +15,11 @@ def report_command(
     ),
 ) -> None:
     """Write the figures and a self-contained report.html of a run."""
+    from evoctl.cli._validate import check_output_dir
     from evoctl.report import build_report
 
+    if out is not None:
+        check_output_dir(out, "--out", empty=False)
     result = build_report(run_dir, out)
     for w in result.warnings:
         err_console.print(f"warning: {w}", style="yellow", markup=False, soft_wrap=True)
@@ -33,7 +36,11 @@ def export_command(
     """Write the samples and events of a run as csv, mat (MATLAB/Octave) or parquet files."""
     import warnings
 
+    from evoctl.cli._validate import check_output_dir
     from evoctl.record.export import export_run
+
+    if out is not None:
+        check_output_dir(out, "--out", empty=False)
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

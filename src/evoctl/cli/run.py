@@ -10,6 +10,11 @@ import typer
 from evoctl.cli._app import app, console, err_console, print_json
 from evoctl.errors import ConfigError
 
+MAX_RUN_DURATION = 3600.0
+"""Longest run (s): the recorder and the excitation hold every sample (the paper's runs: 120 s)."""
+MAX_BUDGET = 10.0
+"""Largest --budget: ten times Table 1's populations and generations."""
+
 
 def _status_table(status: Any, realtime: bool = False) -> Any:
     from rich.table import Table
@@ -119,6 +124,7 @@ def run_command(
             markup=False,
         )
 
+    from evoctl.cli._validate import check_number, check_output_dir, check_seed
     from evoctl.errors import PlantIOError
     from evoctl.record.rundir import META_FILE
     from evoctl.runtime.learner import LearnerConfig
@@ -127,14 +133,40 @@ def run_command(
 
     if fast and realtime:
         raise ConfigError("--fast and --realtime exclude each other")
+    check_seed(seed)
+    check_number(ts, "--ts", 1e-4, 0.01, unit="s")
+    if not math.isclose(round(0.01 / ts) * ts, 0.01, rel_tol=1e-9):
+        raise ConfigError(f"--ts must divide the learner's 0.01 s period (e.g. 0.001), got {ts!r}")
+    if duration is not None:
+        check_number(duration, "--duration", 0.0, MAX_RUN_DURATION, lo_open=True, unit="s")
+    check_number(budget, "--budget", 0.0, MAX_BUDGET, lo_open=True)
+    if compute_latency is not None:
+        check_number(compute_latency, "--compute-latency", 0.0, 60.0, unit="s")
+    check_number(rt_priority, "--rt-priority", 0, 99)
+    if rt_priority and fast:
+        raise ConfigError("--rt-priority applies to real-time runs (--realtime), not to --fast")
+    if max_overruns is not None:
+        check_number(max_overruns, "--max-overruns", 0, 10**9)
+    if plant != "sim":
+        from evoctl.io.network import parse_udp_url
+
+        parse_udp_url(plant)
+        if fast:
+            raise ConfigError(
+                f"--fast needs --plant sim: a network plant ({plant}) runs on the wall clock"
+            )
     mode: Literal["fast", "realtime"] = (
         "realtime" if realtime or (not fast and plant != "sim") else "fast"
     )
-    if not (math.isfinite(budget) and budget > 0):
-        raise ConfigError(f"--budget must be a factor > 0, got {budget!r}")
     spec = load_scenario(scenario)
+    if duration is None and spec.duration > MAX_RUN_DURATION:
+        raise ConfigError(
+            f"scenario {spec.name!r} lasts {spec.duration:g} s; a run lasts at most "
+            f"{MAX_RUN_DURATION:g} s (--duration)"
+        )
+    replace_run = False
     if out is not None:
-        run_dir = Path(out)
+        run_dir = check_output_dir(out, "--out", empty=False)  # not a file, parent exists
         if run_dir.exists() and any(run_dir.iterdir()):
             if not overwrite:
                 raise ConfigError(
@@ -146,7 +178,7 @@ def run_command(
                     f"{str(run_dir)!r} does not hold a run: --overwrite replaces run "
                     "directories only"
                 )
-            shutil.rmtree(run_dir)
+            replace_run = True
     else:  # the first free name, so that running the same command again just works
         # NAME-0, NAME-1, ...: the first number not taken (the seed is in meta.json).
         n = 0
@@ -166,6 +198,8 @@ def run_command(
         max_overruns=max_overruns,
         key_file=None if key_file is None else Path(key_file),
     )
+    if replace_run:  # every option checked: only now does the old run go
+        shutil.rmtree(run_dir)
     try:
         summary = _run(options, as_json, run_experiment, Live)
     except PlantIOError as exc:

@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
@@ -22,7 +21,9 @@ def _say(text: str) -> None:
 
 @app.command("plant-server")
 def plant_server_command(
-    port: int = typer.Option(5860, "--port", help="UDP port; 0 picks a free one."),
+    port: int = typer.Option(
+        5860, "--port", min=0, max=65535, help="UDP port; 0 picks a free one."
+    ),
     params: str = typer.Option(
         "quanser-2006", "--params", help="Parameter preset: quanser-2006 or reidentified."
     ),
@@ -56,12 +57,15 @@ def plant_server_command(
     """
     import ipaddress
 
+    from evoctl.cli._validate import MAX_DURATION, check_number
     from evoctl.io.auth import load_or_create_key
     from evoctl.io.server import PlantServer
     from evoctl.plants.heli2dof import Heli2DOF, get_params
 
-    if duration is not None and not (math.isfinite(duration) and 0 < duration <= 1e7):
-        raise ConfigError(f"--duration must be a time in (0, 1e7] s, got {duration}")
+    if duration is not None:
+        check_number(duration, "--duration", 0.0, MAX_DURATION, lo_open=True, unit="s")
+    check_number(ts, "--ts", 1e-4, 1.0, unit="s")
+    check_number(watchdog, "--watchdog", 0.0, 10.0, lo_open=True, unit="s")
     try:
         loopback = ipaddress.ip_address(host).is_loopback
     except ValueError:

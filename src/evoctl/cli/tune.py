@@ -102,22 +102,20 @@ def tune_command(
     """
     import numpy as np
 
+    from evoctl.cli._validate import check_output_file, check_seed
     from evoctl.control.closed_loop import ReferenceScenario
     from evoctl.control.gainsfile import write_gains
     from evoctl.control.tune import tune
     from evoctl.models.modelfile import read_model
 
     # Everything the user gave is checked before any compute.
+    check_seed(seed)
+    if out is not None:
+        check_output_file(out, "--out")
     record = read_model(model)
     bounds = _gain_bounds(bound or [])
     if force and out is None:
         raise ConfigError("--force only applies to --out: give --out GAINS.json")
-    if out is not None:
-        from pathlib import Path
-
-        folder = Path(out).resolve().parent
-        if not folder.is_dir():
-            raise ConfigError(f"--out {out!r}: the folder {str(folder)!r} does not exist")
     scenario = ReferenceScenario(ts=record.Ts)
     if validate:  # check the preset before the work
         from evoctl.plants.heli2dof import get_params

@@ -88,7 +88,7 @@ from evoctl.runtime.scenario import (
     SetEvent,
     event_to_doc,
 )
-from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
+from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, default_slew
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
 from evoctl.runtime.window import SharedWindow, decimate_rows
 from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX
@@ -304,20 +304,9 @@ class _Experiment:
 
             self.io = FaultyIO(self.io, options.scenario.faults, self.clock, seed=options.seed)
         self.guard = SensorGuard(Ts)
-        self.slew = CommandSlewLimiter()
+        self.slew = CommandSlewLimiter(default_slew(Ts))
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)
-        self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
-        self.learner_config = replace(options.learner, decimation=decimation).scaled()
-        self.window = SharedWindow.create(self.learner_config.window * decimation)
-        excitation = options.scenario.excitation
-        exc = None
-        if excitation.kind != "none":
-            # Made at the learner's rate and held over each block, so that its spectrum (PRBS
-            # bit length, multisine band) does not depend on the loop's rate.
-            n_slow = -(-self.n_steps // decimation)
-            slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
-            exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
         rt = options.rt_priority
         if isinstance(rt, bool) or not isinstance(rt, int) or not 0 <= rt <= 99:
             raise ConfigError(f"rt priority must be an integer in [0, 99], got {rt!r}")
@@ -333,6 +322,17 @@ class _Experiment:
         if not (isinstance(latency, int | float) and math.isfinite(latency) and latency >= 0):
             raise ConfigError(f"compute latency must be a time >= 0 s, got {latency!r}")
         self.compute_latency = float(latency)
+        self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
+        self.learner_config = replace(options.learner, decimation=decimation).scaled()
+        self.window = SharedWindow.create(self.learner_config.window * decimation)
+        excitation = options.scenario.excitation
+        exc = None
+        if excitation.kind != "none":
+            # Made at the learner's rate and held over each block, so that its spectrum (PRBS
+            # bit length, multisine band) does not depend on the loop's rate.
+            n_slow = -(-self.n_steps // decimation)
+            slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
+            exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
         self.out_existed = Path(options.out).exists()
         self.writer = RunWriter(options.out, config=self._config(params), Ts=Ts, seed=options.seed)
         self.loop = ControlLoop(
