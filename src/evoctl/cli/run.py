@@ -52,6 +52,26 @@ def _status_table(status: Any) -> Any:
     return table
 
 
+def _console_session(on: bool, host: str, port: int, view_only: bool, as_json: bool) -> Any:
+    """Return the operator console for ``--console`` (URL on a line of its own), or nothing."""
+    import contextlib
+    import sys
+
+    if not on:
+        if (host, port, view_only) != ("127.0.0.1", 8765, False):
+            raise ConfigError("--host, --port and --view-only need --console")
+        return contextlib.nullcontext(None)
+    from evoctl.console import live_console
+
+    out = sys.stderr if as_json else sys.stdout  # --json keeps stdout for the summary
+
+    def announce(line: str) -> None:
+        out.write(line + "\n")
+        out.flush()
+
+    return live_console(host=host, port=port, view_only=view_only, announce=announce)
+
+
 @app.command("run")
 def run_command(
     scenario: str = typer.Option(
@@ -74,6 +94,16 @@ def run_command(
         0.01, "--ts", help="Control period (s): 0.01 (the paper) or 0.001 (1 kHz)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+    console_on: bool = typer.Option(
+        False, "--console", help="Serve the operator console in the browser (docs/console.md)."
+    ),
+    port: int = typer.Option(8765, "--port", help="Console port (0: a free one)."),
+    host: str = typer.Option(
+        "127.0.0.1", "--host", help="Console address; anything but loopback must be asked for."
+    ),
+    view_only: bool = typer.Option(
+        False, "--view-only", help="Console with the instruments only, no commands."
+    ),
 ) -> None:
     """Run the real-time genetic identification and control experiment."""
     from pathlib import Path
@@ -111,16 +141,19 @@ def run_command(
         Ts=ts,
         learner=LearnerConfig(budget_scale=budget),
     )
-    if as_json:
-        summary = run_experiment(options)
-        print_json(summary)
-        return
-    # Rendered only when the run hands over a status (in the loop's slack), never by a thread
-    # of its own that would compete with the loop for the interpreter.
-    with Live(console=console, auto_refresh=False, transient=False) as live:
-        summary = run_experiment(
-            options, on_status=lambda s: live.update(_status_table(s), refresh=True)
-        )
+    with _console_session(console_on, host, port, view_only, as_json) as link:
+        if as_json:
+            summary = run_experiment(options, console=link)
+            print_json(summary)
+            return
+        # Rendered only when the run hands over a status (in the loop's slack), never by a
+        # thread of its own that would compete with the loop for the interpreter.
+        with Live(console=console, auto_refresh=False, transient=False) as live:
+            summary = run_experiment(
+                options,
+                on_status=lambda s: live.update(_status_table(s), refresh=True),
+                console=link,
+            )
     loop = summary["loop"]
     console.print(
         f"wrote {run_dir}: {len(summary['instances'])} instances, "

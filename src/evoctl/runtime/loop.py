@@ -298,6 +298,8 @@ class ControlLoop:
         self.reference_value = np.zeros(2)
         """Constant reference ``[pitch_ref, yaw_ref]`` (rad) used when ``reference`` is None."""
         self._exc = excitation
+        self.excitation_scale = 1.0
+        """Factor on the excitation (0 switches it off); the operator console changes it."""
         self.hook = hook
         self._lim = lim
         self._stale_limit = stale_periods
@@ -474,8 +476,9 @@ class ControlLoop:
             excitation = self._exc
             if excitation is not None:
                 e = excitation[self._k % excitation.shape[0]]
-                u0 = min(max(u0 + e[0], -lim[0]), lim[0])
-                u1 = min(max(u1 + e[1], -lim[1]), lim[1])
+                g = self.excitation_scale
+                u0 = min(max(u0 + g * e[0], -lim[0]), lim[0])
+                u1 = min(max(u1 + g * e[1], -lim[1]), lim[1])
             u[0] = u0
             u[1] = u1
             self._last_good[0] = u0

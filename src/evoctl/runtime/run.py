@@ -31,7 +31,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -63,6 +63,9 @@ from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segmen
 from evoctl.runtime.scenario import DisturbanceEvent, PlantEvent, Scenario, SetEvent
 from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
 from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow, decimate_rows
+
+if TYPE_CHECKING:
+    from evoctl.runtime.operator import ConsoleLink
 
 __all__ = ["RunOptions", "RunStatus", "run_experiment"]
 
@@ -188,9 +191,15 @@ def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
 class _Experiment:
     """The state of one run; :func:`run_experiment` is its only user."""
 
-    def __init__(self, options: RunOptions, on_status: Callable[[RunStatus], None] | None):
+    def __init__(
+        self,
+        options: RunOptions,
+        on_status: Callable[[RunStatus], None] | None,
+        console: ConsoleLink | None = None,
+    ):
         self.o = options
         self.on_status = on_status
+        self.console = console  # operator console hooks (evoctl.runtime.operator), or None
         self.duration = options.run_duration
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ConfigError(f"duration must be > 0 s, got {self.duration!r}")
@@ -243,7 +252,11 @@ class _Experiment:
             self.clock,
             Ts=Ts,
             mailbox=self.mailbox,
-            reference=options.scenario.reference_at,
+            reference=(
+                options.scenario.reference_at
+                if console is None  # console hook: operator set points override the scenario's
+                else console.reference(options.scenario.reference_at)
+            ),
             excitation=exc,
             hook=self._record,
             # as the network link: a remote plant may skip a few periods without a fault
@@ -275,6 +288,19 @@ class _Experiment:
         self.n_retunes = 0
         self.wall0 = time.perf_counter()
         self.next_status = 0.0
+        if console is not None:  # console hook: what the operator's commands act on
+            from evoctl.runtime.operator import RunHandles
+
+            console.bind(
+                RunHandles(
+                    loop=self.loop,
+                    supervisor=self.supervisor,
+                    to_pid=self._switch_to_pid,
+                    to_fallback=self._switch_to_fallback,
+                    event=self._event,
+                    has_excitation=exc is not None,
+                )
+            )
 
     # -- set-up ----------------------------------------------------------------------------------
 
@@ -313,9 +339,13 @@ class _Experiment:
     def _record(self, row: FloatArray) -> None:
         self.writer.append(row)
         self.window.push(row[_WINDOW_INDEX])
+        if self.console is not None:  # console hook: publish the sample (never blocks)
+            self.console.sample(row)
 
     def _event(self, t: float, kind: str, reason: str, details: dict[str, Any] | None = None):
         self.writer.event(t, kind, reason, details or {})
+        if self.console is not None:  # console hook: publish the event (never blocks)
+            self.console.event(t, kind, reason, details or {})
 
     def _apply_scenario(self, t: float) -> None:
         """Let the scenario's events up to time ``t`` act (the set points act via the loop)."""
@@ -562,15 +592,22 @@ class _Experiment:
                 row = self.loop.row
                 pitch, yaw = row[COLUMN_INDEX["pitch"]], row[COLUMN_INDEX["yaw"]]
                 refs = row[COLUMN_INDEX["pitch_ref"]], row[COLUMN_INDEX["yaw_ref"]]
-                decisions = self.supervisor.on_sample(
-                    t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
-                )
-                self._decide(t, decisions)
+                if self.console is None or not self.console.stopped:
+                    decisions = self.supervisor.on_sample(
+                        t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
+                    )
+                    self._decide(t, decisions)
+                if self.console is not None:  # console hook: operator commands, then status
+                    self._decide(t, self.console.poll(t))
+                    if not realtime:
+                        self.console.status(t, t)
                 if realtime:
                     now = self.clock.now()
                     slack = self.loop.next_release() - now
                     if slack > 0.3 * Ts:  # the learner and the display only use spare time
                         self._learn_realtime(t, now)
+                        if self.console is not None:  # console hook: status in the slack
+                            self.console.status(t, now)
                         if self.on_status is not None and now >= self.next_status:
                             self.on_status(self._status(t))
                             self.next_status = now + 0.25
@@ -637,7 +674,10 @@ class _Experiment:
 
 
 def run_experiment(
-    options: RunOptions, *, on_status: Callable[[RunStatus], None] | None = None
+    options: RunOptions,
+    *,
+    on_status: Callable[[RunStatus], None] | None = None,
+    console: ConsoleLink | None = None,
 ) -> dict[str, Any]:
     """Run the experiment and write its run directory; return the summary (summary.json).
 
@@ -647,6 +687,9 @@ def run_experiment(
     on_status : callable, optional
         Called with a :class:`RunStatus` about once per simulated second (fast) or four times
         per wall second (real time), and at the end.
+    console : evoctl.runtime.operator.ConsoleLink, optional
+        The operator console's hooks: every sample, event and a status go to it without
+        blocking, and its commands act at sample boundaries (docs/console.md).
 
     Returns
     -------
@@ -655,4 +698,4 @@ def run_experiment(
     """
     if Path(options.out).exists() and any(Path(options.out).iterdir()):
         raise ConfigError(f"run directory {str(options.out)!r} exists and is not empty")
-    return _Experiment(options, on_status).run()
+    return _Experiment(options, on_status, console).run()

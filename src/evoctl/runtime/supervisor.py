@@ -363,6 +363,7 @@ class Supervisor:
         self._version = 0
         self._evolving = True
         self._fallback = False
+        self._fallback_held = False  # engaged by the operator: released only by the operator
         self._started = False
         self._retune_pending: str | None = "start"
         self._tune_in_flight: str | None = None
@@ -552,7 +553,12 @@ class Supervisor:
                 self._inside_since = None
             elif self._inside_since is None:
                 self._inside_since = t
-            if self._inside_since is not None and t - self._inside_since >= c.release_s:
+            held = self._fallback_held
+            if (
+                not held
+                and self._inside_since is not None
+                and t - self._inside_since >= c.release_s
+            ):
                 self._fallback = False
                 self._inside_since = None
                 self._last_swap = t  # the hand-back counts as a swap for the dwell
@@ -624,6 +630,62 @@ class Supervisor:
                 )
             )
         return out
+
+    def operator_command(self, t: float, action: str) -> list[Decision]:
+        """Apply an operator's ``halt``, ``resume``, ``retune``, ``fallback`` or ``pid``.
+
+        The caller (:mod:`evoctl.runtime.operator`) has validated the command against the
+        state; this re-checks the state and raises :class:`~evoctl.errors.ConfigError` with the
+        reason when it does not allow the action. The automatic rules still apply afterwards
+        (a halt is undone by degraded tracking), except that a fallback engaged by the operator
+        is released only by the operator (``pid``).
+
+        Returns
+        -------
+        list of Decision
+            ``halt``, ``resume``, ``retune``, ``fallback_engaged`` or ``fallback_released``.
+        """
+        why = {"source": "operator"}
+        if action == "halt":
+            if not self._evolving or self._fallback:
+                raise ConfigError("halt needs evolving loops and the PID in control")
+            self._evolving = False
+            self._satisfied_since = None
+            self._monitor_level = None
+            rp, ry = self._rms.value()
+            self._baseline = (math.degrees(rp), math.degrees(ry))
+            self._anchor = self._model
+            return [Decision("halt", "operator: halt", why)]
+        if action == "resume":
+            if self._evolving:
+                raise ConfigError("the genetic loops are already evolving")
+            self._evolving = True
+            self._resumed_at = t
+            self._monitor_level = None
+            return [Decision("resume", "operator: resume", why)]
+        if action == "retune":
+            if not self._evolving or self._retune_pending is not None:
+                raise ConfigError("retune needs evolving loops and no retune pending")
+            d = self._retune(t, "operator", "operator request")
+            return [Decision(d.kind, d.reason, {**d.details, **why})]
+        if action == "fallback":
+            if self._fallback:
+                raise ConfigError("the fallback already drives the plant")
+            self._fallback = True
+            self._fallback_held = True
+            self._inside_since = None
+            self._satisfied_since = None
+            return [Decision("fallback_engaged", "operator: switch to the fallback", why)]
+        if action == "pid":
+            if not self._fallback:
+                raise ConfigError("the PID already drives the plant")
+            self._fallback = False
+            self._fallback_held = False
+            self._inside_since = None
+            self._last_swap = t  # the hand-back counts as a swap for the dwell
+            self._rms.reset()
+            return [Decision("fallback_released", "operator: back to the PID", why)]
+        raise ConfigError(f"not a supervisor action: {action!r}")
 
     def on_monitor(self, t: float, criterion: float) -> list[Decision]:
         """While halted, watch the model in use: resume when it no longer fits the data.
