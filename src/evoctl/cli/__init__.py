@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import typer
 
-from evoctl.cli._app import app, console, err_console
+from evoctl.cli import _app
+from evoctl.cli._app import app, err_console
 from evoctl.errors import EvoctlError
 
 __all__ = ["app", "main"]
@@ -36,7 +37,7 @@ def _print_version(value: bool) -> None:
     if value:
         from evoctl import __version__
 
-        console.print(f"evoctl {__version__}")
+        _app.console.print(f"evoctl {__version__}")
         raise typer.Exit()
 
 
@@ -50,4 +51,4 @@ def _root(
 
 
 # The commands, in the order of `evoctl --help`.
-from evoctl.cli import plant, identify, server, tune, bench, run, report  # noqa: E402, F401, I001
+from evoctl.cli import plant, identify, server, tune, bench, run, console, report  # noqa: E402, F401, I001

@@ -17,7 +17,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import ipaddress
+import os
 import secrets
+import signal
 import socket
 from collections.abc import Awaitable, Callable, MutableMapping
 from importlib import resources
@@ -25,6 +27,8 @@ from pathlib import Path
 from typing import Any, Literal
 from urllib.parse import parse_qs, urlsplit
 
+from fastapi import FastAPI, HTTPException, WebSocket, WebSocketDisconnect
+from fastapi.responses import HTMLResponse, JSONResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from evoctl.console.hub import ClientQueue, Hub, _clean
@@ -175,8 +179,6 @@ def create_app(hub: Hub, token: str, *, pump_interval: float = 0.02) -> Any:
     ASGI application
         Its ``fastapi`` attribute is the FastAPI app (for tests that call it directly).
     """
-    from fastapi import FastAPI, HTTPException, WebSocket, WebSocketDisconnect
-    from fastapi.responses import HTMLResponse, JSONResponse, Response
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Any) -> Any:
@@ -302,7 +304,11 @@ async def _sender(websocket: Any, client: ClientQueue) -> None:
 
 
 async def _pump(hub: Hub, interval: float) -> None:
+    parent = os.getppid()
     while True:
+        if os.getppid() != parent:  # the run's process died: nobody stops us otherwise
+            os.kill(os.getpid(), signal.SIGTERM)  # uvicorn's orderly shutdown
+            return
         try:
             hub.pump()
         except Exception as exc:  # noqa: BLE001 - keep serving; say so once
