@@ -180,15 +180,26 @@ def create_app(hub: Hub, token: str, *, pump_interval: float = 0.02) -> Any:
         Its ``fastapi`` attribute is the FastAPI app (for tests that call it directly).
     """
 
+    pumps: dict[Any, asyncio.Task[None]] = {}
+
+    def ensure_pump() -> None:
+        # Started by the lifespan; also on demand, for an ASGI host without one (tests).
+        loop = asyncio.get_running_loop()
+        task = pumps.get(loop)
+        if task is None or task.done():
+            pumps.clear()
+            pumps[loop] = loop.create_task(_pump(hub, pump_interval))
+
     @contextlib.asynccontextmanager
     async def lifespan(app: Any) -> Any:
-        task = asyncio.create_task(_pump(hub, pump_interval))
+        ensure_pump()
         try:
             yield
         finally:
-            task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+            for task in pumps.values():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
 
     app = FastAPI(
         title="evoctl console",
@@ -204,6 +215,7 @@ def create_app(hub: Hub, token: str, *, pump_interval: float = 0.02) -> Any:
             raise HTTPException(403, "view-only console: commands are off")
         if not hub.live or hub.ended:
             raise HTTPException(409, "the run has ended")
+        ensure_pump()
         reply = await hub.command(cmd)
         if reply is None:
             raise HTTPException(503, "the run did not answer in time")
@@ -269,6 +281,7 @@ def create_app(hub: Hub, token: str, *, pump_interval: float = 0.02) -> Any:
 
     @app.websocket("/ws")
     async def ws(websocket: WebSocket) -> None:
+        ensure_pump()
         await websocket.accept()
         client = ClientQueue()
         hub.clients.add(client)

@@ -1,0 +1,203 @@
+"""Operator commands: validation, and their effect on a fast-mode run (scripted, deterministic)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evoctl.errors import ConfigError
+from evoctl.record import read_run
+from evoctl.runtime.operator import ConsoleLink, OperatorLimits, _State, validate
+from evoctl.runtime.run import RunOptions, run_experiment
+from evoctl.runtime.scenario import load_scenario
+
+LIMITS = OperatorLimits()
+
+
+def _state(**kw):
+    base = dict(
+        t=10.0,
+        pitch_ref=0.0,
+        yaw_ref=0.0,
+        evolving=True,
+        fallback=False,
+        estop=False,
+        has_excitation=True,
+        last_setpoint_t=None,
+        retune_pending=False,
+    )
+    base.update(kw)
+    return _State(**base)
+
+
+@pytest.mark.parametrize(
+    ("cmd", "state", "why"),
+    [
+        ({"action": "setpoint", "pitch_deg": 38.5}, {}, "of the stops"),
+        ({"action": "setpoint", "pitch_deg": -39.0}, {"pitch_ref": math.radians(-30)}, "stops"),
+        ({"action": "setpoint", "pitch_deg": 25.0}, {}, "pitch step"),
+        ({"action": "setpoint", "yaw_deg": 181.0}, {"yaw_ref": math.pi}, "beyond"),
+        ({"action": "setpoint", "yaw_deg": 100.0}, {}, "yaw step"),
+        ({"action": "setpoint", "pitch_deg": 1.0}, {"last_setpoint_t": 9.8}, "rate"),
+        ({"action": "setpoint"}, {}, "needs"),
+        ({"action": "setpoint", "pitch_deg": float("nan")}, {}, "finite"),
+        ({"action": "setpoint", "pitch_deg": True}, {}, "finite"),
+        ({"action": "halt"}, {"estop": True}, "arm first"),
+        ({"action": "arm"}, {}, "nothing to arm"),
+        ({"action": "halt"}, {"evolving": False}, "already halted"),
+        ({"action": "resume"}, {}, "already evolving"),
+        ({"action": "retune"}, {"evolving": False}, "resume first"),
+        ({"action": "retune"}, {"retune_pending": True}, "already pending"),
+        ({"action": "fallback"}, {"fallback": True}, "already drives"),
+        ({"action": "pid"}, {}, "already drives"),
+        ({"action": "excitation", "scale": 4.0}, {}, "outside"),
+        ({"action": "excitation", "on": False}, {"has_excitation": False}, "no excitation"),
+        ({"action": "fly"}, {}, "unknown action"),
+    ],
+)
+def test_refusals_say_why(cmd, state, why):
+    with pytest.raises(ConfigError, match=why):
+        validate(cmd, _state(**state), LIMITS)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    p=st.floats(-90, 90, allow_nan=False),
+    ref=st.floats(-35, 35),
+    y=st.floats(-400, 400, allow_nan=False),
+)
+def test_an_accepted_set_point_is_inside_the_limits(p, ref, y):
+    s = _state(pitch_ref=math.radians(ref))
+    try:
+        out = validate({"action": "setpoint", "pitch_deg": p, "yaw_deg": y}, s, LIMITS)
+    except ConfigError:
+        ok = abs(p) < 38.0 and abs(p - ref) <= 20.0 and abs(y) <= 90.0
+        assert not ok  # refused only when a limit is broken
+        return
+    assert abs(math.degrees(out["pitch"])) < 40.5 - LIMITS.stop_margin_deg
+    assert abs(math.degrees(out["pitch"]) - ref) <= LIMITS.pitch_step_deg + 1e-9
+    assert abs(math.degrees(out["yaw"])) <= LIMITS.yaw_step_deg + 1e-9
+
+
+class ScriptedChannel:
+    """Stands for the console's channel: commands at given samples, records what is published."""
+
+    def __init__(self, script):
+        self.script = dict(script)  # poll number -> command
+        self.polls = 0
+        self.samples = 0
+        self.messages = []
+
+    def publish_sample(self, row):
+        self.samples += 1
+
+    def publish(self, message):
+        self.messages.append(message)
+        return True
+
+    def commands(self):
+        self.polls += 1
+        cmd = self.script.get(self.polls)
+        return [] if cmd is None else [{"id": self.polls, **cmd}]
+
+
+def _run(tmp_path, name, channel):
+    out = tmp_path / name
+    link = None if channel is None else ConsoleLink(channel)
+    opts = RunOptions(scenario=load_scenario("takeoff"), out=out, seed=5, duration=16.0)
+    run_experiment(opts, console=link)
+    return read_run(out)
+
+
+@pytest.fixture(scope="module")
+def scripted(tmp_path_factory):
+    script = {
+        600: {"action": "setpoint", "pitch_deg": 5.0, "yaw_deg": 10.0},
+        620: {"action": "setpoint", "pitch_deg": 6.0},  # too soon: refused (rate)
+        700: {"action": "setpoint", "pitch_deg": 39.0},  # in the stop margin: refused
+        800: {"action": "halt"},
+        900: {"action": "fallback"},
+        1000: {"action": "estop"},
+        1050: {"action": "resume"},  # refused: stopped
+        1200: {"action": "arm"},
+    }
+    channel = ScriptedChannel(script)
+    run = _run(tmp_path_factory.mktemp("op"), "scripted", channel)
+    return run, channel
+
+
+def test_a_set_point_acts_from_the_next_sample_and_is_an_operator_event(scripted):
+    run, _ = scripted
+    s = run.samples
+    k = 600  # poll k follows sample k - 1; the command acts from sample k on
+    assert math.degrees(s["pitch_ref"][k - 1]) == pytest.approx(0.0)
+    assert math.degrees(s["pitch_ref"][k]) == pytest.approx(5.0)
+    assert math.degrees(s["yaw_ref"][k]) == pytest.approx(10.0)
+    ops = [e for e in run.events if e["kind"] == "operator"]
+    assert all(e["details"]["source"] == "operator" for e in ops)
+    first = ops[0]
+    assert first["details"]["accepted"] and first["t"] == pytest.approx(s["t"][k - 1])
+
+
+def test_refusals_are_recorded_and_answered_with_the_reason(scripted):
+    run, channel = scripted
+    refused = [e for e in run.events if e["kind"] == "operator" and not e["details"]["accepted"]]
+    reasons = [e["details"]["reason"] for e in refused]
+    assert any(r.startswith("rate") for r in reasons)
+    assert any("stops" in r for r in reasons)
+    assert any("arm first" in r for r in reasons)
+    replies = {m["id"]: m for m in channel.messages if m["op"] == "reply"}
+    assert not replies[620]["ok"] and replies[620]["reason"].startswith("rate")
+    assert replies[600]["ok"] and replies[1200]["ok"]
+    # the set point held by the refused commands
+    assert math.degrees(run.samples["pitch_ref"][750]) == pytest.approx(5.0)
+
+
+def test_halt_and_fallback_go_through_the_supervisor(scripted):
+    run, _ = scripted
+    halts = [e for e in run.events if e["kind"] == "halt" and e["details"].get("source")]
+    assert halts and halts[0]["reason"] == "operator: halt"
+    fb = [e for e in run.events if e["kind"] == "fallback_engaged"]
+    assert fb and fb[0]["details"]["source"] == "operator"
+    ctrl = run.samples["controller"]
+    assert ctrl[899] == "pid" and ctrl[900] == "fallback"
+    # held until the operator hands back: never released automatically
+    assert not [e for e in run.events if e["kind"] == "fallback_released"]
+
+
+def test_the_emergency_stop_writes_0_V_until_armed(scripted):
+    run, _ = scripted
+    s = run.samples
+    v = np.column_stack([s["v_pitch"], s["v_yaw"]])
+    assert np.all(v[1000:1200] == 0.0)  # latched, excitation off too
+    assert np.any(v[999] != 0.0) and np.any(v[1201:1210] != 0.0)
+    # the plant falls back towards the stop while stopped
+    assert math.degrees(s["pitch"][1199]) < math.degrees(s["pitch"][1000]) - 5.0
+
+
+def _deterministic_until(summary, Ts=0.01):
+    """Fast mode is deterministic while every instance takes under one period (run.py)."""
+    slow = [
+        i["t"] - i["T_M"] - i["T_C"] - Ts for i in summary["instances"] if i["T_M"] + i["T_C"] >= Ts
+    ]
+    return min(slow, default=math.inf)
+
+
+def test_a_console_without_commands_changes_nothing(tmp_path):
+    plain = _run(tmp_path, "plain", None)
+    channel = ScriptedChannel({})
+    watched = _run(tmp_path, "watched", channel)
+    t = plain.samples["t"]
+    # (a loaded machine may make an instance slower than a period: compare up to there)
+    upto = min(_deterministic_until(plain.summary), _deterministic_until(watched.summary))
+    keep = t < upto
+    assert keep.sum() > 100
+    for c in ("pitch", "yaw", "v_pitch", "v_yaw", "pitch_ref"):
+        np.testing.assert_array_equal(plain.samples[c][keep], watched.samples[c][keep])
+    assert channel.samples == len(watched.samples["t"])
+    kinds = {m["op"] for m in channel.messages}
+    assert {"hello", "status", "event"} <= kinds
