@@ -179,7 +179,6 @@ def create_app(hub: Hub, token: str, *, pump_interval: float = 0.02) -> Any:
     ASGI application
         Its ``fastapi`` attribute is the FastAPI app (for tests that call it directly).
     """
-
     pumps: dict[Any, asyncio.Task[None]] = {}
 
     def ensure_pump() -> None:

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from evoctl.control.gainsfile import gains_to_dict
 from evoctl.control.pid import DecoupledGains
 from evoctl.errors import ConfigError
+from evoctl.record.rundir import COLUMN_INDEX
 from evoctl.runtime.supervisor import PITCH_STOP_DEG, Decision, Supervisor
 
 __all__ = [
@@ -47,6 +48,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+_T = COLUMN_INDEX["t"]
 
 ACTIONS = (
     "setpoint",
@@ -359,8 +362,6 @@ class ConsoleLink:
         h = self._h
         assert h is not None
         row = h.loop.row
-        from evoctl.record.rundir import COLUMN_INDEX
-
         return _State(
             t=t,
             pitch_ref=float(row[COLUMN_INDEX["pitch_ref"]]),
@@ -377,6 +378,8 @@ class ConsoleLink:
         """Take the commands that arrived, apply the valid ones, answer each.
 
         Called once per sample, after the sample (so a command acts from the next one on).
+        ``t`` is the run's time of that sample; events and answers carry the sample row's own
+        time (the same unless the loop skipped overrun cycles).
 
         Returns
         -------
@@ -387,6 +390,10 @@ class ConsoleLink:
         cmds = self.channel.commands()
         if not cmds:
             return []
+        assert self._h is not None
+        # On the samples' time scale (the loop's scheduled time, which skips overrun cycles):
+        # the command acts on every sample after the row just taken.
+        t = float(self._h.loop.row[_T])
         out: list[Decision] = []
         for cmd in cmds:
             out.extend(self._one(t, cmd))

@@ -71,7 +71,9 @@
     charts.ga = chart("c-ga", "Last instance: best and mean per generation", "identification criterion (nat)",
       [s("ident best", COLORS.a), s("ident mean", COLORS.a, { dash: [4, 3] }),
        s("tune best", COLORS.b, { scale: "itae" }), s("tune mean", COLORS.b, { scale: "itae", dash: [4, 3] })],
-      { xlabel: "generation", scales: { itae: {} }, axes: [{ scale: "itae", side: 1, label: "tuning ITAE (rad s²)", grid: { show: false } }] });
+      { xlabel: "generation (#)", scales: { itae: {} }, axes: [{ scale: "itae", side: 1, label: "tuning ITAE (rad s²)", grid: { show: false } }] });
+    charts.ga.axes[0].incrs = [1, 2, 5, 10, 20, 50];
+    C.axes = Object.values(charts).flatMap((u) => u.axes.map((a) => a.label));
   }
 
   function append(smp) {
