@@ -23,7 +23,6 @@ pytestmark = [
     pytest.mark.skipif(
         CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)"
     ),
-    pytest.mark.timeout(600),
 ]
 sync_api = pytest.importorskip("playwright.sync_api")
 

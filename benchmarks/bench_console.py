@@ -1,0 +1,224 @@
+"""Benchmark of the operator console: what it costs the loop, and how live the page is.
+
+Each case is one real-time run (``mode="realtime"``, simulated plant, scenario ``takeoff``) of
+``--duration`` seconds; the cases alternate within each repetition, so that the load of the
+machine weighs on all of them alike:
+
+- ``no console``: the run alone;
+- ``console, no browser``: the console process reads the channel, nobody watches;
+- ``console, 3 browsers``: a headless chromium page (Debian's chromium through Playwright),
+  a second page with its CPU throttled 20x (Chrome DevTools ``Emulation.setCPUThrottlingRate``:
+  a slow browser), and a hostile client that completes the WebSocket handshake and never reads
+  (its frames pile up until the server's send times out and drops it).
+
+Reported per case (medians over the repetitions, with the spread): the loop's own statistics
+from ``summary.json`` (release jitter p99 and max, overruns, period p50); for the console
+cases the CPU time of the console process per second of run (% of one core); for the browser
+case, from the normal page: the latency from a sample's publication in the loop to the draw
+that shows it (p50, p95; ``Date.now()`` at the draw minus the sample's wall time, one clock),
+and frames drawn per second with all charts live.
+
+Usage::
+
+    python benchmarks/bench_console.py                  # 3 x 20 s per case
+    python benchmarks/bench_console.py --repeat 5 --duration 30 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import socket
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from _harness import median, percentile, print_table
+
+from evoctl.console.channel import Channel
+from evoctl.console.process import start_console
+from evoctl.runtime.operator import ConsoleLink
+from evoctl.runtime.run import RunOptions, run_experiment
+from evoctl.runtime.scenario import load_scenario
+
+CASES = ("no console", "console, no browser", "console, 3 browsers")
+
+
+def _stall(host: str, port: int, token: str) -> socket.socket:
+    """Open a WebSocket and never read from it."""
+    s = socket.create_connection((host, port))
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    s.sendall(
+        (
+            f"GET /ws?token={token} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
+            "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+            "Sec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
+    return s
+
+
+class _Browsers:
+    """Three clients of one console, watched from a thread while the run goes on."""
+
+    def __init__(self, url: str, host: str, port: int, token: str, duration: float) -> None:
+        self.url, self.host, self.port, self.token = url, host, port, token
+        self.duration = duration
+        self.result: dict[str, Any] = {}
+        self.ready = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        from playwright.sync_api import sync_playwright
+
+        chromium = shutil.which("chromium") or "/usr/bin/chromium"
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=chromium, headless=True)
+            try:
+                page = browser.new_page(viewport={"width": 1600, "height": 1150})
+                slow = browser.new_page(viewport={"width": 1600, "height": 1150})
+                cdp = slow.context.new_cdp_session(slow)
+                cdp.send("Emulation.setCPUThrottlingRate", {"rate": 20})
+                page.goto(self.url)
+                slow.goto(self.url)
+                stalled = _stall(self.host, self.port, self.token)
+                page.wait_for_function("() => window.__console.frames > 5", timeout=120_000)
+                self.ready.set()
+                f0 = page.evaluate("() => window.__console.frames")
+                t0 = time.monotonic()
+                end = t0 + self.duration
+                while time.monotonic() < end:
+                    time.sleep(0.5)
+                    if page.evaluate("() => window.__console.status?.ended"):
+                        break
+                f1 = page.evaluate("() => window.__console.frames")
+                t1 = time.monotonic()
+                lat = page.evaluate("() => window.__console.latencies")
+                self.result = {
+                    "fps": (f1 - f0) / (t1 - t0),
+                    "latency_ms": lat,
+                    "slow_frames": slow.evaluate("() => window.__console.frames"),
+                    "slow_dropped": slow.evaluate("() => window.__console.dropped"),
+                }
+                stalled.close()
+            finally:
+                self.ready.set()
+                browser.close()
+
+
+def _cpu(pid: int) -> float:
+    import psutil
+
+    t = psutil.Process(pid).cpu_times()
+    return float(t.user + t.system)
+
+
+def one(case: str, duration: float, root: Path, seed: int) -> dict[str, Any]:
+    """Run one case; return its measurements."""
+    out = root / f"{case.replace(' ', '_').replace(',', '')}-{seed}"
+    opts = RunOptions(
+        scenario=load_scenario("takeoff"), out=out, mode="realtime", duration=duration, seed=seed
+    )
+    if case == "no console":
+        summary = run_experiment(opts)
+        return {"loop": summary["loop"]}
+    channel = Channel.create()
+    proc = start_console(channel_name=channel.name, port=0)
+    browsers = None
+    try:
+        if case == "console, 3 browsers":
+            # the page charts what it sees from its first frame on; the watch spans the run
+            browsers = _Browsers(proc.url, proc.host, proc.port, proc.token, duration)
+            browsers.thread.start()
+        cpu0 = _cpu(proc.process.pid)
+        w0 = time.monotonic()
+        summary = run_experiment(opts, console=ConsoleLink(channel))
+        channel.publish({"op": "end"})
+        cpu = (_cpu(proc.process.pid) - cpu0) / (time.monotonic() - w0)
+        if browsers is not None:
+            browsers.thread.join(60)
+        res: dict[str, Any] = {"loop": summary["loop"], "console_cpu": cpu}
+        if browsers is not None:
+            res.update(browsers.result)
+        return res
+    finally:
+        proc.stop()
+        channel.close()
+
+
+def main() -> int:
+    """Run the benchmark and print the table (or JSON)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    root = Path(tempfile.mkdtemp(prefix="bench-console-"))
+    results: dict[str, list[dict[str, Any]]] = {c: [] for c in CASES}
+    for r in range(args.repeat):
+        for case in CASES:
+            results[case].append(one(case, args.duration, root, seed=r))
+            print(f"  {case} #{r + 1} done", file=sys.stderr)
+    rows = []
+    out: dict[str, Any] = {}
+    for case, rs in results.items():
+        jp99 = [x["loop"]["jitter_p99"] for x in rs]
+        jmax = [x["loop"]["jitter_max"] for x in rs]
+        over = [x["loop"]["overruns"] / max(x["loop"]["steps"], 1) * 100 for x in rs]
+        cpu = [x["console_cpu"] * 100 for x in rs if "console_cpu" in x]
+        lat = [v for x in rs for v in x.get("latency_ms", [])]
+        fps = [x["fps"] for x in rs if "fps" in x]
+        entry = {
+            "jitter_p99_ms": [v * 1e3 for v in jp99],
+            "jitter_max_ms": [v * 1e3 for v in jmax],
+            "overruns_pct": over,
+            "console_cpu_pct": cpu,
+            "latency_p50_ms": percentile(lat, 50) if lat else None,
+            "latency_p95_ms": percentile(lat, 95) if lat else None,
+            "fps": fps,
+            "slow_page_frames": [x.get("slow_frames") for x in rs if "slow_frames" in x],
+        }
+        out[case] = entry
+
+        def fmt(v: list[float], unit: str = "") -> str:
+            if not v:
+                return "-"
+            return f"{median(v):.2f}{unit} [{min(v):.2f}-{max(v):.2f}]"
+
+        rows.append(
+            [
+                case,
+                fmt(entry["jitter_p99_ms"], " ms"),
+                fmt(entry["jitter_max_ms"], " ms"),
+                fmt(over, " %"),
+                fmt(cpu, " %"),
+                "-" if not lat else f"{percentile(lat, 50):.0f} / {percentile(lat, 95):.0f}",
+                fmt(fps),
+            ]
+        )
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print_table(
+        f"Console cost and liveness: {args.repeat} x {args.duration:g} s real-time runs per case "
+        "(median [min-max])",
+        [
+            "case",
+            "jitter p99",
+            "jitter max",
+            "overruns",
+            "console CPU (1 core)",
+            "latency p50/p95 (ms)",
+            "fps",
+        ],
+        rows,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
