@@ -9,7 +9,9 @@ machine weighs on all of them alike:
 - ``console, 3 browsers``: a headless chromium page (Debian's chromium through Playwright),
   a second page with its CPU throttled 20x (Chrome DevTools ``Emulation.setCPUThrottlingRate``:
   a slow browser), and a hostile client that completes the WebSocket handshake and never reads
-  (its frames pile up until the server's send times out and drops it).
+  (its frames pile up until the server's send times out and drops it);
+- ``console, 3 browsers at nice 19``: the same with the browsers at the lowest CPU priority, which
+  tells the share of the browsers' CPU use (on the same cores as the loop) from anything else.
 
 Reported per case (medians over the repetitions, with the spread): the loop's own statistics
 from ``summary.json`` (release jitter p99 and max, overruns, period p50); for the console
@@ -45,7 +47,38 @@ from evoctl.runtime.operator import ConsoleLink
 from evoctl.runtime.run import RunOptions, run_experiment
 from evoctl.runtime.scenario import load_scenario
 
-CASES = ("no console", "console, no browser", "console, 3 browsers")
+CASES = (
+    "no console",
+    "console, no browser",
+    "console, 3 browsers",
+    "console, 3 browsers at nice 19",
+)
+
+
+class TimedLink(ConsoleLink):
+    """The run's console hooks, each call timed (s), to show what they cost the loop."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.calls: dict[str, list[float]] = {"sample": [], "poll": [], "status": [], "event": []}
+
+    def _timed(self, name: str, fn: Any, *args: Any) -> Any:
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.calls[name].append(time.perf_counter() - t0)
+        return out
+
+    def sample(self, row: Any) -> None:
+        self._timed("sample", super().sample, row)
+
+    def poll(self, t: float) -> Any:
+        return self._timed("poll", super().poll, t)
+
+    def status(self, t: float, now: float) -> None:
+        self._timed("status", super().status, t, now)
+
+    def event(self, t: float, kind: str, reason: str, details: dict[str, Any]) -> None:
+        self._timed("event", super().event, t, kind, reason, details)
 
 
 def _stall(host: str, port: int, token: str) -> socket.socket:
@@ -65,8 +98,11 @@ def _stall(host: str, port: int, token: str) -> socket.socket:
 class _Browsers:
     """Three clients of one console, watched from a thread while the run goes on."""
 
-    def __init__(self, url: str, host: str, port: int, token: str, duration: float) -> None:
+    def __init__(
+        self, url: str, host: str, port: int, token: str, duration: float, nice: bool
+    ) -> None:
         self.url, self.host, self.port, self.token = url, host, port, token
+        self.nice = nice
         self.duration = duration
         self.result: dict[str, Any] = {}
         self.ready = threading.Event()
@@ -76,6 +112,11 @@ class _Browsers:
         from playwright.sync_api import sync_playwright
 
         chromium = shutil.which("chromium") or "/usr/bin/chromium"
+        if self.nice:  # the browsers at the lowest CPU priority: what is contention, what not
+            wrapper = Path(tempfile.mkdtemp()) / "chromium-nice"
+            wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {chromium} "$@"\n')
+            wrapper.chmod(0o755)
+            chromium = str(wrapper)
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=chromium, headless=True)
             try:
@@ -130,18 +171,20 @@ def one(case: str, duration: float, root: Path, seed: int) -> dict[str, Any]:
     proc = start_console(channel_name=channel.name, port=0)
     browsers = None
     try:
-        if case == "console, 3 browsers":
+        if case.startswith("console, 3 browsers"):
             # the page charts what it sees from its first frame on; the watch spans the run
-            browsers = _Browsers(proc.url, proc.host, proc.port, proc.token, duration)
+            nice = case.endswith("nice 19")
+            browsers = _Browsers(proc.url, proc.host, proc.port, proc.token, duration, nice)
             browsers.thread.start()
         cpu0 = _cpu(proc.process.pid)
         w0 = time.monotonic()
-        summary = run_experiment(opts, console=ConsoleLink(channel))
+        link = TimedLink(channel)
+        summary = run_experiment(opts, console=link)
         channel.publish({"op": "end"})
         cpu = (_cpu(proc.process.pid) - cpu0) / (time.monotonic() - w0)
         if browsers is not None:
             browsers.thread.join(60)
-        res: dict[str, Any] = {"loop": summary["loop"], "console_cpu": cpu}
+        res: dict[str, Any] = {"loop": summary["loop"], "console_cpu": cpu, "hooks": link.calls}
         if browsers is not None:
             res.update(browsers.result)
         return res
@@ -156,11 +199,13 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of cases")
     args = ap.parse_args()
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     root = Path(tempfile.mkdtemp(prefix="bench-console-"))
-    results: dict[str, list[dict[str, Any]]] = {c: [] for c in CASES}
+    results: dict[str, list[dict[str, Any]]] = {c: [] for c in cases}
     for r in range(args.repeat):
-        for case in CASES:
+        for case in cases:
             results[case].append(one(case, args.duration, root, seed=r))
             print(f"  {case} #{r + 1} done", file=sys.stderr)
     rows = []
@@ -200,9 +245,30 @@ def main() -> int:
                 fmt(fps),
             ]
         )
+    hook_rows = []
+    for case in cases:
+        if case == "no console":
+            continue
+        for name in ("sample", "poll", "status", "event"):
+            v = [x * 1e6 for r in results[case] for x in r["hooks"][name]]
+            if v:
+                p50, p99 = percentile(v, 50), percentile(v, 99)
+                stats = [f"{p50:.1f}", f"{p99:.1f}", f"{max(v):.0f}"]
+                hook_rows.append([case, name, str(len(v)), *stats])
+                out[case][f"hook_{name}_us"] = {
+                    "calls": len(v),
+                    "p50": percentile(v, 50),
+                    "p99": percentile(v, 99),
+                    "max": max(v),
+                }
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
+    print_table(
+        "Time the run spends in the console's hooks, per call (us)",
+        ["case", "hook", "calls", "p50", "p99", "max"],
+        hook_rows,
+    )
     print_table(
         f"Console cost and liveness: {args.repeat} x {args.duration:g} s real-time runs per case "
         "(median [min-max])",

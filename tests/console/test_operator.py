@@ -201,3 +201,34 @@ def test_a_console_without_commands_changes_nothing(tmp_path):
     assert channel.samples == len(watched.samples["t"])
     kinds = {m["op"] for m in channel.messages}
     assert {"hello", "status", "event"} <= kinds
+
+
+def test_the_supervisor_s_operator_entry_points():
+    from evoctl.control.tune import FALLBACK_GAINS
+    from evoctl.models import from_params
+    from evoctl.plants.heli2dof import get_params
+    from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
+
+    sup = Supervisor(SupervisorConfig(), model=from_params(get_params()), gains=FALLBACK_GAINS)
+    sup.on_sample(0.0, 0.0, 0.0, 0.0)
+    (d,) = sup.operator_command(1.0, "retune")
+    assert d.kind == "retune" and d.details == {"trigger": "operator", "source": "operator"}
+    assert sup.retune_pending == "operator"
+    with pytest.raises(ConfigError, match="pending"):
+        sup.operator_command(1.1, "retune")
+    (d,) = sup.operator_command(2.0, "halt")
+    assert d.kind == "halt" and not sup.evolving
+    with pytest.raises(ConfigError):
+        sup.operator_command(2.1, "halt")
+    (d,) = sup.operator_command(3.0, "resume")
+    assert d.kind == "resume" and sup.evolving
+    (d,) = sup.operator_command(4.0, "fallback")
+    assert d.kind == "fallback_engaged" and sup.fallback_active
+    # tracking perfect for far longer than release_s: held, because the operator engaged it
+    for k in range(1000):
+        assert sup.on_sample(4.0 + 0.01 * k, 0.0, 0.0, 0.0) == []
+    assert sup.fallback_active
+    (d,) = sup.operator_command(20.0, "pid")
+    assert d.kind == "fallback_released" and not sup.fallback_active
+    with pytest.raises(ConfigError, match="already drives"):
+        sup.operator_command(20.1, "pid")

@@ -153,6 +153,8 @@ class Hub:
         self.events: deque[dict[str, Any]] = deque(maxlen=2000)
         self._event_seq = itertools.count()
         self.models: list[dict[str, Any]] = []
+        self.replacements: list[float] = []
+        """Times of the model replacements (s)."""
         self.status: dict[str, Any] = {}
         self.ga: dict[str, Any] | None = None
         self.clients: set[ClientQueue] = set()
@@ -223,6 +225,7 @@ class Hub:
                 e["reason"] = f"#{d.get('index')}: {m['reason']}"
             elif m["kind"] == "model_replaced":
                 e["model"] = d.get("model")
+                self.replacements.append(float(m["t"]))
             self.events.append(e)
             return [e]
         if op == "end":
@@ -301,6 +304,7 @@ class Hub:
                 "n": self._n,
                 "samples": self.screen(rows[:n], bucket) if n else None,
                 "events": list(self.events)[-300:],
+                "replacements": self.replacements,
                 "state": self.state(),
             }
         )

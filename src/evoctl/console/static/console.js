@@ -19,6 +19,8 @@
   let ga = null;
   let lastWall = null;
   let dirty = false;
+  let lastSlowKey = "";
+  let lastGa = null;
   let liveRun = true;
   let viewOnly = false;
   let limits = {};
@@ -47,7 +49,7 @@
     const o = {
       title, width: 560, height: 200,
       scales: { x: { time: false }, ...(opts.scales || {}) },
-      axes: [{ label: opts.xlabel || "t (s)" }, { label: ylabel }, ...(opts.axes || [])],
+      axes: [{ label: opts.xlabel || "t (s)", ...(opts.xincrs ? { incrs: opts.xincrs } : {}) }, { label: ylabel }, ...(opts.axes || [])],
       series: [{ label: opts.xlabel || "t (s)" }, ...series],
       legend: { live: false },
       cursor: { drag: { x: false, y: false } },
@@ -71,8 +73,7 @@
     charts.ga = chart("c-ga", "Last instance: best and mean per generation", "identification criterion (nat)",
       [s("ident best", COLORS.a), s("ident mean", COLORS.a, { dash: [4, 3] }),
        s("tune best", COLORS.b, { scale: "itae" }), s("tune mean", COLORS.b, { scale: "itae", dash: [4, 3] })],
-      { xlabel: "generation (#)", scales: { itae: {} }, axes: [{ scale: "itae", side: 1, label: "tuning ITAE (rad s²)", grid: { show: false } }] });
-    charts.ga.axes[0].incrs = [1, 2, 5, 10, 20, 50];
+      { xlabel: "generation (#)", xincrs: [1, 2, 5, 10, 20, 50], scales: { itae: {} }, axes: [{ scale: "itae", side: 1, label: "tuning ITAE (rad s²)", grid: { show: false } }] });
     C.axes = Object.values(charts).flatMap((u) => u.axes.map((a) => a.label));
   }
 
@@ -124,18 +125,21 @@
     dirty = true;
   }
 
-  function addEvents(evs) {
+  function addEvents(evs, initial = false) {
     if (!evs) return;
     const ol = document.getElementById("events");
     for (const e of evs) {
       C.events.push(e);
-      if (e.kind === "model_replaced") replacements.push(e.t);
+      if (e.kind === "model_replaced" && !initial) replacements.push(e.t);
+      // an instance that changed nothing shows in the GA chart, not in the log
+      if (e.kind === "instance" && e.reason.endsWith(": no change")) { C.quiet = (C.quiet || 0) + 1; continue; }
       const li = document.createElement("li");
       li.className = "ev-" + e.kind + (e.source === "operator" ? " ev-operator" : "");
       li.textContent = `${Number(e.t).toFixed(2)} s  ${e.kind}${e.source ? " (" + e.source + ")" : ""}: ${e.reason}`;
       ol.insertBefore(li, ol.firstChild);
     }
     while (ol.childNodes.length > 300) ol.removeChild(ol.lastChild);
+    if (C.quiet) document.getElementById("nquiet").textContent = `(and ${C.quiet} instances without change)`;
   }
 
   function p95() {
@@ -149,7 +153,10 @@
     charts.yaw.setData([t, fast.yaw, fast.yaw_ref]);
     charts.volts.setData([t, fast.v_pitch, fast.v_yaw]);
     charts.error.setData([t, fast.e_pitch, fast.e_yaw]);
-    if (models.length) {
+    const slowKey = models.length + ":" + replacements.length + ":" + (ga ? ga.index : "") + ":" + (t.length ? Math.floor(t[t.length - 1]) : 0);
+    if (models.length && slowKey !== lastSlowKey) {
+      // the model and GA charts change a few times a second at most: redraw them only then
+      lastSlowKey = slowKey;
       const tm = models.map((m) => m.t);
       const tend = Math.max(tm[tm.length - 1], t.length ? t[t.length - 1] : 0);
       const last = models[models.length - 1].model;
@@ -158,7 +165,8 @@
       charts.k.setData([xs, col("k11"), col("k12"), col("k21"), col("k22")]);
       charts.a.setData([xs, col("a_p"), col("a_y")]);
     }
-    if (ga && ga.ident) {
+    if (ga && ga.ident && ga.index !== lastGa) {
+      lastGa = ga.index;
       const n = Math.max(ga.ident.best.length, ga.tune ? ga.tune.best.length : 0);
       const gen = Array.from({ length: n }, (_, i) => i + 1);
       const pad = (a) => (a ? [...a, ...Array(n - a.length).fill(null)] : Array(n).fill(null));
@@ -195,8 +203,9 @@
         for (const k of Object.keys(fast)) fast[k] = [];
         document.getElementById("mode").textContent = m.live ? "live run" : "recorded run";
         if (viewOnly) document.getElementById("controls").classList.add("hidden");
+        replacements = (m.replacements || []).slice();
         append(m.samples);
-        addEvents(m.events);
+        addEvents(m.events, true);
         applyState(m.state);
       } else if (m.op === "frame") {
         append(m.samples);
