@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import shutil
 import socket
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -95,60 +95,50 @@ def _stall(host: str, port: int, token: str) -> socket.socket:
     return s
 
 
-class _Browsers:
-    """Three clients of one console, watched from a thread while the run goes on."""
+def _watch(
+    url: str, host: str, port: int, token: str, duration: float, nice: bool, results: Any
+) -> None:
+    """Three clients of one console (a process of its own: Playwright's driver must not share
+    the run's interpreter, as a real browser does not)."""
+    from playwright.sync_api import sync_playwright
 
-    def __init__(
-        self, url: str, host: str, port: int, token: str, duration: float, nice: bool
-    ) -> None:
-        self.url, self.host, self.port, self.token = url, host, port, token
-        self.nice = nice
-        self.duration = duration
-        self.result: dict[str, Any] = {}
-        self.ready = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        from playwright.sync_api import sync_playwright
-
-        chromium = shutil.which("chromium") or "/usr/bin/chromium"
-        if self.nice:  # the browsers at the lowest CPU priority: what is contention, what not
-            wrapper = Path(tempfile.mkdtemp()) / "chromium-nice"
-            wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {chromium} "$@"\n')
-            wrapper.chmod(0o755)
-            chromium = str(wrapper)
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=chromium, headless=True)
-            try:
-                page = browser.new_page(viewport={"width": 1600, "height": 1150})
-                slow = browser.new_page(viewport={"width": 1600, "height": 1150})
-                cdp = slow.context.new_cdp_session(slow)
-                cdp.send("Emulation.setCPUThrottlingRate", {"rate": 20})
-                page.goto(self.url)
-                slow.goto(self.url)
-                stalled = _stall(self.host, self.port, self.token)
-                page.wait_for_function("() => window.__console.frames > 5", timeout=120_000)
-                self.ready.set()
-                f0 = page.evaluate("() => window.__console.frames")
-                t0 = time.monotonic()
-                end = t0 + self.duration
-                while time.monotonic() < end:
-                    time.sleep(0.5)
-                    if page.evaluate("() => window.__console.status?.ended"):
-                        break
-                f1 = page.evaluate("() => window.__console.frames")
-                t1 = time.monotonic()
-                lat = page.evaluate("() => window.__console.latencies")
-                self.result = {
+    chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    if nice:  # the browsers at the lowest CPU priority: what is contention, what not
+        wrapper = Path(tempfile.mkdtemp()) / "chromium-nice"
+        wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {chromium} "$@"\n')
+        wrapper.chmod(0o755)
+        chromium = str(wrapper)
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium, headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1600, "height": 1150})
+            slow = browser.new_page(viewport={"width": 1600, "height": 1150})
+            cdp = slow.context.new_cdp_session(slow)
+            cdp.send("Emulation.setCPUThrottlingRate", {"rate": 20})
+            page.goto(url)
+            slow.goto(url)
+            stalled = _stall(host, port, token)
+            page.wait_for_function("() => window.__console.frames > 5", timeout=120_000)
+            f0 = page.evaluate("() => window.__console.frames")
+            t0 = time.monotonic()
+            end = t0 + duration
+            while time.monotonic() < end:
+                time.sleep(0.5)
+                if page.evaluate("() => window.__console.status?.ended"):
+                    break
+            f1 = page.evaluate("() => window.__console.frames")
+            t1 = time.monotonic()
+            results.put(
+                {
                     "fps": (f1 - f0) / (t1 - t0),
-                    "latency_ms": lat,
+                    "latency_ms": page.evaluate("() => window.__console.latencies"),
                     "slow_frames": slow.evaluate("() => window.__console.frames"),
                     "slow_dropped": slow.evaluate("() => window.__console.dropped"),
                 }
-                stalled.close()
-            finally:
-                self.ready.set()
-                browser.close()
+            )
+            stalled.close()
+        finally:
+            browser.close()
 
 
 def _cpu(pid: int) -> float:
@@ -173,20 +163,25 @@ def one(case: str, duration: float, root: Path, seed: int) -> dict[str, Any]:
     try:
         if case.startswith("console, 3 browsers"):
             # the page charts what it sees from its first frame on; the watch spans the run
+            ctx = multiprocessing.get_context("spawn")
+            queue = ctx.Queue()
             nice = case.endswith("nice 19")
-            browsers = _Browsers(proc.url, proc.host, proc.port, proc.token, duration, nice)
-            browsers.thread.start()
+            args = (proc.url, proc.host, proc.port, proc.token, duration, nice, queue)
+            browsers = ctx.Process(target=_watch, args=args, daemon=True)
+            browsers.start()
         cpu0 = _cpu(proc.process.pid)
         w0 = time.monotonic()
         link = TimedLink(channel)
         summary = run_experiment(opts, console=link)
         channel.publish({"op": "end"})
         cpu = (_cpu(proc.process.pid) - cpu0) / (time.monotonic() - w0)
-        if browsers is not None:
-            browsers.thread.join(60)
         res: dict[str, Any] = {"loop": summary["loop"], "console_cpu": cpu, "hooks": link.calls}
         if browsers is not None:
-            res.update(browsers.result)
+            try:
+                res.update(queue.get(timeout=90))
+            except Exception:  # noqa: BLE001 - a browser that failed leaves its columns empty
+                pass
+            browsers.join(30)
         return res
     finally:
         proc.stop()
@@ -199,9 +194,9 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of cases")
+    ap.add_argument("--cases", default=";".join(CASES), help="a subset of the cases, ;-separated")
     args = ap.parse_args()
-    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    cases = [c.strip() for c in args.cases.split(";") if c.strip()]
     root = Path(tempfile.mkdtemp(prefix="bench-console-"))
     results: dict[str, list[dict[str, Any]]] = {c: [] for c in cases}
     for r in range(args.repeat):

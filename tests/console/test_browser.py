@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -50,8 +51,12 @@ def live(tmp_path_factory):
             yield {"url": url, "out": out, "browser": browser, "proc": proc}
         finally:
             browser.close()
-            proc.terminate()
-            proc.wait(30)
+            proc.send_signal(signal.SIGINT)  # an orderly end: the learner and console go too
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
 
 
 @pytest.fixture(scope="module")

@@ -210,12 +210,12 @@ def test_the_supervisor_s_operator_entry_points():
     from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
 
     sup = Supervisor(SupervisorConfig(), model=from_params(get_params()), gains=FALLBACK_GAINS)
-    sup.on_sample(0.0, 0.0, 0.0, 0.0)
+    sup.on_sample(0.0, 0.0, 0.0, 0.0)  # the start's retune is pending
+    with pytest.raises(ConfigError, match="pending"):
+        sup.operator_command(0.5, "retune")
+    assert sup.wants_instance(0.6) == (True, True)  # the start's tuning goes in flight
     (d,) = sup.operator_command(1.0, "retune")
     assert d.kind == "retune" and d.details == {"trigger": "operator", "source": "operator"}
-    assert sup.retune_pending == "operator"
-    with pytest.raises(ConfigError, match="pending"):
-        sup.operator_command(1.1, "retune")
     (d,) = sup.operator_command(2.0, "halt")
     assert d.kind == "halt" and not sup.evolving
     with pytest.raises(ConfigError):
