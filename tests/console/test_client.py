@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -98,3 +99,17 @@ def test_console_options_need_console_and_a_run_directory(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
     assert main(["console", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_a_fast_run_with_the_console_prints_its_url_and_completes(tmp_path):
+    out = tmp_path / "fast"
+    cmd = [sys.executable, "-m", "evoctl", "run", "--fast", "--scenario", "takeoff"]
+    cmd += ["--duration", "5", "--out", str(out), "--console", "--port", "0", "--json"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = [x for x in r.stderr.splitlines() if x.startswith("console: ")]
+    assert len(lines) == 1
+    url = lines[0].split()[1]
+    assert url.startswith("http://127.0.0.1:") and len(url.split("token=")[1]) == 48
+    summary = json.loads(r.stdout)  # stdout stays one JSON object
+    assert summary["loop"]["steps"] == 500
