@@ -70,7 +70,7 @@
     charts.k = chart("c-k", "Model gains (replacements dashed)", "k (rad/(V s²))",
       [s("k11", COLORS.a, step), s("k12", COLORS.b, step), s("k21", COLORS.c, step), s("k22", COLORS.d, step)], { marks: true });
     charts.a = chart("c-a", "Model damping rates", "a (1/s)", [s("a_p", COLORS.a, step), s("a_y", COLORS.b, step)], { marks: true });
-    charts.ga = chart("c-ga", "Last instance: best and mean per generation", "identification criterion (nat)",
+    charts.ga = chart("c-ga", "Last instance: best and mean per generation", "ident. criterion (nat)",
       [s("ident best", COLORS.a), s("ident mean", COLORS.a, { dash: [4, 3] }),
        s("tune best", COLORS.b, { scale: "itae" }), s("tune mean", COLORS.b, { scale: "itae", dash: [4, 3] })],
       { xlabel: "generation (#)", xincrs: [1, 2, 5, 10, 20, 50], scales: { itae: {} }, axes: [{ scale: "itae", side: 1, label: "tuning ITAE (rad s²)", grid: { show: false } }] });
@@ -192,7 +192,7 @@
   function connect() {
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
     const ws = new WebSocket(`${proto}//${location.host}/ws?token=${encodeURIComponent(TOKEN)}`);
-    ws.onopen = () => { C.connected = true; setConn("live", "ok"); };
+    ws.onopen = () => { C.connected = true; setConn("connected", "ok"); };
     ws.onclose = () => { C.connected = false; setConn("disconnected", "bad"); };
     ws.onmessage = (msg) => {
       const m = JSON.parse(msg.data);
