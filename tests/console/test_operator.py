@@ -232,3 +232,23 @@ def test_the_supervisor_s_operator_entry_points():
     assert d.kind == "fallback_released" and not sup.fallback_active
     with pytest.raises(ConfigError, match="already drives"):
         sup.operator_command(20.1, "pid")
+
+
+def test_the_excitation_scale_multiplies_what_the_loop_adds():
+    from evoctl.clock import SimClock
+    from evoctl.runtime.loop import ControlLoop
+    from tests.runtime.fakes import FakeIO, ScriptedController
+
+    rng = np.random.default_rng(8)
+    exc = rng.uniform(-3, 3, size=(50, 2))
+    clock = SimClock()
+    io = FakeIO(clock)
+    loop = ControlLoop(io, ScriptedController([(1.0, -2.0)]), clock, excitation=exc)
+    written = []
+    for k, g in enumerate([1.0] * 10 + [0.0] * 10 + [2.5] * 10):
+        loop.excitation_scale = g
+        assert loop.step()
+        written.append(io.writes[-1])
+        expect = np.clip(np.array([1.0, -2.0]) + g * exc[k], [-24, -15], [24, 15])
+        np.testing.assert_allclose(written[-1], expect, rtol=0, atol=1e-12)
+    assert np.all(np.array(written[10:20]) == [1.0, -2.0])  # off: the controller alone
