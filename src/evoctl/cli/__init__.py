@@ -11,9 +11,12 @@ One module per command (or pair of related commands); each registers itself on
 
 from __future__ import annotations
 
+import importlib
+
 import typer
 
-from evoctl.cli._app import app, console, err_console
+from evoctl.cli import _app
+from evoctl.cli._app import app, err_console
 from evoctl.errors import EvoctlError
 
 __all__ = ["app", "main"]
@@ -36,7 +39,7 @@ def _print_version(value: bool) -> None:
     if value:
         from evoctl import __version__
 
-        console.print(f"evoctl {__version__}")
+        _app.console.print(f"evoctl {__version__}")
         raise typer.Exit()
 
 
@@ -49,5 +52,19 @@ def _root(
     """Real-time genetic identification and adaptive control of a 2 DOF helicopter."""
 
 
-# The commands, in the order of `evoctl --help`.
-from evoctl.cli import plant, identify, server, tune, bench, run, report, doctor, faults, sweep  # noqa: E402, F401, I001
+# The commands, in the order of `evoctl --help`: each module registers its own on `app`.
+_COMMANDS = (
+    "plant",
+    "identify",
+    "server",
+    "tune",
+    "bench",
+    "run",
+    "console",
+    "report",
+    "doctor",
+    "faults",
+    "sweep",
+)
+for _module in _COMMANDS:
+    importlib.import_module(f"evoctl.cli.{_module}")

@@ -60,6 +60,26 @@ def _status_table(status: Any, realtime: bool = False) -> Any:
     return table
 
 
+def _console_session(on: bool, host: str, port: int, view_only: bool, as_json: bool) -> Any:
+    """Return the operator console for ``--console`` (URL on a line of its own), or nothing."""
+    import contextlib
+    import sys
+
+    if not on:
+        if (host, port, view_only) != ("127.0.0.1", 8765, False):
+            raise ConfigError("--host, --port and --view-only need --console")
+        return contextlib.nullcontext(None)
+    from evoctl.console import live_console
+
+    out = sys.stderr if as_json else sys.stdout  # --json keeps stdout for the summary
+
+    def announce(line: str) -> None:
+        out.write(line + "\n")
+        out.flush()
+
+    return live_console(host=host, port=port, view_only=view_only, announce=announce)
+
+
 @app.command("run")
 def run_command(
     scenario: str = typer.Option(
@@ -103,6 +123,16 @@ def run_command(
     ),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+    console_on: bool = typer.Option(
+        False, "--console", help="Serve the operator console in the browser (docs/console.md)."
+    ),
+    port: int = typer.Option(8765, "--port", help="Console port (0: a free one)."),
+    host: str = typer.Option(
+        "127.0.0.1", "--host", help="Console address; anything but loopback must be asked for."
+    ),
+    view_only: bool = typer.Option(
+        False, "--view-only", help="Console with the instruments only, no commands."
+    ),
 ) -> None:
     """Run the real-time genetic identification and control experiment.
 
@@ -201,7 +231,8 @@ def run_command(
     if replace_run:  # every option checked: only now does the old run go
         shutil.rmtree(run_dir)
     try:
-        summary = _run(options, as_json, run_experiment, Live)
+        with _console_session(console_on, host, port, view_only, as_json) as link:
+            summary = _run(options, as_json, run_experiment, Live, link)
     except PlantIOError as exc:
         err_console.print(f"error: {exc}", style="bold red", markup=False, soft_wrap=True)
         raise typer.Exit(EXIT_PLANT) from None
@@ -236,10 +267,13 @@ def run_command(
         raise typer.Exit(code)
 
 
-def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any) -> Any:
-    """Run with a live panel on a terminal, plain progress lines when piped, nothing for JSON."""
+def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any, link: Any) -> Any:
+    """Run with a live panel on a terminal, plain progress lines when piped, nothing for JSON.
+
+    ``link`` is the operator console's end of the run (None without ``--console``).
+    """
     if as_json:
-        return run_experiment(options)
+        return run_experiment(options, console=link)
     realtime = options.mode == "realtime"
     if not console.is_terminal:
         last = [-1e9]
@@ -254,10 +288,12 @@ def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any) -> Any
                     soft_wrap=True,
                 )
 
-        return run_experiment(options, on_status=plain)
+        return run_experiment(options, on_status=plain, console=link)
     # Rendered only when the run hands over a status (in the loop's slack), never by a thread
     # of its own that would compete with the loop for the interpreter.
     with live_cls(console=console, auto_refresh=False, transient=False) as live:
         return run_experiment(
-            options, on_status=lambda s: live.update(_status_table(s, realtime), refresh=True)
+            options,
+            on_status=lambda s: live.update(_status_table(s, realtime), refresh=True),
+            console=link,
         )
