@@ -173,3 +173,21 @@ def test_a_run_with_a_persistent_nan_sensor_latches_and_still_writes_its_summary
 
     run = read_run(out)
     assert np.all(np.isfinite(run.samples["pitch"]))  # bridged values are recorded, never NaN
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_plants_with_every_constant_moved_30_percent_fly_without_false_alarms(seed):
+    """Rules not tuned on these units: no bridging, no latch; a glitch is still bridged."""
+    from evoctl.faults import Expected, FaultCase
+    from evoctl.plants.heli2dof import HeliParams
+
+    rng = np.random.default_rng(seed)
+    base = get_params()
+    params = HeliParams(*(v * rng.uniform(0.7, 1.3) for v in base))
+    quiet = FaultCase("none", FaultEvent(99.0, "pitch_sensor", "nan", 1.0), Expected("none"))
+    row = run_fault(quiet, seed=seed, params=params)
+    assert row["action"] == "none" and not row["hit_stop"], row
+    glitch = next(c for c in FAULT_MATRIX if c.name == "pitch_jump_glitch")
+    assert run_fault(glitch, seed=seed, params=params)["passed"]
+    nan = next(c for c in FAULT_MATRIX if c.name == "yaw_nan")
+    assert run_fault(nan, seed=seed, params=params)["passed"]

@@ -54,7 +54,14 @@ from evoctl.control.pid import DecoupledPID, integral_state_for
 from evoctl.control.tune import FALLBACK_GAINS
 from evoctl.io.faulty import FaultyIO
 from evoctl.io.simulated import SimulatedIO
-from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, Heli2DOF, get_params, hover_voltages
+from evoctl.plants.heli2dof import (
+    THETA_MAX,
+    THETA_MIN,
+    Heli2DOF,
+    HeliParams,
+    get_params,
+    hover_voltages,
+)
 from evoctl.plants.sensors import Measurement, SensorConfig
 from evoctl.runtime.loop import ControlLoop
 from evoctl.runtime.scenario import Excitation, FaultEvent
@@ -245,9 +252,14 @@ class _HoverStart(Heli2DOF):
         return super().reset(theta0=theta0, psi0=psi0, theta_dot0=theta_dot0, psi_dot0=psi_dot0)
 
 
-def run_fault(case: FaultCase, *, seed: int = 0) -> dict[str, Any]:
-    """Fly one fault and return its row (module doc), deterministic for a seed."""
-    params = get_params()
+def run_fault(
+    case: FaultCase, *, seed: int = 0, params: HeliParams | None = None
+) -> dict[str, Any]:
+    """Fly one fault and return its row (module doc), deterministic for a seed.
+
+    ``params``: the plant (default: the nominal ``quanser-2006``).
+    """
+    params = get_params() if params is None else params
     rng = np.random.default_rng(seed)
     noise_rng, exc_rng, fault_seed = rng.spawn(3)
     sensors = SensorConfig(noise_std=(math.radians(0.01), math.radians(0.01)))
