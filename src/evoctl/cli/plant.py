@@ -89,14 +89,13 @@ def simulate_command(
 
     import numpy as np
 
-    from evoctl.cli._validate import check_input_file, check_number, check_output_file, check_seed
+    from evoctl.cli._validate import check_number, check_output_file, check_seed
     from evoctl.datafile import INPUT_COLUMNS, SUFFIXES, DataTable, read_data, write_data
     from evoctl.errors import DataFileError
     from evoctl.plants.heli2dof import get_params, simulate
     from evoctl.plants.sensors import IDEAL_SENSORS, SensorConfig, measure_angles
 
     check_seed(seed)
-    check_input_file(inputs, "--inputs")
     check_number(dt, "--dt", 1e-6, 0.1, unit="s")
     if motor_lag is not None:
         check_number(motor_lag, "--motor-lag", 0.0, 10.0, lo_open=True, unit="s")
