@@ -57,9 +57,11 @@ reason names the sensor and the rule.
 (:data:`DEFAULT_SLEW`: 24 V on pitch, 15 V on yaw: a full-scale reversal takes two samples). A
 set-point change is the operator's intent, and the PID's proportional and derivative kick on
 that one sample is exempt. The default was measured against normal flight: over the 120 s
-``paper`` scenario (seed 0, fast mode, Ts = 0.01 s) the largest per-sample change outside the
-set-point samples is 14.8 V on pitch and 7.7 V on yaw; on the set-point samples themselves up
-to 41.9 V and 20.7 V. Faster loops get the full range by default (:func:`default_slew`).
+``paper`` scenario (fast mode, Ts = 0.01 s, seeds 0 to 2 and repeated runs, whose learning
+differs with the measured compute times) the largest per-sample change outside the set-point
+samples is 14.6 to 17.9 V on pitch and at most 7.9 V on yaw (``summary.json``
+``slew_limit.largest_step_v``); on the set-point samples themselves up to 41.9 V and 20.7 V.
+Faster loops get the full range by default (:func:`default_slew`).
 
 Both run inside :class:`~evoctl.runtime.loop.ControlLoop`, identical in fast mode and in real
 time.
@@ -407,8 +409,8 @@ class CommandSlewLimiter:
         self._last = [0.0, 0.0]  # the plant is armed at 0 V
         self.limited = 0
         """Samples on which the limit changed a command."""
-        self.largest_step = 0.0
-        """Largest |dV| asked for outside the exempt samples (V), either axis."""
+        self.largest_step = [0.0, 0.0]
+        """Largest |dV| asked for outside the exempt samples (V), per axis [pitch, yaw]."""
 
     def apply(self, u: NDArray[np.float64], exempt: bool = False) -> None:
         """Limit ``u = [V_p, V_y]`` (V) in place against the last output.
@@ -421,8 +423,8 @@ class CommandSlewLimiter:
             du = float(u[i]) - last[i]
             if not exempt:
                 a = abs(du)
-                if a > self.largest_step:
-                    self.largest_step = a
+                if a > self.largest_step[i]:
+                    self.largest_step[i] = a
                 m = self.max_step[i]
                 if du > m:
                     u[i] = last[i] + m
@@ -439,5 +441,5 @@ class CommandSlewLimiter:
         return {
             "max_step_v": list(self.max_step),
             "limited": self.limited,
-            "largest_step_v": self.largest_step,
+            "largest_step_v": list(self.largest_step),
         }
