@@ -89,16 +89,18 @@ def time_deap(d: Any, n: int, simulated: bool) -> list[float]:
     for i in range(n + 2):
         t0 = time.perf_counter()
         w = prepare_window(d.u[:N], d.y[:N], d.ts, band=band)
-        q0, h = w.basis
+        q0, h, starts = w.basis
         if simulated:
             row = fixed.copy()[None, :]
 
             def evaluate(ind: Sequence[float], w: Any = w, row: Any = row) -> float:
                 row[0, :4] = ind
-                v = _kernels._criterion_batch_sim(w.uf, w.yf, w.ts, w.basis.q0, w.basis.h, row)
+                v = _kernels._criterion_batch_sim(
+                    w.uf, w.yf, w.ts, w.basis.q0, w.basis.h, w.basis.starts, row
+                )
                 return float(v[0])
         else:
-            r = _kernels._window_factor(w.uf, w.yf, w.ts, q0, h, fixed[4], fixed[5])
+            r = _kernels._window_factor(w.uf, w.yf, w.ts, q0, h, starts, fixed[4], fixed[5])
             row = np.empty((1, 4))
 
             def evaluate(ind: Sequence[float], r: Any = r, row: Any = row) -> float:
@@ -185,7 +187,7 @@ def design(seeds: int) -> dict[str, Any]:
                 current = loop.step(d.u[k : k + N], d.y[k : k + N], current=current).model
             w = prepare_window(d.u[1950 : 1950 + N], d.y[1950 : 1950 + N], d.ts)
             v_nom, v_loop, v_true = _kernels._criterion_batch_sim(
-                w.uf, w.yf, w.ts, w.basis.q0, w.basis.h, np.array([nominal, current, d.true_model])
+                w.uf, w.yf, w.ts, *w.basis, np.array([nominal, current, d.true_model])
             )
             gaps.append((v_nom - v_loop) / (v_nom - v_true))
             true = np.array(d.true_model)

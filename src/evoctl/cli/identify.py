@@ -61,14 +61,32 @@ def identify_command(
     a_y: float | None = typer.Option(None, "--a-y", help="Fixed yaw damping rate a_y (1/s)."),
     high_hz: float = typer.Option(5.0, "--high-hz", help="Upper edge of the band-pass (Hz)."),
     polish: bool = typer.Option(
-        False, "--polish", help="Refine the GA's best by a Nelder-Mead search (off by default)."
+        True,
+        "--polish/--no-polish",
+        help="Refine the GA's best by a Nelder-Mead search (on by default: every seed reaches "
+        "the same optimum).",
+    ),
+    pure_ga: bool = typer.Option(
+        False,
+        "--pure-ga",
+        help="The paper's genetic algorithm alone: no polish, no transients left out.",
+    ),
+    t0: float | None = typer.Option(None, "--t0", help="Use the data from this time on (s)."),
+    t1: float | None = typer.Option(None, "--t1", help="Use the data up to this time (s)."),
+    out_path: str | None = typer.Option(
+        None,
+        "--out",
+        help="Write the model file (the one tune --model reads) here, with the warnings.",
     ),
 ) -> None:
     """Identify the linear model from a data file with the genetic algorithm (paper 3.2).
 
     Prints k11 k12 k21 k22 (and a_p a_y), the criterion of eq. 5 (log det of the prediction-error
-    covariance), the NRMSE fit per output (as MATLAB's compare, on the band-passed data) and T_M,
-    the wall time of the genetic loop. Example: make data with
+    covariance), the NRMSE fit per output (as MATLAB's compare, on the band-passed data), T_M,
+    the wall time of the genetic loop, and the warnings: a parameter on its search bound, a poor
+    fit, too little excitation, transients the model does not explain (left out of the fit).
+    Constant data are refused (exit 2). The --json output is itself a model file for
+    ``tune --model``. Example: make data with
     ``python -c "from evoctl.ident import closed_loop_data; ..."`` (see docs/identification.md),
     then ``evoctl identify data.csv --structure extended --plot bode.png``.
     """
@@ -91,6 +109,15 @@ def identify_command(
         parent = Path(plot).parent
         if not (parent if str(parent) else Path(".")).is_dir():
             raise ConfigError(f"--plot {plot}: directory {str(parent)!r} does not exist")
+    for name, value in (("--t0", t0), ("--t1", t1)):
+        if value is not None and not math.isfinite(value):
+            raise ConfigError(f"{name} must be a finite time (s), got {value!r}")
+    if t0 is not None and t1 is not None and not t0 < t1:
+        raise ConfigError(f"--t0 ({t0!r} s) must be before --t1 ({t1!r} s)")
+    if out_path is not None:
+        parent = Path(out_path).parent
+        if not (parent if str(parent) else Path(".")).is_dir():
+            raise ConfigError(f"--out {out_path}: directory {str(parent)!r} does not exist")
     bounds = _parse_bounds(bound or [])
     fixed = from_params(get_params(params))
     for name, value in (("a_p", a_p), ("a_y", a_y)):
@@ -99,9 +126,21 @@ def identify_command(
                 raise ConfigError(f"--{name.replace('_', '-')} must be a finite rate > 0 (1/s)")
             fixed = fixed._replace(**{name: value})
     table = read_data(data)
-    ts = uniform_sample_time(table.t, source=table.source)
-    u = np.column_stack([table.column("v_pitch"), table.column("v_yaw")])
-    y = np.column_stack([table.column("pitch"), table.column("yaw")])
+    t_all = np.asarray(table.t, dtype=np.float64)
+    keep = np.ones(t_all.shape[0], dtype=np.bool_)
+    if t0 is not None:
+        keep &= t_all >= t0 - 1e-9
+    if t1 is not None:
+        keep &= t_all <= t1 + 1e-9
+    if np.count_nonzero(keep) < 2:
+        raise ConfigError(
+            f"--t0/--t1 select {np.count_nonzero(keep)} samples; the data span "
+            f"{t_all[0]:g}-{t_all[-1]:g} s"
+        )
+    ts = uniform_sample_time(t_all[keep], source=table.source)
+    u = np.column_stack([table.column("v_pitch"), table.column("v_yaw")])[keep]
+    y = np.column_stack([table.column("pitch"), table.column("yaw")])[keep]
+    t_start = float(t_all[keep][0])
     band = BandPass(high_hz=high_hz, Ts=ts)
     with Progress(
         console=err_console, transient=True, disable=as_json or not err_console.is_terminal
@@ -118,10 +157,29 @@ def identify_command(
             bounds=bounds or None,
             fixed=fixed,
             band=band,
-            polish=polish,
+            polish=polish and not pure_ga,
+            exclude_transients=not pure_ga,
             callback=lambda gen, best: progress.update(task, completed=gen + 1),
+            t_start=t_start,
         )
     m = result.model
+    model_json = {
+        "structure": result.structure,
+        **{k: float(v) for k, v in m._asdict().items()},
+        "Ts": result.ts,
+        "warnings": list(result.warnings),
+    }
+    if out_path is not None:
+        import json
+
+        from evoctl._atomic import write_text_atomic
+        from evoctl.models.modelfile import ModelRecord, model_to_dict
+
+        text = {**model_to_dict(ModelRecord(result.structure, m, result.ts)), **model_json}
+        try:
+            write_text_atomic(Path(out_path), json.dumps(text, indent=2, allow_nan=False) + "\n")
+        except OSError as exc:
+            raise ConfigError(f"--out {out_path}: cannot write: {exc.strerror}") from None
     if plot is not None:
         from evoctl.ident.plot import plot_bode
 
@@ -129,7 +187,7 @@ def identify_command(
     if as_json:
         print_json(
             {
-                **{k: float(v) for k, v in m._asdict().items()},
+                **model_json,
                 "criterion": result.criterion,
                 "fit_percent": {"pitch": result.fit_percent.pitch, "yaw": result.fit_percent.yaw},
                 "T_M": result.T_M,
@@ -139,9 +197,12 @@ def identify_command(
                 "generations": generations,
                 "nfev": result.nfev,
                 "polished": result.polished,
+                "excluded_s": [list(span) for span in result.excluded],
+                "t0": t_start,
+                "t1": t_start + (result.n_samples - 1) * result.ts,
                 "n_samples": result.n_samples,
-                "Ts": result.ts,
                 "plot": plot,
+                "out": out_path,
             }
         )
         return
@@ -165,4 +226,11 @@ def identify_command(
     ]
     if plot:
         lines.append(f"Bode figure: {plot}")
+    if out_path:
+        lines.append(f"model file: {out_path}")
+    lines.append(
+        "warnings: none"
+        if not result.warnings
+        else "warnings:\n" + "\n".join(f"  - {w}" for w in result.warnings)
+    )
     console.print("\n".join(lines), highlight=False, markup=False)

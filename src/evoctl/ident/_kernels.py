@@ -277,46 +277,134 @@ def _fixed_basis(sos: np.ndarray, ts: float, n: int) -> tuple[np.ndarray, np.nda
 
 
 @njit
-def _rate_basis(a: float, ts: float, q0: np.ndarray, h: np.ndarray, out: np.ndarray) -> None:
-    """Third nuisance vector for damping rate ``a``: ``F p^k`` orthonormalised against ``q0``.
+def _rate_basis(
+    a: float, ts: float, q0: np.ndarray, h: np.ndarray, starts: np.ndarray, out: np.ndarray
+) -> None:
+    """Rate-dependent nuisance vectors for damping rate ``a``, orthonormalised against ``q0``.
 
-    ``F p^k = sum_j h_j p^(k-j)`` obeys ``g_k = p g_(k-1) + h_k``. A vector that ``q0`` already
-    spans (``a`` near 0, where ``p^k`` tends to ``1 - a t``) becomes zero.
+    Row ``r`` of ``out`` (n_starts, n) is ``F p^(k - s)`` from sample ``s = starts[r]`` on (zero
+    before): the filtered free response of the rate from that sample. ``F p^k = sum_j h_j
+    p^(k-j)`` obeys ``g_k = p g_(k-1) + h_k``, and the filter is time-invariant, so a later start
+    is the same recursion shifted. A vector that ``q0`` and the earlier rows already span (``a``
+    near 0, where ``p^k`` tends to ``1 - a t``) becomes zero.
     """
     p = math.exp(-a * ts)
+    n = h.shape[0]
     g = 0.0
-    for k in range(h.shape[0]):
+    base = out[0]
+    for k in range(n):
         g = p * g + h[k]
-        out[k] = g
-    norm0 = math.sqrt(_dot(out, out))
-    for _ in range(2):
-        for i in range(q0.shape[0]):
-            _axpy(-_dot(q0[i], out), q0[i], out)
-    _normalise_or_zero(out, norm0)
+        base[k] = g
+    for r in range(out.shape[0] - 1, -1, -1):
+        s = starts[r]
+        row = out[r]
+        if r > 0:
+            for k in range(n):
+                row[k] = base[k - s] if k >= s else 0.0
+    for r in range(out.shape[0]):
+        row = out[r]
+        norm0 = math.sqrt(_dot(row, row))
+        for _ in range(2):
+            for i in range(q0.shape[0]):
+                _axpy(-_dot(q0[i], row), q0[i], row)
+            for i in range(r):
+                _axpy(-_dot(out[i], row), out[i], row)
+        _normalise_or_zero(row, norm0)
 
 
 @njit
 def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
-    """Remove from ``x`` (n,) its components along ``q0[0]``, ``q0[1]`` and ``q3``, in place.
+    """Remove from ``x`` (n,) its components along the rows of ``q0`` and ``q3``, in place.
 
     Classical Gram-Schmidt with one reorthogonalisation when the first pass cancelled more than
     half of the norm (Kahan and Parlett's criterion, "twice is enough"): data that start in
-    motion are mostly nuisance, and then the second pass restores orthogonality.
+    motion are mostly nuisance, and then the second pass restores orthogonality. The rows of
+    ``q0`` and ``q3`` together are orthonormal (or zero).
     """
     n = x.shape[0]
-    a = q0[0]
-    b = q0[1]
+    m0 = q0.shape[0]
+    m3 = q3.shape[0]
+    d = np.empty(m0 + m3)
     before = _dot(x, x)
     for _ in range(2):
-        da = _dot(a, x)
-        db = _dot(b, x)
-        dc = _dot(q3, x)
-        for k in range(n):
-            x[k] -= da * a[k] + db * b[k] + dc * q3[k]
+        for i in range(m0):
+            d[i] = _dot(q0[i], x)
+        for i in range(m3):
+            d[m0 + i] = _dot(q3[i], x)
+        if m0 == 2 and m3 == 1:  # the common case, fused into one pass
+            a = q0[0]
+            b = q0[1]
+            c = q3[0]
+            da, db, dc = d[0], d[1], d[2]
+            for k in range(n):
+                x[k] -= da * a[k] + db * b[k] + dc * c[k]
+        else:
+            for i in range(m0):
+                _axpy(-d[i], q0[i], x)
+            for i in range(m3):
+                _axpy(-d[m0 + i], q3[i], x)
         after = _dot(x, x)
         if after >= 0.5 * before:
             break
         before = after
+
+
+SEGMENT_ROWS = 24
+"""Most nuisance rows per excluded segment for its free output (see :func:`_segment_basis`)."""
+
+
+@njit
+def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Nuisance rows that leave the outputs free on ``segments`` and restart their state after.
+
+    For each segment ``[k0, k1]`` (inclusive sample indices, one row of ``segments``): the
+    output there is a free parameter, spanned by filtered hat functions on knots ``c`` samples
+    apart (``c = 1``, one unit impulse per sample, for segments of up to
+    :data:`SEGMENT_ROWS` samples; longer segments, whose unexplained part is the smooth
+    response to an unmeasured torque, get at most that many piecewise-linear rows), and the
+    filtered unit step from ``k1 + 1`` (a new initial angle after it; the new initial rate is
+    the rate-dependent row that :func:`_rate_basis` adds for the start ``k1 + 1``). Returns
+    ``q0``'s rows followed by the new ones, all orthonormalised (dependent ones zero).
+    """
+    count = 0
+    for j in range(segments.shape[0]):
+        length = segments[j, 1] - segments[j, 0] + 1
+        c = (length + SEGMENT_ROWS - 1) // SEGMENT_ROWS
+        count += (length - 1) // c + 1 + (1 if length % c != 1 and c > 1 else 0)
+        if segments[j, 1] + 1 < n:
+            count += 1
+    m0 = q0.shape[0]
+    raw = np.zeros((count, n))
+    r = 0
+    for j in range(segments.shape[0]):
+        k0 = segments[j, 0]
+        k1 = segments[j, 1]
+        length = k1 - k0 + 1
+        c = (length + SEGMENT_ROWS - 1) // SEGMENT_ROWS
+        knot = k0
+        while r < count:
+            for k in range(max(k0, knot - c + 1), min(k1, knot + c - 1) + 1):
+                raw[r, k] = 1.0 - abs(k - knot) / c
+            r += 1
+            if knot >= k1:
+                break
+            knot = min(knot + c, k1)
+        if k1 + 1 < n:
+            for k in range(k1 + 1, n):
+                raw[r, k] = 1.0
+            r += 1
+    f = _sosfilt_rows(sos, raw[:r])
+    q = np.empty((m0 + r, n))
+    q[:m0] = q0
+    for i in range(r):
+        row = q[m0 + i]
+        row[:] = f[i]
+        norm0 = math.sqrt(_dot(row, row))
+        for _ in range(2):
+            for j in range(m0 + i):
+                _axpy(-_dot(q[j], row), q[j], row)
+        _normalise_or_zero(row, norm0)
+    return q
 
 
 @njit
@@ -339,22 +427,24 @@ def _errors_one(
     ts: float,
     q0: np.ndarray,
     h: np.ndarray,
+    starts: np.ndarray,
     params: np.ndarray,
     work: np.ndarray,
+    qp: np.ndarray,
+    qy: np.ndarray,
 ) -> None:
-    """Projected prediction errors of one candidate into ``work[3]`` (pitch), ``work[4]`` (yaw).
+    """Projected prediction errors of one candidate into ``work[1]`` (pitch), ``work[2]`` (yaw).
 
-    ``work`` is scratch (5, n): rows 0-2 are overwritten.
+    ``work`` is scratch (3, n), row 0 is overwritten; ``qp`` and ``qy`` (n_starts, n) receive
+    the rate-dependent nuisance rows.
     """
     n = uf0.shape[0]
     k11, k12, k21, k22, a_p, a_y = params[0], params[1], params[2], params[3], params[4], params[5]
     drive = work[0]
-    qp = work[1]
-    qy = work[2]
-    ep = work[3]
-    ey = work[4]
-    _rate_basis(a_p, ts, q0, h, qp)
-    _rate_basis(a_y, ts, q0, h, qy)
+    ep = work[1]
+    ey = work[2]
+    _rate_basis(a_p, ts, q0, h, starts, qp)
+    _rate_basis(a_y, ts, q0, h, starts, qy)
     for k in range(n):
         drive[k] = k11 * uf0[k] + k12 * uf1[k]
     _simulate(a_p, ts, drive, ep)
@@ -388,6 +478,7 @@ def _criterion_batch_sim(
     ts: float,
     q0: np.ndarray,
     h: np.ndarray,
+    starts: np.ndarray,
     params: np.ndarray,
 ) -> np.ndarray:
     """Eq. 5 for a population by simulating each candidate (both structures).
@@ -398,8 +489,12 @@ def _criterion_batch_sim(
         Filtered inputs [V_p, V_y] (V) and outputs [pitch, yaw] (rad).
     ts : float
         Sampling period (s).
-    q0, h : ndarray, shapes (2, n) and (n,)
-        From :func:`_fixed_basis` for the filter that made ``uf`` and ``yf``.
+    q0, h : ndarray, shapes (m, n) and (n,)
+        From :func:`_fixed_basis` (m = 2), or :func:`_segment_basis`, for the filter that made
+        ``uf`` and ``yf``.
+    starts : ndarray of int64, shape (n_starts,)
+        Samples from which a rate-dependent free response is estimated (``[0]``, plus the
+        restarts after excluded segments).
     params : ndarray, shape (n_individuals, 6)
         Columns ``k11, k12, k21, k22, a_p, a_y``.
 
@@ -412,7 +507,9 @@ def _criterion_batch_sim(
     n_ind = params.shape[0]
     out = np.empty(n_ind)
     c = _columns(uf, yf)
-    work = np.empty((5, n))
+    work = np.empty((3, n))
+    qp = np.empty((starts.shape[0], n))
+    qy = np.empty((starts.shape[0], n))
     for i in range(n_ind):
         ok = True
         for j in range(6):
@@ -421,26 +518,34 @@ def _criterion_batch_sim(
         if not ok:
             out[i] = BAD_CRITERION
             continue
-        _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, params[i], work)
-        ep = work[3]
-        ey = work[4]
+        _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, starts, params[i], work, qp, qy)
+        ep = work[1]
+        ey = work[2]
         out[i] = _log_det2(_dot(ep, ep) / n, _dot(ey, ey) / n, _dot(ep, ey) / n)
     return out
 
 
 @njit
 def _residuals_one(
-    uf: np.ndarray, yf: np.ndarray, ts: float, q0: np.ndarray, h: np.ndarray, params: np.ndarray
+    uf: np.ndarray,
+    yf: np.ndarray,
+    ts: float,
+    q0: np.ndarray,
+    h: np.ndarray,
+    starts: np.ndarray,
+    params: np.ndarray,
 ) -> np.ndarray:
     """Projected prediction error (n, 2) of one candidate ``params`` (6,), for fit and plots."""
     n = uf.shape[0]
     c = _columns(uf, yf)
-    work = np.empty((5, n))
-    _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, params, work)
+    work = np.empty((3, n))
+    qp = np.empty((starts.shape[0], n))
+    qy = np.empty((starts.shape[0], n))
+    _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, starts, params, work, qp, qy)
     e = np.empty((n, 2))
     for k in range(n):
-        e[k, 0] = work[3, k]
-        e[k, 1] = work[4, k]
+        e[k, 0] = work[1, k]
+        e[k, 1] = work[2, k]
     return e
 
 
@@ -451,6 +556,7 @@ def _window_factor(
     ts: float,
     q0: np.ndarray,
     h: np.ndarray,
+    starts: np.ndarray,
     a_p: float,
     a_y: float,
 ) -> np.ndarray:
@@ -465,10 +571,10 @@ def _window_factor(
     """
     n = uf.shape[0]
     c = _columns(uf, yf)
-    qp = np.empty(n)
-    qy = np.empty(n)
-    _rate_basis(a_p, ts, q0, h, qp)
-    _rate_basis(a_y, ts, q0, h, qy)
+    qp = np.empty((starts.shape[0], n))
+    qy = np.empty((starts.shape[0], n))
+    _rate_basis(a_p, ts, q0, h, starts, qp)
+    _rate_basis(a_y, ts, q0, h, starts, qy)
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
     w[2, :] = c[2]

@@ -65,9 +65,13 @@ class NuisanceBasis(NamedTuple):
     """
 
     q0: FloatArray
-    """Orthonormal rows (2, N) spanning the filtered constant and the filtered ramp ``t``."""
+    """Orthonormal rows (m, N): the filtered constant and ramp ``t`` (m = 2), followed by the
+    rows of any excluded segments (:func:`exclude_segments`)."""
     h: FloatArray
-    """Impulse response (N,) of the filter (for the damping-rate dependent third vector)."""
+    """Impulse response (N,) of the filter (for the damping-rate dependent vectors)."""
+    starts: npt.NDArray[np.int64] = np.zeros(1, dtype=np.int64)
+    """Samples from which each output's free rate response is estimated: ``[0]``, plus the
+    sample after each excluded segment."""
 
 
 class Window(NamedTuple):
@@ -267,10 +271,13 @@ def check_window(window: Window) -> Window:
     w = make_window(window.uf, window.yf, window.sos, window.ts, basis=window.basis)
     q0 = np.ascontiguousarray(w.basis.q0, dtype=np.float64)
     h = np.ascontiguousarray(w.basis.h, dtype=np.float64)
+    starts = np.ascontiguousarray(w.basis.starts, dtype=np.int64)
     n = w.uf.shape[0]
-    if q0.shape != (2, n) or h.shape != (n,):
-        raise ConfigError(f"window.basis must have q0 of shape (2, {n}) and h of shape ({n},)")
-    return w._replace(basis=NuisanceBasis(q0, h))
+    if q0.ndim != 2 or q0.shape[0] < 2 or q0.shape[1] != n or h.shape != (n,):
+        raise ConfigError(f"window.basis must have q0 of shape (m >= 2, {n}) and h of shape ({n},)")
+    if starts.ndim != 1 or starts.size < 1 or starts[0] != 0 or np.any(starts >= n):
+        raise ConfigError(f"window.basis.starts must start with 0 and lie below {n}")
+    return w._replace(basis=NuisanceBasis(q0, h, starts))
 
 
 def _check_rate(value: float, name: str) -> float:
@@ -306,7 +313,8 @@ def criterion_batch(window: Window, models: npt.ArrayLike) -> FloatArray:
     """
     w = check_window(window)
     m = check_models(models)
-    return _kernels._criterion_batch_sim(w.uf, w.yf, w.ts, w.basis.q0, w.basis.h, m)
+    b = w.basis
+    return _kernels._criterion_batch_sim(w.uf, w.yf, w.ts, b.q0, b.h, b.starts, m)
 
 
 def window_factor(window: Window, a_p: float, a_y: float) -> WindowFactor:
@@ -326,7 +334,8 @@ def window_factor(window: Window, a_p: float, a_y: float) -> WindowFactor:
     w = check_window(window)
     ap = _check_rate(a_p, "a_p")
     ay = _check_rate(a_y, "a_y")
-    r = _kernels._window_factor(w.uf, w.yf, w.ts, w.basis.q0, w.basis.h, ap, ay)
+    b = w.basis
+    r = _kernels._window_factor(w.uf, w.yf, w.ts, b.q0, b.h, b.starts, ap, ay)
     return WindowFactor(r, ap, ay)
 
 
@@ -382,7 +391,45 @@ def prediction_error(window: Window, model: LinearModel) -> FloatArray:
     m = np.array(check_model(model), dtype=np.float64)
     if m[4] <= 0.0 or m[5] <= 0.0:
         raise ConfigError(f"model damping rates a_p, a_y must be positive, got {m[4]}, {m[5]}")
-    return _kernels._residuals_one(w.uf, w.yf, w.ts, w.basis.q0, w.basis.h, m)
+    b = w.basis
+    return _kernels._residuals_one(w.uf, w.yf, w.ts, b.q0, b.h, b.starts, m)
+
+
+def exclude_segments(window: Window, segments: npt.ArrayLike) -> Window:
+    """Return ``window`` with the outputs left free on ``segments`` and their state restarted.
+
+    An unmeasured input of any shape (a torque push, a set-point transient the model does not
+    explain) or a sensor glitch acting on a segment changes the outputs there arbitrarily and
+    leaves the plant in another state after it. Both are nuisance, estimated by least squares
+    with the initial state: one parameter per output and sample of the segment (the filtered
+    unit impulse there), and a new initial angle and rate from the sample after it. The
+    criterion then does not see the segment, and the free response it caused afterwards is
+    removed exactly for a linear plant (Ljung 1999, sections 14.2 and 14.3: outliers treated as
+    unknown values, segments merged with their own initial conditions).
+
+    Parameters
+    ----------
+    window : Window
+        A window from :func:`prepare_window` (any exclusions it carries are kept).
+    segments : array_like of int, shape (S, 2)
+        Inclusive sample ranges ``[k0, k1]``, ``0 <= k0 <= k1 < N``.
+
+    Returns
+    -------
+    Window
+        The same data with the extended nuisance basis; costs O(N K^2) for K excluded samples.
+    """
+    w = check_window(window)
+    n = w.uf.shape[0]
+    seg = np.ascontiguousarray(segments, dtype=np.int64).reshape(-1, 2)
+    if np.any(seg[:, 0] < 0) or np.any(seg[:, 1] >= n) or np.any(seg[:, 0] > seg[:, 1]):
+        raise ConfigError(f"segments must be ranges [k0, k1] with 0 <= k0 <= k1 < {n}, got {seg}")
+    if seg.shape[0] == 0:
+        return w
+    q = _kernels._segment_basis(w.sos, n, w.basis.q0, seg)
+    restarts = seg[:, 1] + 1
+    starts = np.unique(np.concatenate([w.basis.starts, restarts[restarts < n]]))
+    return w._replace(basis=NuisanceBasis(q, w.basis.h, starts.astype(np.int64)))
 
 
 def log_det_criterion(e: npt.ArrayLike) -> float:
@@ -416,6 +463,7 @@ __all__ = [
     "check_window",
     "criterion_batch",
     "criterion_fixed_batch",
+    "exclude_segments",
     "log_det_criterion",
     "make_window",
     "nuisance_basis",

@@ -23,12 +23,14 @@ Ljung, *System Identification* (1999), section 13.4 (identification in closed lo
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
 from evoctl import signals
+from evoctl.control.lqr import LQRI, quanser_lqri
 from evoctl.control.pid import DecoupledGains, DecoupledPID, PIDGains, integral_state_for
 from evoctl.datafile import DataTable
 from evoctl.errors import ConfigError
@@ -46,6 +48,19 @@ damped loops, so that the excitation, not the feedback of sensor noise, dominate
 HOVER_DERIVATIVE_FILTER = (0.05, 0.05)
 """Derivative filter time constants (s) of :data:`HOVER_GAINS`: without them the derivative term
 turns every encoder count (1.5 mrad) into a voltage step of ``kp kd / Ts`` times a count."""
+
+
+class Push(NamedTuple):
+    """An unmeasured torque push during ``[t, t + duration)`` of the recorded time (s)."""
+
+    t: float
+    """Start (s), on the record's time axis."""
+    tau_p: float
+    """Pitch torque (N m)."""
+    tau_y: float
+    """Yaw torque (N m)."""
+    duration: float
+    """Length (s)."""
 
 
 class IdentData(NamedTuple):
@@ -135,6 +150,9 @@ def closed_loop_data(
     derivative_filter: tuple[float, float] = HOVER_DERIVATIVE_FILTER,
     settle: float = 2.0,
     motor_lag_tau: float | None = None,
+    controller: Literal["pid", "lqri"] = "pid",
+    setpoint_square: tuple[float, float, float] | None = None,
+    pushes: Sequence[Push] = (),
 ) -> IdentData:
     """Simulate a hover experiment in closed loop with excitation and return its record.
 
@@ -170,6 +188,14 @@ def closed_loop_data(
         Unrecorded lead-in (s), >= 0.
     motor_lag_tau : float, optional
         First-order motor lag of the simulator (s); none by default.
+    controller : {"pid", "lqri"}
+        ``pid``: the decoupled PID of ``gains``; ``lqri``: Quanser's FF + LQR + I designed for
+        ``params`` (:func:`evoctl.control.lqr.quanser_lqri`), which reads the sensor rates.
+    setpoint_square : tuple of float, optional
+        ``(pitch_amplitude, yaw_amplitude, period)`` (rad, rad, s): square-wave set points
+        ``+-amplitude`` around 0 during the record (none by default: hover at 0).
+    pushes : sequence of Push
+        Unmeasured torque pushes on the recorded time axis (none by default).
 
     Returns
     -------
@@ -190,20 +216,41 @@ def closed_loop_data(
         p, sensors=sensors, rng=rng if sensors.has_noise else None, motor_lag_tau=motor_lag_tau
     )
     hover = hover_voltages(p, 0.0)
-    pid = DecoupledPID(gains, ts, tf=derivative_filter)
-    pid.reset(
-        (
-            integral_state_for(gains.pitch, hover.v_pitch),
-            integral_state_for(gains.yaw, hover.v_yaw),
+    ctrl: DecoupledPID | LQRI
+    if controller == "pid":
+        ctrl = DecoupledPID(gains, ts, tf=derivative_filter)
+        ctrl.reset(
+            (
+                integral_state_for(gains.pitch, hover.v_pitch),
+                integral_state_for(gains.yaw, hover.v_yaw),
+            )
         )
-    )
+    elif controller == "lqri":
+        ctrl = quanser_lqri(p, ts)
+        ctrl.reset(ctrl.integrators_for((hover.v_pitch, hover.v_yaw)))
+    else:
+        raise ConfigError(f"controller must be 'pid' or 'lqri', got {controller!r}")
+    ref = np.zeros((n0 + n, 2))
+    if setpoint_square is not None:
+        amp_p, amp_y, period = (float(v) for v in setpoint_square)
+        if not (math.isfinite(period) and period > 2.0 * ts):
+            raise ConfigError(f"setpoint_square period must be > 2 Ts, got {period!r}")
+        sign = np.where((np.arange(n) * ts) % period < 0.5 * period, 1.0, -1.0)
+        ref[n0:, 0] = amp_p * sign
+        ref[n0:, 1] = amp_y * sign
+    tau = np.zeros((n0 + n, 2))
+    for push in pushes:
+        k0 = n0 + round(push.t / ts)
+        k1 = k0 + max(1, round(push.duration / ts))
+        tau[k0:k1] += (push.tau_p, push.tau_y)
     m = plant.reset(theta0=0.0)
-    ref = np.zeros(2)
     u = np.empty((n0 + n, 2))
     y = np.empty((n0 + n, 2))
     for k in range(n0 + n):
         y[k] = (m.pitch, m.yaw)
-        u[k] = pid.step(ref, y[k]) + exc[k]
+        u[k] = (ctrl.step(ref[k], m) if controller == "lqri" else ctrl.step(ref[k], y[k])) + exc[k]
+        if k == 0 or np.any(tau[k] != tau[k - 1]):
+            plant.apply_disturbance(float(tau[k, 0]), float(tau[k, 1]))
         plant.step(u[k], ts)
         u[k] = plant.applied_voltages  # what the amplifiers delivered (saturated)
         m = plant.measure()
@@ -211,11 +258,11 @@ def closed_loop_data(
         t=np.arange(n, dtype=np.float64) * float(ts),
         u=u[n0:].copy(),
         y=y[n0:].copy(),
-        ref=np.zeros((n, 2)),
+        ref=ref[n0:].copy(),
         ts=float(ts),
         true_model=linear_model_at(p, 0.0),
         params=p,
     )
 
 
-__all__ = ["HOVER_DERIVATIVE_FILTER", "HOVER_GAINS", "IdentData", "closed_loop_data"]
+__all__ = ["HOVER_DERIVATIVE_FILTER", "HOVER_GAINS", "IdentData", "Push", "closed_loop_data"]

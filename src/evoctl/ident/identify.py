@@ -47,13 +47,14 @@ import numpy.typing as npt
 from evoctl.errors import ConfigError, DataFileError
 from evoctl.ga.engine import GeneticAlgorithm
 from evoctl.ga.result import History
-from evoctl.ident import _kernels
+from evoctl.ident import _kernels, robust
 from evoctl.ident.criterion import (
     NuisanceBasis,
     Window,
+    exclude_segments,
     prepare_window,
 )
-from evoctl.ident.fit import FitPercent, fit_percent
+from evoctl.ident.fit import FitPercent
 from evoctl.ident.preprocess import BandPass
 from evoctl.models.discretize import check_sample_time
 from evoctl.models.linear import LinearModel, check_model, from_params
@@ -88,6 +89,9 @@ CROSSOVER_RATE = 0.8
 MUTATION_RATE = 0.02
 """Table 1."""
 
+MAX_ROUNDS = 6
+"""Most transients :func:`identify` leaves out, one per new fit."""
+
 _FIELDS = LinearModel._fields
 
 
@@ -112,11 +116,15 @@ class IdentResult(NamedTuple):
     history: History
     """Best and mean criterion per generation."""
     polished: bool
-    """Whether a local search refined the GA's best (off by default)."""
+    """Whether a local search refined the GA's best (on by default offline)."""
     n_samples: int
     """Samples in the window."""
     ts: float
     """Sampling period (s)."""
+    warnings: tuple[str, ...] = ()
+    """Why the model may not be trusted (:mod:`evoctl.ident.robust`); empty when all is well."""
+    excluded: tuple[tuple[float, float], ...] = ()
+    """Time spans (s, from ``t_start``) left out of the fit as unexplained transients."""
 
 
 class IdentStep(NamedTuple):
@@ -132,6 +140,12 @@ class IdentStep(NamedTuple):
     """Wall time of the instance (s), preprocessing included."""
     nfev: int
     """Criterion evaluations in the instance."""
+    warnings: tuple[str, ...] = ()
+    """Why the model may not be trusted (:mod:`evoctl.ident.robust`); a model with a warning is
+    never a replacement of the running one."""
+    excluded: tuple[tuple[float, float], ...] = ()
+    """Time spans (s, from the ``t0`` given to :meth:`IdentificationLoop.step`) left out of the
+    criterion as transients the running model does not explain."""
 
 
 class _Coding(NamedTuple):
@@ -225,8 +239,9 @@ def _fitness(coding: _Coding, window: Window) -> Callable[[FloatArray], FloatArr
     if _fast(coding):
         ap = float(coding.fixed[4])
         ay = float(coding.fixed[5])
+        b = window.basis
         factor = _kernels._window_factor(
-            window.uf, window.yf, window.ts, window.basis.q0, window.basis.h, ap, ay
+            window.uf, window.yf, window.ts, b.q0, b.h, b.starts, ap, ay
         )
 
         def fast(genes: FloatArray) -> FloatArray:
@@ -235,8 +250,9 @@ def _fitness(coding: _Coding, window: Window) -> Callable[[FloatArray], FloatArr
         return fast
 
     def sim(genes: FloatArray) -> FloatArray:
+        b = window.basis
         return _kernels._criterion_batch_sim(
-            window.uf, window.yf, window.ts, window.basis.q0, window.basis.h, _models(coding, genes)
+            window.uf, window.yf, window.ts, b.q0, b.h, b.starts, _models(coding, genes)
         )
 
     return sim
@@ -266,10 +282,12 @@ def identify(
     band: BandPass | None = None,
     initial: LinearModel | None = None,
     log_genes: bool = True,
-    polish: bool = False,
+    polish: bool = True,
+    exclude_transients: bool = True,
     crossover_rate: float = CROSSOVER_RATE,
     mutation_rate: float = MUTATION_RATE,
     callback: Callable[[int, float], Any] | None = None,
+    t_start: float = 0.0,
 ) -> IdentResult:
     """Identify the linear helicopter model from a record by the genetic algorithm.
 
@@ -299,12 +317,19 @@ def identify(
     log_genes : bool
         Evolve parameters with positive bounds as logarithms (default True).
     polish : bool
-        Refine the GA's best with a Nelder-Mead search on the same criterion (default False:
-        the result is the GA's).
+        Refine the GA's best with a Nelder-Mead search on the same criterion, restarted once
+        from its own result (default True: every seed then reaches the same optimum; False
+        gives the paper's pure GA).
+    exclude_transients : bool
+        Leave transients the first fit does not explain out of the criterion and fit again
+        (:mod:`evoctl.ident.robust`; the worst one per round, up to :data:`MAX_ROUNDS`).
+        Default True.
     crossover_rate, mutation_rate : float
         Table 1's 0.8 and 0.02 by default.
     callback : callable(generation, best_criterion), optional
         Called after every evaluated generation (e.g. a progress bar).
+    t_start : float
+        Time (s) of the first sample, for the spans in the warnings.
 
     Returns
     -------
@@ -313,7 +338,8 @@ def identify(
     Raises
     ------
     ConfigError
-        For bad data shapes, values, window length, bounds or options.
+        For bad data shapes, values, window length, bounds or options, and for data with a
+        constant input or output (nothing to identify from).
     """
     pop = _check_int(population_size, "population_size", 2)
     gens = _check_int(generations, "generations", 0)
@@ -321,11 +347,94 @@ def identify(
     if band is None:
         band = BandPass(Ts=check_sample_time(ts))
     window = prepare_window(u, y, ts, band=band)
+    errors, excitation_notes = robust.excitation_problems(window)
+    if errors:
+        raise ConfigError("; ".join(errors))
     _warm_up(coding, window, pop)  # also designs the filter once: band caches its sections
     t0 = time.perf_counter()
     window = prepare_window(u, y, ts, band=band, basis=window.basis)
-    fitness = _fitness(coding, window)
+    fit_window = window
+    segments: list[tuple[int, int]] = []
     init = None if initial is None else _genes(coding, initial)[None, :]
+    nfev = nit = 0
+    history: History | None = None
+    x_best = np.empty(0)
+    fun = math.inf
+    for _ in range(MAX_ROUNDS + 1 if exclude_transients else 1):
+        if segments and not _fast(coding):
+            # Simulating every candidate against the segments' nuisance rows costs O(N K) each;
+            # the damping rates are searched on the profile (gains by least squares) instead.
+            x_best, fun, used_fev = _profile_fit(coding, fit_window, x_best)
+            nfev += used_fev
+        else:
+            x_best, fun, used = _evolve(
+                coding,
+                fit_window,
+                pop,
+                gens,
+                rng,
+                crossover_rate,
+                mutation_rate,
+                init,
+                polish,
+                callback if history is None else None,
+            )
+            nfev += used.nfev
+            nit += used.nit
+            history = used.history if history is None else history
+        if not exclude_transients:
+            break
+        model = _model_of(coding, x_best)
+        new = robust.find_transients(fit_window, model, excluded=segments, worst_only=True)
+        if not new:
+            break
+        segments = robust.merge_segments(segments + new)
+        fit_window = exclude_segments(window, segments)
+        init = x_best[None, :]  # the next round starts from this fit
+    t_m = time.perf_counter() - t0
+    model = _model_of(coding, x_best)
+    fit = robust.fit_of(fit_window, model, segments)
+    warnings = robust.model_warnings(
+        window,
+        model,
+        excluded=segments,
+        t0=float(t_start),
+        fit=fit,
+        bound_notes=_bound_notes(coding, x_best),
+        excitation_notes=excitation_notes,
+    )
+    assert history is not None
+    return IdentResult(
+        model=model,
+        structure=coding.structure.name,
+        criterion=float(fun),
+        fit_percent=FitPercent(float(fit[0]), float(fit[1])),
+        T_M=t_m,
+        nfev=nfev,
+        nit=nit,
+        history=history,
+        polished=bool(polish),
+        n_samples=int(window.uf.shape[0]),
+        ts=float(window.ts),
+        warnings=tuple(warnings),
+        excluded=_spans(segments, float(t_start), float(window.ts)),
+    )
+
+
+def _evolve(
+    coding: _Coding,
+    window: Window,
+    pop: int,
+    gens: int,
+    rng: np.random.Generator,
+    crossover_rate: float,
+    mutation_rate: float,
+    init: FloatArray | None,
+    polish: bool,
+    callback: Callable[[int, float], Any] | None,
+) -> tuple[FloatArray, float, GeneticAlgorithm]:
+    """One GA run on ``window`` (then the polish): best genes, criterion and the engine."""
+    fitness = _fitness(coding, window)
     ga = GeneticAlgorithm(
         coding.bounds,
         population_size=pop,
@@ -339,28 +448,76 @@ def identify(
         ga.tell(fitness(np.asarray(x)))
         if callback is not None:
             callback(gen, ga.best.fun)
-    best = ga.best
-    x_best = best.x
-    fun = best.fun
-    polished = False
+    x_best, fun = ga.best.x, float(ga.best.fun)
     if polish:
         x_best, fun = _polish(fitness, coding, x_best, fun)
-        polished = True
-    t_m = time.perf_counter() - t0
-    model = LinearModel(*(float(v) for v in _models(coding, x_best[None, :])[0]))
-    return IdentResult(
-        model=model,
-        structure=coding.structure.name,
-        criterion=float(fun),
-        fit_percent=fit_percent(window, model),
-        T_M=t_m,
-        nfev=ga.nfev,
-        nit=ga.nit,
-        history=ga.history,
-        polished=polished,
-        n_samples=int(window.uf.shape[0]),
-        ts=float(window.ts),
+    return x_best, fun, ga
+
+
+def _profile_fit(coding: _Coding, window: Window, x0: FloatArray) -> tuple[FloatArray, float, int]:
+    """Fit the extended structure on ``window`` by a search over the damping rates alone.
+
+    For fixed ``a_p``, ``a_y`` the window reduces to its 6 x 6 factor and the gains of each
+    output follow by least squares (then refined on eq. 5 itself at the best rates), so the
+    search is two-dimensional: Nelder-Mead on the log rates from ``x0``'s. Returns the genes,
+    their criterion and the number of criterion evaluations.
+    """
+    import scipy.optimize
+
+    genes = coding.structure.genes
+    ai = [genes.index("a_p"), genes.index("a_y")]
+    lo, hi = coding.bounds[:, 0], coding.bounds[:, 1]
+    b = window.basis
+
+    def gains_at(xa: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+        x = x0.copy()
+        x[ai] = np.clip(xa, lo[ai], hi[ai])
+        m = _models(coding, x[None, :])[0]
+        r = _kernels._window_factor(
+            window.uf, window.yf, window.ts, b.q0, b.h, b.starts, m[4], m[5]
+        )
+        k = np.empty(4)
+        k[:2] = np.linalg.lstsq(r[:, 0:2], r[:, 2], rcond=None)[0]
+        k[2:] = np.linalg.lstsq(r[:, 3:5], r[:, 5], rcond=None)[0]
+        return r, k, float(_kernels._criterion_batch_factor(r, k[None, :])[0])
+
+    res = scipy.optimize.minimize(
+        lambda xa: gains_at(xa)[2],
+        x0[ai],
+        method="Nelder-Mead",
+        options={"xatol": 1e-5, "fatol": 1e-8, "maxfev": 300},
     )
+    r, k, _ = gains_at(res.x)
+
+    def on_factor(kk: FloatArray) -> float:
+        return float(_kernels._criterion_batch_factor(r, kk[None, :])[0])
+
+    inner = scipy.optimize.minimize(
+        on_factor, k, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-12}
+    )
+    k = inner.x
+    x = x0.copy()
+    x[ai] = np.clip(res.x, lo[ai], hi[ai])
+    m = _models(coding, x[None, :])[0]
+    m[:4] = k
+    xg = _genes(coding, LinearModel(*(float(v) for v in m)))
+    return xg, float(_fitness(coding, window)(xg[None, :])[0]), int(res.nfev + inner.nfev + 1)
+
+
+def _model_of(coding: _Coding, x: FloatArray) -> LinearModel:
+    return LinearModel(*(float(v) for v in _models(coding, x[None, :])[0]))
+
+
+def _bound_notes(coding: _Coding, x: FloatArray) -> list[str]:
+    m = _models(coding, x[None, :])[0]
+    values = [float(m[c]) for c in coding.columns.tolist()]
+    return robust.bound_warnings(coding.structure.genes, x, coding.bounds, values)
+
+
+def _spans(
+    segments: list[tuple[int, int]], t0: float, ts: float
+) -> tuple[tuple[float, float], ...]:
+    return tuple((t0 + a * ts, t0 + b * ts) for a, b in segments)
 
 
 def _warm_up(coding: _Coding, window: Window, population_size: int) -> None:
@@ -380,7 +537,11 @@ def _warm_up(coding: _Coding, window: Window, population_size: int) -> None:
 def _polish(
     fitness: Callable[[FloatArray], FloatArray], coding: _Coding, x0: FloatArray, f0: float
 ) -> tuple[FloatArray, float]:
-    """Nelder-Mead from the GA's best in gene space, kept within the bounds."""
+    """Nelder-Mead from the GA's best in gene space, kept within the bounds, restarted once.
+
+    The restart rebuilds the simplex around the first result: a simplex that collapsed in a
+    narrow valley (k11 against a_p) stops short of the minimum, a fresh one goes on.
+    """
     import scipy.optimize
 
     lo = coding.bounds[:, 0]
@@ -389,12 +550,16 @@ def _polish(
     def f(x: FloatArray) -> float:
         return float(fitness(np.clip(x, lo, hi)[None, :])[0])
 
-    res = scipy.optimize.minimize(
-        f, x0, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-12, "maxfev": 4000}
-    )
-    x = np.clip(res.x, lo, hi)
-    fx = f(x)
-    return (x, fx) if fx < f0 else (x0, f0)
+    x, fx = x0, f0
+    for _ in range(2):
+        res = scipy.optimize.minimize(
+            f, x, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-12, "maxfev": 4000}
+        )
+        xn = np.clip(res.x, lo, hi)
+        fn = f(xn)
+        if fn < fx:
+            x, fx = xn, fn
+    return x, fx
 
 
 def uniform_sample_time(t: npt.ArrayLike, *, source: str = "data") -> float:
@@ -526,7 +691,12 @@ class IdentificationLoop:
         return self._ga
 
     def step(
-        self, u: npt.ArrayLike, y: npt.ArrayLike, current: LinearModel | None = None
+        self,
+        u: npt.ArrayLike,
+        y: npt.ArrayLike,
+        current: LinearModel | None = None,
+        *,
+        t0: float = 0.0,
     ) -> IdentStep:
         """Run one optimisation instance on a window of data.
 
@@ -537,16 +707,25 @@ class IdentificationLoop:
         y : array_like, shape (N, 2)
             Angles ``[pitch, yaw]`` (rad) of the window.
         current : LinearModel, optional
-            The model in use; injected into the population and rated on this window.
+            The model in use; injected into the population and rated on this window. Segments
+            where it leaves a transient it does not explain are left out of the criterion
+            (:mod:`evoctl.ident.robust`), for the population and the rating alike.
+        t0 : float
+            Time (s) of the window's first sample, for the spans in the warnings.
 
         Returns
         -------
         IdentStep
         """
-        t0 = time.perf_counter()
+        clock = time.perf_counter()
         window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
         self._basis = window.basis
-        fitness = _fitness(self._coding, window)
+        errors, excitation_notes = robust.excitation_problems(window)
+        segments: list[tuple[int, int]] = []
+        if current is not None and not errors:
+            segments = robust.find_transients(window, check_model(current))
+        fit_window = exclude_segments(window, segments) if segments else window
+        fitness = _fitness(self._coding, fit_window)
         ga = self._ga
         cur_fit = math.nan
         newcomers = []
@@ -567,13 +746,29 @@ class IdentificationLoop:
             x = ga.ask()
             ga.tell(fitness(np.asarray(x)))
         best = ga.best
-        model = LinearModel(*(float(v) for v in _models(self._coding, best.x[None, :])[0]))
+        model = _model_of(self._coding, best.x)
+        if not errors:
+            # The evolved model may see a transient the running one hid in a larger misfit.
+            segments = robust.merge_segments(
+                segments + robust.find_transients(fit_window, model, excluded=segments)
+            )
+        warnings = robust.model_warnings(
+            window,
+            model,
+            excluded=segments,
+            t0=float(t0),
+            fit=robust.fit_of(fit_window, model, segments),
+            bound_notes=_bound_notes(self._coding, best.x),
+            excitation_notes=errors + excitation_notes,
+        )
         return IdentStep(
             model=model,
             criterion=float(best.fun),
             current_criterion=cur_fit,
-            T_M=time.perf_counter() - t0,
+            T_M=time.perf_counter() - clock,
             nfev=ga.nfev - nfev0 + (0 if current is None else 1),
+            warnings=tuple(warnings),
+            excluded=_spans(segments, float(t0), self._ts),
         )
 
     def get_state(self) -> dict[str, Any]:

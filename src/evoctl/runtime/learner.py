@@ -302,7 +302,7 @@ class Learner:
         current = None if model is None else check_model(model)
         ga = self._ident.ga
         h0 = len(ga.history.best)
-        step = self._ident.step(w[:, 1:3], w[:, 3:5], current=current)
+        step = self._ident.step(w[:, 1:3], w[:, 3:5], current=current, t0=float(w[0, 0]))
         h = ga.history
         # The engine's history spans every instance; keep this one's generations.
         hist = History(h.best[h0:].copy(), h.mean[h0:].copy())

@@ -402,6 +402,8 @@ class _Experiment:
             "model": _model_dict(result.ident.model),
             "criterion": float(result.ident.criterion),
             "current_criterion": float(result.ident.current_criterion),
+            "warnings": list(result.ident.warnings),
+            "excluded_s": [list(span) for span in result.ident.excluded],
             "gains": gains_to_dict(tune.gains) if tune is not None else None,
             "itae": float(tune.itae) if tune is not None else None,
             "live_itae": (

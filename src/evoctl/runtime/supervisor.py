@@ -89,11 +89,13 @@ def should_replace(
 
     True when ``step.criterion < step.current_criterion - improvement`` (both on the same
     window), or when no current model was rated (``current_criterion`` NaN) and the criterion is
-    finite; never for a non-finite criterion, nor, when ``current`` is given, for a model whose
-    k11, k22, a_p or a_y differ from it by more than :data:`MAX_MODEL_STEP` times.
+    finite; never for a non-finite criterion, nor for a model with warnings (``step.warnings``:
+    a transient left out, a poor fit, a parameter on its bound), nor, when ``current`` is given,
+    for a model whose k11, k22, a_p or a_y differ from it by more than :data:`MAX_MODEL_STEP`
+    times (the last guard).
     """
     c = float(step.criterion)
-    if not math.isfinite(c):
+    if not math.isfinite(c) or step.warnings:
         return False
     if current is not None:
         for name in _STEP_LIMITED:
