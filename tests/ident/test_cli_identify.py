@@ -63,6 +63,7 @@ def test_extended_with_small_budget_and_plot(capsys, csv_file, tmp_path):
             "10",
             "--generations",
             "5",
+            "--pure-ga",
             "--plot",
             str(png),
         ],
@@ -146,3 +147,58 @@ def test_bound_option_parser_round_trip(name, lo, hi):
 def test_bound_option_parser_rejects_malformed(spec):
     with pytest.raises(ConfigError, match="NAME=LOW:HIGH"):
         _parse_bounds([spec])
+
+
+def test_json_is_a_model_file_and_out_writes_one(capsys, csv_file, tmp_path):
+    from evoctl.models.modelfile import model_from_dict, read_model
+
+    path = tmp_path / "model.json"
+    out = _json(
+        capsys,
+        ["identify", str(csv_file), "--json", "--t0", "1", "--t1", "9", "--out", str(path)],
+    )
+    assert out["warnings"] == [] and out["excluded_s"] == []
+    assert out["t0"] == pytest.approx(1.0) and out["t1"] == pytest.approx(9.0)
+    assert out["n_samples"] == 801 and out["polished"] is True
+    record = model_from_dict(out)  # the JSON output is a model file as it is
+    written = read_model(path)
+    assert written == record
+    assert json.loads(path.read_text())["warnings"] == []
+
+
+def test_pure_ga_is_the_papers_algorithm(capsys, csv_file):
+    out = _json(capsys, ["identify", str(csv_file), "--json", "--pure-ga", "--generations", "5"])
+    assert out["polished"] is False and out["nfev"] == 60 + 5 * 59
+
+
+def test_constant_data_are_refused_and_nothing_is_written(capsys, tmp_path):
+    t = np.arange(1000) * 0.01
+    path = tmp_path / "zero.csv"
+    zeros = np.zeros_like(t)
+    write_data(path, DataTable(t=t, v_pitch=zeros, v_yaw=zeros, pitch=zeros, yaw=zeros))
+    out = tmp_path / "model.json"
+    assert main(["identify", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "too little excitation" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_bad_time_span_is_a_user_error(capsys, csv_file):
+    assert main(["identify", str(csv_file), "--t0", "5", "--t1", "4"]) == 2
+    assert main(["identify", str(csv_file), "--t0", "50"]) == 2
+    capsys.readouterr()
+
+
+def test_push_gives_warnings_in_json_and_text(capsys, tmp_path):
+    from evoctl.ident.datagen import Push
+
+    d = closed_loop_data(
+        rng=np.random.default_rng(7), noise_std=(1e-3, 1e-3), pushes=[Push(5.0, -0.4, 0.0, 0.5)]
+    )
+    path = tmp_path / "push.csv"
+    write_data(path, d.as_table())
+    out = _json(capsys, ["identify", str(path), "--json"])
+    assert any("transient" in w for w in out["warnings"])
+    assert [s for s in out["excluded_s"] if s[0] <= 5.0 <= s[1]]
+    assert main(["identify", str(path)]) == 0
+    assert "transient not explained" in capsys.readouterr().out

@@ -385,7 +385,14 @@ def identify(
         if not exclude_transients:
             break
         model = _model_of(coding, x_best)
-        new = robust.find_transients(fit_window, model, excluded=segments, worst_only=True)
+        poor = np.any(robust.fit_of(fit_window, model, segments) < robust.POOR_FIT_PERCENT)
+        new = robust.find_transients(
+            fit_window,
+            model,
+            excluded=segments,
+            worst_only=True,
+            ratio_limit=robust.POOR_FIT_RATIO if poor else robust.TRANSIENT_RATIO,
+        )
         if not new:
             break
         segments = robust.merge_segments(segments + new)

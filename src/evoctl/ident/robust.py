@@ -47,6 +47,10 @@ holds a transient. With the true model on simulated closed-loop data without pus
 largest of 20-60 chunks reaches 2-14 times the median (pitch excursions of 8 deg under PID
 leave the linear range a little); a push of 0.4 N m or 0.3 N m for 0.5 s gives 1e5 and more
 (measured in docs/identification.md)."""
+POOR_FIT_RATIO = 6.0
+"""Start threshold offline when the fit is poor (below :data:`POOR_FIT_PERCENT`) on an output:
+a push that distorted the fit is partly absorbed by it and stands out less; the result carries
+the warnings either way."""
 TRANSIENT_EDGE_RATIO = 3.0
 """Neighbouring chunks above this ratio (or a tenth of the burst's own ratio, if larger) join
 the transient's segment, up to two chunks before and three after it; a longer burst is found
@@ -97,6 +101,7 @@ def find_transients(
     *,
     excluded: Sequence[tuple[int, int]] = (),
     worst_only: bool = False,
+    ratio_limit: float = TRANSIENT_RATIO,
 ) -> list[tuple[int, int]]:
     """Sample ranges where ``model`` leaves a short burst of error it does not explain.
 
@@ -117,6 +122,10 @@ def find_transients(
     worst_only : bool
         Return only the segment around the worst chunk (offline, where each one found is
         followed by a new fit: a burst distorts the first fit, which can hide a second).
+    ratio_limit : float
+        The start threshold (default :data:`TRANSIENT_RATIO`); offline, a fit that is poor
+        on an output uses :data:`POOR_FIT_RATIO`, because a burst that distorted the fit is
+        partly absorbed by it.
 
     Returns
     -------
@@ -146,12 +155,12 @@ def find_transients(
     segs: list[tuple[int, int]] = []
     taken = np.zeros(n_chunks, dtype=np.bool_)
     for j in order.tolist():
-        if ratio[j] < TRANSIENT_RATIO:
+        if ratio[j] < ratio_limit:
             break
         if taken[j]:
             continue
         lo = hi = j
-        edge = max(TRANSIENT_EDGE_RATIO, ratio[j] / TRANSIENT_RATIO)
+        edge = max(TRANSIENT_EDGE_RATIO, ratio[j] / ratio_limit)
         while lo > max(0, j - 2) and ratio[lo - 1] > edge and not taken[lo - 1]:
             lo -= 1
         while hi < min(n_chunks - 1, j + 3) and ratio[hi + 1] > edge and not taken[hi + 1]:
