@@ -75,6 +75,8 @@ def time_identify(d: Any, n: int) -> list[float]:
             rng=np.random.default_rng(i),
             population_size=POP,
             generations=GENS,
+            polish=False,  # the paper's GA alone, as Table 1 times it
+            exclude_transients=False,
         )
         if i >= 2:
             out.append(r.T_M)

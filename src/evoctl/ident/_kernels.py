@@ -671,3 +671,71 @@ def _decode(
             v = genes[i, g]
             out[i, columns[g]] = math.exp(v) if log[g] else v
     return out
+
+
+@njit
+def _chunk_ratios(e: np.ndarray, size: int, free: np.ndarray) -> np.ndarray:
+    """Largest ratio over the outputs of each chunk's mean-square error to the median chunk's.
+
+    ``e`` (n, 2) is a residual, ``size`` the chunk length (the last chunk takes the remainder),
+    ``free`` (n_chunks,) marks the chunks that take part (the others get ratio 0). Returns
+    (n_chunks,); all zero if fewer than five chunks are free or a median is not positive.
+    """
+    n = e.shape[0]
+    n_chunks = n // size
+    ms = np.zeros((n_chunks, 2))
+    for j in range(n_chunks):
+        a = j * size
+        b = n if j == n_chunks - 1 else a + size
+        for i in range(2):
+            s = 0.0
+            for k in range(a, b):
+                s += e[k, i] * e[k, i]
+            ms[j, i] = s / (b - a)
+    out = np.zeros(n_chunks)
+    count = 0
+    for j in range(n_chunks):
+        if free[j]:
+            count += 1
+    if count < 5:
+        return out
+    for i in range(2):
+        vals = np.empty(count)
+        c = 0
+        for j in range(n_chunks):
+            if free[j]:
+                vals[c] = ms[j, i]
+                c += 1
+        med = np.median(vals)
+        if not med > 0.0:
+            return np.zeros(n_chunks)
+        for j in range(n_chunks):
+            if free[j]:
+                out[j] = max(out[j], ms[j, i] / med)
+    return out
+
+
+@njit
+def _fit_kept(yf: np.ndarray, e: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """NRMSE fit (%) per output of ``yf - e`` to ``yf`` (n, 2) on the samples where ``keep``."""
+    out = np.empty(2)
+    for i in range(2):
+        m = 0
+        mean = 0.0
+        for k in range(yf.shape[0]):
+            if keep[k]:
+                mean += yf[k, i]
+                m += 1
+        mean /= max(m, 1)
+        num = 0.0
+        den = 0.0
+        for k in range(yf.shape[0]):
+            if keep[k]:
+                num += e[k, i] * e[k, i]
+                d = yf[k, i] - mean
+                den += d * d
+        if den == 0.0:
+            out[i] = 100.0 if num == 0.0 else -math.inf
+        else:
+            out[i] = 100.0 * (1.0 - math.sqrt(num / den))
+    return out

@@ -754,17 +754,17 @@ class IdentificationLoop:
             ga.tell(fitness(np.asarray(x)))
         best = ga.best
         model = _model_of(self._coding, best.x)
+        e = robust.residual(fit_window, model)
         if not errors:
             # The evolved model may see a transient the running one hid in a larger misfit.
-            segments = robust.merge_segments(
-                segments + robust.find_transients(fit_window, model, excluded=segments)
-            )
+            found = robust.find_transients(fit_window, model, excluded=segments, e=e)
+            segments = robust.merge_segments(segments + found) if found else segments
         warnings = robust.model_warnings(
             window,
             model,
             excluded=segments,
             t0=float(t0),
-            fit=robust.fit_of(fit_window, model, segments),
+            fit=robust.fit_of(fit_window, model, segments, e=e),
             bound_notes=_bound_notes(self._coding, best.x),
             excitation_notes=errors + excitation_notes,
         )

@@ -33,8 +33,8 @@ import numpy as np
 import numpy.typing as npt
 
 from evoctl.errors import ConfigError
-from evoctl.ident.criterion import Window, prediction_error
-from evoctl.ident.fit import nrmse_fit
+from evoctl.ident import _kernels
+from evoctl.ident.criterion import Window
 from evoctl.models.linear import LinearModel
 
 FloatArray = npt.NDArray[np.float64]
@@ -95,6 +95,17 @@ def excluded_mask(n: int, segments: Sequence[tuple[int, int]]) -> npt.NDArray[np
     return m
 
 
+def residual(window: Window, model: LinearModel) -> FloatArray:
+    """Projected prediction error (N, 2) of ``model`` on a checked ``window`` (rad).
+
+    :func:`evoctl.ident.prediction_error` without the re-validation of the window, for the
+    on-line instance where every microsecond counts.
+    """
+    b = window.basis
+    m = np.array(model, dtype=np.float64)
+    return _kernels._residuals_one(window.uf, window.yf, window.ts, b.q0, b.h, b.starts, m)
+
+
 def find_transients(
     window: Window,
     model: LinearModel,
@@ -102,6 +113,7 @@ def find_transients(
     excluded: Sequence[tuple[int, int]] = (),
     worst_only: bool = False,
     ratio_limit: float = TRANSIENT_RATIO,
+    e: FloatArray | None = None,
 ) -> list[tuple[int, int]]:
     """Sample ranges where ``model`` leaves a short burst of error it does not explain.
 
@@ -126,6 +138,8 @@ def find_transients(
         The start threshold (default :data:`TRANSIENT_RATIO`); offline, a fit that is poor
         on an output uses :data:`POOR_FIT_RATIO`, because a burst that distorted the fit is
         partly absorbed by it.
+    e : ndarray, shape (N, 2), optional
+        ``model``'s residual on ``window`` (:func:`residual`), if already computed.
 
     Returns
     -------
@@ -133,23 +147,20 @@ def find_transients(
         New inclusive ranges ``[k0, k1]``, sorted; empty when no chunk stands out, or when the
         segments would cover more than :data:`MAX_EXCLUDED_FRACTION` of the window.
     """
-    e = prediction_error(window, model)
+    e = residual(window, model) if e is None else e
     n = e.shape[0]
     size = max(1, round(TRANSIENT_CHUNK_S / window.ts))
     n_chunks = n // size
     if n_chunks < 5:
         return []
+    free = np.ones(n_chunks, dtype=np.bool_)
+    for k0, k1 in excluded:
+        free[k0 // size : min(k1 // size, n_chunks - 1) + 1] = False
+    ratio = _kernels._chunk_ratios(e, size, free)
+    if not ratio.max() >= ratio_limit:
+        return []
     out_mask = excluded_mask(n, excluded)
     bounds = [(j * size, (j + 1) * size if j < n_chunks - 1 else n) for j in range(n_chunks)]
-    ms = np.array([np.mean(e[a:b] ** 2, axis=0) for a, b in bounds])  # (n_chunks, 2)
-    free = np.array([not np.any(out_mask[a:b]) for a, b in bounds])
-    if np.count_nonzero(free) < 5:
-        return []
-    ref = np.median(ms[free], axis=0)
-    if not np.all(np.isfinite(ref)) or np.any(ref <= 0.0):
-        return []
-    ratio = np.max(ms / ref, axis=1)
-    ratio[~free] = 0.0
     order = np.argsort(-ratio)
     lead = round(TRANSIENT_LEAD_S / window.ts)
     segs: list[tuple[int, int]] = []
@@ -198,8 +209,10 @@ def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
     names_y = ("pitch", "yaw")
     errors: list[str] = []
     warnings: list[str] = []
-    rms_u = np.sqrt(np.mean(window.uf**2, axis=0))
-    rms_y = np.sqrt(np.mean(window.yf**2, axis=0))
+    n = window.uf.shape[0]
+    gram = window.uf.T @ window.uf  # the band-passed inputs have (nearly) zero mean
+    rms_u = np.sqrt(np.diag(gram) / n)
+    rms_y = np.sqrt(np.einsum("ki,ki->i", window.yf, window.yf) / n)
     for name, r in zip(names_u, rms_u.tolist(), strict=True):
         if not r > 1e-12:
             errors.append(f"too little excitation: input {name} is constant over the data")
@@ -212,7 +225,7 @@ def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
         if not r > 1e-15:
             errors.append(f"too little excitation: output {name} is constant over the data")
     if not errors:
-        c = float(np.corrcoef(window.uf[:, 0], window.uf[:, 1])[0, 1])
+        c = float(gram[0, 1] / math.sqrt(gram[0, 0] * gram[1, 1]))
         if math.isfinite(c) and abs(c) > MAX_INPUT_CORRELATION:
             warnings.append(
                 f"too little excitation: the inputs are correlated ({c:.3f}), the gains of "
@@ -221,12 +234,16 @@ def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
     return errors, warnings
 
 
-def fit_of(window: Window, model: LinearModel, excluded: Sequence[tuple[int, int]]) -> FloatArray:
-    """NRMSE fit (%) per output on the samples outside ``excluded``."""
-    e = prediction_error(window, model)
+def fit_of(
+    window: Window,
+    model: LinearModel,
+    excluded: Sequence[tuple[int, int]],
+    e: FloatArray | None = None,
+) -> FloatArray:
+    """NRMSE fit (%) per output on the samples outside ``excluded`` (``e``: the residual)."""
+    e = residual(window, model) if e is None else e
     keep = ~excluded_mask(e.shape[0], excluded)
-    y = window.yf[keep]
-    return nrmse_fit(y, y - e[keep])
+    return np.asarray(_kernels._fit_kept(window.yf, e, keep), dtype=np.float64)
 
 
 def bound_warnings(
@@ -286,5 +303,6 @@ __all__ = [
     "fit_of",
     "merge_segments",
     "model_warnings",
+    "residual",
     "robust_scale",
 ]
