@@ -1,6 +1,6 @@
 """Numba kernels of the genetic identification (njit only; validation lives in the callers).
 
-Model per output (PLANT.md, linear model): ``angle = k . u / (s (s + a))`` with state
+Model per output (the linear model of the plant): ``angle = k . u / (s (s + a))`` with state
 ``[angle, rate]``, zero-order-hold discretised at ``ts`` in closed form. The kernels work on
 windows that are already freed of their initial values and band-pass filtered (causally, from
 zero state, the second-order sections ``sos`` of :class:`evoctl.ident.BandPass`).

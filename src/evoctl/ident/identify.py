@@ -16,7 +16,7 @@ Genes: for the structure ``paper`` the genes are ``k11, k12, k21, k22`` with ``a
 fixed (nominal or given); ``extended`` evolves ``a_p`` and ``a_y`` too. Parameters whose bounds
 are positive (by default ``k11``, ``k22``, ``a_p``, ``a_y``) are evolved as logarithms: the
 default bounds span two to three decades, to cover real units whose constants are several times
-smaller than the nominal ones (PLANT.md), and on a linear scale a uniform initial population and
+smaller than the nominal ones, and on a linear scale a uniform initial population and
 BLX crossover would almost never sample the lowest decade. ``k12`` and ``k21`` may have either
 sign and stay linear.
 
