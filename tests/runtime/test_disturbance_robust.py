@@ -30,6 +30,11 @@ def test_no_push_replaces_the_model_on_a_constant_plant(tmp_path, seed):
     out = tmp_path / "run"
     run_experiment(RunOptions(scenario=scenario, out=out, seed=seed))
     windows = _windows_of(out)
+    instances = [e for e in read_run(out).events if e["kind"] == "instance"]
+    # The pushes are seen: the instances whose window holds one say so in their events.
+    assert any(
+        w.startswith("transient not explained") for e in instances for w in e["details"]["warnings"]
+    )
     for e in _replacements(out):
         t0, t1 = windows[round(e["t"], 6)]
         assert not any(t0 <= p.t + p.duration and p.t <= t1 for p in pushes), (seed, e)

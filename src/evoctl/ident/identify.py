@@ -367,7 +367,7 @@ def identify(
             x_best, fun, used_fev = _profile_fit(coding, fit_window, x_best)
             nfev += used_fev
         else:
-            x_best, fun, used = _evolve(
+            x_best, fun, used, used_fev = _evolve(
                 coding,
                 fit_window,
                 pop,
@@ -379,7 +379,7 @@ def identify(
                 polish,
                 callback if history is None else None,
             )
-            nfev += used.nfev
+            nfev += used_fev
             nit += used.nit
             history = used.history if history is None else history
         if not exclude_transients:
@@ -439,8 +439,8 @@ def _evolve(
     init: FloatArray | None,
     polish: bool,
     callback: Callable[[int, float], Any] | None,
-) -> tuple[FloatArray, float, GeneticAlgorithm]:
-    """One GA run on ``window`` (then the polish): best genes, criterion and the engine."""
+) -> tuple[FloatArray, float, GeneticAlgorithm, int]:
+    """One GA run on ``window`` (then the polish): best genes, criterion, engine, evaluations."""
     fitness = _fitness(coding, window)
     ga = GeneticAlgorithm(
         coding.bounds,
@@ -456,9 +456,10 @@ def _evolve(
         if callback is not None:
             callback(gen, ga.best.fun)
     x_best, fun = ga.best.x, float(ga.best.fun)
+    extra = 0
     if polish:
-        x_best, fun = _polish(fitness, coding, x_best, fun)
-    return x_best, fun, ga
+        x_best, fun, extra = _polish(fitness, coding, x_best, fun)
+    return x_best, fun, ga, ga.nfev + extra
 
 
 def _profile_fit(coding: _Coding, window: Window, x0: FloatArray) -> tuple[FloatArray, float, int]:
@@ -543,11 +544,12 @@ def _warm_up(coding: _Coding, window: Window, population_size: int) -> None:
 
 def _polish(
     fitness: Callable[[FloatArray], FloatArray], coding: _Coding, x0: FloatArray, f0: float
-) -> tuple[FloatArray, float]:
+) -> tuple[FloatArray, float, int]:
     """Nelder-Mead from the GA's best in gene space, kept within the bounds, restarted once.
 
     The restart rebuilds the simplex around the first result: a simplex that collapsed in a
-    narrow valley (k11 against a_p) stops short of the minimum, a fresh one goes on.
+    narrow valley (k11 against a_p) stops short of the minimum, a fresh one goes on. Returns
+    the genes, their criterion and the number of criterion evaluations.
     """
     import scipy.optimize
 
@@ -557,16 +559,17 @@ def _polish(
     def f(x: FloatArray) -> float:
         return float(fitness(np.clip(x, lo, hi)[None, :])[0])
 
-    x, fx = x0, f0
+    x, fx, count = x0, f0, 0
     for _ in range(2):
         res = scipy.optimize.minimize(
             f, x, method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-12, "maxfev": 4000}
         )
         xn = np.clip(res.x, lo, hi)
         fn = f(xn)
+        count += int(res.nfev) + 1
         if fn < fx:
             x, fx = xn, fn
-    return x, fx
+    return x, fx, count
 
 
 def uniform_sample_time(t: npt.ArrayLike, *, source: str = "data") -> float:
