@@ -425,7 +425,7 @@ class Learner:
         current = None if model is None else check_model(model)
         ga = self._ident.ga
         h0 = len(ga.history.best)
-        step = self._ident.step(voltages(w), angles(w), current=current)
+        step = self._ident.step(voltages(w), angles(w), current=current, t0=float(times(w)[0]))
         h = ga.history
         # The engine's history spans every instance; keep this one's generations.
         hist = History(h.best[h0:].copy(), h.mean[h0:].copy())
