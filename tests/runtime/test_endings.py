@@ -152,7 +152,11 @@ def test_an_unreachable_plant_leaves_nothing_behind(tmp_path):
         port = s.getsockname()[1]
     shm_before = set(os.listdir("/dev/shm")) if os.path.isdir("/dev/shm") else set()
     out = tmp_path / "never"
-    proc = _cli(["run", "--plant", f"udp://127.0.0.1:{port}", "--out", str(out)])
+    from evoctl.io.auth import load_or_create_key
+
+    _, key_file, _ = load_or_create_key(tmp_path / "plant.key")  # a key, but no server
+    plant = ["--plant", f"udp://127.0.0.1:{port}", "--key-file", str(key_file)]
+    proc = _cli(["run", *plant, "--out", str(out)])
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 3, err
     assert "plant" in err and "Traceback" not in err
