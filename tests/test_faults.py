@@ -160,8 +160,10 @@ def test_a_run_with_a_persistent_nan_sensor_latches_and_still_writes_its_summary
         '[[events]]\nt = 3.0\nfault = { target = "pitch_sensor", kind = "nan", duration = 10.0 }\n'
     )
     out = tmp_path / "run"
-    assert main(["run", "--fast", "--scenario", str(scenario), "--out", str(out), "--json"]) == 0
+    code = main(["run", "--fast", "--scenario", str(scenario), "--out", str(out), "--json"])
+    assert code == 3  # a plant fault ended the run (docs/run-directory.md, exit codes)
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["end"]["exit_code"] == 3
     assert summary["sensor_guard"]["latched"]["sensor"] == "pitch_sensor"
     assert summary["sensor_guard"]["latched"]["rule"] == "finite"
     assert summary["slew_limit"]["limited"] == 0

@@ -143,7 +143,18 @@ def test_stuck_needs_an_unchanged_reading_under_a_moving_voltage():
         if reason:
             break
     assert reason is not None and "pitch_sensor" in reason and "stuck" in reason
-    assert k == g.stuck_n == 50  # 0.5 s after the reading froze
+    assert k == g.stuck_n + 1 == 51  # 0.5 s after the voltage had moved (at k = 1) unanswered
+
+
+def test_a_reading_still_at_rest_is_not_stuck_when_the_motor_starts():
+    """After an emergency stop the helicopter rests; the first samples after the re-arm move it."""
+    g = SensorGuard(TS)
+    _feed(g, _smooth(3))
+    assert _feed(g, [(0.5, 0.1)] * 300, u=(0.0, 0.0))[1] is None  # 3 s at rest, 0 V
+    reason = None
+    for k in range(g.stuck_n - 1):  # the voltage jumps; the reading may lag a few samples
+        reason = g.check([0.5, 0.1, 0.0, 0.0], np.array([12.0, -3.8]))
+    assert reason is None
 
 
 def test_a_pitch_resting_on_the_lower_stop_is_not_stuck():

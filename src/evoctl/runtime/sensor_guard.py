@@ -33,8 +33,11 @@ encoder (``pitch_sensor``, ``yaw_sensor``), with these rules (:data:`RULES`):
     motor, a thrust loss beyond the amplifier). A take-off leaves the stop within a few
     samples at that voltage.
 ``stuck``
-    The reading stayed bit-identical for :attr:`GuardConfig.stuck_time` (0.5 s) while the
-    voltage on its axis moved over a span of at least :attr:`GuardConfig.stuck_span` (0.5 V).
+    The reading stayed bit-identical for :attr:`GuardConfig.stuck_time` (0.5 s) counted from the
+    moment the voltage on its axis had moved over a span of at least
+    :attr:`GuardConfig.stuck_span` (0.5 V) since the reading last changed (a helicopter resting
+    on its stop reads the same count for as long as it rests: only the time after the voltage
+    moved can tell a stuck encoder).
     An encoder of a hovering helicopter may legitimately read the same count for a long time
     (longest run in the paper scenario: 28 samples), but not while its motor's voltage changes:
     0.5 V on pitch accelerates it by 2.6 rad/s^2, 27 counts in 0.5 s. A constant reading under
@@ -183,6 +186,7 @@ class _Channel:
         "same_run",
         "u_min",
         "u_max",
+        "moved_run",
         "counts",
     )
 
@@ -199,6 +203,7 @@ class _Channel:
         self.same_run = 0
         self.u_min = math.inf
         self.u_max = -math.inf
+        self.moved_run = 0
         self.counts = dict.fromkeys(RULES[:4], 0)  # the sensor rules
 
 
@@ -290,8 +295,11 @@ class SensorGuard:
                 ui = float(u[i])
                 ch.u_min = min(ch.u_min, ui)
                 ch.u_max = max(ch.u_max, ui)
+                if ch.u_max - ch.u_min >= self.config.stuck_span:
+                    ch.moved_run += 1
             else:
                 ch.same_run = 0
+                ch.moved_run = 0
                 ch.u_min = math.inf
                 ch.u_max = -math.inf
             ch.raw = x
@@ -306,8 +314,7 @@ class SensorGuard:
             ):
                 rule = "rate"
             elif (
-                ch.same_run >= self.stuck_n
-                and ch.u_max - ch.u_min >= self.config.stuck_span
+                ch.moved_run >= self.stuck_n
                 and not (i == 0 and not _STOP_LO < x < _STOP_HI)
             ):
                 ch.counts["stuck"] += 1
