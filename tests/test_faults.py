@@ -166,7 +166,7 @@ def test_a_run_with_a_persistent_nan_sensor_latches_and_still_writes_its_summary
     assert summary["end"]["exit_code"] == 3
     assert summary["sensor_guard"]["latched"]["sensor"] == "pitch_sensor"
     assert summary["sensor_guard"]["latched"]["rule"] == "finite"
-    assert summary["slew_limit"]["limited"] == 0
+    assert summary["slew_limit"]["limited"] <= 1  # only the first command, from the armed 0 V
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     (fault,) = [e for e in events if e["kind"] == "fault"]
     assert "pitch_sensor failed rule finite" in fault["reason"]

@@ -207,13 +207,13 @@ def test_the_slew_limit_bounds_every_step(commands, exempt_first):
         last = u.copy()
 
 
-def test_the_default_slew_limit_is_one_amplifier_range_per_sample():
-    assert DEFAULT_SLEW == (24.0, 15.0)
+def test_the_default_slew_limit_is_half_the_amplifier_range_per_sample():
+    assert DEFAULT_SLEW == (12.0, 7.5)
     lim = CommandSlewLimiter()
     u = np.array([-24.0, 0.0])
-    lim.apply(np.array([12.5, 0.0]))
+    lim.apply(np.array([12.0, 7.5]))
     lim.apply(u)
-    assert u[0] == pytest.approx(-11.5) and lim.limited == 1
+    assert u[0] == pytest.approx(0.0) and lim.limited == 1
 
 
 def test_in_the_loop_a_2pi_glitch_gives_no_voltage_kick_and_nan_latches():

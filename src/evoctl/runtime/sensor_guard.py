@@ -102,8 +102,12 @@ SENSORS = ("pitch_sensor", "yaw_sensor")
 """Names of the guarded channels, in the order of the loop's measurement."""
 RULES = ("finite", "range", "rate", "stuck", "saturated", "upper_stop", "lower_stop")
 """The plausibility rules, in the order they are checked."""
-DEFAULT_SLEW = (V_P_MAX, V_Y_MAX)
-"""Default slew limits (V per sample) of :class:`CommandSlewLimiter`."""
+DEFAULT_SLEW = (V_P_MAX / 2.0, V_Y_MAX / 2.0)
+"""Default slew limits (V per sample) of :class:`CommandSlewLimiter` at 100 Hz: half the amplifier
+range, 12 V and 7.5 V. Normal flight (the five built-in scenarios, seeds 0-2, the noise-aware
+gains) changes the command by at most 4.6 V and 3.2 V per sample outside set-point changes
+(docs/safety.md), so the limit stays clear of it by a factor of 2.4 and halves what any fault that
+gets past the sensor guard could ask of the motors in one period."""
 ACTUATORS = ("pitch_motor", "yaw_motor")
 """Names of the motors, for the ``saturated`` rule."""
 _LIMITS = (V_P_MAX, V_Y_MAX)
@@ -313,10 +317,7 @@ class SensorGuard:
                 or abs(r) > self.config.max_rate
             ):
                 rule = "rate"
-            elif (
-                ch.moved_run >= self.stuck_n
-                and not (i == 0 and not _STOP_LO < x < _STOP_HI)
-            ):
+            elif ch.moved_run >= self.stuck_n and not (i == 0 and not _STOP_LO < x < _STOP_HI):
                 ch.counts["stuck"] += 1
                 span = ch.u_max - ch.u_min
                 why = f"stuck (unchanged for {ch.same_run + 1} samples, voltage span {span:.2f} V)"
