@@ -41,12 +41,6 @@ def test_no_push_replaces_the_model_on_a_constant_plant(tmp_path, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="measured: seeds 0-9 end at -10.1 .. -2.8 % (6 of 10 within 5 %); the loop replaces "
-    "the model once after the change and later estimates, closer to the truth, do not beat it "
-    "by the supervisor's 0.5 nat margin",
-    strict=False,
-)
 @pytest.mark.parametrize("seed", range(10))
 def test_paper_final_k11_follows_the_changed_plant(tmp_path, seed):
     scenario = load_scenario("paper")

@@ -152,7 +152,7 @@ def test_a_reading_still_at_rest_is_not_stuck_when_the_motor_starts():
     _feed(g, _smooth(3))
     assert _feed(g, [(0.5, 0.1)] * 300, u=(0.0, 0.0))[1] is None  # 3 s at rest, 0 V
     reason = None
-    for k in range(g.stuck_n - 1):  # the voltage jumps; the reading may lag a few samples
+    for _ in range(g.stuck_n - 1):  # the voltage jumps; the reading may lag a few samples
         reason = g.check([0.5, 0.1, 0.0, 0.0], np.array([12.0, -3.8]))
     assert reason is None
 
