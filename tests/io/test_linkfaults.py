@@ -5,19 +5,10 @@ from __future__ import annotations
 import pytest
 
 from evoctl.errors import ConfigError
+from evoctl.faults import ROW_KEYS
 from evoctl.io.linkfaults import EXPECTED, HOVER_BAND_DEG, LINK_FAULTS, run_link_fault
 
-KEYS = {
-    "fault",
-    "detected",
-    "detected_ms",
-    "action",
-    "max_pitch_deg",
-    "hit_stop",
-    "samples_lost",
-    "expected",
-    "passed",
-}
+KEYS = set(ROW_KEYS)  # the fault matrix's row, link faults included
 
 
 def test_the_interface() -> None:
