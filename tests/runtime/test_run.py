@@ -30,7 +30,7 @@ def _events(run, kind):
 @pytest.fixture(scope="module")
 def plant_change(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "plant-change"
-    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=3))
+    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=2))
     return summary, read_run(out)
 
 

@@ -201,7 +201,11 @@ def test_the_slew_limit_bounds_every_step(commands, exempt_first):
         exempt = exempt_first and k == 0
         lim.apply(u, exempt)
         if not exempt:
-            assert abs(u[0] - last[0]) <= 2.0 + 1e-12 and abs(u[1] - last[1]) <= 1.0 + 1e-12
+            for i, m in ((0, 2.0), (1, 1.0)):  # at most m per sample beyond the way to 0 V
+                lo, hi = min(last[i] - m, 0.0), max(last[i] + m, 0.0)
+                assert lo - 1e-12 <= u[i] <= hi + 1e-12
+                if lo < [c, -c][i] < hi:
+                    assert u[i] == [c, -c][i]  # within reach: unchanged
         else:
             assert u[0] == c
         last = u.copy()
@@ -213,7 +217,13 @@ def test_the_default_slew_limit_is_half_the_amplifier_range_per_sample():
     u = np.array([-24.0, 0.0])
     lim.apply(np.array([12.0, 7.5]))
     lim.apply(u)
-    assert u[0] == pytest.approx(0.0) and lim.limited == 1
+    assert u[0] == pytest.approx(0.0) and lim.limited == 1  # down to 0 V at once, no further
+    u = np.array([-24.0, 0.0])
+    lim.apply(u)
+    assert u[0] == pytest.approx(-12.0) and lim.limited == 2
+    u = np.array([0.0, 0.0])
+    lim.apply(u)  # cutting the power is never limited
+    assert u[0] == 0.0 and lim.limited == 2
 
 
 def test_in_the_loop_a_2pi_glitch_gives_no_voltage_kick_and_nan_latches():

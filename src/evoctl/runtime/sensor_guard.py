@@ -423,6 +423,9 @@ class CommandSlewLimiter:
     def apply(self, u: NDArray[np.float64], exempt: bool = False) -> None:
         """Limit ``u = [V_p, V_y]`` (V) in place against the last output.
 
+        Each voltage may move by at most its limit per sample, except towards 0 V, which is always
+        allowed: a reversal from +24 V to -24 V goes through 0 V at once, then on at the limit.
+
         ``exempt``: a set-point change on this sample; the command passes unchanged.
         """
         last = self._last
@@ -433,12 +436,16 @@ class CommandSlewLimiter:
                 a = abs(du)
                 if a > self.largest_step[i]:
                     self.largest_step[i] = a
+                # Towards 0 V is always allowed (an emergency stop, a fault, a hand-over to a
+                # quieter controller must cut the power at once); beyond it, m per sample.
                 m = self.max_step[i]
-                if du > m:
-                    u[i] = last[i] + m
+                hi = max(last[i] + m, 0.0)
+                lo = min(last[i] - m, 0.0)
+                if u[i] > hi:
+                    u[i] = hi
                     hit = True
-                elif du < -m:
-                    u[i] = last[i] - m
+                elif u[i] < lo:
+                    u[i] = lo
                     hit = True
             last[i] = float(u[i])
         if hit:
