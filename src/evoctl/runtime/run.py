@@ -81,11 +81,8 @@ from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
 from evoctl.runtime.realtime import RTStatus, enter_realtime, leave_realtime
 from evoctl.runtime.scenario import (
-    DisturbanceEvent,
-    FaultEvent,
     PlantEvent,
     Scenario,
-    SetEvent,
     event_to_doc,
 )
 from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, default_slew
@@ -226,22 +223,8 @@ def _history(h: Any) -> dict[str, list[float]] | None:
 
 
 def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
-    events: list[dict[str, Any]] = []
-    for e in scenario.events:
-        if isinstance(e, SetEvent):
-            s: dict[str, float] = {}
-            if e.pitch_ref is not None:
-                s["pitch_ref_deg"] = math.degrees(e.pitch_ref)
-            if e.yaw_ref is not None:
-                s["yaw_ref_deg"] = math.degrees(e.yaw_ref)
-            events.append({"t": e.t, "set": s})
-        elif isinstance(e, DisturbanceEvent):
-            d = {"axis": e.axis, "torque": e.torque, "duration": e.duration}
-            events.append({"t": e.t, "disturbance": d})
-        elif isinstance(e, FaultEvent):
-            events.append(event_to_doc(e))
-        else:
-            events.append({"t": e.t, "plant": {f"{k}_scale": v for k, v in e.scales}})
+    """Return the scenario as meta.json keeps it, its events in the TOML form (run-directory.md)."""
+    events = [event_to_doc(e) for e in scenario.events]
     return {
         "name": scenario.name,
         "duration": scenario.duration,
@@ -459,7 +442,7 @@ class _Experiment:
         while self.next_event < len(self.events) and self.events[self.next_event].t <= t + 1e-9:
             event = self.events[self.next_event]
             self.next_event += 1
-            details = _scenario_dict(Scenario("e", 1.0, events=(event,)))["events"][0]
+            details = event_to_doc(event)
             details.pop("t")
             if isinstance(event, PlantEvent):
                 if self.plant is None:
