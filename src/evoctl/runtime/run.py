@@ -223,7 +223,7 @@ def _history(h: Any) -> dict[str, list[float]] | None:
 
 
 def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
-    """Return the scenario as meta.json keeps it, its events in the TOML form (run-directory.md)."""
+    """Return the scenario as meta.json holds it, events in TOML form (docs/run-directory.md)."""
     events = [event_to_doc(e) for e in scenario.events]
     return {
         "name": scenario.name,
