@@ -39,7 +39,7 @@ def plot_bode(
     *,
     ts: float,
     band: BandPass | None = None,
-    f_range: tuple[float, float] = (0.1, 10.0),
+    w_range: tuple[float, float] = (0.5, 60.0),
     title: str = "Identified model vs. empirical frequency response",
 ) -> None:
     """Write the Bode magnitude (dB) and phase (deg) of ``model`` and ``estimate`` to ``path``.
@@ -56,8 +56,8 @@ def plot_bode(
         Sampling period (s).
     band : BandPass, optional
         Shaded as the band of the fit.
-    f_range : tuple of float
-        Frequency axis limits (Hz).
+    w_range : tuple of float
+        Frequency axis limits (rad/s): in rad/s like the paper's Figure 6 and the run report.
     title : str
         Figure title.
     """
@@ -65,10 +65,11 @@ def plot_bode(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    f_model = np.geomspace(f_range[0], min(f_range[1], 0.499 / ts), 400)
-    g_model = frequency_response(model, 2.0 * np.pi * f_model, ts=ts)
-    sel = (estimate.f >= f_range[0]) & (estimate.f <= f_range[1])
-    f_emp = estimate.f[sel]
+    w_model = np.geomspace(w_range[0], min(w_range[1], 0.499 * 2.0 * np.pi / ts), 400)
+    g_model = frequency_response(model, w_model, ts=ts)
+    w_est = 2.0 * np.pi * estimate.f  # the estimate comes in Hz (scipy.signal.csd)
+    sel = (w_est >= w_range[0]) & (w_est <= w_range[1])
+    w_emp = w_est[sel]
     g_emp = estimate.g[sel]
     fig = Figure(figsize=(15, 6.5), layout="constrained")
     FigureCanvasAgg(fig)
@@ -76,20 +77,21 @@ def plot_bode(
     for col, (i, j, name) in enumerate(_CHANNELS):
         ax_m = axes[0, col]
         ax_p = axes[1, col]
-        ax_m.semilogx(f_emp, 20 * np.log10(np.abs(g_emp[:, i, j])), ".", ms=4, label="data (H1)")
-        ax_m.semilogx(f_model, 20 * np.log10(np.abs(g_model[:, i, j])), "-", label="model")
-        ax_p.semilogx(f_emp, _phase_deg(g_emp[:, i, j]), ".", ms=4)
-        ax_p.semilogx(f_model, _phase_deg(g_model[:, i, j]), "-")
+        ax_m.semilogx(w_emp, 20 * np.log10(np.abs(g_emp[:, i, j])), ".", ms=4, label="data (H1)")
+        ax_m.semilogx(w_model, 20 * np.log10(np.abs(g_model[:, i, j])), "-", label="model")
+        ax_p.semilogx(w_emp, _phase_deg(g_emp[:, i, j]), ".", ms=4)
+        ax_p.semilogx(w_model, _phase_deg(g_model[:, i, j]), "-")
         ax_m.set_title(name)
         ax_m.set_ylabel("magnitude (dB, rad/V)")
         ax_p.set_ylabel("phase (deg)")
-        ax_p.set_xlabel("frequency (Hz)")
+        ax_p.set_xlabel("frequency (rad/s)")
         ax_p.set_ylim(-370, 10)
         ax_p.set_yticks([-360, -270, -180, -90, 0])
         for ax in (ax_m, ax_p):
             ax.grid(True, which="both", alpha=0.3)
             if band is not None:
-                ax.axvspan(band.low_hz, band.high_hz, color="0.9", zorder=0)
+                lo, hi = 2.0 * np.pi * band.low_hz, 2.0 * np.pi * band.high_hz
+                ax.axvspan(lo, hi, color="0.9", zorder=0)
     axes[0, 0].legend(loc="lower left")
     fig.suptitle(title)
     fig.savefig(os.fspath(path), dpi=110)
