@@ -26,6 +26,7 @@ def matrix():
     return fault_matrix(seed=0)
 
 
+@pytest.mark.slow  # the whole fault matrix, about 30 s
 def test_every_row_meets_its_documented_response(matrix):
     rows, note = matrix
     assert [r["fault"] for r in rows[: len(FAULT_MATRIX)]] == [c.name for c in FAULT_MATRIX]
@@ -37,6 +38,7 @@ def test_every_row_meets_its_documented_response(matrix):
         assert "linkfaults" in note
 
 
+@pytest.mark.slow  # the whole fault matrix (the module's fixture)
 def test_the_rows_say_what_happened(matrix):
     rows = {r["fault"]: r for r in matrix[0]}
     # glitches: bridged at the very sample, the flight undisturbed
@@ -135,6 +137,7 @@ def test_an_invalid_fault_is_refused():
         _io([FaultEvent(0.0, "pitch_motor", "nan", 1.0)])
 
 
+@pytest.mark.slow  # the whole fault matrix, about 30 s
 def test_cli_prints_the_matrix_as_json_and_exits_by_its_verdict(capsys, monkeypatch):
     import evoctl.faults as faults
 

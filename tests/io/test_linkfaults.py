@@ -27,6 +27,7 @@ def test_the_interface() -> None:
         run_link_fault("link_loss", seed=-1)
 
 
+@pytest.mark.slow  # a flight over a real server process each
 @pytest.mark.parametrize("name", LINK_FAULTS)
 def test_each_link_fault_gets_its_expected_response(name: str) -> None:
     row = run_link_fault(name, seed=1)

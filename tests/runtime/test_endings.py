@@ -96,6 +96,7 @@ def _cli(args: list[str], **kw) -> subprocess.Popen:
     )
 
 
+@pytest.mark.slow  # a subprocess run
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_ends_the_run_cleanly(tmp_path, signum, code):
     out = tmp_path / "sig"
@@ -124,6 +125,7 @@ def test_a_signal_ends_the_run_cleanly(tmp_path, signum, code):
     assert f"wrote {out}" in stdout and "run ended early" in err
 
 
+@pytest.mark.slow  # a subprocess run
 def test_a_recorder_failure_ends_the_run_with_exit_5_and_never_hangs(tmp_path):
     import resource
 
@@ -144,6 +146,7 @@ def test_a_recorder_failure_ends_the_run_with_exit_5_and_never_hangs(tmp_path):
     assert summary["run_dir"] == str(out)
 
 
+@pytest.mark.slow  # a subprocess run
 def test_an_unreachable_plant_leaves_nothing_behind(tmp_path):
     import socket
 
@@ -168,6 +171,7 @@ def test_an_unreachable_plant_leaves_nothing_behind(tmp_path):
         assert left == set()
 
 
+@pytest.mark.slow  # a subprocess run
 def test_realtime_smoke_records_what_the_os_granted(tmp_path):
     out = tmp_path / "rt"
     with warnings.catch_warnings(record=True):  # a refusal is a warning (with its fix)
