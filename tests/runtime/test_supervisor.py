@@ -152,7 +152,7 @@ def test_replacement_within_a_tuning_instance_is_that_instance_s_retune() -> Non
 
 def test_validated_gains_go_live_with_a_new_version() -> None:
     sup = _sup()
-    ds = sup.on_tuning(1.0, _result())
+    ds = sup.on_tuning(1.0, _result(), model=MODEL)
     assert _kinds(ds) == ["gains_applied"]
     assert sup.gains == GOOD and sup.gains_version == 1
     assert ds[0].details["version"] == 1
@@ -162,7 +162,7 @@ def test_validated_gains_go_live_with_a_new_version() -> None:
 def test_failed_validation_is_rejected_with_its_reasons() -> None:
     sup = _sup()
     res = _result(validation=_validation(False, 0.05, 0.2))
-    ds = sup.on_tuning(1.0, res)
+    ds = sup.on_tuning(1.0, res, model=MODEL)
     assert _kinds(ds) == ["gains_rejected"]
     assert any("pole modulus" in r for r in ds[0].details["reasons"])
     assert sup.gains == FALLBACK_GAINS and sup.gains_version == 0
@@ -185,7 +185,7 @@ def test_a_candidate_that_fails_validation_is_never_applied(row: list[float], it
     v = validate_candidate(row, itae, MODEL, ts=0.01, bounds=DEFAULT_BOUNDS, live_itae=0.2)
     gains = DecoupledGains(PIDGains(*row[:3]), PIDGains(*row[3:]))
     sup = _sup()
-    ds = sup.on_tuning(10.0, _result(gains, itae=itae, live_itae=0.2, validation=v))
+    ds = sup.on_tuning(10.0, _result(gains, itae=itae, live_itae=0.2, validation=v), model=MODEL)
     if not v.passed:
         assert _kinds(ds) == ["gains_rejected"]
         assert sup.gains == FALLBACK_GAINS and sup.gains_version == 0
@@ -198,24 +198,28 @@ def test_unstable_candidate_from_validation_is_rejected() -> None:
     assert not v.passed and v.max_pole_modulus > 1.0
     sup = _sup()
     gains = DecoupledGains(PIDGains(*unstable[:3]), PIDGains(*unstable[3:]))
-    assert _kinds(sup.on_tuning(1.0, _result(gains, itae=0.01, validation=v))) == ["gains_rejected"]
+    assert _kinds(sup.on_tuning(1.0, _result(gains, itae=0.01, validation=v), model=MODEL)) == [
+        "gains_rejected"
+    ]
     assert sup.gains_version == 0
 
 
 def test_hysteresis_needs_a_real_improvement() -> None:
     sup = _sup(min_improvement=0.05)
-    ds = sup.on_tuning(1.0, _result(itae=0.197, live_itae=0.2))  # 1.5 % better
+    ds = sup.on_tuning(1.0, _result(itae=0.197, live_itae=0.2), model=MODEL)  # 1.5 % better
     assert _kinds(ds) == ["gains_rejected"]
     assert "hysteresis" in ds[0].reason
-    assert _kinds(sup.on_tuning(1.0, _result(itae=0.18, live_itae=0.2))) == ["gains_applied"]
+    assert _kinds(sup.on_tuning(1.0, _result(itae=0.18, live_itae=0.2), model=MODEL)) == [
+        "gains_applied"
+    ]
     # The same gains again are no swap.
-    ds = sup.on_tuning(10.0, _result(itae=0.1, live_itae=0.2))
+    ds = sup.on_tuning(10.0, _result(itae=0.1, live_itae=0.2), model=MODEL)
     assert _kinds(ds) == ["gains_rejected"] and "same gains" in ds[0].reason
 
 
 def test_without_the_live_itae_nothing_goes_live() -> None:
     sup = _sup()
-    ds = sup.on_tuning(1.0, _result(live_itae=None))
+    ds = sup.on_tuning(1.0, _result(live_itae=None), model=MODEL)
     assert _kinds(ds) == ["gains_rejected"]
 
 
@@ -229,7 +233,7 @@ def test_dwell_between_swaps_and_retry() -> None:
     sup = _sup(min_dwell_s=2.0)
     sup.on_sample(0.0, 0.0, 0.0, 0.0)
     assert sup.wants_instance(10.0) == (True, True)
-    assert _kinds(sup.on_tuning(10.0, _result())) == ["gains_applied"]
+    assert _kinds(sup.on_tuning(10.0, _result(), model=MODEL)) == ["gains_applied"]
     other = DecoupledGains(PIDGains(250.0, 2.0, 0.05), PIDGains(150.0, 1.0, 0.1))
     sup.on_identification(11.0, _step(-36.0, -30.0))  # new model: retune pending
     # Within the dwell time the retune waits: gains tuned now could not go live.
@@ -287,7 +291,7 @@ def test_degraded_tracking_while_evolving_retunes_at_a_bounded_rate() -> None:
     # Later ones only after the pending retune was taken and the interval passed.
     assert len(retunes) == 1
     assert sup.wants_instance(14.0) == (True, True)
-    sup.on_tuning(14.0, _result(itae=0.19, live_itae=0.2))  # rejected: hysteresis
+    sup.on_tuning(14.0, _result(itae=0.19, live_itae=0.2), model=MODEL)  # rejected: hysteresis
     more = [t for t, d in _feed(sup, 14.0, 20.0, 2.0 * DEG, 0.0) if d.kind == "retune"]
     assert more == [pytest.approx(14.0, abs=0.02)]
 
@@ -339,7 +343,9 @@ def test_fallback_engages_on_a_breach_and_releases_after_release_s() -> None:
     assert len(rel) == 1 and rel[0][0] == pytest.approx(13.0, abs=0.02)
     assert not sup.fallback_active
     # The dwell counts from the hand-back.
-    assert _kinds(sup.on_tuning(rel[0][0] + 1.0, _result(GOOD._replace()))) == ["gains_rejected"]
+    assert _kinds(sup.on_tuning(rel[0][0] + 1.0, _result(GOOD._replace()), model=MODEL)) == [
+        "gains_rejected"
+    ]
 
 
 def test_fallback_engages_near_the_stops_and_on_non_finite_errors() -> None:
@@ -405,9 +411,9 @@ def test_a_setpoint_step_beyond_the_envelope_is_not_a_breach() -> None:
 def test_a_model_that_fits_much_worse_than_before_is_not_confirmed() -> None:
     sup = _sup(monitor_threshold=3.0)
     sup.on_identification(0.0, _step(-36.0, -36.0, MODEL))  # kept, rated -36
-    assert sup._model_confirmed
+    assert sup.model_confirmed
     sup.on_identification(1.0, _step(-30.2, -30.0, MODEL))  # kept, but 6 nat worse
-    assert not sup._model_confirmed
+    assert not sup.model_confirmed
 
 
 def test_replacements_stay_within_a_factor_of_the_anchor_model() -> None:

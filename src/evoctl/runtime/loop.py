@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from evoctl.clock import Clock
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
-from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_PID, SAMPLE_COLUMNS
+from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_CODES, CONTROLLER_PID, SAMPLE_COLUMNS
 from evoctl.runtime.mailbox import GainSet
 
 __all__ = [
@@ -272,7 +272,7 @@ class ControlLoop:
         Disturbance torques (N m) that the caller applies to the plant, recorded in each row.
     controller_code : int
         Recorded in column ``controller``: 0 PID, 1 fallback
-        (:data:`~evoctl.record.rundir.CONTROLLER_CODES`); set by the supervisor.
+        (:data:`~evoctl.record.rundir.CONTROLLER_CODES`); set with :meth:`use_controller`.
     """
 
     def __init__(
@@ -659,3 +659,30 @@ class ControlLoop:
             faulted=self.faulted,
             fault_reason=self.fault_reason,
         )
+
+    def use_controller(self, controller: Controller, code: int) -> None:
+        """Let ``controller`` drive the plant from the next step on, recorded as ``code``.
+
+        The caller makes the switch bumpless (it sets the new controller's integrators to the
+        voltages now applied) before handing it over.
+
+        Parameters
+        ----------
+        controller : Controller
+            The controller to run.
+        code : int
+            Its entry in column ``controller``: an index of
+            :data:`~evoctl.record.rundir.CONTROLLER_CODES` (0 PID, 1 fallback).
+
+        Raises
+        ------
+        ConfigError
+            If ``code`` is not a controller code.
+        """
+        if isinstance(code, bool) or code not in range(len(CONTROLLER_CODES)):
+            raise ConfigError(
+                f"controller code must be one of 0..{len(CONTROLLER_CODES) - 1} "
+                f"({', '.join(CONTROLLER_CODES)}), got {code!r}"
+            )
+        self.controller = controller
+        self.controller_code = int(code)

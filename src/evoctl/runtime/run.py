@@ -86,7 +86,7 @@ from evoctl.runtime.scenario import (
     event_to_doc,
 )
 from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, default_slew
-from evoctl.runtime.supervisor import Decision, Supervisor, SupervisorConfig
+from evoctl.runtime.supervisor import Decision, EventKind, Supervisor, SupervisorConfig
 from evoctl.runtime.window import SharedWindow, decimate_rows
 from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX
 
@@ -458,17 +458,18 @@ class _Experiment:
 
     def _decide(self, t: float, decisions: list[Decision]) -> None:
         for d in decisions:
-            self._event(t, d.kind, d.reason, d.details)
-            if d.kind == "model_replaced":
+            self._event(t, d.kind.value, d.reason, d.details)
+            kind = d.kind
+            if kind is EventKind.MODEL_REPLACED:
                 self.n_replacements += 1
-            elif d.kind == "retune":
+            elif kind is EventKind.RETUNE:
                 self.n_retunes += 1
-            elif d.kind == "gains_applied" and not self.supervisor.fallback_active:
+            elif kind is EventKind.GAINS_APPLIED and not self.supervisor.fallback_active:
                 # (under the fallback the PID takes the supervisor's gains at the hand-back)
                 self.mailbox.post(GainSet(self.supervisor.gains_version, self.supervisor.gains))
-            elif d.kind == "fallback_engaged":
+            elif kind is EventKind.FALLBACK_ENGAGED:
                 self._switch_to_fallback()
-            elif d.kind == "fallback_released":
+            elif kind is EventKind.FALLBACK_RELEASED:
                 self._switch_to_pid()
 
     def _applied(self) -> tuple[float, float]:
@@ -479,8 +480,7 @@ class _Experiment:
         # Bumpless hand-over: the fallback's integrators start at the voltages now applied.
         pitch_ref = float(self.loop.row[COLUMN_INDEX["pitch_ref"]])
         self.fallback.reset(self.fallback.integrators_for(self._applied(), pitch_ref))
-        self.loop.controller = self.fallback
-        self.loop.controller_code = CONTROLLER_FALLBACK
+        self.loop.use_controller(self.fallback, CONTROLLER_FALLBACK)
 
     def _switch_to_pid(self) -> None:
         gains = self.supervisor.gains
@@ -492,8 +492,7 @@ class _Experiment:
                 z.append(0.0)
         self.pid.set_gains(gains)
         self.pid.reset(z0=(z[0], z[1]))
-        self.loop.controller = self.pid
-        self.loop.controller_code = CONTROLLER_PID
+        self.loop.use_controller(self.pid, CONTROLLER_PID)
 
     # -- the learning layer ----------------------------------------------------------------------
 
@@ -591,7 +590,7 @@ class _Experiment:
     def _deliver(self, t: float, result: InstanceResult) -> None:
         decisions = self.supervisor.on_identification(t, result.ident)
         if result.tune is not None:
-            decisions += self.supervisor.on_tuning(t, result.tune)
+            decisions += self.supervisor.on_tuning(t, result.tune, model=result.tuned_model)
         kinds = [d.kind for d in decisions]
         self._instance_record(t, result, ", ".join(kinds) if kinds else "no change")
         self._decide(t, decisions)
