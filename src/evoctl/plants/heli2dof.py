@@ -491,6 +491,7 @@ class Heli2DOF:
         self._noise_std = np.asarray(sensors.noise_std, dtype=np.float64)
         self._noise = np.zeros((0, 2))
         self._noise_next = 0
+        self._noise_ahead: list[FloatArray] = []
         self._params = params
         self._p = params_array(params)
         self._coef: dict[float, FloatArray] = {}
@@ -587,15 +588,68 @@ class Heli2DOF:
         coef = self._coef[duration] = filter_coefficient_array(duration, self._sensors)
         return coef
 
+    def _new_noise_block(self) -> FloatArray:
+        # Blocks drawn ahead by noise_ahead() come first: the generator's blocks are used in
+        # the order it drew them, whoever asked first.
+        if self._noise_ahead:
+            return self._noise_ahead.pop(0)
+        assert self._rng is not None
+        return self._rng.standard_normal((_NOISE_BLOCK, 2)) * self._noise_std
+
     def _draw_noise(self) -> tuple[float, float]:
         # Drawn in blocks: one generator call per 1024 samples keeps the step overhead small.
         if self._noise_next >= self._noise.shape[0]:
-            assert self._rng is not None
-            self._noise = self._rng.standard_normal((_NOISE_BLOCK, 2)) * self._noise_std
+            self._noise = self._new_noise_block()
             self._noise_next = 0
         row = self._noise[self._noise_next]
         self._noise_next += 1
         return float(row[0]), float(row[1])
+
+    def noise_ahead(self, n: int) -> FloatArray:
+        """Return the sensor-noise rows of the next ``n`` steps without using them up.
+
+        Parameters
+        ----------
+        n : int
+            Steps (>= 0).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 2)
+            Noise (rad) added to the pitch and yaw readings of the next ``n`` :meth:`step`
+            calls, in order (zeros without a generator). Blocks drawn to look ahead are kept
+            and used by the steps that come: looking ahead never changes the noise.
+        """
+        if self._rng is None:
+            return np.zeros((n, 2))
+        parts = [self._noise[self._noise_next :]]
+        have = parts[0].shape[0]
+        i = 0
+        while have < n:
+            if i == len(self._noise_ahead):
+                self._noise_ahead.append(
+                    self._rng.standard_normal((_NOISE_BLOCK, 2)) * self._noise_std
+                )
+            parts.append(self._noise_ahead[i])
+            have += _NOISE_BLOCK
+            i += 1
+        return parts[0][:n] if len(parts) == 1 else np.concatenate(parts)[:n]
+
+    def skip_noise(self, n: int) -> None:
+        """Use up the noise of ``n`` steps, as ``n`` calls of :meth:`step` would.
+
+        For a caller that advanced the plant's arrays itself with the rows of
+        :meth:`noise_ahead` (the fast mode's compiled chunks).
+        """
+        if self._rng is None:
+            return
+        left = self._noise.shape[0] - self._noise_next
+        while n > left:
+            n -= left
+            self._noise = self._new_noise_block()
+            self._noise_next = 0
+            left = self._noise.shape[0]
+        self._noise_next += n
 
     def measure(self) -> Measurement:
         """Return the sensor reading taken at the end of the last step (or at reset)."""

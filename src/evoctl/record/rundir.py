@@ -239,6 +239,22 @@ class RunWriter:
         if self._n == self._rows:
             self.flush()
 
+    def append_rows(self, rows: ArrayLike) -> None:
+        """Append sample rows, shape (n, len(SAMPLE_COLUMNS)): as ``n`` calls of :meth:`append`.
+
+        The record batches come out the same as with one row at a time.
+        """
+        rows = np.asarray(rows, dtype=np.float64)
+        i = 0
+        n = rows.shape[0]
+        while i < n:
+            k = min(n - i, self._rows - self._n)
+            self._buf[self._n : self._n + k] = rows[i : i + k]
+            self._n += k
+            i += k
+            if self._n == self._rows:
+                self.flush()
+
     def flush(self) -> None:
         """Write the buffered rows as one record batch (no-op when empty)."""
         n = self._n

@@ -444,6 +444,22 @@ class ControlLoop:
             pass  # already failed: nothing more to do than to latch
         return False
 
+    def take_gains(self) -> None:
+        """Hand the newest gain set of the mailbox, if any, to the controller (step 3).
+
+        Each :meth:`step` does it; a caller that advances the loop by other means (the fast
+        mode's compiled chunks, :mod:`evoctl.runtime.fastpath`) does it before each chunk.
+        """
+        gs = self.mailbox.take() if self.mailbox is not None else None
+        if gs is not None:
+            try:
+                self.controller.set_gains(gs.gains)
+            except ConfigError:
+                self._rejected += 1
+            else:
+                self._swaps += 1
+                self.gains_version = gs.version
+
     def step(self) -> bool:
         """Run one sample; return False if the loop is (or just became) faulted or stopped."""
         if self.faulted or self._stopped:
@@ -505,15 +521,7 @@ class ControlLoop:
         if not (math.isfinite(pitch) and math.isfinite(yaw)):
             self._sensor_faults += 1
 
-        gs = self.mailbox.take() if self.mailbox is not None else None
-        if gs is not None:
-            try:
-                self.controller.set_gains(gs.gains)
-            except ConfigError:
-                self._rejected += 1
-            else:
-                self._swaps += 1
-                self.gains_version = gs.version
+        self.take_gains()
         t_rel_s = t_sched - self._t0
         ref = self._ref
         if self.reference is not None:

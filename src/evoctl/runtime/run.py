@@ -65,6 +65,7 @@ from evoctl.record.rundir import (
     RunWriter,
     read_run,
 )
+from evoctl.runtime.fastpath import ChunkRunner, disturbance_table, reference_table
 from evoctl.runtime.learner import (
     InProcessLearner,
     InstanceRequest,
@@ -182,6 +183,10 @@ class RunOptions:
     max_overruns: int | None = None
     key_file: Path | None = None
     tune_at_start: bool = True
+    chunked: bool = True
+    """Fast mode on the simulator: advance the loop in compiled chunks between the points where
+    the run may decide something (:mod:`evoctl.runtime.fastpath`), with the same samples and
+    events as one :meth:`~evoctl.runtime.loop.ControlLoop.step` per sample (``False``)."""
 
     @property
     def run_duration(self) -> float:
@@ -742,7 +747,8 @@ class _Experiment:
             self._event(0.0, "start", f"{self.o.mode} run of scenario {self.o.scenario.name!r}")
             self._apply_scenario(0.0)  # before the first release, which it would delay
             self.loop.start()
-            for k in range(self.n_steps):
+            chunks = self._chunk_runner()
+            for k in range(self.n_steps if chunks is None else 0):
                 t = k * Ts
                 if self.stop_signal is not None or self.writer.failure is not None:
                     break
@@ -776,6 +782,8 @@ class _Experiment:
                     if self.on_status is not None and t >= self.next_status:
                         self.on_status(self._status(t))
                         self.next_status = t + 1.0
+            if chunks is not None:
+                self._run_chunked(chunks)
             t_end = self.loop.steps * Ts
             early, early_code = self._end_reason(t_end)
             if early:
@@ -810,6 +818,147 @@ class _Experiment:
         if self.on_status is not None:
             self.on_status(self._status(self.loop.steps * Ts))
         return summary
+
+    # -- fast mode in compiled chunks --------------------------------------------------------
+
+    def _chunk_runner(self) -> ChunkRunner | None:
+        """Return the chunk runner when this run can use it (fast, simulator, no console)."""
+        o = self.o
+        if not (
+            o.chunked
+            and o.mode == "fast"
+            and self.console is None
+            and isinstance(self.io, SimulatedIO)
+            and isinstance(self.learner, InProcessLearner)
+            and self.loop.reference == o.scenario.reference_at
+        ):
+            return None
+        loop = self.loop
+        ks = np.arange(self.n_steps, dtype=np.float64)  # k Ts as in the loop: k is exact
+        # the times the loop asks its reference at: (t0 + k Ts) - t0
+        t_rel: FloatArray = (loop.t0 + ks * loop.Ts) - loop.t0
+        runner = ChunkRunner(loop, self.io, self.pid, reference_table(o.scenario, t_rel))
+        # Samples where _apply_scenario acts: an event falls due, or the disturbance changes.
+        t: FloatArray = ks * o.Ts
+        due = [int(np.searchsorted(t + 1e-9, e.t, side="left")) for e in self.events]
+        tau = disturbance_table(o.scenario, t)
+        changes = np.flatnonzero(np.any(tau[1:] != tau[:-1], axis=1)) + 1
+        self._scenario_ks = sorted({k for k in due if k < self.n_steps} | set(changes.tolist()))
+        self._learner_due = math.inf
+        return runner
+
+    def _learn_may_act(self, t: float) -> bool:
+        """Whether :meth:`_learn` at ``t`` can do anything (fast mode, in-process learner).
+
+        The same tests as :meth:`_learn` and :meth:`_may_start`, in their order: an outcome due,
+        the monitor's time while evolution is halted, the instance interval while it runs.
+        """
+        if self.learner.busy:
+            return t + 1e-9 >= self._learner_due
+        if not self.supervisor.evolving:
+            return t >= self.next_monitor
+        return t >= self.next_try - 1e-9
+
+    def _learn_tracked(self, t: float) -> None:
+        was_busy = self.learner.busy
+        self._learn(t, t)
+        if self.learner.busy and not was_busy:  # submitted: InProcessLearner's due time
+            self._learner_due = t + self.compute_latency
+
+    def _run_chunked(self, chunks: ChunkRunner) -> None:
+        """Run the fast-mode main loop: :meth:`run`'s per-sample loop, in compiled chunks.
+
+        Each chunk ends at the next sample where something outside the loop may act: a scenario
+        event or disturbance change (applied before that sample), the learner's next chance to
+        act, a progress report (after that sample); the supervisor sees every row, and a row
+        where it decides ends the chunk there. Samples the chunk cannot run (the guard bridges a
+        glitch, the fallback flies, a gain change is pending) go through ``loop.step()``.
+        """
+        Ts = self.o.Ts
+        loop = self.loop
+        sup = self.supervisor
+        n = self.n_steps
+        scenario_ks = self._scenario_ks
+        next_s = 0  # index into scenario_ks
+        i_p, i_y = COLUMN_INDEX["pitch"], COLUMN_INDEX["yaw"]
+        i_pr, i_yr = COLUMN_INDEX["pitch_ref"], COLUMN_INDEX["yaw_ref"]
+        k = 0
+        while k < n:
+            if self.stop_signal is not None or self.writer.failure is not None:
+                break
+            t = k * Ts
+            while next_s < len(scenario_ks) and scenario_ks[next_s] < k:
+                next_s += 1
+            if next_s < len(scenario_ks) and scenario_ks[next_s] == k:
+                self._apply_scenario(t)
+            if loop.faulted or loop._stopped:
+                break
+            loop.take_gains()  # as the step would: the chunk must see the gains it flies
+            rows = None
+            if chunks.ready():
+                # The chunk's last sample: before the next scenario sample, at the learner's
+                # next chance to act or the next progress report.
+                end = scenario_ks[next_s + 1] if next_s + 1 < len(scenario_ks) else n
+                if next_s < len(scenario_ks) and scenario_ks[next_s] > k:
+                    end = scenario_ks[next_s]
+                last = k
+                while last < end - 1 and not self._learn_may_act(last * Ts):
+                    if self.on_status is not None and last * Ts >= self.next_status:
+                        break
+                    last += 1
+                rows = chunks.compute(last + 1 - k)
+            if rows is None or rows.shape[0] == 0:
+                # the per-sample path for this one sample (run's loop body)
+                if not loop.step():
+                    break
+                row = loop.row
+                pitch, yaw = row[i_p], row[i_y]
+                refs = row[i_pr], row[i_yr]
+                self._decide(
+                    t,
+                    sup.on_sample(
+                        t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
+                    ),
+                )
+                self._after_sample(t)
+                k += 1
+                continue
+            m = rows.shape[0]
+            decisions: list[Decision] = []
+            j = 0
+            while j < m:
+                row = rows[j]
+                pitch, yaw = row[i_p], row[i_y]
+                refs = row[i_pr], row[i_yr]
+                decisions = sup.on_sample(
+                    (k + j) * Ts,
+                    refs[0] - pitch,
+                    refs[1] - yaw,
+                    pitch,
+                    pitch_ref=refs[0],
+                    yaw_ref=refs[1],
+                )
+                j += 1
+                if decisions:
+                    break
+            if j < m:  # the supervisor decided at row j - 1: the rows after it change
+                rows = chunks.compute(j)
+                assert rows.shape[0] == j
+            self.writer.append_rows(rows)
+            self.window.push_sample_rows(rows)
+            chunks.commit()
+            t = (k + j - 1) * Ts
+            self._decide(t, decisions)
+            self._after_sample(t)
+            k += j
+
+    def _after_sample(self, t: float) -> None:
+        """Drive the learning layer and the progress report after the sample at ``t`` (fast)."""
+        if self._learn_may_act(t):
+            self._learn_tracked(t)
+        if self.on_status is not None and t >= self.next_status:
+            self.on_status(self._status(t))
+            self.next_status = t + 1.0
 
     def _summary(self, loop_stats: dict[str, Any]) -> dict[str, Any]:
         self.writer.sync()

@@ -149,6 +149,31 @@ class SharedWindow:
         np.take(row, WINDOW_FROM_SAMPLE, out=self._ring[c % self._cap])  # no temporary array
         hdr[0] = c + 1
 
+    def push_sample_rows(self, rows: NDArray[np.float64]) -> None:
+        """Append the window columns of sample rows, shape (n, len(SAMPLE_COLUMNS)), in order.
+
+        The ring ends as after ``n`` calls of :meth:`push_sample_row`; readers drop the slots
+        being overwritten before any of them changes.
+        """
+        cap = self._cap
+        for i in range(0, rows.shape[0], cap):
+            self._push_block(rows[i : i + cap])
+
+    def _push_block(self, rows: NDArray[np.float64]) -> None:
+        # At most `cap` rows: each slot is written once.
+        n = rows.shape[0]
+        cap = self._cap
+        hdr = self._hdr
+        c = int(hdr[0])
+        hdr[2] = c + n
+        cols = rows[:, WINDOW_FROM_SAMPLE]
+        lo = c % cap
+        first = min(n, cap - lo)
+        self._ring[lo : lo + first] = cols[:first]
+        if first < n:
+            self._ring[: n - first] = cols[first:]
+        hdr[0] = c + n
+
     def snapshot(self, max_rows: int | None = None, *, attempts: int = 16) -> WindowSnapshot:
         """Return a consistent copy of the newest rows, oldest first. Never blocks.
 

@@ -1,0 +1,721 @@
+"""Fast mode in compiled chunks: many samples of the control loop in one call, same numbers.
+
+In fast mode nothing waits for the wall clock, and most samples of a run are alike: the
+simulated plant advances one period, the sensor guard finds the reading plausible, the PID
+computes its voltages, the excitation is added, the slew limit is applied and the row is
+recorded. :func:`advance_chunk` runs that sequence for many samples in one compiled call,
+exactly as :meth:`evoctl.runtime.loop.ControlLoop.step` does it one sample at a time over
+:class:`~evoctl.io.simulated.SimulatedIO`, :class:`~evoctl.plants.heli2dof.Heli2DOF`,
+:class:`~evoctl.runtime.sensor_guard.SensorGuard`, :class:`~evoctl.control.pid.DecoupledPID` and
+:class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter`: the same floating-point operations in
+the same order (numba without ``fastmath``), the same sensor-noise rows in the same order.
+
+A chunk stops before any sample that is not ordinary: a reading the guard would bridge or a
+rule that would latch, a stale reading, a command the loop would refuse. That sample then goes
+through the per-sample path, which knows what to do. The caller (:mod:`evoctl.runtime.run`)
+ends chunks where the run's own logic may act (a scenario event, a disturbance change, the
+learner's next chance to act, a progress report) and feeds each row to the supervisor; where the
+supervisor decides something, the rows after that one are computed again from the state before
+the chunk (:class:`ChunkRunner` leaves the Python objects untouched until a chunk is
+committed), so every decision acts from the next sample on, as in the per-sample path.
+
+The state of the objects is copied into arrays before a chunk and written back after it
+(:meth:`ChunkRunner.commit`): this module reads and writes private attributes of the loop, the
+simulated I/O, the plant, the guard, the PID and the slew limiter, and has to change with them.
+``tests/runtime/test_fastpath.py`` runs whole experiments both ways and compares every sample
+and event.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from evoctl._jit import njit
+from evoctl.control._kernels import pid_step
+from evoctl.io.base import Sample
+from evoctl.plants._kernels import step_and_sample
+from evoctl.record.rundir import COLUMN_INDEX, SAMPLE_COLUMNS
+from evoctl.runtime import sensor_guard as _sg
+
+if TYPE_CHECKING:
+    from evoctl.control.pid import DecoupledPID
+    from evoctl.io.simulated import SimulatedIO
+    from evoctl.runtime.loop import ControlLoop
+    from evoctl.runtime.scenario import Scenario
+    from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
+
+__all__ = [
+    "ChunkRunner",
+    "advance_chunk",
+    "disturbance_table",
+    "reference_table",
+]
+
+FloatArray = NDArray[np.float64]
+
+_T = COLUMN_INDEX["t"]
+_VP = COLUMN_INDEX["v_pitch"]
+_VY = COLUMN_INDEX["v_yaw"]
+_P = COLUMN_INDEX["pitch"]
+_Y = COLUMN_INDEX["yaw"]
+_PR = COLUMN_INDEX["pitch_ref"]
+_YR = COLUMN_INDEX["yaw_ref"]
+_TP = COLUMN_INDEX["tau_p"]
+_TY = COLUMN_INDEX["tau_y"]
+_GV = COLUMN_INDEX["gains_version"]
+_CT = COLUMN_INDEX["controller"]
+_OV = COLUMN_INDEX["overrun"]
+_NCOL = len(SAMPLE_COLUMNS)
+
+# Guard state array: shared part, then one block per channel (pitch, yaw).
+_G_SAMPLES, _G_SAT0, _G_SAT1, _G_TOP, _G_LOW = 0, 1, 2, 3, 4
+_G_CH = 5
+_G_CH_LEN = 11
+(_C_KNOWN, _C_GOOD, _C_RATE, _C_HELD, _C_BAD, _C_DENS, _C_RAW, _C_SAME, _C_UMIN, _C_UMAX,
+ _C_MOVED) = range(_G_CH_LEN)  # fmt: skip
+_G_LEN = _G_CH + 2 * _G_CH_LEN
+# Guard constants.
+(_K_BAND, _K_SAT_N, _K_LIM0, _K_LIM1, _K_STEP, _K_TOL, _K_MAXRATE, _K_SPAN, _K_STUCK_N,
+ _K_STOP_N, _K_STOP_LO, _K_STOP_HI, _K_LO0, _K_HI0, _K_LO1, _K_HI1) = range(16)  # fmt: skip
+# Integer bookkeeping: plant periods done, noise rows used, non-finite inputs, slew hits,
+# last sequence number seen (-1: none).
+_I_IOK, _I_NOISE, _I_BAD, _I_SLEW, _I_SEQ = range(5)
+
+
+@njit
+def _pymax(a: float, b: float) -> float:
+    # Python's max(a, b): the first argument unless the second is larger.
+    return b if b > a else a
+
+
+@njit
+def _pymin(a: float, b: float) -> float:
+    return b if b < a else a
+
+
+@njit
+def advance_chunk(
+    n: int,
+    w: np.ndarray,
+    p: np.ndarray,
+    cfg: np.ndarray,
+    s: np.ndarray,
+    y: np.ndarray,
+    coef: np.ndarray,
+    noise: np.ndarray,
+    tau_p: float,
+    tau_y: float,
+    ts: float,
+    targets: np.ndarray,
+    held: np.ndarray,
+    plant_time: np.ndarray,
+    ints: np.ndarray,
+    g: np.ndarray,
+    gk: np.ndarray,
+    pid_p: np.ndarray,
+    pid_y: np.ndarray,
+    pid_k: np.ndarray,
+    loop_u: np.ndarray,
+    last_good: np.ndarray,
+    lim: np.ndarray,
+    prev_ref: np.ndarray,
+    refs: np.ndarray,
+    exc: np.ndarray,
+    exc_scale: float,
+    k0: int,
+    slew_last: np.ndarray,
+    slew_max: np.ndarray,
+    slew_largest: np.ndarray,
+    t_rel: np.ndarray,
+    row_const: np.ndarray,
+    rows: np.ndarray,
+) -> int:
+    """Run up to ``n`` ordinary samples of the control loop; return how many ran.
+
+    Parameters (state arrays are updated in place; on return they hold the state after the
+    samples that ran, never a half-run sample)
+    ----------
+    n : int
+        Samples asked for.
+    w, p, cfg, s, y, coef : numpy.ndarray
+        The plant's workspace (8,), parameters, configuration, sensor state (8,), last reading
+        (4,) and velocity-filter coefficients for the period ``ts``
+        (:func:`evoctl.plants._kernels.step_and_sample`).
+    noise : numpy.ndarray, shape (m, 2)
+        The sensor-noise rows the next plant periods use, in order.
+    tau_p, tau_y : float
+        Disturbance torques held on the plant (N m).
+    ts : float
+        Plant period (s).
+    targets : numpy.ndarray of int64, shape (n,)
+        Plant periods since arming at each sample's read (:meth:`SimulatedIO._advance`).
+    held : numpy.ndarray, shape (2,)
+        The voltages held on the plant (V).
+    plant_time : numpy.ndarray, shape (1,)
+        Plant time (s).
+    ints : numpy.ndarray of int64, shape (5,)
+        Plant periods done, noise rows used, non-finite plant inputs, slew-limited samples,
+        last sequence number read (-1: none).
+    g, gk : numpy.ndarray
+        Sensor-guard state and constants (layout in this module).
+    pid_p, pid_y : numpy.ndarray, shape (N_STATE,)
+        PID states of pitch and yaw.
+    pid_k : numpy.ndarray, shape (13,)
+        ``kp, ki, kd, u_min, u_max, tf`` of pitch, the same of yaw, then ``T``.
+    loop_u, last_good : numpy.ndarray, shape (2,)
+        The loop's last written and last good command (V).
+    lim : numpy.ndarray, shape (2,)
+        The loop's amplifier limits (V).
+    prev_ref : numpy.ndarray, shape (2,)
+        The previous sample's set points (rad).
+    refs : numpy.ndarray, shape (n, 2)
+        Set points of each sample (rad).
+    exc : numpy.ndarray, shape (n_exc, 2)
+        Excitation voltages (V), row ``k mod n_exc`` at loop step ``k``; empty for none.
+    exc_scale : float
+        Factor on the excitation.
+    k0 : int
+        Loop step index of the first sample.
+    slew_last, slew_max, slew_largest : numpy.ndarray, shape (2,)
+        The slew limiter's last output, limits and largest non-exempt step (V).
+    t_rel : numpy.ndarray, shape (n,)
+        Each sample's time since the first release (s).
+    row_const : numpy.ndarray, shape (4,)
+        ``tau_p, tau_y, gains_version, controller`` recorded in every row.
+    rows : numpy.ndarray, shape (>= n, len(SAMPLE_COLUMNS))
+        Output sample rows.
+    """
+    bw = np.empty(8)
+    bs = np.empty(8)
+    by = np.empty(4)
+    bg = np.empty(g.shape[0])
+    bpp = np.empty(pid_p.shape[0])
+    bpy = np.empty(pid_y.shape[0])
+    meas = np.empty(4)
+    u = np.empty(2)
+    band = gk[_K_BAND]
+    n_exc = exc.shape[0]
+    T = pid_k[12]
+    for j in range(n):
+        # Keep the state before this sample: an extraordinary sample is undone and left to
+        # the per-sample path.
+        bw[:] = w
+        bs[:] = s
+        by[:] = y
+        bg[:] = g
+        bpp[:] = pid_p
+        bpy[:] = pid_y
+        b_time = plant_time[0]
+        b_iok = ints[_I_IOK]
+        b_noise = ints[_I_NOISE]
+        b_bad = ints[_I_BAD]
+        ok = True
+        # -- read: advance the plant to this sample in whole periods (SimulatedIO._advance)
+        target = targets[j]
+        while ints[_I_IOK] < target:
+            ni = ints[_I_NOISE]
+            bad = step_and_sample(
+                w, p, cfg, held[0], held[1], tau_p, tau_y, ts, s, coef,
+                noise[ni, 0], noise[ni, 1], y,
+            )  # fmt: skip
+            ints[_I_NOISE] = ni + 1
+            ints[_I_BAD] += bad
+            plant_time[0] += ts
+            ints[_I_IOK] += 1
+        seq = ints[_I_IOK]
+        if seq == ints[_I_SEQ]:
+            ok = False  # a stale reading: the per-sample path counts it
+        for i in range(4):
+            meas[i] = y[i]
+        if not (math.isfinite(meas[0]) and math.isfinite(meas[1])):
+            ok = False
+        # -- sensor guard, the path of a plausible reading (SensorGuard.check)
+        if ok:
+            g[_G_SAMPLES] += 1.0
+            for i in range(2):
+                if abs(loop_u[i]) >= gk[_K_LIM0 + i] - band:
+                    g[_G_SAT0 + i] += 1.0
+                    if g[_G_SAT0 + i] >= gk[_K_SAT_N]:
+                        ok = False
+                else:
+                    g[_G_SAT0 + i] = 0.0
+        if ok:
+            for i in range(2):
+                c = _G_CH + i * _G_CH_LEN
+                x = meas[i]
+                r = meas[i + 2]
+                if x == g[c + _C_RAW]:
+                    g[c + _C_SAME] += 1.0
+                    ui = loop_u[i]
+                    g[c + _C_UMIN] = _pymin(g[c + _C_UMIN], ui)
+                    g[c + _C_UMAX] = _pymax(g[c + _C_UMAX], ui)
+                    if g[c + _C_UMAX] - g[c + _C_UMIN] >= gk[_K_SPAN]:
+                        g[c + _C_MOVED] += 1.0
+                else:
+                    g[c + _C_SAME] = 0.0
+                    g[c + _C_MOVED] = 0.0
+                    g[c + _C_UMIN] = math.inf
+                    g[c + _C_UMAX] = -math.inf
+                g[c + _C_RAW] = x
+                if not (math.isfinite(x) and math.isfinite(r)):
+                    ok = False
+                elif not gk[_K_LO0 + 2 * i] <= x <= gk[_K_HI0 + 2 * i]:
+                    ok = False
+                elif g[c + _C_KNOWN] != 0.0 and (
+                    abs(x - g[c + _C_GOOD]) > gk[_K_STEP] * (g[c + _C_HELD] + 1.0) + gk[_K_TOL]
+                    or abs(r) > gk[_K_MAXRATE]
+                ):
+                    ok = False
+                elif g[c + _C_MOVED] >= gk[_K_STUCK_N] and not (
+                    i == 0 and not gk[_K_STOP_LO] < x < gk[_K_STOP_HI]
+                ):
+                    ok = False
+                if not ok:
+                    break
+                g[c + _C_KNOWN] = 1.0
+                g[c + _C_GOOD] = x
+                g[c + _C_RATE] = r
+                g[c + _C_HELD] = 0.0
+                g[c + _C_BAD] = 0.0
+                if g[c + _C_DENS] > 0.0:
+                    g[c + _C_DENS] -= 1.0
+        if ok:
+            if meas[0] >= gk[_K_STOP_HI]:
+                g[_G_TOP] += 1.0
+                if g[_G_TOP] >= gk[_K_STOP_N]:
+                    ok = False
+            else:
+                g[_G_TOP] = 0.0
+        if ok:
+            if meas[0] <= gk[_K_STOP_LO] and loop_u[0] >= gk[_K_LIM0] - band:
+                g[_G_LOW] += 1.0
+                if g[_G_LOW] >= gk[_K_STOP_N]:
+                    ok = False
+            else:
+                g[_G_LOW] = 0.0
+        # -- controller (DecoupledPID.step without feed-forward) and the loop's command guard
+        if ok:
+            pitch = meas[0]
+            yaw = meas[1]
+            r0 = refs[j, 0]
+            r1 = refs[j, 1]
+            u0 = pid_step(
+                pid_p, pid_k[0], pid_k[1], pid_k[2], r0 - pitch, T, pid_k[3], pid_k[4],
+                pid_k[5], 0.0,
+            )  # fmt: skip
+            u1 = pid_step(
+                pid_y, pid_k[6], pid_k[7], pid_k[8], r1 - yaw, T, pid_k[9], pid_k[10],
+                pid_k[11], 0.0,
+            )  # fmt: skip
+            if not (
+                math.isfinite(u0) and math.isfinite(u1) and abs(u0) <= lim[0] and abs(u1) <= lim[1]
+            ):
+                ok = False
+        if not ok:
+            w[:] = bw
+            s[:] = bs
+            y[:] = by
+            g[:] = bg
+            pid_p[:] = bpp
+            pid_y[:] = bpy
+            plant_time[0] = b_time
+            ints[_I_IOK] = b_iok
+            ints[_I_NOISE] = b_noise
+            ints[_I_BAD] = b_bad
+            return j
+        ints[_I_SEQ] = seq
+        # -- excitation, clipped to the limits
+        if n_exc > 0:
+            e = (k0 + j) % n_exc
+            u0 = _pymin(_pymax(u0 + exc_scale * exc[e, 0], -lim[0]), lim[0])
+            u1 = _pymin(_pymax(u1 + exc_scale * exc[e, 1], -lim[1]), lim[1])
+        u[0] = u0
+        u[1] = u1
+        last_good[0] = u0
+        last_good[1] = u1
+        # -- slew limit (CommandSlewLimiter.apply); a set-point change is exempt
+        exempt = r0 != prev_ref[0] or r1 != prev_ref[1]
+        prev_ref[0] = r0
+        prev_ref[1] = r1
+        hit = False
+        for i in range(2):
+            du = u[i] - slew_last[i]
+            if not exempt:
+                a = abs(du)
+                if a > slew_largest[i]:
+                    slew_largest[i] = a
+                m = slew_max[i]
+                hi = _pymax(slew_last[i] + m, 0.0)
+                lo = _pymin(slew_last[i] - m, 0.0)
+                if u[i] > hi:
+                    u[i] = hi
+                    hit = True
+                elif u[i] < lo:
+                    u[i] = lo
+                    hit = True
+            slew_last[i] = u[i]
+        if hit:
+            ints[_I_SLEW] += 1
+        # -- write: within the limits, so the seam passes the command unchanged
+        loop_u[0] = u[0]
+        loop_u[1] = u[1]
+        held[0] = u[0]
+        held[1] = u[1]
+        row = rows[j]
+        row[_T] = t_rel[j]
+        row[_VP] = u[0]
+        row[_VY] = u[1]
+        row[_P] = pitch
+        row[_Y] = yaw
+        row[_PR] = r0
+        row[_YR] = r1
+        row[_TP] = row_const[0]
+        row[_TY] = row_const[1]
+        row[_GV] = row_const[2]
+        row[_CT] = row_const[3]
+        row[_OV] = 0.0
+    return n
+
+
+def reference_table(scenario: Scenario, t: FloatArray) -> FloatArray:
+    """:meth:`Scenario.reference_at` at every time of ``t`` (s); shape (len(t), 2) (rad)."""
+    from evoctl.runtime.scenario import SetEvent
+
+    out = np.zeros((t.shape[0], 2))
+    for e in scenario.events:  # in time order: a later set point overrides an earlier one
+        if isinstance(e, SetEvent):
+            on = t >= e.t
+            if e.pitch_ref is not None:
+                out[on, 0] = e.pitch_ref
+            if e.yaw_ref is not None:
+                out[on, 1] = e.yaw_ref
+    return out
+
+
+def disturbance_table(scenario: Scenario, t: FloatArray) -> FloatArray:
+    """:meth:`Scenario.disturbance_at` at every time of ``t`` (s); shape (len(t), 2) (N m)."""
+    from evoctl.runtime.scenario import DisturbanceEvent
+
+    out = np.zeros((t.shape[0], 2))
+    for e in scenario.events:  # summed in event order, as disturbance_at does
+        if isinstance(e, DisturbanceEvent):
+            on = (t >= e.t) & (t < e.t + e.duration)
+            out[on, 0 if e.axis == "pitch" else 1] += e.torque
+    return out
+
+
+def _guard_constants(guard: SensorGuard) -> FloatArray:
+    c = guard.config
+    ch = guard._ch
+    return np.array(
+        [
+            c.saturation_band,
+            guard.saturation_n,
+            _sg._LIMITS[0],
+            _sg._LIMITS[1],
+            guard._step,
+            c.tolerance,
+            c.max_rate,
+            c.stuck_span,
+            guard.stuck_n,
+            guard.stop_n,
+            _sg._STOP_LO,
+            _sg._STOP_HI,
+            ch[0].lo,
+            ch[0].hi,
+            ch[1].lo,
+            ch[1].hi,
+        ]
+    )
+
+
+def _guard_pack(guard: SensorGuard, g: FloatArray) -> None:
+    g[_G_SAMPLES] = guard.samples
+    g[_G_SAT0] = guard._sat_run[0]
+    g[_G_SAT1] = guard._sat_run[1]
+    g[_G_TOP] = guard._top_run
+    g[_G_LOW] = guard._low_run
+    for i, ch in enumerate(guard._ch):
+        c = _G_CH + i * _G_CH_LEN
+        g[c + _C_KNOWN] = 0.0 if ch.good is None else 1.0
+        g[c + _C_GOOD] = 0.0 if ch.good is None else ch.good
+        g[c + _C_RATE] = ch.good_rate
+        g[c + _C_HELD] = ch.held
+        g[c + _C_BAD] = ch.bad_run
+        g[c + _C_DENS] = ch.density
+        g[c + _C_RAW] = ch.raw
+        g[c + _C_SAME] = ch.same_run
+        g[c + _C_UMIN] = ch.u_min
+        g[c + _C_UMAX] = ch.u_max
+        g[c + _C_MOVED] = ch.moved_run
+
+
+def _guard_unpack(g: FloatArray, guard: SensorGuard) -> None:
+    v = g.tolist()
+    guard.samples = int(v[_G_SAMPLES])
+    guard._sat_run[0] = int(v[_G_SAT0])
+    guard._sat_run[1] = int(v[_G_SAT1])
+    guard._top_run = int(v[_G_TOP])
+    guard._low_run = int(v[_G_LOW])
+    for i, ch in enumerate(guard._ch):
+        c = _G_CH + i * _G_CH_LEN
+        ch.good = v[c + _C_GOOD] if v[c + _C_KNOWN] != 0.0 else None
+        ch.good_rate = v[c + _C_RATE]
+        ch.held = int(v[c + _C_HELD])
+        ch.bad_run = int(v[c + _C_BAD])
+        ch.density = int(v[c + _C_DENS])
+        ch.raw = v[c + _C_RAW]
+        ch.same_run = int(v[c + _C_SAME])
+        ch.u_min = v[c + _C_UMIN]
+        ch.u_max = v[c + _C_UMAX]
+        ch.moved_run = int(v[c + _C_MOVED])
+
+
+class ChunkRunner:
+    """Advance a fast-mode :class:`~evoctl.runtime.loop.ControlLoop` in compiled chunks.
+
+    Parameters
+    ----------
+    loop : ControlLoop
+        The loop, on a :class:`~evoctl.clock.SimClock`, over ``io``, with ``guard`` and
+        ``slew``; started (its first release set).
+    io : SimulatedIO
+        The loop's plant I/O.
+    pid : DecoupledPID
+        The PID; chunks run only while it is the loop's controller.
+    refs : numpy.ndarray, shape (n_steps, 2)
+        Set points of every loop step (rad): ``loop.reference`` at each step's time.
+
+    Notes
+    -----
+    :meth:`compute` runs a chunk on copies of the state; :meth:`commit` writes the state of
+    the samples computed last back to the objects. Between the two the objects are unchanged,
+    so a chunk can be computed again shorter (the supervisor decided at one of its rows).
+    """
+
+    def __init__(
+        self,
+        loop: ControlLoop,
+        io: SimulatedIO,
+        pid: DecoupledPID,
+        refs: FloatArray,
+    ) -> None:
+        assert loop.guard is not None and loop.slew is not None
+        self.loop = loop
+        self.io = io
+        self.plant = io.plant
+        self.pid = pid
+        self.guard: SensorGuard = loop.guard  # type: ignore[assignment]
+        self.slew: CommandSlewLimiter = loop.slew  # type: ignore[assignment]
+        self.refs = np.ascontiguousarray(refs, dtype=np.float64)
+        self._gk = _guard_constants(self.guard)
+        self._exc = loop._exc if loop._exc is not None else np.zeros((0, 2))
+        self._rows = np.zeros((0, _NCOL))
+        # Working copies (reused), filled by _pack.
+        self._w = np.zeros(8)
+        self._s = np.zeros(8)
+        self._y = np.zeros(4)
+        self._held = np.zeros(2)
+        self._ptime = np.zeros(1)
+        self._ints = np.zeros(5, dtype=np.int64)
+        self._g = np.zeros(_G_LEN)
+        self._pid_p = np.zeros(pid.pitch._state.shape[0])
+        self._pid_y = np.zeros(pid.yaw._state.shape[0])
+        self._u = np.zeros(2)
+        self._last_good = np.zeros(2)
+        self._prev_ref = np.zeros(2)
+        self._slew_last = np.zeros(2)
+        self._slew_largest = np.zeros(2)
+        self._slew_max = np.array(self.slew.max_step, dtype=np.float64)
+        self._n = 0
+        self._k0 = 0
+        self._t_sched = np.zeros(0)
+        self._targets = np.zeros(0, dtype=np.int64)
+        self._noise_rows = 0
+
+    def ready(self) -> bool:
+        """Whether the next sample may run in a chunk (else use ``loop.step()``).
+
+        The loop must be running the PID (gravity feed-forward off) with no gain change
+        waiting, the guard unlatched, the plant the simulated one, the clock not past the
+        next release, the loop's reference the scenario's.
+        """
+        loop = self.loop
+        pid = self.pid
+        if loop.faulted or loop._stopped or not loop._started or loop.controller is not pid:
+            return False
+        if pid.gravity_ff != 0.0 or pid.pitch._pending is not None or pid.yaw._pending is not None:
+            return False
+        if self.guard.latched is not None or self.io._plant is not self.plant:
+            return False
+        if loop._k >= self.refs.shape[0]:
+            return False
+        return loop.clock.now() <= loop._t0 + loop._k * loop._Ts
+
+    def compute(self, n: int) -> FloatArray:
+        """Run up to ``n`` samples from the loop's current state; return their rows.
+
+        The rows (shape (m, len(SAMPLE_COLUMNS)), m <= n, a buffer reused by the next call)
+        stop before the first sample that needs the per-sample path. Nothing is changed on
+        the objects until :meth:`commit`.
+        """
+        loop = self.loop
+        io = self.io
+        plant = self.plant
+        Ts = loop._Ts
+        k0 = loop._k
+        n = min(n, self.refs.shape[0] - k0)
+        if self._rows.shape[0] < n:
+            self._rows = np.zeros((max(n, 2 * self._rows.shape[0]), _NCOL))
+        ks = np.arange(k0, k0 + n)
+        # the loop's t_sched = t0 + k Ts, element by element (int64 k to float64 is exact)
+        t_sched: FloatArray = loop._t0 + ks.astype(np.float64) * Ts
+        targets = np.floor((t_sched - io._t_open) / io._ts + 1e-9).astype(np.int64)
+        n_noise = max(0, int(targets[-1]) - io._k) if n else 0
+        noise = plant.noise_ahead(n_noise)
+        coef = plant._coef.get(io._ts)
+        if coef is None:
+            coef = plant._filter_for(io._ts)
+        self._pack()
+        pid = self.pid
+        gp = pid.pitch
+        gy = pid.yaw
+        pid_k = np.array(
+            [
+                gp._gains.kp, gp._gains.ki, gp._gains.kd, gp._u_min, gp._u_max, gp._tf,
+                gy._gains.kp, gy._gains.ki, gy._gains.kd, gy._u_min, gy._u_max, gy._tf,
+                gp._Ts,
+            ]
+        )  # fmt: skip
+        row_const = np.array(
+            [loop.disturbance[0], loop.disturbance[1], loop.gains_version, loop.controller_code],
+            dtype=np.float64,
+        )
+        m = advance_chunk(
+            n,
+            self._w,
+            plant._p,
+            plant._cfg,
+            self._s,
+            self._y,
+            coef,
+            noise,
+            plant._tau_p,
+            plant._tau_y,
+            io._ts,
+            targets,
+            self._held,
+            self._ptime,
+            self._ints,
+            self._g,
+            self._gk,
+            self._pid_p,
+            self._pid_y,
+            pid_k,
+            self._u,
+            self._last_good,
+            loop._lim,
+            self._prev_ref,
+            self.refs[k0 : k0 + n],
+            self._exc,
+            float(loop.excitation_scale),
+            k0,
+            self._slew_last,
+            self._slew_max,
+            self._slew_largest,
+            t_sched - loop._t0,
+            row_const,
+            self._rows,
+        )
+        self._n = m
+        self._k0 = k0
+        self._t_sched = t_sched
+        self._targets = targets
+        return self._rows[:m]
+
+    def _pack(self) -> None:
+        loop = self.loop
+        io = self.io
+        plant = self.plant
+        self._w[:] = plant._w
+        self._s[:] = plant._s
+        self._y[:] = plant._y
+        self._held[0] = io._u[0]
+        self._held[1] = io._u[1]
+        self._ptime[0] = plant._time
+        ints = self._ints
+        ints[_I_IOK] = io._k
+        ints[_I_NOISE] = 0
+        ints[_I_BAD] = plant._nonfinite
+        ints[_I_SLEW] = self.slew.limited
+        ints[_I_SEQ] = -1 if loop._last_seq is None else loop._last_seq
+        _guard_pack(self.guard, self._g)
+        self._pid_p[:] = self.pid.pitch._state
+        self._pid_y[:] = self.pid.yaw._state
+        self._u[:] = loop._u
+        self._last_good[:] = loop._last_good
+        self._prev_ref[:] = loop._prev_ref
+        self._slew_last[0] = self.slew._last[0]
+        self._slew_last[1] = self.slew._last[1]
+        self._slew_largest[0] = self.slew.largest_step[0]
+        self._slew_largest[1] = self.slew.largest_step[1]
+
+    def commit(self) -> None:
+        """Write the state after the samples of the last :meth:`compute` back to the objects."""
+        m = self._n
+        if m == 0:
+            return
+        loop = self.loop
+        io = self.io
+        plant = self.plant
+        ints = self._ints
+        # plant and simulated I/O
+        plant._w[:] = self._w
+        plant._s[:] = self._s
+        plant._y[:] = self._y
+        plant._time = float(self._ptime[0])
+        plant._nonfinite = int(ints[_I_BAD])
+        plant.skip_noise(int(ints[_I_NOISE]))
+        target = int(self._targets[m - 1])
+        if target > io._k:
+            io._k = target
+            mp, my, mpr, myr = self._y.tolist()
+            io._sample = Sample(plant.time, mp, my, mpr, myr, target)
+        u = self._u.tolist()
+        io._u = (u[0], u[1])
+        # guard, PID, slew
+        _guard_unpack(self._g, self.guard)
+        pid = self.pid
+        pid.pitch._state[:] = self._pid_p
+        pid.yaw._state[:] = self._pid_y
+        pid.pitch._started = True
+        pid.yaw._started = True
+        slew = self.slew
+        slew._last[0], slew._last[1] = self._slew_last.tolist()
+        slew.largest_step[0], slew.largest_step[1] = self._slew_largest.tolist()
+        slew.limited = int(ints[_I_SLEW])
+        # the loop: commands, reference, measurement, counters, statistics, the last row
+        loop._u[:] = self._u
+        loop._last_good[:] = self._last_good
+        loop._prev_ref[:] = self._prev_ref
+        loop._ref[:] = self._prev_ref
+        loop._meas[:] = self._y.tolist()
+        loop._last_seq = int(ints[_I_SEQ])
+        loop._stale_run = 0
+        loop._consec = 0
+        t_sched = self._t_sched[:m]
+        idx = np.arange(loop._steps, loop._steps + m) % loop._cap
+        loop._release[idx] = t_sched
+        loop._jitter[idx] = 0.0
+        loop._t_read[idx] = 0.0
+        loop._t_comp[idx] = 0.0
+        loop._t_write[idx] = 0.0
+        loop._steps += m
+        loop._k += m
+        loop.row[:] = self._rows[m - 1]
+        loop.clock.sleep_until(float(t_sched[-1]))
+        self._n = 0
