@@ -110,7 +110,9 @@ def advance_chunk(
     tau_p: float,
     tau_y: float,
     ts: float,
-    targets: np.ndarray,
+    t0: float,
+    Ts: float,
+    t_open: float,
     held: np.ndarray,
     plant_time: np.ndarray,
     ints: np.ndarray,
@@ -130,8 +132,8 @@ def advance_chunk(
     slew_last: np.ndarray,
     slew_max: np.ndarray,
     slew_largest: np.ndarray,
-    t_rel: np.ndarray,
     row_const: np.ndarray,
+    times: np.ndarray,
     rows: np.ndarray,
 ) -> int:
     """Run up to ``n`` ordinary samples of the control loop; return how many ran.
@@ -151,8 +153,12 @@ def advance_chunk(
         Disturbance torques held on the plant (N m).
     ts : float
         Plant period (s).
-    targets : numpy.ndarray of int64, shape (n,)
-        Plant periods since arming at each sample's read (:meth:`SimulatedIO._advance`).
+    t0, Ts : float
+        The loop's first release (clock time, s) and period (s): sample ``k`` is released at
+        ``t0 + k Ts`` and recorded at ``(t0 + k Ts) - t0``, as :meth:`ControlLoop.step` does.
+    t_open : float
+        Clock time the plant was armed at (s): the read at clock time ``t`` advances it to
+        ``floor((t - t_open) / ts + 1e-9)`` periods (:meth:`SimulatedIO._advance`).
     held : numpy.ndarray, shape (2,)
         The voltages held on the plant (V).
     plant_time : numpy.ndarray, shape (1,)
@@ -182,10 +188,10 @@ def advance_chunk(
         Loop step index of the first sample.
     slew_last, slew_max, slew_largest : numpy.ndarray, shape (2,)
         The slew limiter's last output, limits and largest non-exempt step (V).
-    t_rel : numpy.ndarray, shape (n,)
-        Each sample's time since the first release (s).
     row_const : numpy.ndarray, shape (4,)
         ``tau_p, tau_y, gains_version, controller`` recorded in every row.
+    times : numpy.ndarray, shape (>= n,)
+        Output release times ``t0 + k Ts`` of the samples (clock time, s).
     rows : numpy.ndarray, shape (>= n, len(SAMPLE_COLUMNS))
         Output sample rows.
     """
@@ -215,7 +221,8 @@ def advance_chunk(
         b_bad = ints[_I_BAD]
         ok = True
         # -- read: advance the plant to this sample in whole periods (SimulatedIO._advance)
-        target = targets[j]
+        t_sched = t0 + float(k0 + j) * Ts
+        target = int(math.floor((t_sched - t_open) / ts + 1e-9))
         while ints[_I_IOK] < target:
             ni = ints[_I_NOISE]
             bad = step_and_sample(
@@ -365,8 +372,9 @@ def advance_chunk(
         loop_u[1] = u[1]
         held[0] = u[0]
         held[1] = u[1]
+        times[j] = t_sched
         row = rows[j]
-        row[_T] = t_rel[j]
+        row[_T] = t_sched - t0
         row[_VP] = u[0]
         row[_VY] = u[1]
         row[_P] = pitch
@@ -531,11 +539,10 @@ class ChunkRunner:
         self._slew_last = np.zeros(2)
         self._slew_largest = np.zeros(2)
         self._slew_max = np.array(self.slew.max_step, dtype=np.float64)
+        self._pid_k = np.zeros(13)
+        self._row_const = np.zeros(4)
+        self._times = np.zeros(0)
         self._n = 0
-        self._k0 = 0
-        self._t_sched = np.zeros(0)
-        self._targets = np.zeros(0, dtype=np.int64)
-        self._noise_rows = 0
 
     def ready(self) -> bool:
         """Whether the next sample may run in a chunk (else use ``loop.step()``).
@@ -570,31 +577,18 @@ class ChunkRunner:
         k0 = loop._k
         n = min(n, self.refs.shape[0] - k0)
         if self._rows.shape[0] < n:
-            self._rows = np.zeros((max(n, 2 * self._rows.shape[0]), _NCOL))
-        ks = np.arange(k0, k0 + n)
-        # the loop's t_sched = t0 + k Ts, element by element (int64 k to float64 is exact)
-        t_sched: FloatArray = loop._t0 + ks.astype(np.float64) * Ts
-        targets = np.floor((t_sched - io._t_open) / io._ts + 1e-9).astype(np.int64)
-        n_noise = max(0, int(targets[-1]) - io._k) if n else 0
+            size = max(n, 2 * self._rows.shape[0])
+            self._rows = np.zeros((size, _NCOL))
+            self._times = np.zeros(size)
+        n_noise = 0
+        if n > 0:  # plant periods up to the last sample's read, as SimulatedIO._advance counts
+            t_last = loop._t0 + (k0 + n - 1) * Ts
+            n_noise = max(0, math.floor((t_last - io._t_open) / io._ts + 1e-9) - io._k)
         noise = plant.noise_ahead(n_noise)
         coef = plant._coef.get(io._ts)
         if coef is None:
             coef = plant._filter_for(io._ts)
         self._pack()
-        pid = self.pid
-        gp = pid.pitch
-        gy = pid.yaw
-        pid_k = np.array(
-            [
-                gp._gains.kp, gp._gains.ki, gp._gains.kd, gp._u_min, gp._u_max, gp._tf,
-                gy._gains.kp, gy._gains.ki, gy._gains.kd, gy._u_min, gy._u_max, gy._tf,
-                gp._Ts,
-            ]
-        )  # fmt: skip
-        row_const = np.array(
-            [loop.disturbance[0], loop.disturbance[1], loop.gains_version, loop.controller_code],
-            dtype=np.float64,
-        )
         m = advance_chunk(
             n,
             self._w,
@@ -607,7 +601,9 @@ class ChunkRunner:
             plant._tau_p,
             plant._tau_y,
             io._ts,
-            targets,
+            loop._t0,
+            Ts,
+            io._t_open,
             self._held,
             self._ptime,
             self._ints,
@@ -615,7 +611,7 @@ class ChunkRunner:
             self._gk,
             self._pid_p,
             self._pid_y,
-            pid_k,
+            self._pid_k,
             self._u,
             self._last_good,
             loop._lim,
@@ -627,15 +623,16 @@ class ChunkRunner:
             self._slew_last,
             self._slew_max,
             self._slew_largest,
-            t_sched - loop._t0,
-            row_const,
+            self._row_const,
+            self._times,
             self._rows,
         )
         self._n = m
-        self._k0 = k0
-        self._t_sched = t_sched
-        self._targets = targets
         return self._rows[:m]
+
+    def release_times(self, m: int) -> list[float]:
+        """Release times (clock time, s) of the first ``m`` rows of the last :meth:`compute`."""
+        return self._times[:m].tolist()
 
     def _pack(self) -> None:
         loop = self.loop
@@ -654,8 +651,19 @@ class ChunkRunner:
         ints[_I_SLEW] = self.slew.limited
         ints[_I_SEQ] = -1 if loop._last_seq is None else loop._last_seq
         _guard_pack(self.guard, self._g)
-        self._pid_p[:] = self.pid.pitch._state
-        self._pid_y[:] = self.pid.yaw._state
+        pid = self.pid
+        self._pid_p[:] = pid.pitch._state
+        self._pid_y[:] = pid.yaw._state
+        k = self._pid_k
+        for i, axis in enumerate((pid.pitch, pid.yaw)):
+            g = axis._gains
+            k[6 * i : 6 * i + 6] = (g.kp, g.ki, g.kd, axis._u_min, axis._u_max, axis._tf)
+        k[12] = pid.pitch._Ts
+        rc = self._row_const
+        rc[0] = loop.disturbance[0]
+        rc[1] = loop.disturbance[1]
+        rc[2] = loop.gains_version
+        rc[3] = loop.controller_code
         self._u[:] = loop._u
         self._last_good[:] = loop._last_good
         self._prev_ref[:] = loop._prev_ref
@@ -680,11 +688,10 @@ class ChunkRunner:
         plant._time = float(self._ptime[0])
         plant._nonfinite = int(ints[_I_BAD])
         plant.skip_noise(int(ints[_I_NOISE]))
-        target = int(self._targets[m - 1])
-        if target > io._k:
-            io._k = target
+        if int(ints[_I_IOK]) > io._k:
+            io._k = int(ints[_I_IOK])
             mp, my, mpr, myr = self._y.tolist()
-            io._sample = Sample(plant.time, mp, my, mpr, myr, target)
+            io._sample = Sample(plant.time, mp, my, mpr, myr, io._k)
         u = self._u.tolist()
         io._u = (u[0], u[1])
         # guard, PID, slew
@@ -707,8 +714,12 @@ class ChunkRunner:
         loop._last_seq = int(ints[_I_SEQ])
         loop._stale_run = 0
         loop._consec = 0
-        t_sched = self._t_sched[:m]
-        idx = np.arange(loop._steps, loop._steps + m) % loop._cap
+        t_sched = self._times[:m]
+        i0 = loop._steps % loop._cap
+        if i0 + m <= loop._cap:
+            idx: slice | NDArray[np.intp] = slice(i0, i0 + m)
+        else:
+            idx = np.arange(loop._steps, loop._steps + m) % loop._cap
         loop._release[idx] = t_sched
         loop._jitter[idx] = 0.0
         loop._t_read[idx] = 0.0

@@ -649,8 +649,11 @@ class _Experiment:
         self._warm_up()
         # A full collection of this heap (numpy, scipy, numba) takes tens of milliseconds:
         # move what exists out of the collector's reach and suspend it while the loop runs
-        # (the loop makes no reference cycles).
-        gc.collect()
+        # (the loop makes no reference cycles). Collecting first keeps the frozen heap small,
+        # which only a real-time loop needs: in fast mode it cost 0.05-0.3 s per run and
+        # bought nothing (nothing waits for a deadline).
+        if self.o.mode == "realtime":
+            gc.collect()
         gc.freeze()
         gc.disable()
         if self.o.mode == "realtime":
@@ -924,9 +927,15 @@ class _Experiment:
                 k += 1
                 continue
             m = rows.shape[0]
+            released = chunks.release_times(m)
+            clock = loop.clock
             decisions: list[Decision] = []
             j = 0
             while j < m:
+                # The clock stands at the row's release, as after its step: whatever the
+                # supervisor charges to it (an injected delay) makes the next sample late.
+                release = released[j]
+                clock.sleep_until(release)
                 row = rows[j]
                 pitch, yaw = row[i_p], row[i_y]
                 refs = row[i_pr], row[i_yr]
@@ -939,9 +948,9 @@ class _Experiment:
                     yaw_ref=refs[1],
                 )
                 j += 1
-                if decisions:
+                if decisions or clock.now() != release:
                     break
-            if j < m:  # the supervisor decided at row j - 1: the rows after it change
+            if j < m:  # the supervisor acted at row j - 1: the rows after it change
                 rows = chunks.compute(j)
                 assert rows.shape[0] == j
             self.writer.append_rows(rows)
