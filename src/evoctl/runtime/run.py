@@ -759,8 +759,9 @@ class _Experiment:
                 if not self.loop.step():
                     break
                 row = self.loop.row
-                pitch, yaw = row[COLUMN_INDEX["pitch"]], row[COLUMN_INDEX["yaw"]]
-                refs = row[COLUMN_INDEX["pitch_ref"]], row[COLUMN_INDEX["yaw_ref"]]
+                # Python floats, as the chunked path hands them over (the same numbers)
+                pitch, yaw = float(row[COLUMN_INDEX["pitch"]]), float(row[COLUMN_INDEX["yaw"]])
+                refs = float(row[COLUMN_INDEX["pitch_ref"]]), float(row[COLUMN_INDEX["yaw_ref"]])
                 if self.console is None or not self.console.stopped:
                     decisions = self.supervisor.on_sample(
                         t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
@@ -915,8 +916,8 @@ class _Experiment:
                 if not loop.step():
                     break
                 row = loop.row
-                pitch, yaw = row[i_p], row[i_y]
-                refs = row[i_pr], row[i_yr]
+                pitch, yaw = float(row[i_p]), float(row[i_y])
+                refs = float(row[i_pr]), float(row[i_yr])
                 self._decide(
                     t,
                     sup.on_sample(
@@ -928,6 +929,7 @@ class _Experiment:
                 continue
             m = rows.shape[0]
             released = chunks.release_times(m)
+            values = rows[:, [i_p, i_y, i_pr, i_yr]].tolist()
             clock = loop.clock
             decisions: list[Decision] = []
             j = 0
@@ -936,16 +938,14 @@ class _Experiment:
                 # supervisor charges to it (an injected delay) makes the next sample late.
                 release = released[j]
                 clock.sleep_until(release)
-                row = rows[j]
-                pitch, yaw = row[i_p], row[i_y]
-                refs = row[i_pr], row[i_yr]
+                pitch, yaw, pitch_ref, yaw_ref = values[j]
                 decisions = sup.on_sample(
                     (k + j) * Ts,
-                    refs[0] - pitch,
-                    refs[1] - yaw,
+                    pitch_ref - pitch,
+                    yaw_ref - yaw,
                     pitch,
-                    pitch_ref=refs[0],
-                    yaw_ref=refs[1],
+                    pitch_ref=pitch_ref,
+                    yaw_ref=yaw_ref,
                 )
                 j += 1
                 if decisions or clock.now() != release:

@@ -1,0 +1,118 @@
+"""Benchmark of a fast-mode run: the per-sample path beside the compiled chunks, same run.
+
+One invocation runs the same fast-mode experiment (``paper`` by default, seed 0) alternately
+with ``RunOptions(chunked=False)`` (one ``ControlLoop.step`` per sample) and ``chunked=True``
+(:mod:`evoctl.runtime.fastpath`), after one warm-up run of each (compiled kernels loaded), so
+that both see the same host load. Reported per path: the median, p10 and p90 of the run's
+compute (the summary's ``wall_time_s``: from the experiment's set-up to its summary, start-up
+and imports excluded), and the time spent in the genetic loops (the learner's ``answer``),
+which both paths share. The issue's goal: at most 0.2 s of compute per ``paper`` run. The
+two paths give the same samples and events (``tests/runtime/test_fastpath.py``); the benchmark
+checks that the two runs' samples are equal.
+
+Usage::
+
+    python benchmarks/bench_fastrun.py                       # paper, 5 runs per path
+    python benchmarks/bench_fastrun.py --scenario disturbances --repeat 9
+    python benchmarks/bench_fastrun.py --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _harness import format_seconds, print_table, summarize  # noqa: E402
+
+from evoctl.record.rundir import read_run  # noqa: E402
+from evoctl.runtime import learner as learner_module  # noqa: E402
+from evoctl.runtime.run import RunOptions, run_experiment  # noqa: E402
+from evoctl.runtime.scenario import load_scenario  # noqa: E402
+
+
+def _run(scenario: str, seed: int, chunked: bool, where: Path) -> tuple[float, float, Any]:
+    """One run; return its compute (s), the time in the genetic loops (s) and its samples."""
+    spent = [0.0]
+    answer = learner_module.Learner.answer
+
+    def timed(self: Any, *args: Any, **kwargs: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return answer(self, *args, **kwargs)
+        finally:
+            spent[0] += time.perf_counter() - t
+
+    learner_module.Learner.answer = timed  # type: ignore[method-assign]
+    out = where / f"run-{int(chunked)}"
+    try:
+        summary = run_experiment(
+            RunOptions(
+                scenario=load_scenario(scenario), mode="fast", seed=seed, out=out, chunked=chunked
+            )
+        )
+        samples = read_run(out).samples
+    finally:
+        learner_module.Learner.answer = answer  # type: ignore[method-assign]
+        shutil.rmtree(out, ignore_errors=True)
+    return float(summary["wall_time_s"]), spent[0], samples
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeat", type=int, default=5, help="runs per path (after warm-up)")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    times: dict[bool, list[float]] = {False: [], True: []}
+    genetic: dict[bool, list[float]] = {False: [], True: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        where = Path(tmp)
+        same = True
+        first: dict[bool, Any] = {}
+        for chunked in (False, True):  # warm-up: kernels loaded, caches filled
+            first[chunked] = _run(args.scenario, args.seed, chunked, where)[2]
+        for name in first[False]:
+            a, b = first[False][name], first[True][name]
+            same = same and a.shape == b.shape and bool((a == b).all())
+        for _ in range(args.repeat):
+            for chunked in (False, True):
+                wall, ga, _ = _run(args.scenario, args.seed, chunked, where)
+                times[chunked].append(wall)
+                genetic[chunked].append(ga)
+    result = {
+        "scenario": args.scenario,
+        "seed": args.seed,
+        "repeat": args.repeat,
+        "same_samples": same,
+        "per_sample": {**summarize(times[False]).as_dict(), "genetic_s": genetic[False]},
+        "chunked": {**summarize(times[True]).as_dict(), "genetic_s": genetic[True]},
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    rows = []
+    for label, chunked in (("per sample", False), ("chunked", True)):
+        t = summarize(times[chunked])
+        g = summarize(genetic[chunked])
+        rows.append([label, format_seconds(t.median), t.spread(), format_seconds(g.median)])
+    print_table(
+        f"fast-mode run of {args.scenario!r} (seed {args.seed}), {args.repeat} runs per path",
+        ["path", "compute median", "p10-p90", "of which genetic loops"],
+        rows,
+    )
+    ratio = summarize(times[False]).median / summarize(times[True]).median
+    print(f"speed-up {ratio:.2f}x; same samples: {same}; goal: <= 0.2 s per paper run")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
