@@ -10,7 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
-from evoctl.signals import chirp, multisine, prbs, step_reference
+from evoctl.signals import _max_len_seq, chirp, multisine, prbs, step_reference
+
+TAU = 2.0 * math.pi
 
 amplitudes = st.floats(min_value=0.0, max_value=50.0)
 lengths = st.integers(min_value=1, max_value=3000)
@@ -73,16 +75,18 @@ def test_prbs_clock_shapes_the_spectrum():
 )
 def test_multisine_length_and_peak(n, amplitude, f_low, width):
     f_high = min(f_low + width, 50.0)
-    x = multisine(n, 0.01, f_low=f_low, f_high=f_high, amplitude=amplitude)
+    x = multisine(n, 0.01, w_low=TAU * f_low, w_high=TAU * f_high, amplitude=amplitude)
     assert x.shape == (n,)
     assert np.max(np.abs(x)) <= amplitude
     assert np.max(np.abs(x)) == pytest.approx(amplitude, rel=1e-12)
-    assert np.array_equal(x, multisine(n, 0.01, f_low=f_low, f_high=f_high, amplitude=amplitude))
+    assert np.array_equal(
+        x, multisine(n, 0.01, w_low=TAU * f_low, w_high=TAU * f_high, amplitude=amplitude)
+    )
 
 
 def test_multisine_flat_spectrum_in_band_only():
     n, ts = 1000, 0.01
-    x = multisine(n, ts, f_low=0.3, f_high=5.0, amplitude=1.0)
+    x = multisine(n, ts, w_low=TAU * 0.3, w_high=TAU * 5.0, amplitude=1.0)
     f = np.fft.rfftfreq(n, ts)
     mag = np.abs(np.fft.rfft(x))
     band = (f >= 0.3 - 1e-9) & (f <= 5.0 + 1e-9)
@@ -94,10 +98,10 @@ def test_multisine_flat_spectrum_in_band_only():
 
 
 def test_multisine_period_and_nyquist_harmonic():
-    x = multisine(1000, 0.01, f_low=0.5, f_high=5.0, amplitude=0.7, period=200)
+    x = multisine(1000, 0.01, w_low=TAU * 0.5, w_high=TAU * 5.0, amplitude=0.7, period=200)
     assert np.allclose(x[:200], x[200:400]) and np.allclose(x[:200], x[800:])
     # harmonics up to Nyquist: the Nyquist bin has the same amplitude as the others
-    y = multisine(100, 0.01, f_low=45.0, f_high=50.0, amplitude=1.0)
+    y = multisine(100, 0.01, w_low=TAU * 45.0, w_high=TAU * 50.0, amplitude=1.0)
     k = np.arange(100)
     direct = sum(
         np.cos(2.0 * np.pi * h * k / 100 - np.pi * i * (i - 1) / 6)
@@ -108,7 +112,7 @@ def test_multisine_period_and_nyquist_harmonic():
 
 def test_multisine_band_without_harmonic_is_rejected():
     with pytest.raises(ConfigError, match="harmonic"):
-        multisine(100, 0.01, f_low=0.1, f_high=0.5, amplitude=1.0)  # f0 = 1 Hz
+        multisine(100, 0.01, w_low=TAU * 0.1, w_high=TAU * 0.5, amplitude=1.0)  # f0 = 1 Hz
 
 
 # --- chirp -----------------------------------------------------------------------------------
@@ -121,14 +125,14 @@ def test_multisine_band_without_harmonic_is_rejected():
     method=st.sampled_from(["linear", "logarithmic"]),
 )
 def test_chirp_length_and_bounds(n, amplitude, method):
-    x = chirp(n, 0.01, f_start=0.3, f_end=5.0, amplitude=amplitude, method=method)
+    x = chirp(n, 0.01, w_start=TAU * 0.3, w_end=TAU * 5.0, amplitude=amplitude, method=method)
     assert x.shape == (n,)
     assert np.max(np.abs(x)) <= amplitude
     assert abs(x[0]) < 1e-12 * max(amplitude, 1.0)
 
 
 def test_chirp_sweeps_from_start_to_end_frequency():
-    x = chirp(6000, 0.01, f_start=0.3, f_end=5.0, amplitude=1.0, method="linear")
+    x = chirp(6000, 0.01, w_start=TAU * 0.3, w_end=TAU * 5.0, amplitude=1.0, method="linear")
 
     def local_frequency(segment):
         crossings = np.count_nonzero(np.diff(np.signbit(segment)))
@@ -175,13 +179,21 @@ def test_step_reference_takes_only_given_levels(n, levels, data):
         (lambda: prbs(10, amplitude=-1.0, rng=np.random.default_rng(0)), "amplitude"),
         (lambda: prbs(10, amplitude=1.0, clock=0, rng=np.random.default_rng(0)), "clock"),
         (lambda: prbs(10, amplitude=1.0, nbits=40, rng=np.random.default_rng(0)), "nbits"),
-        (lambda: multisine(10, 0.0, f_low=1.0, f_high=2.0, amplitude=1.0), "Ts"),
-        (lambda: multisine(10, 0.01, f_low=3.0, f_high=2.0, amplitude=1.0), "f_low"),
-        (lambda: multisine(10, 0.01, f_low=1.0, f_high=60.0, amplitude=1.0), "f_high"),
-        (lambda: multisine(10, 0.01, f_low=1.0, f_high=2.0, amplitude=math.inf), "amplitude"),
-        (lambda: chirp(1, 0.01, f_start=1.0, f_end=2.0, amplitude=1.0), "n"),
-        (lambda: chirp(10, 0.01, f_start=1.0, f_end=80.0, amplitude=1.0), "f_end"),
-        (lambda: chirp(10, 0.01, f_start=1.0, f_end=2.0, amplitude=1.0, method="cubic"), "method"),
+        (lambda: multisine(10, 0.0, w_low=TAU * 1.0, w_high=TAU * 2.0, amplitude=1.0), "Ts"),
+        (lambda: multisine(10, 0.01, w_low=TAU * 3.0, w_high=TAU * 2.0, amplitude=1.0), "w_low"),
+        (lambda: multisine(10, 0.01, w_low=TAU * 1.0, w_high=TAU * 60.0, amplitude=1.0), "w_high"),
+        (
+            lambda: multisine(10, 0.01, w_low=TAU * 1.0, w_high=TAU * 2.0, amplitude=math.inf),
+            "amplitude",
+        ),
+        (lambda: chirp(1, 0.01, w_start=TAU * 1.0, w_end=TAU * 2.0, amplitude=1.0), "n"),
+        (lambda: chirp(10, 0.01, w_start=TAU * 1.0, w_end=TAU * 80.0, amplitude=1.0), "w_end"),
+        (
+            lambda: chirp(
+                10, 0.01, w_start=TAU * 1.0, w_end=TAU * 2.0, amplitude=1.0, method="cubic"
+            ),
+            "method",
+        ),
         (lambda: step_reference(10, 0.01, [1.0], [1.0, 2.0]), "same length"),
         (lambda: step_reference(10, 0.01, [2.0, 1.0], [1.0, 2.0]), "non-decreasing"),
         (lambda: step_reference(10, 0.01, [1.0], [math.nan]), "finite"),
@@ -190,3 +202,76 @@ def test_step_reference_takes_only_given_levels(n, levels, data):
 def test_bad_arguments_name_the_field(call, field):
     with pytest.raises(ConfigError, match=field):
         call()
+
+
+# --- oracles: scipy.signal (a test-only dependency of these numpy implementations) -------------
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    nbits=st.integers(2, 32),
+    length=st.integers(0, 5000),
+    seed=st.integers(0, 2**32),
+)
+def test_max_len_seq_equals_scipy_bit_for_bit(nbits, length, seed):
+    scipy_signal = pytest.importorskip("scipy.signal")
+    state = np.random.default_rng(seed).integers(0, 2, size=nbits).astype(np.int8)
+    state[seed % nbits] = 1  # never the all-zero register
+    expected, _ = scipy_signal.max_len_seq(nbits, state=state.copy(), length=length)
+    assert np.array_equal(_max_len_seq(nbits, state, length), expected)
+
+
+def test_max_len_seq_long_sequence_equals_scipy():
+    # many doubling steps of the block recurrence, on a register with taps close to its length
+    scipy_signal = pytest.importorskip("scipy.signal")
+    state = np.ones(19, dtype=np.int8)
+    expected, _ = scipy_signal.max_len_seq(19, state=state.copy(), length=300_000)
+    assert np.array_equal(_max_len_seq(19, state, 300_000), expected)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(2, 4000),
+    f_start=st.floats(0.05, 50.0),
+    f_end=st.floats(0.05, 50.0),
+    method=st.sampled_from(["linear", "logarithmic"]),
+)
+def test_chirp_equals_scipy_chirp(n, f_start, f_end, method):
+    scipy_signal = pytest.importorskip("scipy.signal")
+    ts = 0.01
+    t = np.arange(n) * ts
+    expected = scipy_signal.chirp(t, f0=f_start, t1=t[-1], f1=f_end, method=method, phi=-90.0)
+    x = chirp(n, ts, w_start=TAU * f_start, w_end=TAU * f_end, amplitude=1.0, method=method)
+    # the phase reaches w t1 ~ 2e4 rad: a few ulps of it
+    assert np.allclose(x, expected, rtol=0.0, atol=1e-9)
+
+
+# --- the deprecated Hz keywords ----------------------------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(200, 3000),
+    f_low=st.floats(0.5, 10.0),
+    width=st.floats(1.0, 30.0),
+)
+def test_multisine_hz_keywords_warn_and_give_the_same_signal(n, f_low, width):
+    f_high = min(f_low + width, 50.0)
+    new = multisine(n, 0.01, w_low=TAU * f_low, w_high=TAU * f_high, amplitude=1.0)
+    with pytest.warns(DeprecationWarning) as caught:
+        old = multisine(n, 0.01, f_low=f_low, f_high=f_high, amplitude=1.0)
+    assert sorted(str(w.message).split()[0] for w in caught) == ["f_high", "f_low"]
+    assert np.array_equal(old, new)
+
+
+def test_chirp_hz_keywords_warn_and_give_the_same_signal():
+    new = chirp(500, 0.01, w_start=TAU * 0.3, w_end=TAU * 5.0, amplitude=0.5)
+    with pytest.warns(DeprecationWarning) as caught:
+        old = chirp(500, 0.01, f_start=0.3, f_end=5.0, amplitude=0.5)
+    assert sorted(str(w.message).split()[0] for w in caught) == ["f_end", "f_start"]
+    assert np.array_equal(old, new)
+
+
+def test_rad_s_and_hz_keywords_together_are_refused():
+    with pytest.raises(ConfigError, match="not both"):
+        multisine(100, 0.01, w_low=2.0, f_low=0.3, w_high=30.0, amplitude=1.0)

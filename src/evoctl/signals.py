@@ -3,14 +3,18 @@
 What the genetic identification needs from an excitation added to the control voltages:
 
 - Persistent excitation over the band the model is fitted in: the preprocessing band-pass starts
-  at 0.3 Hz and the plant's poles lie at 0.55 Hz (yaw) and 1.5 Hz (pitch), so the signal should
-  carry power from 0.3 Hz to a few hertz, in both inputs, preferably uncorrelated between them so
-  that the four gains k11..k22 can be told apart.
+  at 1.9 rad/s (0.3 Hz) and the plant's poles lie at about 3.5 rad/s (yaw) and 9.3 rad/s (pitch),
+  so the signal should carry power from 1.9 rad/s to a few tens of rad/s, in both inputs,
+  preferably uncorrelated between them so that the four gains k11..k22 can be told apart.
 - A small amplitude: the excitation rides on the closed-loop voltages and must not spoil tracking
   or drive the amplifiers into their limits; a fraction of a volt to a volt is typical
   (the hover voltage is about 12.5 V, the limits +-24 V and +-15 V).
 - Enough length: at least one period of the lowest frequency of interest per estimation window
-  (3.3 s at 0.3 Hz; the paper's window is N = 1000 samples = 10 s).
+  (3.3 s at 1.9 rad/s; the paper's window is N = 1000 samples = 10 s).
+
+Frequencies are in rad/s, as in the paper and everywhere else in evoctl; the Hz keywords of
+earlier versions (``f_low``, ``f_high``, ``f_start``, ``f_end``) still work with a
+:class:`DeprecationWarning` (``w = 2 pi f``).
 
 :func:`prbs` (a maximum-length binary sequence) and :func:`multisine` (flat amplitude spectrum,
 low crest factor) are the usual choices; :func:`chirp` sweeps the band; :func:`step_reference`
@@ -28,16 +32,25 @@ from __future__ import annotations
 
 import math
 import operator
+import warnings
 from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 
 from evoctl.errors import ConfigError
 
-_MAX_NBITS = 32  # scipy.signal.max_len_seq knows taps up to 32 bits
+# Feedback taps of a maximal-length shift register per register length, the ones that
+# scipy.signal.max_len_seq uses (the tests compare the sequences bit for bit).
+_MLS_TAPS: dict[int, tuple[int, ...]] = {
+    2: (1,), 3: (2,), 4: (3,), 5: (3,), 6: (5,), 7: (6,), 8: (7, 6, 1), 9: (5,), 10: (7,),
+    11: (9,), 12: (11, 10, 4), 13: (12, 11, 8), 14: (13, 12, 2), 15: (14,), 16: (15, 13, 4),
+    17: (14,), 18: (11,), 19: (18, 17, 14), 20: (17,), 21: (19,), 22: (21,), 23: (18,),
+    24: (23, 22, 17), 25: (22,), 26: (25, 24, 20), 27: (26, 25, 22), 28: (25,), 29: (27,),
+    30: (29, 28, 7), 31: (28,), 32: (31, 30, 10),
+}  # fmt: skip
+_MAX_NBITS = max(_MLS_TAPS)
 
 
 def _check_n(n: int, name: str = "n") -> int:
@@ -66,15 +79,59 @@ def _check_amplitude(a: float) -> float:
     return float(a)
 
 
-def _check_band(f_low: float, f_high: float, Ts: float) -> tuple[float, float]:
-    lo = _check_positive(f_low, "f_low")
-    hi = _check_positive(f_high, "f_high")
-    nyq = 0.5 / Ts
-    if not lo < hi:
-        raise ConfigError(f"f_low must be < f_high, got f_low={f_low!r}, f_high={f_high!r}")
-    if hi > nyq:
-        raise ConfigError(f"f_high must be <= the Nyquist frequency {nyq!r} Hz, got {f_high!r}")
-    return lo, hi
+def _hz_alias(new: float | None, old: float | None, new_name: str, old_name: str) -> float | None:
+    """Return the rad/s keyword's value, or the deprecated Hz one's converted (w = 2 pi f)."""
+    if old is None:
+        return new
+    if new is not None:
+        raise ConfigError(f"give {new_name} (rad/s) or the deprecated {old_name} (Hz), not both")
+    warnings.warn(
+        f"{old_name} (Hz) is deprecated: give {new_name} = 2 pi {old_name} in rad/s",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return 2.0 * math.pi * _check_positive(old, old_name)
+
+
+def _check_frequency(w: float | None, name: str, Ts: float) -> float:
+    if w is None:
+        raise ConfigError(f"{name} (rad/s) is required")
+    value = _check_positive(w, name)
+    nyq = math.pi / Ts
+    if value > nyq * (1.0 + 1e-12):
+        raise ConfigError(
+            f"{name} must be <= the Nyquist frequency pi/Ts = {nyq!r} rad/s, got {w!r}"
+        )
+    return value
+
+
+def _max_len_seq(nbits: int, state: NDArray[np.int8], length: int) -> NDArray[np.int8]:
+    """Return the first ``length`` bits of the maximum-length sequence of ``nbits`` bits.
+
+    The shift register's output obeys ``s[i + nbits] = s[i] ^ XOR_t s[i + t]`` over the taps t,
+    with ``s[:nbits] = state``. Over GF(2) the characteristic polynomial p satisfies ``p(x)**m
+    = p(x**m)`` for m a power of 2, so ``s[i + m nbits] = s[i] ^ XOR_t s[i + m t]`` as well: with
+    m as large as the bits already known allow, each numpy step computes ``m (nbits - max t)``
+    bits at once, and the whole sequence takes O(log(length)) steps instead of a Python loop per
+    bit.
+    """
+    taps = _MLS_TAPS[nbits]
+    gap = nbits - max(taps)
+    s = np.empty(max(length, nbits), dtype=np.int8)
+    s[:nbits] = state
+    have = nbits
+    m = 1
+    while have < length:
+        while 2 * m * nbits <= have:
+            m *= 2
+        stop = min(have + m * gap, length)
+        lag = have - m * nbits
+        block = s[lag : lag + stop - have].copy()
+        for t in taps:
+            block ^= s[lag + m * t : lag + m * t + stop - have]
+        s[have:stop] = block
+        have = stop
+    return s[:length]
 
 
 def prbs(
@@ -87,11 +144,11 @@ def prbs(
 ) -> NDArray[np.float64]:
     """Return a pseudo-random binary sequence of values ``+-amplitude``.
 
-    A maximum-length sequence (period ``2**nbits - 1`` bits) from
-    :func:`scipy.signal.max_len_seq`, started from a random non-zero register state, each bit held
-    for ``clock`` samples. Its power is nearly flat from ``1 / (period clock Ts)`` up to about
-    ``0.44 / (clock Ts)`` Hz (the first spectral null is at ``1 / (clock Ts)``); at ``Ts = 0.01 s``,
-    ``clock = 10`` puts the flat part below about 4.4 Hz.
+    A maximum-length sequence (period ``2**nbits - 1`` bits, the taps of
+    :func:`scipy.signal.max_len_seq`), started from a random non-zero register state, each bit held
+    for ``clock`` samples. Its power is nearly flat from ``2 pi / (period clock Ts)`` up to about
+    ``2.8 / (clock Ts)`` rad/s (the first spectral null is at ``2 pi / (clock Ts)``); at ``Ts =
+    0.01 s``, ``clock = 10`` puts the flat part below about 28 rad/s (4.4 Hz).
 
     Parameters
     ----------
@@ -126,7 +183,7 @@ def prbs(
     state = rng.integers(0, 2, size=nb).astype(np.int8)
     if not state.any():
         state[int(rng.integers(0, nb))] = 1  # the all-zero register never leaves zero
-    bits, _ = scipy.signal.max_len_seq(nb, state=state, length=n_bits_needed)
+    bits = _max_len_seq(nb, state, n_bits_needed)
     levels = amplitude * (2.0 * bits.astype(np.float64) - 1.0)
     return np.repeat(levels, clock)[:n]
 
@@ -135,17 +192,19 @@ def multisine(
     n: int,
     Ts: float,
     *,
-    f_low: float,
-    f_high: float,
+    w_low: float | None = None,
+    w_high: float | None = None,
     amplitude: float,
     period: int | None = None,
+    f_low: float | None = None,
+    f_high: float | None = None,
 ) -> NDArray[np.float64]:
-    """Return a Schroeder-phased multisine with a flat spectrum on ``[f_low, f_high]`` Hz.
+    """Return a Schroeder-phased multisine with a flat spectrum on ``[w_low, w_high]`` rad/s.
 
-    The sum of equal-amplitude cosines at every harmonic ``k / (period Ts)`` of the period that
-    lies in the band, with Schroeder's phases ``-pi k (k - 1) / K`` for a low crest factor,
-    scaled so that its peak over the ``n`` samples is ``amplitude``. It is exactly periodic with
-    ``period`` samples, so an estimation window of that length sees no leakage.
+    The sum of equal-amplitude cosines at every harmonic ``k w0``, ``w0 = 2 pi / (period Ts)``,
+    of the period that lies in the band, with Schroeder's phases ``-pi k (k - 1) / K`` for a low
+    crest factor, scaled so that its peak over the ``n`` samples is ``amplitude``. It is exactly
+    periodic with ``period`` samples, so an estimation window of that length sees no leakage.
 
     Parameters
     ----------
@@ -153,12 +212,14 @@ def multisine(
         Number of samples, >= 1.
     Ts : float
         Sample period (s), > 0.
-    f_low, f_high : float
-        Band (Hz), ``0 < f_low < f_high <= 1 / (2 Ts)``.
+    w_low, w_high : float
+        Band (rad/s), ``0 < w_low < w_high <= pi / Ts``.
     amplitude : float
         Peak value (e.g. V), >= 0.
     period : int, optional
         Period in samples; ``n`` by default. The band must contain at least one of its harmonics.
+    f_low, f_high : float, optional
+        Deprecated: the band in Hz (``w = 2 pi f``), with a :class:`DeprecationWarning`.
 
     Returns
     -------
@@ -167,15 +228,18 @@ def multisine(
     """
     n = _check_n(n)
     Ts = _check_positive(Ts, "Ts")
-    lo, hi = _check_band(f_low, f_high, Ts)
+    lo = _check_frequency(_hz_alias(w_low, f_low, "w_low", "f_low"), "w_low", Ts)
+    hi = _check_frequency(_hz_alias(w_high, f_high, "w_high", "f_high"), "w_high", Ts)
+    if not lo < hi:
+        raise ConfigError(f"w_low must be < w_high, got w_low={lo!r}, w_high={hi!r} rad/s")
     amplitude = _check_amplitude(amplitude)
     p = n if period is None else _check_n(period, "period")
-    f0 = 1.0 / (p * Ts)
-    harmonics = np.arange(math.ceil(lo / f0 - 1e-9), math.floor(hi / f0 + 1e-9) + 1)
+    w0 = 2.0 * math.pi / (p * Ts)
+    harmonics = np.arange(math.ceil(lo / w0 - 1e-9), math.floor(hi / w0 + 1e-9) + 1)
     harmonics = harmonics[harmonics >= 1]
     if harmonics.size == 0:
         raise ConfigError(
-            f"no harmonic of 1/(period Ts) = {f0!r} Hz lies in [{f_low!r}, {f_high!r}] Hz: "
+            f"no harmonic of 2 pi/(period Ts) = {w0!r} rad/s lies in [{lo!r}, {hi!r}] rad/s: "
             "widen the band or lengthen the period"
         )
     count = harmonics.size
@@ -198,16 +262,21 @@ def chirp(
     n: int,
     Ts: float,
     *,
-    f_start: float,
-    f_end: float,
+    w_start: float | None = None,
+    w_end: float | None = None,
     amplitude: float,
     method: Literal["linear", "logarithmic"] = "logarithmic",
+    f_start: float | None = None,
+    f_end: float | None = None,
 ) -> NDArray[np.float64]:
-    """Return a swept sine from ``f_start`` to ``f_end`` Hz over the ``n`` samples.
+    """Return a swept sine from ``w_start`` to ``w_end`` rad/s over the ``n`` samples.
 
-    ``amplitude sin(phase(t))`` via :func:`scipy.signal.chirp` (with ``phi = -90`` so that the
-    signal starts at 0 rather than with a step); the logarithmic sweep spends equal time per
-    decade, which suits a band spanning a decade such as 0.3-5 Hz.
+    ``amplitude sin(phase(t))`` with ``phase(0) = 0`` (the signal starts at 0 rather than with a
+    step) and the instantaneous frequency ``d phase / dt`` going from ``w_start`` at the first
+    sample to ``w_end`` at the last (``t1 = (n - 1) Ts``): linear, ``phase = w0 t + (w1 - w0)
+    t**2 / (2 t1)``, or logarithmic, ``phase = w0 t1 (r**(t / t1) - 1) / ln r`` with ``r = w1 /
+    w0``, which spends equal time per decade and suits a band spanning one, such as 2-30 rad/s.
+    The waveform of :func:`scipy.signal.chirp` with ``phi = -90`` (the tests compare).
 
     Parameters
     ----------
@@ -215,12 +284,14 @@ def chirp(
         Number of samples, >= 2.
     Ts : float
         Sample period (s), > 0.
-    f_start, f_end : float
-        Frequencies at the first and the last sample (Hz), each in ``(0, 1 / (2 Ts)]``.
+    w_start, w_end : float
+        Frequencies at the first and the last sample (rad/s), each in ``(0, pi / Ts]``.
     amplitude : float
         Peak value (e.g. V), >= 0.
     method : {"linear", "logarithmic"}, optional
         Sweep law.
+    f_start, f_end : float, optional
+        Deprecated: the frequencies in Hz (``w = 2 pi f``), with a :class:`DeprecationWarning`.
 
     Returns
     -------
@@ -230,18 +301,20 @@ def chirp(
     if n < 2:
         raise ConfigError(f"n must be >= 2 for a chirp, got {n!r}")
     Ts = _check_positive(Ts, "Ts")
-    f0 = _check_positive(f_start, "f_start")
-    f1 = _check_positive(f_end, "f_end")
-    nyq = 0.5 / Ts
-    for name, f in (("f_start", f0), ("f_end", f1)):
-        if f > nyq:
-            raise ConfigError(f"{name} must be <= the Nyquist frequency {nyq!r} Hz, got {f!r}")
+    w0 = _check_frequency(_hz_alias(w_start, f_start, "w_start", "f_start"), "w_start", Ts)
+    w1 = _check_frequency(_hz_alias(w_end, f_end, "w_end", "f_end"), "w_end", Ts)
     if method not in ("linear", "logarithmic"):
         raise ConfigError(f"method must be 'linear' or 'logarithmic', got {method!r}")
     amplitude = _check_amplitude(amplitude)
     t = np.arange(n, dtype=np.float64) * Ts
-    x = scipy.signal.chirp(t, f0=f0, t1=t[-1], f1=f1, method=method, phi=-90.0)
-    return amplitude * np.clip(x, -1.0, 1.0)
+    t1 = float(t[-1])
+    if method == "linear":
+        phase = w0 * t + 0.5 * ((w1 - w0) / t1) * t * t
+    elif w0 == w1:
+        phase = w0 * t
+    else:
+        phase = w0 * (t1 / math.log(w1 / w0)) * (np.power(w1 / w0, t / t1) - 1.0)
+    return amplitude * np.clip(np.sin(phase), -1.0, 1.0)
 
 
 def step_reference(

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 import scipy.signal
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
@@ -32,6 +32,25 @@ def test_magnitude_is_minus_3_db_at_the_edges(low, high, ts):
     centre = math.sqrt(low * high)
     _, hc = scipy.signal.sosfreqz(band.sos, worN=[centre], fs=1.0 / ts)
     assert abs(hc[0]) == pytest.approx(1.0, abs=1e-3)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    order=st.integers(1, 8),
+    ts=st.sampled_from([0.001, 0.005, 0.01, 0.02]),
+    lo_frac=st.floats(0.001, 0.9),
+    hi_frac=st.floats(0.01, 0.999),
+)
+def test_sections_equal_scipy_butter_bit_for_bit(order, ts, lo_frac, hi_frac):
+    # numpy's design (evoctl.ident._butter) against scipy's: the same floats, so that a run's
+    # samples do not depend on which one designed the filter
+    nyq = 0.5 / ts
+    low = lo_frac * nyq
+    high = low + hi_frac * (nyq - low)
+    assume(low < high < nyq)
+    band = BandPass(low_hz=low, high_hz=high, order=order, Ts=ts)
+    expected = scipy.signal.butter(order, [low, high], btype="bandpass", output="sos", fs=1 / ts)
+    assert np.array_equal(band.sos, expected)
 
 
 def test_default_band_is_papers():

@@ -157,3 +157,50 @@ def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
     np.testing.assert_allclose(run.samples["t"], np.arange(n) * 0.01)
     assert len(run.events) >= 12
     assert [e["details"]["k"] for e in run.events] == list(range(99, 100 * len(run.events), 100))
+
+
+def test_log_reads_the_same_through_pyarrow(tmp_path, rng):
+    # the writer and the reader build and read Arrow buffers themselves (to keep pandas out of a
+    # run): pyarrow's own conversions are the oracle
+    import pyarrow as pa
+    import pyarrow.ipc
+
+    rows = _rows(250, rng)
+    with RunWriter(tmp_path / "run", config={}, Ts=0.01, flush_s=0.3) as w:
+        for r in rows:
+            w.append(r)
+    with pyarrow.ipc.open_stream(str(tmp_path / "run" / "samples.arrows")) as reader:
+        table = reader.read_all()
+    assert table.num_rows == 250 and len(table.column("t").chunks) > 1
+    for name in SAMPLE_COLUMNS:
+        expected = rows[:, COLUMN_INDEX[name]]
+        if name == "controller":
+            codes = expected.astype(int)
+            expected = np.array(["fallback" if c == CONTROLLER_FALLBACK else "pid" for c in codes])
+            assert table.column(name).to_pylist() == list(expected)
+        else:
+            as_arrow = pa.array(expected.astype(table.schema.field(name).type.to_pandas_dtype()))
+            assert table.column(name).combine_chunks().equals(as_arrow)
+    with pytest.warns(UserWarning, match="summary.json"):
+        samples = read_run(tmp_path / "run").samples
+    for name in SAMPLE_COLUMNS:
+        if name != "controller":
+            np.testing.assert_array_equal(samples[name], table.column(name).to_numpy())
+
+
+def test_writing_and_reading_a_run_does_not_import_pandas(tmp_path):
+    code = textwrap.dedent(
+        f"""
+        import sys, warnings
+        import numpy as np
+        from evoctl.record.rundir import SAMPLE_COLUMNS, RunWriter, read_run
+        with RunWriter({str(tmp_path / "r")!r}, config={{}}, Ts=0.01) as w:
+            for _ in range(150):
+                w.append(np.zeros(len(SAMPLE_COLUMNS)))
+        warnings.simplefilter("ignore")
+        assert read_run({str(tmp_path / "r")!r}).n_samples == 150
+        print("pandas" in sys.modules)
+        """
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -113,7 +113,9 @@ def _excitation(
         # Even harmonics of 1 / (n ts) on V_p (a multisine of period n / 2), odd ones on V_y:
         # the two inputs are orthogonal over the record.
         half = n // 2
-        even = signals.multisine(half, ts, f_low=band[0], f_high=band[1], amplitude=1.0)
+        even = signals.multisine(
+            half, ts, w_low=2.0 * math.pi * band[0], w_high=2.0 * math.pi * band[1], amplitude=1.0
+        )
         out[:, 0] = np.resize(even, n) * amplitude[0]
         odd = _odd_harmonics(n, ts, band)
         out[:, 1] = odd / np.max(np.abs(odd)) * amplitude[1]

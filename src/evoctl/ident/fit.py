@@ -25,7 +25,6 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-import scipy.signal
 
 from evoctl.errors import ConfigError
 from evoctl.ident.criterion import Window, check_window, prediction_error
@@ -126,6 +125,7 @@ def empirical_frequency_response(
     if nper < 8 or nper > n:
         raise ConfigError(f"segment_s gives {nper} samples per segment; allowed 8 .. {n}")
     fs = 1.0 / ts
+    import scipy.signal  # here, not at the top: a run imports this module but never calls this
 
     def csd(a: FloatArray, b: FloatArray, detrend: str) -> tuple[FloatArray, ComplexArray]:
         f, p = scipy.signal.csd(a, b, fs=fs, nperseg=nper, detrend=detrend)

@@ -45,10 +45,10 @@ import operator
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError
+from evoctl.ident._butter import butter_bandpass_sos
 
 DEFAULT_LOW_HZ = 0.3
 """Lower band edge of the paper (Hz)."""
@@ -120,20 +120,17 @@ class BandPass:
 
     @property
     def sos(self) -> NDArray[np.float64]:
-        """Second-order sections, shape (order, 6), from :func:`scipy.signal.butter` (a copy)."""
+        """Second-order sections, shape (order, 6), those of :func:`scipy.signal.butter` (a copy).
+
+        Designed by :func:`evoctl.ident._butter.butter_bandpass_sos` (numpy, bit for bit the same
+        as scipy's), so that an on-line identification does not import scipy.signal.
+        """
         return self._sos.copy()
 
     @functools.cached_property
     def _sos(self) -> NDArray[np.float64]:
         # Designed once per configuration; read-only because every caller shares it.
-        sos = scipy.signal.butter(
-            self.order,
-            [self.low_hz, self.high_hz],
-            btype="bandpass",
-            output="sos",
-            fs=1.0 / self.Ts,
-        )
-        sos = np.asarray(sos, dtype=np.float64)
+        sos = butter_bandpass_sos(self.order, self.low_hz, self.high_hz, 1.0 / self.Ts)
         sos.setflags(write=False)
         return sos
 
@@ -149,6 +146,8 @@ class BandPass:
         -------
         numpy.ndarray, same shape as ``x``, float64
         """
+        import scipy.signal  # offline use only: a run filters in the identification kernels
+
         xa = np.asarray(x, dtype=np.float64)
         # sosfilt's Cython kernel wants a writable buffer, hence the copy of the cached sections.
         return np.asarray(scipy.signal.sosfilt(self.sos, xa, axis=0), dtype=np.float64)

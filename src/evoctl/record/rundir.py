@@ -83,7 +83,6 @@ _SCHEMA = pa.schema(
         pa.field("overrun", pa.int64()),
     ]
 )
-_CONTROLLER_NAMES = np.array(CONTROLLER_CODES, dtype=object)
 
 
 def _versions() -> dict[str, str]:
@@ -123,13 +122,41 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"cannot write {type(obj).__name__} to JSON")
 
 
+_ARROW_TYPES = {np.dtype(np.float64): pa.float64(), np.dtype(np.int64): pa.int64()}
+
+
+def _numeric(values: NDArray[np.float64] | NDArray[np.int64]) -> pa.Array:
+    """Return a float64 or int64 vector as an Arrow array, from a copy of its buffer.
+
+    Not ``pa.array``: that asks pandas whether the input is one of its types, which imports
+    pandas (half a second) into every run.
+    """
+    data = np.array(values, order="C", copy=True)
+    kind = _ARROW_TYPES[data.dtype]
+    return pa.Array.from_buffers(kind, len(data), [None, pa.py_buffer(data)])
+
+
+_CONTROLLER_BYTES = [name.encode() for name in CONTROLLER_CODES]
+_CONTROLLER_LENGTHS = np.array([len(b) for b in _CONTROLLER_BYTES], dtype=np.int32)
+
+
+def _controller_names(codes: NDArray[np.int64]) -> pa.Array:
+    """Return controller codes as an Arrow string array (buffers built here, as _numeric)."""
+    offsets = np.zeros(len(codes) + 1, dtype=np.int32)
+    np.cumsum(_CONTROLLER_LENGTHS[codes], out=offsets[1:])
+    data = b"".join([_CONTROLLER_BYTES[c] for c in codes.tolist()])
+    return pa.Array.from_buffers(
+        pa.string(), len(codes), [None, pa.py_buffer(offsets), pa.py_buffer(data)]
+    )
+
+
 def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
     """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`."""
-    arrays: list[pa.Array] = [pa.array(b[:, i].copy()) for i in range(len(FLOAT_COLUMNS))]
+    arrays = [_numeric(b[:, i]) for i in range(len(FLOAT_COLUMNS))]
     codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
-    arrays.append(pa.array(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
-    arrays.append(pa.array(_CONTROLLER_NAMES[codes].tolist(), type=pa.string()))
-    arrays.append(pa.array(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
+    arrays.append(_numeric(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
+    arrays.append(_controller_names(codes))
+    arrays.append(_numeric(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
     return pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA)
 
 
@@ -379,8 +406,31 @@ def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
         if name == "controller":
             out[name] = np.array(col.to_pylist(), dtype=object)
         else:
-            out[name] = col.to_numpy()
+            out[name] = _column_numpy(col)
     return out, intact
+
+
+def _column_numpy(col: pa.ChunkedArray) -> NDArray[Any]:
+    """Return a float64 or int64 column as one numpy array, from its buffers.
+
+    Not ``to_numpy``: that imports pandas (half a second) into the run, which reads its log back
+    for the summary. A column with nulls (not written by :class:`RunWriter`) takes pyarrow's way.
+    """
+    dtype = next(d for d, kind in _ARROW_TYPES.items() if kind == col.type)
+    parts = []
+    for chunk in col.chunks:
+        if chunk.null_count:
+            parts.append(chunk.to_numpy(zero_copy_only=False))
+        else:
+            data = chunk.buffers()[1]
+            parts.append(
+                np.frombuffer(
+                    data, dtype=dtype, count=len(chunk), offset=chunk.offset * dtype.itemsize
+                )
+                if data is not None
+                else np.empty(0, dtype)
+            )
+    return np.concatenate(parts) if parts else np.empty(0, dtype)
 
 
 def _check_meta(meta: dict[str, Any], where: str) -> None:
