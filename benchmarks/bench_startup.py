@@ -5,9 +5,13 @@ process (wall clock), which is what the user waits for:
 
 - ``--help``: the CLI's own import cost (the commands import their libraries only when run);
 - ``import evoctl.runtime.run``: what a run pays for its libraries before it starts;
-- ``run (cached)``: the default ``paper`` scenario in fast mode with the compiled kernels cached;
+- ``run (cached)``: the default ``paper`` scenario in fast mode with the compiled kernels cached,
+  split into the run itself (``wall_time_s`` of its JSON summary: the experiment from the
+  construction of the loop to the summary) and the rest of the process (interpreter, imports,
+  numba's set-up and the first loads of cached kernels that happen before the experiment);
 - ``run (first)``: the same with an empty numba cache (``NUMBA_CACHE_DIR`` set to a new folder),
-  i.e. what the first run after ``pip install`` costs. Run once: it is slow by nature.
+  i.e. what the first run after ``pip install`` costs, and how long after the start the
+  "compiling kernels" line appears on stderr. Run once: it is slow by nature.
 
 Usage::
 
@@ -30,11 +34,37 @@ from pathlib import Path
 
 from _harness import format_seconds, print_table, summarize
 
+RUN = ["run", "--scenario", "paper", "--fast", "--seed", "0", "--json"]
+
 
 def _time(argv: list[str], env: dict[str, str] | None = None) -> float:
     t0 = time.perf_counter()
     subprocess.run(argv, check=True, capture_output=True, env=env)
     return time.perf_counter() - t0
+
+
+def _time_run(argv: list[str]) -> tuple[float, float]:
+    """Process wall time and the run's own ``wall_time_s`` (s)."""
+    t0 = time.perf_counter()
+    out = subprocess.run(argv, check=True, capture_output=True, text=True).stdout
+    return time.perf_counter() - t0, float(json.loads(out)["wall_time_s"])
+
+
+def _first_run(argv: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """Process wall time of a run with an empty cache, and when its first stderr line came (s)."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    t_line = time.perf_counter() - t0
+    if "compiling kernels" not in line:
+        raise SystemExit(f"the first run's first stderr line is not the compiling notice: {line!r}")
+    proc.communicate()
+    if proc.returncode != 0:
+        raise SystemExit(f"the first run failed with exit code {proc.returncode}")
+    return time.perf_counter() - t0, t_line
 
 
 def main() -> None:
@@ -45,30 +75,37 @@ def main() -> None:
     args = parser.parse_args()
     py = sys.executable
     rows = []
-    results = {}
+    results: dict[str, dict[str, float | int]] = {}
+
+    def add(name: str, values: list[float]) -> None:
+        t = summarize(values)
+        results[name] = t.as_dict()
+        rows.append([name, format_seconds(t.median), t.spread(), str(t.n)])
+
     with tempfile.TemporaryDirectory() as tmp:
         # warm the cache (and the OS file cache) once, untimed
         subprocess.run(
-            [py, "-m", "evoctl", "run", "--json", "--out", f"{tmp}/warm"],
-            check=True,
-            capture_output=True,
+            [py, "-m", "evoctl", *RUN, "--out", f"{tmp}/warm"], check=True, capture_output=True
         )
-        cases = {
-            "evoctl --help": lambda k: _time([py, "-m", "evoctl", "--help"]),
-            "import evoctl.runtime.run": lambda k: _time([py, "-c", "import evoctl.runtime.run"]),
-            "evoctl run (cached)": lambda k: _time(
-                [py, "-m", "evoctl", "run", "--json", "--out", f"{tmp}/cached-{k}"]
-            ),
-        }
-        for name, case in cases.items():
-            t = summarize([case(k) for k in range(args.repeat)])
-            results[name] = t.as_dict()
-            rows.append([name, format_seconds(t.median), t.spread(), str(t.n)])
+        add("evoctl --help", [_time([py, "-m", "evoctl", "--help"]) for _ in range(args.repeat)])
+        add(
+            "import evoctl.runtime.run",
+            [_time([py, "-c", "import evoctl.runtime.run"]) for _ in range(args.repeat)],
+        )
+        runs = [
+            _time_run([py, "-m", "evoctl", *RUN, "--out", f"{tmp}/cached-{k}"])
+            for k in range(args.repeat)
+        ]
+        add("evoctl run (cached), process", [p for p, _ in runs])
+        add("  of which the run (wall_time_s)", [w for _, w in runs])
+        add("  of which outside the run", [p - w for p, w in runs])
         if not args.no_first:
             env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "empty-cache"))
-            t_first = _time([py, "-m", "evoctl", "run", "--json", "--out", f"{tmp}/first"], env=env)
-            results["evoctl run (first)"] = {"median_s": t_first, "n": 1}
-            rows.append(["evoctl run (first)", format_seconds(t_first), "-", "1"])
+            t_first, t_line = _first_run(
+                [py, "-m", "evoctl", *RUN, "--out", f"{tmp}/first"], env=env
+            )
+            add("evoctl run (first), process", [t_first])
+            add("  'compiling kernels' line after", [t_line])
     load = os.getloadavg()
     if args.json:
         print(json.dumps({"cases": results, "loadavg": load}, indent=2))

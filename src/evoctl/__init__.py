@@ -13,13 +13,7 @@ that ``import evoctl`` (and the command line's start) stays quick.
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
-
-try:
-    __version__ = version("evoctl")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
 
 _PUBLIC = {
     "ConfigError": "evoctl.errors",
@@ -47,8 +41,23 @@ _PUBLIC = {
 __all__ = sorted([*_PUBLIC, "__version__"])
 
 
+def _version() -> str:
+    # importlib.metadata scans the path for the distribution: tens of milliseconds, paid only
+    # by those who ask (the run's meta.json, --version), not by every start of the CLI.
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("evoctl")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0+unknown"
+
+
 def __getattr__(name: str) -> Any:
     """Import a public name from its module on first use (PEP 562)."""
+    if name == "__version__":
+        value = _version()
+        globals()[name] = value
+        return value
     module = _PUBLIC.get(name)
     if module is None:
         raise AttributeError(f"module 'evoctl' has no attribute {name!r}")
@@ -58,4 +67,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_PUBLIC))
+    return sorted(set(globals()) | set(_PUBLIC) | {"__version__"})

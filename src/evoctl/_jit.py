@@ -13,6 +13,10 @@ the old thing. So the cache lives in a folder of its own per state of evoctl's s
 module of the package: any change starts a fresh cache, and the folders of older states are
 removed but for the last few. A ``NUMBA_CACHE_DIR`` set by the user is left alone (the user
 then owns the cache and its invalidation).
+
+numba itself (about half a second to import) is imported by the first :func:`njit`, not by this
+module: the command line asks :func:`kernels_cached` before anything else, to say at once that a
+first run compiles.
 """
 
 import hashlib
@@ -20,10 +24,9 @@ import os
 import shutil
 import time
 from collections.abc import Callable
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, TypeVar, cast
-
-import numba
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -33,12 +36,21 @@ _KEEP = 3
 
 
 def source_digest(root: Path = _PACKAGE) -> str:
-    """Hash of every Python module below ``root`` (names and contents), 16 hex digits."""
-    h = hashlib.sha256(numba.__version__.encode())
+    """Hash of numba's version and every Python module below ``root``, 16 hex digits."""
+    h = hashlib.sha256(_numba_version().encode())
     for path in sorted(root.rglob("*.py")):
         h.update(str(path.relative_to(root)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()[:16]
+
+
+def _numba_version() -> str:
+    try:  # from the installed metadata: no import of numba
+        return version("numba")
+    except PackageNotFoundError:  # a numba without metadata (a source tree on the path)
+        import numba
+
+        return str(numba.__version__)
 
 
 def cache_dir() -> Path:
@@ -50,7 +62,7 @@ def cache_dir() -> Path:
     return base / "evoctl" / "numba" / source_digest()
 
 
-def _use_cache_dir() -> None:
+def _use_cache_dir(numba: Any) -> None:
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     where = cache_dir()
@@ -58,7 +70,7 @@ def _use_cache_dir() -> None:
         where.mkdir(parents=True, exist_ok=True)
     except OSError:
         return  # not writable: numba's own choice (beside the sources, or no cache)
-    numba.config.CACHE_DIR = str(where)  # type: ignore[attr-defined]
+    numba.config.CACHE_DIR = str(where)
     old = sorted(
         (p for p in where.parent.iterdir() if p.is_dir() and p != where),
         key=lambda p: p.stat().st_mtime,
@@ -70,12 +82,17 @@ def _use_cache_dir() -> None:
             shutil.rmtree(stale, ignore_errors=True)
 
 
-_use_cache_dir()
-_compile = numba.njit(cache=True, fastmath=False, nogil=True)
+_compile: Callable[[Any], Any] | None = None
 
 
 def njit(fn: _F) -> _F:
     """Compile ``fn`` with evoctl's numba options, keeping its signature for the type checker."""
+    global _compile
+    if _compile is None:
+        import numba
+
+        _use_cache_dir(numba)
+        _compile = numba.njit(cache=True, fastmath=False, nogil=True)
     return cast(_F, _compile(fn))
 
 

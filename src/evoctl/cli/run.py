@@ -140,11 +140,6 @@ def run_command(
     reachable at start; nothing is written then), 4 overrun limit, 5 recorder failure
     (disk full, file-size limit), 130 SIGINT, 143 SIGTERM.
     """
-    import shutil
-    from pathlib import Path
-
-    from rich.live import Live
-
     from evoctl._jit import kernels_cached
 
     if not kernels_cached():  # said before the imports and the compilation it announces
@@ -153,6 +148,11 @@ def run_command(
             highlight=False,
             markup=False,
         )
+
+    import shutil
+    from pathlib import Path
+
+    from rich.live import Live
 
     from evoctl.cli._validate import check_number, check_output_dir, check_seed
     from evoctl.errors import PlantIOError
