@@ -15,7 +15,13 @@ from evoctl.errors import ConfigError
 from evoctl.ident import closed_loop_data
 from evoctl.models.linear import from_params
 from evoctl.plants.heli2dof import HeliParams, get_params
-from evoctl.runtime.learner import InstanceResult, Learner, LearnerConfig, LearnerProcess
+from evoctl.runtime.learner import (
+    InstanceRequest,
+    InstanceResult,
+    Learner,
+    LearnerConfig,
+    LearnerProcess,
+)
 from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
 from evoctl.runtime.window import SharedWindow
 
@@ -62,6 +68,27 @@ def test_instance_reports_eq10_times(data: np.ndarray) -> None:
     assert no_tune.tune is None and no_tune.T_C == 0.0 and no_tune.tune_history is None
     with pytest.raises(ConfigError, match="shape"):
         learner.instance(data[:100, :5], model=MODEL0, live_gains=None, tune=False)
+
+
+def test_the_loops_beat_once_per_generation_and_the_state_stays_small(data: np.ndarray) -> None:
+    beat = np.zeros(1, dtype=np.int64)
+    cfg = LearnerConfig()
+    learner = Learner(cfg, rng=np.random.default_rng(4), heartbeat=beat)
+    assert learner.heartbeat is beat
+    req = InstanceRequest(MODEL0, FALLBACK_GAINS, True)
+    res = learner.answer(req, data[:1000])
+    # Begin and end of the request, the initial and 5 bred generations of identification,
+    # the initial and 20 bred generations of tuning.
+    assert beat[0] == 2 + (1 + 5) + (1 + 20)
+    assert res.ident_history is res.ident.history and res.ident_history.best.shape == (6,)
+    size = len(pickle.dumps(learner.get_state()))
+    for k in range(1, 30):
+        res = learner.answer(InstanceRequest(MODEL0, None, False), data[k : k + 1000])
+        assert res.ident_history is not None and res.ident_history.best.shape == (5,)
+    assert beat[0] == 29 + 29 * (2 + 5)
+    # The engine keeps one instance's history: the state does not grow with the instances.
+    assert abs(len(pickle.dumps(learner.get_state())) - size) < 32  # a few counters grow
+    assert learner.get_state()["ident"]["ga"]["history_best"].shape == (6,)
 
 
 def _same(a: InstanceResult, b: InstanceResult) -> None:
@@ -170,11 +197,12 @@ def test_learner_process_restarts_a_hung_worker(data: np.ndarray) -> None:
             pid = proc.pid
             assert pid is not None
             os.kill(pid, signal.SIGSTOP)
-            assert proc.check(10.0) is None  # first look at the (frozen) heartbeat
-            assert proc.check(11.5) is None  # frozen for 1.5 s < 2 s
-            assert proc.check(12.5) == "hung"
-            proc.request(model=MODEL0, live_gains=None, tune=False)
-            assert _wait(proc).tune is None
+            assert proc.check(10.0) is None and proc.check(20.0) is None  # idle: not watched
+            proc.request(model=MODEL0, live_gains=None, tune=False)  # it cannot answer
+            assert proc.check(30.0) is None  # first look at the (frozen) heartbeat
+            assert proc.check(31.5) is None  # frozen for 1.5 s < 2 s
+            assert proc.check(32.5) == "hung"
+            assert _wait(proc).tune is None  # the restarted worker answers it
         finally:
             proc.stop()
     finally:
@@ -218,19 +246,18 @@ def test_a_busy_learner_is_not_hung_but_a_stopped_one_is(data: np.ndarray) -> No
         try:
             proc.submit(InstanceRequest(MODEL0, FALLBACK_GAINS, True), data[:1000], 0.0)
             now = 0.0
-            beats = proc._heartbeat.value
+            beats = proc._heartbeat[0]
             for _ in range(5):  # each look 10 s later on the injected clock: beats moved
                 deadline = time.monotonic() + 30.0  # bounded wait for the next real beat
-                while proc._heartbeat.value == beats and time.monotonic() < deadline:
+                while proc._heartbeat[0] == beats and time.monotonic() < deadline:
                     time.sleep(0.01)
-                beats = proc._heartbeat.value
+                beats = proc._heartbeat[0]
                 now += 10.0
                 assert proc.watch(now) is None
             assert proc.busy and proc.restarts == 0
             pid = proc.pid
             assert pid is not None
             os.kill(pid, signal.SIGSTOP)  # a stopped worker beats no more
-            time.sleep(0.2)  # let a beat already under way land
             incident = proc.watch(now + 10.0) or proc.watch(now + 20.0)
             assert incident is not None and incident.kind == "learner_restarted"
             assert incident.details["cause"] == "hung"

@@ -16,13 +16,13 @@ optimum, which at the paper's 20 generations the random population alone rarely 
 Representation: a gene is a gain, but the genes range :data:`BOUND_MARGIN` beyond the bounds
 and a gene beyond a bound means the bound itself, because the ITAE optimum lies on bounds.
 
-Speed: one instance is one compiled call that runs the engine's own breeding and bookkeeping
-kernels (:mod:`evoctl.ga._kernels`) in the order of :class:`evoctl.ga.GeneticAlgorithm`'s
-ask/tell cycle, with the same random draws, so that it gives the engine's result (the tests
-check it bit for bit). The fitness is static within an instance: the elite is not rated again,
-and offspring whose gains equal a parent's (a pair that did not cross over and did not mutate)
-take the parent's fitness instead of being simulated (``memo``). The ITAE kernel simulates each
-generation at once, vectorised across candidates.
+Speed: one instance is one compiled call, the GA's own generation loop
+(:class:`evoctl.ga.compiled.CompiledGA`) specialised to this fitness at import: it gives the
+result of :class:`evoctl.ga.GeneticAlgorithm`'s ask/tell cycle with the same generator (the
+tests check it bit for bit). The fitness is static within an instance: the elite is not rated
+again, and offspring whose gains equal a parent's (a pair that did not cross over and did not
+mutate) take the parent's fitness instead of being simulated (``memo``). The ITAE kernel
+simulates each generation at once, vectorised across candidates.
 
 References
 ----------
@@ -63,12 +63,8 @@ from evoctl.control.validate import (
 )
 from evoctl.errors import ConfigError
 from evoctl.ga import History
-from evoctl.ga._kernels import (
-    generation_step_kernel,
-    n_generation_uniforms,
-    store_fitness_kernel,
-)
-from evoctl.ga.operators import _check_alpha, _check_rate, as_bounds, initial_population
+from evoctl.ga.compiled import CompiledGA, static_loop
+from evoctl.ga.operators import as_bounds
 from evoctl.models.linear import LinearModel, check_model, from_params
 from evoctl.plants.heli2dof import HeliParams
 
@@ -223,8 +219,10 @@ class TuneResult:
 
 
 @njit
-def _to_gains(genes: np.ndarray, gain_bounds: np.ndarray, out: np.ndarray) -> None:
-    # Genes beyond a bound mean the bound itself (see the module docstring).
+def _decode_gains(genes: np.ndarray, args: tuple[np.ndarray, ...], out: np.ndarray) -> None:
+    # Genes beyond a bound mean the bound itself (see the module docstring); args[0] holds the
+    # gain bounds (6, 2).
+    gain_bounds = args[0]
     n, g = genes.shape
     for i in range(n):
         for c in range(g):
@@ -235,120 +233,18 @@ def _to_gains(genes: np.ndarray, gain_bounds: np.ndarray, out: np.ndarray) -> No
 
 
 @njit
-def _rate_offspring(
-    gains: np.ndarray,
-    parent_gains: np.ndarray,
-    parent_fitness: np.ndarray,
-    memo: bool,
-    buf: np.ndarray,
-    buf_out: np.ndarray,
-    plant: np.ndarray,
-    scen: np.ndarray,
-    noise: np.ndarray,
-    out: np.ndarray,
-) -> int:
-    # With memo, gain sets equal to a parent's take its fitness (the fitness is static within an
-    # instance); the others are simulated in one batch. Returns how many were simulated.
-    n, g = gains.shape
-    todo = np.empty(n, dtype=np.int64)
-    m = 0
-    for i in range(n):
-        found = -1
-        if memo:
-            for j in range(parent_gains.shape[0]):
-                same = True
-                for c in range(g):
-                    if gains[i, c] != parent_gains[j, c]:
-                        same = False
-                        break
-                if same:
-                    found = j
-                    break
-        if found >= 0:
-            out[i] = parent_fitness[found]
-        else:
-            for c in range(g):
-                buf[m, c] = gains[i, c]
-            todo[m] = i
-            m += 1
-    if m > 0:
-        _k.itae_batch_kernel(buf[:m], plant, scen, noise, buf_out[:m])
-        for r in range(m):
-            out[todo[r]] = buf_out[r]
-    return m
+def _rate_itae(gains: np.ndarray, args: tuple[np.ndarray, ...], out: np.ndarray) -> None:
+    # Eq. 9 of each gain set in the reference scenario: args = (gain bounds, plant, scenario,
+    # noise), as _fitness_args builds them.
+    _k.itae_batch_kernel(gains, args[1], args[2], args[3], out)
 
 
-@njit
-def _evolve_kernel(
-    population: np.ndarray,
-    gene_bounds: np.ndarray,
-    gain_bounds: np.ndarray,
-    n_elite: int,
-    crossover_rate: float,
-    mutation_rate: float,
-    alpha: float,
-    uniforms: np.ndarray,
-    memo: bool,
-    plant: np.ndarray,
-    scen: np.ndarray,
-    noise: np.ndarray,
-    fitness: np.ndarray,
-    initial_fitness: np.ndarray,
-    hist_best: np.ndarray,
-    hist_mean: np.ndarray,
-) -> tuple[int, int]:
-    # One instance of the engine's cycle X = ask(); tell(f(X)) with a static fitness, compiled:
-    # the same kernels in the same order as GeneticAlgorithm.ask/tell, so that a run here equals
-    # a run of the engine with the same generator (the tests check it). `population` (P, G)
-    # holds the initial genes on entry and the final ones on exit, `fitness` (P,) their
-    # fitness; `uniforms` (generations, n) are the engine's per-generation draws.
-    # Returns (index of the best, gain sets simulated).
-    n, g = population.shape
-    cur_pop = population.copy()
-    nxt_pop = np.empty_like(cur_pop)
-    cur_gain = np.empty_like(cur_pop)
-    nxt_gain = np.empty_like(cur_pop)
-    cur_fit = np.empty(n)
-    nxt_fit = np.empty(n)
-    elite = np.empty(n_elite, dtype=np.int64)
-    buf = np.empty((n, g))
-    buf_out = np.empty(n)
-    vals = np.empty(n)
-    _to_gains(cur_pop, gain_bounds, cur_gain)
-    _k.itae_batch_kernel(cur_gain, plant, scen, noise, vals)
-    nfev = n
-    initial_fitness[:] = vals
-    best, fun, mean = store_fitness_kernel(cur_fit, 0, vals)
-    hist_best[0] = fun
-    hist_mean[0] = mean
-    m = n - n_elite
-    for gen in range(uniforms.shape[0]):
-        generation_step_kernel(
-            cur_pop, cur_fit, gene_bounds, crossover_rate, mutation_rate, alpha, uniforms[gen],
-            nxt_pop, nxt_fit, elite,
-        )  # fmt: skip
-        _to_gains(nxt_pop, gain_bounds, nxt_gain)
-        nfev += _rate_offspring(
-            nxt_gain[n_elite:],
-            cur_gain,
-            cur_fit,
-            memo,
-            buf,
-            buf_out,
-            plant,
-            scen,
-            noise,
-            vals[:m],
-        )
-        best, fun, mean = store_fitness_kernel(nxt_fit, n_elite, vals[:m])
-        hist_best[gen + 1] = fun
-        hist_mean[gen + 1] = mean
-        cur_pop, nxt_pop = nxt_pop, cur_pop
-        cur_gain, nxt_gain = nxt_gain, cur_gain
-        cur_fit, nxt_fit = nxt_fit, cur_fit
-    population[:, :] = cur_pop
-    fitness[:] = cur_fit
-    return best, nfev
+_TUNING_LOOP = static_loop(_decode_gains, _rate_itae)
+"""The GA's compiled generation loop specialised to the ITAE fitness (made once, at import)."""
+
+
+def _fitness_args(gain_bounds: FloatArray, args: _KernelArgs) -> tuple[FloatArray, ...]:
+    return (gain_bounds, args.plant, args.scen, args.noise)
 
 
 _NOMINAL_MODEL = from_params(HeliParams())
@@ -525,34 +421,22 @@ class TuningLoop:
         self._generations = int(generations)
         self._scenario = scenario
         self._validation = validation
-        self._pc = _check_rate(crossover_rate, "crossover_rate")
-        self._pm = _check_rate(mutation_rate, "mutation_rate")
-        if (
-            isinstance(n_elite, bool)
-            or not isinstance(n_elite, int | np.integer)
-            or not 1 <= n_elite < self._size
-        ):
-            raise ConfigError(
-                f"n_elite must be an integer in [1, population_size), got {n_elite!r}"
-            )
-        self._n_elite = int(n_elite)
-        self._alpha = _check_alpha(blend_alpha)
-        self._memo = bool(memo)
+        self._ga = CompiledGA(
+            _TUNING_LOOP,
+            width=len(GENE_NAMES),
+            population_size=self._size,
+            crossover_rate=crossover_rate,
+            mutation_rate=mutation_rate,
+            n_elite=n_elite,
+            blend_alpha=blend_alpha,
+            memo=memo,
+        )
         self._clock = clock
         self._population: FloatArray | None = None
-        self._warm_up()
-
-    def _warm_up(self) -> None:
-        # Load (or compile) the kernels of run() for their argument types before any T_C is
-        # timed: the first call of a cached numba kernel in a process reads it from disk.
-        args = _kernel_args(_WARM_MODEL, self._scenario)
-        pop = self._gene_bounds[:, 0][None, :].repeat(2, axis=0)
-        n_u = n_generation_uniforms(2, len(GENE_NAMES), 1)
-        out = np.empty(2)
-        _evolve_kernel(
-            pop, self._gene_bounds, self._bounds, 1, self._pc, self._pm, self._alpha,
-            np.empty((0, n_u)), self._memo, *args, out, np.empty(2), np.empty(1), np.empty(1),
-        )  # fmt: skip
+        # Load (or compile) the loop for its argument types before any T_C is timed: the first
+        # call of a cached numba kernel in a process reads it from disk.
+        warm = _kernel_args(_WARM_MODEL, self._scenario)
+        self._ga.warm_up(self._gene_bounds, _fitness_args(self._bounds, warm))
 
     @property
     def population(self) -> FloatArray | None:
@@ -570,6 +454,7 @@ class TuningLoop:
         *,
         live: DecoupledGains | None = None,
         trim: tuple[float, float] | None = None,
+        heartbeat: npt.NDArray[np.int64] | None = None,
     ) -> TuneResult:
         """Run one tuning instance on ``model`` and validate its best gain set.
 
@@ -583,6 +468,10 @@ class TuningLoop:
         trim : tuple of float, optional
             Trim voltages ``(Vp, Vy)`` (V) around which the model holds, e.g. the mean voltages
             of the data window; the scenario's trim by default.
+        heartbeat : ndarray of int64, optional
+            Element 0 is incremented after every evaluated generation
+            (:func:`evoctl.ga.heartbeat.check_heartbeat`), e.g. a counter in shared memory that
+            a watching process reads.
 
         Returns
         -------
@@ -625,20 +514,17 @@ class TuningLoop:
         initial = np.array(rows) if rows else None
 
         t0 = self._clock()
-        pop = initial_population(gene_bounds, self._size, self._rng, initial=initial)
-        n_u = n_generation_uniforms(self._size, len(GENE_NAMES), self._n_elite)
-        uniforms = self._rng.random((self._generations, n_u))
-        fit = np.empty(self._size)
-        init_fit = np.empty(self._size)
-        hist_best = np.empty(self._generations + 1)
-        hist_mean = np.empty(self._generations + 1)
-        best, nfev = _evolve_kernel(
-            pop, gene_bounds, bounds, self._n_elite,
-            self._pc, self._pm, self._alpha, uniforms, self._memo, *args, fit, init_fit,
-            hist_best, hist_mean,
-        )  # fmt: skip
+        evolved = self._ga.run(
+            gene_bounds,
+            _fitness_args(bounds, args),
+            generations=self._generations,
+            rng=self._rng,
+            initial=initial,
+            heartbeat=heartbeat,
+        )
         t_c = self._clock() - t0
 
+        pop, fit, best = evolved.population, evolved.fitness, evolved.best
         self._population = pop / scale
         best_x = np.clip(pop[best], bounds[:, 0], bounds[:, 1])
         best_fun = float(fit[best])
@@ -668,12 +554,12 @@ class TuningLoop:
             T_C=float(t_c),
             validation=validation,
             run=simulate_closed_loop(gains, model, scenario),
-            history=History(hist_best, hist_mean),
-            nfev=int(nfev),
-            nit=self._generations,
+            history=evolved.history,
+            nfev=evolved.nfev,
+            nit=evolved.nit,
             population=pop,
             population_fitness=fit,
-            initial_fitness=init_fit,
+            initial_fitness=evolved.initial_fitness,
             n_injected=len(injected),
             live_itae=live_itae,
             fallback_itae=fallback_itae,

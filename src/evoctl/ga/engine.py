@@ -26,16 +26,19 @@ References
 
 from __future__ import annotations
 
+import collections
 import copy
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError, EvoctlError
 from evoctl.ga import _kernels
+from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.operators import (
     Sampling,
     _check_alpha,
@@ -95,6 +98,10 @@ class GeneticAlgorithm:
         every individual, the elite included, is evaluated again each generation, and
         :meth:`ask` always returns the whole population. With False the elite's fitness is kept
         and :meth:`ask` returns only the P - n_elite offspring after the first generation.
+    history_limit : int, optional
+        Keep the best and mean fitness of the last ``history_limit`` generations only (>= 1),
+        e.g. one on-line instance's, so that an engine stepped for hours (and its
+        :meth:`get_state`) stays small; None (default) keeps every generation's.
 
     Notes
     -----
@@ -128,6 +135,7 @@ class GeneticAlgorithm:
         initial: ArrayLike | None = None,
         sampling: Sampling = "uniform",
         dynamic_fitness: bool = False,
+        history_limit: int | None = None,
     ) -> None:
         b = as_bounds(bounds)
         rng = _check_rng(rng)
@@ -147,6 +155,7 @@ class GeneticAlgorithm:
             n_elite,
             _check_alpha(blend_alpha),
             bool(dynamic_fitness),
+            _check_limit(history_limit),
         )
 
     def _setup(
@@ -159,6 +168,7 @@ class GeneticAlgorithm:
         n_elite: int,
         blend_alpha: float,
         dynamic_fitness: bool,
+        history_limit: int | None,
     ) -> None:
         size, n_genes = population.shape
         self._bounds = np.ascontiguousarray(bounds, dtype=np.float64)
@@ -189,8 +199,9 @@ class GeneticAlgorithm:
         self._nit = 0
         self._nfev = 0
         self._best_index = 0
-        self._hist_best: list[float] = []
-        self._hist_mean: list[float] = []
+        self._history_limit = history_limit
+        self._hist_best: collections.deque[float] = collections.deque(maxlen=history_limit)
+        self._hist_mean: collections.deque[float] = collections.deque(maxlen=history_limit)
         self._pending = np.empty((0, n_genes))
 
     # -- stepping -----------------------------------------------------------------------------
@@ -282,6 +293,7 @@ class GeneticAlgorithm:
         *,
         callback: Callback | None = None,
         clock: Callable[[], float] = time.perf_counter,
+        heartbeat: npt.NDArray[np.int64] | None = None,
     ) -> EvolveResult:
         """Evolve until ``termination`` is met or ``callback`` asks to stop.
 
@@ -302,11 +314,16 @@ class GeneticAlgorithm:
             callback that returns True (or raises StopIteration) stops the run.
         clock : callable() -> float
             Clock (s) for ``elapsed``.
+        heartbeat : ndarray of int64, optional
+            Element 0 is incremented after every evaluated generation
+            (:func:`evoctl.ga.heartbeat.check_heartbeat`), e.g. a counter in shared memory that
+            a watching process reads.
 
         Returns
         -------
         EvolveResult
         """
+        beat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
         if not isinstance(termination, Termination):
             raise ConfigError(
                 "termination must be a Termination, e.g. MaxGenerations(20), "
@@ -315,9 +332,18 @@ class GeneticAlgorithm:
         t0 = clock()
         tracker = termination.start()
         nit0, nfev0 = self._nit, self._nfev
-        h0 = max(len(self._hist_best) - 1, 0)
-        if self._awaiting or not self._evaluated:
+        # This run's history, from the generation it starts from (the engine may keep less).
+        best_h = list(self._hist_best)[-1:]
+        mean_h = list(self._hist_mean)[-1:]
+
+        def step() -> None:
             self.tell(fitness(self.ask()))
+            best_h.append(self._hist_best[-1])
+            mean_h.append(self._hist_mean[-1])
+            beat[0] += 1
+
+        if self._awaiting or not self._evaluated:
+            step()
         fits = self._fits
         while True:
             cur_fit = fits[self._cur]
@@ -342,14 +368,11 @@ class GeneticAlgorithm:
                     stop, message = True, "stopped by the callback"
             if stop:
                 break
-            self.tell(fitness(self.ask()))
+            step()
         return EvolveResult(
             x=info.best_x,
             fun=info.best_fun,
-            history=History(
-                np.array(self._hist_best[h0:], dtype=np.float64),
-                np.array(self._hist_mean[h0:], dtype=np.float64),
-            ),
+            history=History(np.array(best_h, dtype=np.float64), np.array(mean_h, dtype=np.float64)),
             nfev=self._nfev - nfev0,
             nit=self._nit - nit0,
             elapsed=clock() - t0,
@@ -386,7 +409,10 @@ class GeneticAlgorithm:
 
     @property
     def history(self) -> History:
-        """Best and mean fitness of every evaluated generation since construction."""
+        """Best and mean fitness of every evaluated generation since construction.
+
+        Of the last ``history_limit`` generations only, when the engine was given one.
+        """
         return History(
             np.array(self._hist_best, dtype=np.float64),
             np.array(self._hist_mean, dtype=np.float64),
@@ -449,6 +475,7 @@ class GeneticAlgorithm:
             "best_index": self._best_index,
             "history_best": np.array(self._hist_best, dtype=np.float64),
             "history_mean": np.array(self._hist_mean, dtype=np.float64),
+            "history_limit": self._history_limit,
             "pending": self._pending.copy(),
             "rng": copy.deepcopy(self._rng.bit_generator.state),
         }
@@ -473,6 +500,7 @@ class GeneticAlgorithm:
                 int(state["n_elite"]),
                 float(state["blend_alpha"]),
                 bool(state["dynamic_fitness"]),
+                _check_limit(state.get("history_limit")),
             )
             self._fits[0][:] = np.asarray(state["fitness"], dtype=np.float64)
             self._start = int(state["start"])
@@ -483,8 +511,8 @@ class GeneticAlgorithm:
             self._nit = int(state["nit"])
             self._nfev = int(state["nfev"])
             self._best_index = int(state["best_index"])
-            self._hist_best = [float(v) for v in state["history_best"]]
-            self._hist_mean = [float(v) for v in state["history_mean"]]
+            self._hist_best.extend(float(v) for v in state["history_best"])
+            self._hist_mean.extend(float(v) for v in state["history_mean"])
             self._pending = np.array(state["pending"], dtype=np.float64).reshape(
                 -1, population.shape[1]
             )
@@ -498,6 +526,10 @@ class GeneticAlgorithm:
             f"n_elite={self._n_elite}, crossover_rate={self._pc}, mutation_rate={self._pm}, "
             f"dynamic_fitness={self._dynamic}, nit={self._nit})"
         )
+
+
+def _check_limit(value: Any) -> int | None:
+    return None if value is None else _check_int(value, "history_limit", 1)
 
 
 def _check_int(value: Any, name: str, minimum: int) -> int:

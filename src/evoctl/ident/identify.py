@@ -46,6 +46,7 @@ import numpy.typing as npt
 
 from evoctl.errors import ConfigError, DataFileError
 from evoctl.ga.engine import GeneticAlgorithm
+from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
 from evoctl.ident import _kernels, robust
 from evoctl.ident.criterion import (
@@ -146,6 +147,9 @@ class IdentStep(NamedTuple):
     excluded: tuple[tuple[float, float], ...] = ()
     """Time spans (s, from the ``t0`` given to :meth:`IdentificationLoop.step`) left out of the
     criterion as transients the running model does not explain."""
+    history: History | None = None
+    """Best and mean criterion per generation of this instance (the generation it starts from
+    first)."""
 
 
 class _Coding(NamedTuple):
@@ -685,6 +689,8 @@ class IdentificationLoop:
             crossover_rate=crossover_rate,
             mutation_rate=mutation_rate,
             dynamic_fitness=True,
+            # One instance's generations: the state stays the same size window after window.
+            history_limit=self._generations + 1,
         )
         self._basis: NuisanceBasis | None = None
         self._bounds_arg = None if bounds is None else dict(bounds)
@@ -707,6 +713,7 @@ class IdentificationLoop:
         current: LinearModel | None = None,
         *,
         t0: float = 0.0,
+        heartbeat: npt.NDArray[np.int64] | None = None,
     ) -> IdentStep:
         """Run one optimisation instance on a window of data.
 
@@ -722,12 +729,16 @@ class IdentificationLoop:
             (:mod:`evoctl.ident.robust`), for the population and the rating alike.
         t0 : float
             Time (s) of the window's first sample, for the spans in the warnings.
+        heartbeat : ndarray of int64, optional
+            Element 0 is incremented after every evaluated generation
+            (:func:`evoctl.ga.heartbeat.check_heartbeat`).
 
         Returns
         -------
         IdentStep
         """
         clock = time.perf_counter()
+        beat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
         window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
         self._basis = window.basis
         errors, excitation_notes = robust.excitation_problems(window)
@@ -752,9 +763,15 @@ class IdentificationLoop:
         if newcomers:
             ga.inject(np.concatenate(newcomers) if len(newcomers) > 1 else newcomers[0])
         # A fresh engine first rates its initial population; later instances breed at once.
-        for _ in range(self._generations + (0 if ga.nfev else 1)):
+        # The engine's ask/tell cycle (its run() adds microseconds per generation to the 30 of
+        # a paper-sized instance).
+        n_gen = self._generations + (0 if ga.nfev else 1)
+        for _ in range(n_gen):
             x = ga.ask()
             ga.tell(fitness(np.asarray(x)))
+            beat[0] += 1
+        h = ga.history  # the engine keeps the last generations + 1: this instance's
+        history = History(h.best[h.best.size - n_gen :], h.mean[h.mean.size - n_gen :])
         best = ga.best
         model = _model_of(self._coding, best.x)
         e = robust.residual(fit_window, model)
@@ -779,6 +796,7 @@ class IdentificationLoop:
             nfev=ga.nfev - nfev0 + (0 if current is None else 1),
             warnings=tuple(warnings),
             excluded=_spans(segments, float(t0), self._ts),
+            history=history,
         )
 
     def get_state(self) -> dict[str, Any]:

@@ -17,11 +17,12 @@ for a seed, and its state (both populations, both random streams) survives :meth
   the host's load (the measured T_M and T_C are still reported).
 - :class:`LearnerProcess` (real time): a :class:`Learner` in a separate process: the worker
   reads the loop's :class:`~evoctl.runtime.window.SharedWindow` by name, answers requests over a
-  pipe, and beats a shared heartbeat counter from a thread of its own every
-  :data:`HEARTBEAT_INTERVAL_S` (the genetic kernels release the interpreter lock, so a busy
-  worker beats; a stopped or wedged process does not). A :class:`RestartPolicy` decides when a
-  worker is hung, how long to back off before each restart and when to give up; restarts run on
-  a thread of their own, never on the caller's (the control loop's).
+  pipe, and its genetic loops beat a heartbeat counter in shared memory after every generation
+  (:mod:`evoctl.ga.heartbeat`), so a busy worker beats however large its budget, while one that
+  is stopped, or stuck anywhere outside its generations, does not. A :class:`RestartPolicy`
+  decides when a worker with a request is hung, how long to back off before each restart and
+  when to give up; restarts run on a thread of their own, never on the caller's (the control
+  loop's).
 
 Both answer an :class:`InstanceRequest` with an :class:`InstanceResult` and a
 :class:`RatingRequest` (the supervisor's monitoring while evolution is halted) with a
@@ -60,17 +61,27 @@ from evoctl.control.closed_loop import REFERENCE_SCENARIO
 from evoctl.control.pid import DecoupledGains, PIDGains
 from evoctl.control.tune import FALLBACK_GAINS, TuneResult, TuningLoop
 from evoctl.errors import ConfigError
+from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
 from evoctl.ident.criterion import criterion_batch, prepare_window
 from evoctl.ident.identify import IdentificationLoop, IdentStep
-from evoctl.models.linear import LinearModel, check_model
+from evoctl.models.linear import LinearModel, check_model, from_params
+from evoctl.plants.heli2dof import get_params
 from evoctl.runtime.supervisor import DEFAULT_REPLACE_IMPROVEMENT, tune_model_for
-from evoctl.schema import WINDOW_INDEX, WINDOW_WIDTH, angles, times, voltages
+from evoctl.schema import (
+    ANGLES,
+    TIME,
+    VOLTAGES,
+    WINDOW_INDEX,
+    WINDOW_WIDTH,
+    angles,
+    times,
+    voltages,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
-    "HEARTBEAT_INTERVAL_S",
     "InProcessLearner",
     "InstanceRequest",
     "InstanceResult",
@@ -86,9 +97,6 @@ __all__ = [
 ]
 
 _STATE_FORMAT = "evoctl-learner/1"
-
-HEARTBEAT_INTERVAL_S = 0.05
-"""Period of the worker's heartbeat (s), busy or idle."""
 
 
 def _positive_int(value: Any, name: str, minimum: int) -> int:
@@ -356,6 +364,9 @@ class Learner:
         The only source of randomness; split into one stream per loop.
     fallback : DecoupledGains or None
         Known-good gains injected into every tuning instance (guarantee policy).
+    heartbeat : ndarray of int64, optional
+        Element 0 is incremented after every generation of either loop (and once when a request
+        begins and once when it ends): a watcher sees a busy learner beat. Not part of the state.
     """
 
     def __init__(
@@ -364,13 +375,14 @@ class Learner:
         *,
         rng: np.random.Generator,
         fallback: DecoupledGains | None = FALLBACK_GAINS,
+        heartbeat: npt.NDArray[np.int64] | None = None,
     ) -> None:
         if not isinstance(config, LearnerConfig):
             raise ConfigError(f"config must be a LearnerConfig, got {config!r}")
         if not isinstance(rng, np.random.Generator):
             raise ConfigError(f"rng must be a numpy.random.Generator, got {rng!r}")
         ident_rng, tune_rng = rng.spawn(2)
-        self._setup(config, fallback, tune_rng)
+        self._setup(config, fallback, tune_rng, heartbeat)
         c = self._scaled
         self._ident = IdentificationLoop(
             c.ts,
@@ -382,8 +394,13 @@ class Learner:
         )
 
     def _setup(
-        self, config: LearnerConfig, fallback: DecoupledGains | None, tune_rng: np.random.Generator
+        self,
+        config: LearnerConfig,
+        fallback: DecoupledGains | None,
+        tune_rng: np.random.Generator,
+        heartbeat: npt.NDArray[np.int64] | None,
     ) -> None:
+        self._heartbeat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
         self._config = config
         self._scaled = config.scaled()
         self._fallback = fallback
@@ -415,6 +432,11 @@ class Learner:
         """Identification instances run so far."""
         return self._instances
 
+    @property
+    def heartbeat(self) -> npt.NDArray[np.int64]:
+        """The heartbeat counter (element 0), incremented per generation of either loop."""
+        return self._heartbeat
+
     def identify(self, window: npt.ArrayLike, *, model: LinearModel | None) -> IdentStep:
         """Run one identification instance on ``window`` (N, 7), seeded with ``model``."""
         return self._identify(_check_window(window), model)[0]
@@ -423,14 +445,12 @@ class Learner:
         self, w: FloatArray, model: LinearModel | None
     ) -> tuple[IdentStep, History | None]:
         current = None if model is None else check_model(model)
-        ga = self._ident.ga
-        h0 = len(ga.history.best)
-        step = self._ident.step(voltages(w), angles(w), current=current, t0=float(times(w)[0]))
-        h = ga.history
-        # The engine's history spans every instance; keep this one's generations.
-        hist = History(h.best[h0:].copy(), h.mean[h0:].copy())
+        step = self._ident.step(
+            voltages(w), angles(w), current=current, t0=float(times(w)[0]),
+            heartbeat=self._heartbeat,
+        )  # fmt: skip
         self._instances += 1
-        return step, hist
+        return step, step.history
 
     def tune(
         self,
@@ -440,7 +460,9 @@ class Learner:
         trim: tuple[float, float] | None,
     ) -> TuneResult:
         """Run one tuning instance on ``model`` (live gains injected; ``trim`` in V)."""
-        return self._tuner.run(check_model(model), live=live_gains, trim=trim)
+        return self._tuner.run(
+            check_model(model), live=live_gains, trim=trim, heartbeat=self._heartbeat
+        )
 
     def instance(
         self,
@@ -509,16 +531,20 @@ class Learner:
 
     def answer(self, request: InstanceRequest | RatingRequest, window: FloatArray) -> Outcome:
         """Answer one request on ``window`` (both backends go through here)."""
-        if isinstance(request, RatingRequest):
-            return self.rate(window, request.model)
-        return self.instance(
-            window,
-            model=request.model,
-            live_gains=request.live_gains,
-            tune=request.tune,
-            replace_improvement=request.replace_improvement,
-            anchor=request.anchor,
-        )
+        self._heartbeat[0] += 1
+        try:
+            if isinstance(request, RatingRequest):
+                return self.rate(window, request.model)
+            return self.instance(
+                window,
+                model=request.model,
+                live_gains=request.live_gains,
+                tune=request.tune,
+                replace_improvement=request.replace_improvement,
+                anchor=request.anchor,
+            )
+        finally:
+            self._heartbeat[0] += 1
 
     def get_state(self) -> dict[str, Any]:
         """Picklable state of both loops (populations, random streams) for :meth:`from_state`."""
@@ -535,8 +561,13 @@ class Learner:
         }
 
     @classmethod
-    def from_state(cls, state: dict[str, Any]) -> Learner:
-        """Rebuild a learner from :meth:`get_state`; it continues exactly as the original would."""
+    def from_state(
+        cls, state: dict[str, Any], *, heartbeat: npt.NDArray[np.int64] | None = None
+    ) -> Learner:
+        """Rebuild a learner from :meth:`get_state`; it continues exactly as the original would.
+
+        ``heartbeat`` is as for the constructor (it is not part of the state).
+        """
         try:
             if state["format"] != _STATE_FORMAT:
                 raise ValueError(f"format {state['format']!r}")
@@ -547,7 +578,7 @@ class Learner:
             bit_generator = getattr(np.random, rs["bit_generator"])()
             bit_generator.state = rs
             self = cls.__new__(cls)
-            self._setup(config, fallback, np.random.Generator(bit_generator))
+            self._setup(config, fallback, np.random.Generator(bit_generator), heartbeat)
             pop = state["tune_population"]
             if pop is not None:
                 # TuningLoop keeps its last population privately and offers no setter; it is
@@ -643,32 +674,24 @@ def _worker_main(
 
     Messages in: ``("request", request_id, InstanceRequest | RatingRequest)`` or ``("stop",)``.
     Messages out: ``("ready",)``, ``("result", request_id, outcome, state)`` or
-    ``("error", request_id, text)``. A thread bumps the heartbeat counter every
-    :data:`HEARTBEAT_INTERVAL_S`, also while the genetic loops compute (their kernels release
-    the interpreter lock).
+    ``("error", request_id, text)``. The learner's loops beat ``heartbeat`` (a shared int64
+    array) after every generation, and once when a request begins and ends; an idle worker does
+    not beat. Before "ready" one instance on a made-up window, by a copy of the learner, loads
+    (or compiles) every kernel, so that no request waits for a compilation without beating.
     """
-    import threading
-
     from evoctl.runtime.window import SharedWindow, decimate_rows
 
     if nice:
         from evoctl.runtime.realtime import make_background
 
         make_background()
-    stopped = threading.Event()
-
-    def beat() -> None:
-        # One writer (this thread), no lock: a lock held by a killed worker would block the
-        # parent's reads; a uint64 store is not torn on the hosts we run on.
-        while not stopped.wait(HEARTBEAT_INTERVAL_S):
-            heartbeat.value += 1
-
-    heartbeat.value += 1
-    threading.Thread(target=beat, name="evoctl-heartbeat", daemon=True).start()
+    beat = np.frombuffer(heartbeat, dtype=np.int64)  # a view: writes land in shared memory
     if state is None:
-        learner = Learner(config, rng=np.random.default_rng(seed), fallback=fallback)
+        learner = Learner(config, rng=np.random.default_rng(seed), fallback=fallback,
+                          heartbeat=beat)  # fmt: skip
     else:
-        learner = Learner.from_state(state)
+        learner = Learner.from_state(state, heartbeat=beat)
+    _warm_up(learner)
     # Spawned and forkserver children share the parent's resource tracker: untracking here
     # would drop the parent's registration of the block (the parent unlinks it).
     win = SharedWindow.attach(window_name)
@@ -694,8 +717,26 @@ def _worker_main(
         traceback.print_exc()
         raise
     finally:
-        stopped.set()
         win.close()
+
+
+def _warm_up(learner: Learner) -> None:
+    """Answer an instance (tuning included) and a rating with a copy of ``learner``.
+
+    On a made-up window (seeded noise, so that the data are not degenerate) and the nominal
+    model; the copy has its own generators and heartbeat, so that neither the learner's random
+    streams nor the watcher see anything of it.
+    """
+    c = learner.budget
+    rng = np.random.default_rng(0)
+    w = np.zeros((c.window, WINDOW_WIDTH))
+    w[:, TIME] = np.arange(c.window) * c.ts
+    w[:, VOLTAGES] = rng.normal(size=(c.window, 2))
+    w[:, ANGLES] = np.cumsum(0.01 * rng.normal(size=(c.window, 2)), axis=0)
+    spare = Learner.from_state(learner.get_state())
+    nominal = from_params(get_params())
+    spare.answer(InstanceRequest(nominal, FALLBACK_GAINS, True), w)
+    spare.answer(RatingRequest(nominal), w)
 
 
 class _Inbox:
@@ -755,9 +796,9 @@ class RestartPolicy:
     Parameters
     ----------
     hang_timeout : float
-        A running worker whose heartbeat has not moved for this long (s) is hung. The
-        heartbeat beats every :data:`HEARTBEAT_INTERVAL_S` however long an instance takes, so
-        a large budget is not a hang.
+        A worker with a request whose heartbeat has not moved for this long (s) is hung. The
+        genetic loops beat after every generation however long an instance takes, so a large
+        budget is not a hang; an idle worker does not beat and is never hung.
     backoff : float
         Wait (s) before the first restart; doubled for each further one, up to ``backoff_max``.
     backoff_max : float
@@ -847,7 +888,8 @@ class LearnerProcess:
         self._background = bool(background)
         self._ctx: Any = multiprocessing.get_context(start_method)
         self._start_timeout = float(start_timeout)
-        self._heartbeat = self._ctx.Value("Q", 0, lock=False)
+        # Shared memory that every worker (the restarted ones too) beats, the parent reads.
+        self._heartbeat = self._ctx.RawArray("q", 1)
         self._proc: Any = None
         self._conn: multiprocessing.connection.Connection | None = None
         self._inbox: _Inbox | None = None
@@ -1161,7 +1203,10 @@ class LearnerProcess:
             if time.monotonic() - self._launched_at > self._start_timeout:
                 return "hung"
             return None
-        beat = int(self._heartbeat.value)
+        if self._pending is None:  # idle: a worker waiting for a request does not beat
+            self._last_beat_time = None
+            return None
+        beat = int(self._heartbeat[0])
         if beat != self._last_beat or self._last_beat_time is None:
             self._last_beat = beat
             self._last_beat_time = now
