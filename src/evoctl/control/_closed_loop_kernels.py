@@ -46,7 +46,6 @@ System", eq. 6-9. Quanser, ``HELI_2D_ABCD_eqns.m`` (the linear model).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -151,9 +150,10 @@ def _move_lane(c: np.ndarray, s: np.ndarray, src: int, dst: int) -> None:
         s[r, dst] = s[r, src]
 
 
-def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
-    # `filtered` is a compile-time constant of each kernel: the loop without derivative filter
-    # carries no filter code at all (a run-time branch in it stops LLVM vectorising).
+def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
+    # `filtered` and `quantised` are compile-time constants of each kernel: the loop without
+    # derivative filter carries no filter code at all (a run-time branch in it stops LLVM
+    # vectorising), and the quantised loop drops the `keep * theta` term, which is then 0.
     @njit
     def kernel(
         gains: np.ndarray, plant: np.ndarray, scen: np.ndarray, noise: np.ndarray, out: np.ndarray
@@ -229,8 +229,12 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
                         kp_p = c[_KP_P, i]
                         kp_y = c[_KP_Y, i]
                         # Measured errors (eq. 7) and derivatives, as pid_step computes them.
-                        ep = r_p - ((q_p * math.floor(th * iq_p) + keep_p * th) + n_p)
-                        ey = r_y - ((q_y * math.floor(ps * iq_y) + keep_y * ps) + n_y)
+                        if quantised:
+                            ep = r_p - (q_p * np.floor(th * iq_p) + n_p)
+                            ey = r_y - (q_y * np.floor(ps * iq_y) + n_y)
+                        else:
+                            ep = r_p - ((q_p * np.floor(th * iq_p) + keep_p * th) + n_p)
+                            ey = r_y - ((q_y * np.floor(ps * iq_y) + keep_y * ps) + n_y)
                         dp = (ep - s[_E0_P, i]) / ts
                         dy = (ey - s[_E0_Y, i]) / ts
                         if filtered:
@@ -296,8 +300,10 @@ def _make_itae_kernel(filtered: bool) -> Callable[..., None]:
     return kernel
 
 
-_itae_plain = _make_itae_kernel(False)
-_itae_filtered = _make_itae_kernel(True)
+_itae_plain = _make_itae_kernel(False, False)
+_itae_filtered = _make_itae_kernel(True, False)
+_itae_plain_q = _make_itae_kernel(False, True)
+_itae_filtered_q = _make_itae_kernel(True, True)
 
 
 @njit
@@ -321,8 +327,14 @@ def itae_batch_kernel(
         ``sum_k t_k (w_p |e_p[k]| + w_y |e_y[k]|) ts + w_du ts sum_k |du[k]|`` with
         ``t_k = k ts`` and the true errors, or the diverged fitness (module docstring).
     """
+    quantised = scen[S_Q_P] > 0.0 and scen[S_Q_Y] > 0.0
     if scen[S_TF_P] > 0.0 or scen[S_TF_Y] > 0.0:
-        _itae_filtered(gains, plant, scen, noise, out)
+        if quantised:
+            _itae_filtered_q(gains, plant, scen, noise, out)
+        else:
+            _itae_filtered(gains, plant, scen, noise, out)
+    elif quantised:
+        _itae_plain_q(gains, plant, scen, noise, out)
     else:
         _itae_plain(gains, plant, scen, noise, out)
 
@@ -391,8 +403,8 @@ def simulate_kernel(
         states[k, 2] = thd
         states[k, 3] = psd
         # What the encoders give (module docstring), then the measured errors.
-        meas_p = (q_p * math.floor(th * iq_p) + keep_p * th) + noise[k, 0]
-        meas_y = (q_y * math.floor(ps * iq_y) + keep_y * ps) + noise[k, 1]
+        meas_p = (q_p * np.floor(th * iq_p) + keep_p * th) + noise[k, 0]
+        meas_y = (q_y * np.floor(ps * iq_y) + keep_y * ps) + noise[k, 1]
         ep = ref[k, 0] - meas_p
         ey = ref[k, 1] - meas_y
         up = pid_step(

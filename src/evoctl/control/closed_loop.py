@@ -41,6 +41,7 @@ System", eq. 6-9 and section 3.3. docs/plant.md (amplifier limits, hover voltage
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -363,17 +364,29 @@ def noise_array(scenario: ReferenceScenario) -> FloatArray:
     ndarray, shape (n_steps, 2)
         Gaussian, standard deviations ``scenario.noise_std``; zeros without noise.
     """
-    std = np.array(scenario.noise_std)
+    return _noise(scenario.n_steps, scenario.noise_std, scenario.noise_seed).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _noise(n_steps: int, noise_std: tuple[float, float], seed: int) -> FloatArray:
+    # Drawn once per scenario: every tuning instance rates on the same sequence, and drawing it
+    # costs as much as rating a few candidates. Shared by the kernels, which only read it (it
+    # stays writable: a read-only array is another numba type, compiled again).
+    std = np.array(noise_std)
     if not np.any(std > 0.0):
-        return np.zeros((scenario.n_steps, 2))
-    rng = np.random.default_rng(scenario.noise_seed)
-    return np.ascontiguousarray(rng.standard_normal((scenario.n_steps, 2)) * std)
+        out = np.zeros((n_steps, 2))
+    else:
+        rng = np.random.default_rng(seed)
+        out = np.ascontiguousarray(rng.standard_normal((n_steps, 2)) * std)
+    return out
 
 
 def _kernel_args(model: LinearModel, scenario: ReferenceScenario) -> _KernelArgs:
     scen = scenario_array(scenario)
     return _KernelArgs(
-        plant=plant_coefficients(model, scenario.ts), scen=scen, noise=noise_array(scenario)
+        plant=plant_coefficients(model, scenario.ts),
+        scen=scen,
+        noise=_noise(scenario.n_steps, scenario.noise_std, scenario.noise_seed),
     )
 
 
