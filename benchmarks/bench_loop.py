@@ -10,6 +10,11 @@ For each rate, in one invocation and under the same host load, four cases side b
   with the learner at a large budget so that it is busy nearly all the time, the recorder
   writing the run directory.
 - ``bare, normal`` and ``run, normal``: the same with real-time scheduling off.
+- ``run, FIFO, rec deferred`` (``--recorder both``): the FIFO run with the recorder's work
+  moved out of the loop's time: the rows are kept in memory while the loop runs and handed to
+  the recorder after its last step (:class:`DeferredRunWriter`). Beside ``run, FIFO`` it shows
+  what the recorder thread (Arrow conversion and writes in the loop's process, sharing its
+  interpreter lock and its CPU) costs the loop.
 
 Reported per case: steps, overruns (missed cycles), release jitter p50/p99/max (lateness of the
 wake-up after the deadline), the load average at the end, and for runs the learner instances
@@ -23,6 +28,7 @@ Usage::
     python benchmarks/bench_loop.py                               # 10 s per case
     python benchmarks/bench_loop.py --duration 120 --rates 100    # 2 minutes at 100 Hz
     python benchmarks/bench_loop.py --duration 60 --rates 1000 --json
+    python benchmarks/bench_loop.py --duration 60 --cases run-fifo --recorder both
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _harness import print_table  # noqa: E402
 
+import evoctl.runtime.run as run_module  # noqa: E402
+from evoctl.record.rundir import RunWriter  # noqa: E402
 from evoctl.runtime.learner import LearnerConfig, LearnerProcess, RestartPolicy  # noqa: E402
 from evoctl.runtime.realtime import make_background, measure_jitter  # noqa: E402
 from evoctl.runtime.run import RunOptions, run_experiment  # noqa: E402
@@ -99,23 +107,73 @@ def bare_case(rate: int, duration: float, priority: int) -> dict[str, Any]:
     }
 
 
-def run_case(rate: int, duration: float, priority: int, budget: float) -> dict[str, Any]:
-    """``evoctl run --realtime`` on the simulator with a busy learner."""
-    with tempfile.TemporaryDirectory() as tmp:
-        summary = run_experiment(
-            RunOptions(
-                scenario=load_scenario("paper"),
-                out=Path(tmp) / "run",
-                mode="realtime",
-                duration=duration,
-                Ts=1.0 / rate,
-                learner=LearnerConfig(budget_scale=budget),
-                rt_priority=priority,
+class DeferredRunWriter(RunWriter):
+    """A :class:`RunWriter` that does no recording work while the loop runs.
+
+    :meth:`append` copies the row into blocks held in memory; the first :meth:`sync` or
+    :meth:`close` (after the loop's last step) hands them to the ordinary writer, so the run
+    directory and the summary come out as usual. Only the public ``append`` is used.
+    """
+
+    _BLOCK = 4096
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._blocks: list[np.ndarray] = []
+        self._k = self._BLOCK
+
+    def append(self, row: Any) -> None:
+        if self._k == self._BLOCK:
+            self._blocks.append(np.empty((self._BLOCK, len(row))))
+            self._k = 0
+        self._blocks[-1][self._k] = row
+        self._k += 1
+
+    def _release(self) -> None:
+        blocks, self._blocks = self._blocks, []
+        for i, block in enumerate(blocks):
+            for row in block[: self._k if i == len(blocks) - 1 else self._BLOCK]:
+                super().append(row)
+        self._k = self._BLOCK
+
+    def sync(self) -> None:
+        self._release()
+        super().sync()
+
+    def close(self, summary: dict[str, Any] | None = None) -> None:
+        self._release()
+        super().close(summary)
+
+
+def run_case(
+    rate: int, duration: float, priority: int, budget: float, *, deferred: bool = False
+) -> dict[str, Any]:
+    """``evoctl run --realtime`` on the simulator with a busy learner.
+
+    With ``deferred`` the run records through :class:`DeferredRunWriter`.
+    """
+    writer_class = run_module.RunWriter
+    if deferred:
+        run_module.RunWriter = DeferredRunWriter  # type: ignore[misc]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            summary = run_experiment(
+                RunOptions(
+                    scenario=load_scenario("paper"),
+                    out=Path(tmp) / "run",
+                    mode="realtime",
+                    duration=duration,
+                    Ts=1.0 / rate,
+                    learner=LearnerConfig(budget_scale=budget),
+                    rt_priority=priority,
+                )
             )
-        )
+    finally:
+        run_module.RunWriter = writer_class  # type: ignore[misc]
     loop, rt = summary["loop"], summary["rt"]
+    sched = "FIFO " + str(rt["priority"]) if rt["policy"] == "fifo" else "normal"
     return {
-        "case": f"run, {'FIFO ' + str(rt['priority']) if rt['policy'] == 'fifo' else 'normal'}",
+        "case": f"run, {sched}" + (", rec deferred" if deferred else ""),
         "rate_hz": rate,
         "steps": loop["steps"],
         "overruns": loop["overruns"],
@@ -154,6 +212,9 @@ def restart_times(n: int) -> list[float]:
         win.unlink()
 
 
+CASES = ("bare-fifo", "run-fifo", "bare-normal", "run-normal")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0, help="seconds per case")
@@ -161,21 +222,42 @@ def main() -> None:
     ap.add_argument("--priority", type=int, default=80, help="SCHED_FIFO priority")
     ap.add_argument("--budget", type=float, default=20.0, help="learner budget scale (busy)")
     ap.add_argument("--restarts", type=int, default=5, help="learner restarts to time")
+    ap.add_argument(
+        "--cases",
+        nargs="+",
+        choices=CASES,
+        default=list(CASES),
+        help="which cases to run (in this order per rate)",
+    )
+    ap.add_argument(
+        "--recorder",
+        choices=("thread", "deferred", "both"),
+        default="thread",
+        help="runs record through the recorder thread, deferred to the end, or both side by side",
+    )
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = ap.parse_args()
+    load0 = open("/proc/loadavg", encoding="utf-8").read().split()[:3]
+    deferred = {"thread": (False,), "deferred": (True,), "both": (False, True)}[args.recorder]
     results = []
     for rate in args.rates:
-        for priority in (args.priority, 0):
-            results.append(bare_case(rate, args.duration, priority))
-            results.append(run_case(rate, args.duration, priority, args.budget))
+        for case in args.cases:
+            kind, sched = case.split("-")
+            priority = args.priority if sched == "fifo" else 0
+            if kind == "bare":
+                results.append(bare_case(rate, args.duration, priority))
+                continue
+            for d in deferred:
+                results.append(run_case(rate, args.duration, priority, args.budget, deferred=d))
     restarts = restart_times(args.restarts) if args.restarts else []
     if args.json:
-        print(json.dumps({"cases": results, "restart_times_s": restarts}))
+        print(json.dumps({"load_start": load0, "cases": results, "restart_times_s": restarts}))
         return
 
     def us(x: float) -> str:
         return f"{x * 1e6:.0f}"
 
+    print(f"load average at the start: {load0}")
     rows = [
         [
             f"{r['rate_hz']} Hz",

@@ -9,6 +9,7 @@ The role of dSPACE's MLIB/MTRACE in the paper's set-up, over the console's REST 
     c.status()["pitch_deg"]
     c.setpoint(pitch_deg=5.0)                          # raises CommandRefused with the reason
     df = c.capture(2.0)                                # the next 2 s of samples, full rate
+    c.budget(scale=0.5)                                # half the generations per instance
     c.command("estop"); c.command("arm")
 
 Every command is validated by the run and applied at a sample boundary; a refusal raises
@@ -156,3 +157,23 @@ class Client:
         """Switch the identification excitation and/or set its amplitude factor (0..3)."""
         body = {k: v for k, v in (("on", on), ("scale", scale)) if v is not None}
         return self._post("/api/excitation", body)
+
+    def budget(
+        self,
+        scale: float | None = None,
+        *,
+        ident_generations: int | None = None,
+        tune_generations: int | None = None,
+    ) -> dict[str, Any]:
+        """Set the genetic budget from the next instance on: generations per instance.
+
+        Either ``scale`` (a factor of the run's generations, 0.1..10) or the counts of the
+        identification and/or tuning loop (1..10 times the run's). The current budget is
+        ``status()["budget"]``.
+        """
+        pairs = (
+            ("scale", scale),
+            ("ident_generations", ident_generations),
+            ("tune_generations", tune_generations),
+        )
+        return self._post("/api/budget", {k: v for k, v in pairs if v is not None})

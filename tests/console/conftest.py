@@ -14,7 +14,7 @@ from evoctl.control.tune import FALLBACK_GAINS
 from evoctl.models import from_params
 from evoctl.plants.heli2dof import get_params
 from evoctl.record.rundir import COLUMN_INDEX, SAMPLE_COLUMNS
-from evoctl.runtime.operator import ConsoleLink, RunHandles
+from evoctl.runtime.operator import Budget, ConsoleLink, RunHandles
 from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
 
 
@@ -51,6 +51,7 @@ class FakeRun:
                 to_fallback=lambda: None,
                 event=lambda t, k, r, d: self.link.event(t, k, r, d),
                 has_excitation=True,
+                budget=Budget(5, 20),
             )
         )
         self.stop = threading.Event()

@@ -65,6 +65,10 @@ def page(live):
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(live["url"])
+    # Under xdist any test may come first: wait until the run's loop answers (past its start).
+    page.wait_for_function(
+        "() => window.__console.status && window.__console.status.t > 1", timeout=120_000
+    )
     yield page
     assert not errors, errors
 
@@ -135,6 +139,43 @@ def test_a_refused_set_point_shows_its_reason(page):
         "() => document.querySelector('#reply').textContent.startsWith('refused')"
     )
     assert "stops" in page.inner_text("#reply")
+
+
+def test_a_budget_set_in_the_page_holds_for_the_next_instances(live, page):
+    page.wait_for_function(
+        "() => window.__console.status && window.__console.status.budget", timeout=30_000
+    )
+    assert "ident 5 / tune 20 generations" in page.inner_text("#budget")
+    page.fill("#budget-scale", "0.4")
+    page.click("#b-budget")
+    page.wait_for_function(
+        "() => window.__console.lastReply && window.__console.lastReply.body.applied"
+        " && 'ident_generations' in window.__console.lastReply.body.applied",
+        timeout=30_000,
+    )
+    reply = page.evaluate("() => window.__console.lastReply")
+    assert reply["status"] == 200 and reply["body"]["ok"], reply
+    t_applied = reply["body"]["t"]
+    page.wait_for_function(
+        "() => document.querySelector('#budget').textContent.includes('ident 2 / tune 8')",
+        timeout=30_000,
+    )
+    # the next instance that runs on a window after the command has the new budget
+    events = live["out"] / "events.jsonl"
+    after: list[dict] = []
+    deadline = time.monotonic() + 90
+    while not after and time.monotonic() < deadline:
+        lines = [json.loads(x) for x in events.read_text().splitlines() if x.strip()]
+        after = [
+            e for e in lines if e["kind"] == "instance" and e["details"]["window"][1] > t_applied
+        ]
+        time.sleep(0.2)
+    assert after, "no instance after the budget command"
+    assert after[0]["details"]["generations"]["ident"] == 2
+    first = 1 if after[0]["details"]["index"] == 0 else 0  # a fresh GA also rates its start
+    assert len(after[0]["details"]["ident_history"]["best"]) == 2 + first
+    (op,) = [e for e in lines if e["kind"] == "operator" and "budget" in e["reason"]]
+    assert op["details"]["source"] == "operator" and op["details"]["accepted"]
 
 
 def test_the_emergency_stop_gives_0_V(live, page):

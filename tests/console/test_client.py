@@ -61,8 +61,14 @@ def test_the_client_reads_commands_and_captures(served):
         assert len(df) >= 40 and df["t"].iloc[-1] - df["t"].iloc[0] < 0.5
         assert (df["t"].diff().dropna() > 0).all()  # in order, no sample twice
         assert math.degrees(df["pitch_ref"].iloc[-1]) == pytest.approx(3.0)
+        reply = c.budget(0.4)
+        assert reply["applied"] == {"ident_generations": 2, "tune_generations": 8, "scale": 0.4}
+        _until(lambda: c.status()["budget"]["tune_generations"] == 8)
+        assert c.budget(ident_generations=7)["applied"]["ident_generations"] == 7
+        with pytest.raises(CommandRefused, match="already 7 identification"):
+            c.budget(ident_generations=7)
         events = c.events()
-        assert [e["kind"] for e in events if e.get("source") == "operator"].count("operator") == 3
+        assert [e["kind"] for e in events if e.get("source") == "operator"].count("operator") == 6
 
 
 def test_the_client_needs_the_token(served):

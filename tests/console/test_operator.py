@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
 from evoctl.record import read_run
-from evoctl.runtime.operator import ConsoleLink, OperatorLimits, _State, validate
+from evoctl.runtime.operator import Budget, ConsoleLink, OperatorLimits, _State, validate
 from evoctl.runtime.run import RunOptions, run_experiment
 from evoctl.runtime.scenario import load_scenario
 
@@ -29,6 +29,7 @@ def _state(**kw):
         has_excitation=True,
         last_setpoint_t=None,
         retune_pending=False,
+        budget=Budget(5, 20),
     )
     base.update(kw)
     return _State(**base)
@@ -57,6 +58,19 @@ def _state(**kw):
         ({"action": "excitation", "scale": 4.0}, {}, "outside"),
         ({"action": "excitation", "on": False}, {"has_excitation": False}, "no excitation"),
         ({"action": "fly"}, {}, "unknown action"),
+        ({"action": "budget"}, {}, "needs scale"),
+        ({"action": "budget", "scale": 0.05}, {}, "outside"),
+        ({"action": "budget", "scale": 11.0}, {}, "outside"),
+        ({"action": "budget", "scale": float("inf")}, {}, "finite"),
+        ({"action": "budget", "scale": 1.0}, {}, "already 5 identification and 20 tuning"),
+        ({"action": "budget", "scale": 2.0, "ident_generations": 3}, {}, "not both"),
+        ({"action": "budget", "ident_generations": 0}, {}, "outside"),
+        ({"action": "budget", "ident_generations": 51}, {}, r"outside \[1, 50\]"),
+        ({"action": "budget", "tune_generations": 2.5}, {}, "whole number"),
+        ({"action": "budget", "tune_generations": True}, {}, "whole number"),
+        ({"action": "budget", "scale": 2.0}, {"budget": None}, "no genetic budget"),
+        ({"action": "budget", "scale": 2.0}, {"learner_gave_up": True}, "given up"),
+        ({"action": "budget", "scale": 2.0}, {"estop": True}, "arm first"),
     ],
 )
 def test_refusals_say_why(cmd, state, why):
@@ -81,6 +95,32 @@ def test_an_accepted_set_point_is_inside_the_limits(p, ref, y):
     assert abs(math.degrees(out["pitch"])) < 40.5 - LIMITS.stop_margin_deg
     assert abs(math.degrees(out["pitch"]) - ref) <= LIMITS.pitch_step_deg + 1e-9
     assert abs(math.degrees(out["yaw"])) <= LIMITS.yaw_step_deg + 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    base=st.tuples(st.integers(1, 60), st.integers(1, 60)),
+    scale=st.one_of(st.none(), st.floats(0.0, 12.0)),
+    counts=st.tuples(st.none() | st.integers(-2, 700), st.none() | st.integers(-2, 700)),
+)
+def test_an_accepted_budget_stays_within_the_limits(base, scale, counts):
+    budget = Budget(*base)
+    cmd = {"action": "budget", "scale": scale}
+    cmd.update(ident_generations=counts[0], tune_generations=counts[1])
+    try:
+        out = validate(cmd, _state(budget=budget), LIMITS)
+    except ConfigError:
+        return
+    assert (scale is None) != (counts == (None, None))  # one form, never both or neither
+    for new, old, n in zip((out["ident"], out["tune"]), base, counts, strict=True):
+        assert isinstance(new, int) and 1 <= new <= max(1, 10 * old)
+        if scale is not None:
+            assert new == max(1, round(old * scale))
+        elif n is not None:
+            assert new == n
+        else:
+            assert new == old
+    assert (out["ident"], out["tune"]) != base
 
 
 class ScriptedChannel:
@@ -252,3 +292,59 @@ def test_the_excitation_scale_multiplies_what_the_loop_adds():
         expect = np.clip(np.array([1.0, -2.0]) + g * exc[k], [-24, -15], [24, 15])
         np.testing.assert_allclose(written[-1], expect, rtol=0, atol=1e-12)
     assert np.all(np.array(written[10:20]) == [1.0, -2.0])  # off: the controller alone
+
+
+def _budget_run(tmp_path, name):
+    """A fast run whose operator cuts the genetic budget at t = 15 s, then asks for a retune."""
+    channel = ScriptedChannel(
+        {1500: {"action": "budget", "scale": 0.4}, 1600: {"action": "retune"}}
+    )
+    out = tmp_path / name
+    opts = RunOptions(scenario=load_scenario("takeoff"), out=out, seed=3, duration=30.0)
+    run_experiment(opts, console=ConsoleLink(channel))
+    return read_run(out), channel
+
+
+def test_a_budget_command_sets_the_generations_of_the_next_instances(tmp_path):
+    run, channel = _budget_run(tmp_path, "a")
+    cmd, retune = [e for e in run.events if e["kind"] == "operator"]
+    assert retune["details"]["accepted"]
+    assert cmd["details"]["source"] == "operator" and cmd["details"]["accepted"]
+    assert cmd["details"]["applied"] == {"ident_generations": 2, "tune_generations": 8,
+                                         "scale": 0.4}  # fmt: skip
+    t_cmd = cmd["t"]
+    inst = [e for e in run.events if e["kind"] == "instance"]
+    # the outcome of a request made before the command arrives after it: sort by request time
+    before = [e for e in inst if e["details"]["window"][1] < t_cmd - 0.02]
+    after = [e for e in inst if e["details"]["window"][1] > t_cmd]
+    assert before and after, [e["details"]["window"] for e in inst]
+    for e, (ident, tune) in [(e, (5, 20)) for e in before] + [(e, (2, 8)) for e in after]:
+        d = e["details"]
+        assert d["generations"]["ident"] == ident
+        # the history has one entry per generation (the first instance: plus its initial rating)
+        extra = 1 if d["index"] == 0 else 0
+        assert len(d["ident_history"]["best"]) == ident + extra
+        if d["tune_history"] is not None:
+            assert d["generations"]["tune"] == tune
+            assert len(d["tune_history"]["best"]) == tune + 1
+    assert any(e["details"]["tune_history"] is not None for e in after)  # the retune
+    replies = [m for m in channel.messages if m["op"] == "reply"][:1]
+    assert replies == [{"op": "reply", "id": 1500, "ok": True, "reason": "", "t": t_cmd,
+                        "applied": cmd["details"]["applied"]}]  # fmt: skip
+    budgets = [m["budget"] for m in channel.messages if m["op"] == "status"]
+    assert budgets[0]["ident_generations"] == 5 and budgets[-1]["ident_generations"] == 2
+    assert run.meta["config"]["budget"]["ident_generations"] == 5  # the run's own stays recorded
+
+
+def test_a_run_with_a_budget_command_stays_deterministic(tmp_path):
+    a, _ = _budget_run(tmp_path, "a")
+    b, _ = _budget_run(tmp_path, "b")
+    for column in a.samples:
+        np.testing.assert_array_equal(a.samples[column], b.samples[column], err_msg=column)
+
+    def events(run):  # T_M, T_C, T: measured on the host
+        wall = {"T_M", "T_C", "T"}
+        return [{**e, "details": {k: v for k, v in e["details"].items() if k not in wall}}
+                for e in run.events]  # fmt: skip
+
+    assert events(a) == events(b)

@@ -110,6 +110,38 @@ def test_estop_latches_until_armed(client):
     assert [e["source"] for e in ops] == ["operator"] * len(ops) and len(ops) == 3
 
 
+def test_the_budget_is_validated_applied_and_shown(client):
+    s = _wait_status(client, lambda s: s["budget"] is not None)
+    assert s["budget"]["ident_generations"] == 5 and s["budget"]["tune_generations"] == 20
+    r = client.post("/api/budget", json={"scale": 0.5}, headers=AUTH)
+    assert r.status_code == 200, r.text
+    assert r.json()["applied"] == {"ident_generations": 2, "tune_generations": 10, "scale": 0.5}
+    s = _wait_status(client, lambda s: s["budget"]["ident_generations"] == 2)
+    assert s["budget"]["tune_generations"] == 10 and s["budget"]["scale"] == 0.5
+    r = client.post("/api/budget", json={"tune_generations": 40}, headers=AUTH)
+    assert r.json()["applied"] == {"ident_generations": 2, "tune_generations": 40}
+    _wait_status(client, lambda s: s["budget"]["tune_generations"] == 40)
+    for body, why in (
+        ({"scale": 20.0}, "outside"),
+        ({"ident_generations": 51}, "outside"),
+        ({"scale": 1.0, "tune_generations": 3}, "not both"),
+        ({}, "needs scale"),
+    ):
+        r = client.post("/api/budget", json=body, headers=AUTH)
+        assert r.status_code == 409 and why in r.json()["reason"], (body, r.text)
+    for body in ({"ident_population": 4}, {"scale": "big"}, {"ident_generations": 2.5}):
+        assert client.post("/api/budget", json=body, headers=AUTH).status_code == 422
+    events = client.get("/api/events", headers=AUTH).json()
+    ops = [e for e in events if e["kind"] == "operator"]
+    assert [e["source"] for e in ops] == ["operator"] * 6
+    assert (
+        "budget"
+        in client.get("/openapi.json", headers=AUTH).json()["paths"]["/api/budget"]["post"][
+            "operationId"
+        ]
+    )
+
+
 def test_view_only_serves_no_commands(fake_run):
     app = create_app(Hub(fake_run.channel, view_only=True), TOKEN)
     with TestClient(app) as c:

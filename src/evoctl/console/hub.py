@@ -334,6 +334,7 @@ class Hub:
         for k in ("model", "gains", "gains_version", "evolving", "fallback", "estop"):
             out[k] = s.get(k)
         out["excitation"] = s.get("excitation")
+        out["budget"] = s.get("budget")
         out["loop"] = s.get("loop")
         out["retune_pending"] = s.get("retune_pending")
         return _clean(out)

@@ -153,6 +153,15 @@ class Excitation(BaseModel):
     scale: float | None = Field(default=None, allow_inf_nan=False)
 
 
+class GABudget(BaseModel):
+    """The genetic budget: a factor of the run's generations per instance, or the counts."""
+
+    model_config = ConfigDict(extra="forbid")
+    scale: float | None = Field(default=None, allow_inf_nan=False)
+    ident_generations: int | None = None
+    tune_generations: int | None = None
+
+
 class Reply(BaseModel):
     """The run's answer to a command."""
 
@@ -277,6 +286,15 @@ def create_app(hub: Hub, token: str, *, pump_interval: float = 0.02) -> Any:
     async def excitation(body: Excitation) -> Any:
         """Excitation on/off and its amplitude factor (0..3 of the scenario's)."""
         return await send({"action": "excitation", **body.model_dump(exclude_none=True)})
+
+    @app.post("/api/budget", response_model=Reply, responses={409: {"model": Reply}})
+    async def budget(body: GABudget) -> Any:
+        """Set the generations per instance of the genetic loops, from the next instance on.
+
+        ``scale`` (0.1..10 times the run's) or ``ident_generations`` and/or
+        ``tune_generations`` (1..10 times the run's); refused (409) with the reason.
+        """
+        return await send({"action": "budget", **body.model_dump(exclude_none=True)})
 
     @app.websocket("/ws")
     async def ws(websocket: WebSocket) -> None:

@@ -209,6 +209,8 @@ class InstanceResult:
         Samples in the window.
     data : numpy.ndarray, shape (n_samples, 7), optional
         The window the instance was computed on (learner rate, window columns).
+    generations : (int, int) or None
+        The budget it ran with: generations of the identification and the tuning loop.
     """
 
     t: float
@@ -220,6 +222,7 @@ class InstanceResult:
     tuned_model: LinearModel | None = None
     n_samples: int = 0
     data: FloatArray | None = None
+    generations: tuple[int, int] | None = None
 
     @property
     def T_M(self) -> float:
@@ -267,6 +270,9 @@ class InstanceRequest:
     tune: bool
     replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT
     anchor: LinearModel | None = None
+    generations: tuple[int, int] | None = None
+    """Generations of this instance's identification and tuning loops (the operator's budget,
+    docs/console.md); None: the config's."""
 
 
 @dataclass(frozen=True)
@@ -451,6 +457,7 @@ class Learner:
         tune: bool,
         replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
         anchor: LinearModel | None = None,
+        generations: tuple[int, int] | None = None,
     ) -> InstanceResult:
         """Run one optimisation instance: identification, then tuning when asked.
 
@@ -470,6 +477,9 @@ class Learner:
             model), else on ``model`` (:func:`tune_model_for`).
         anchor : LinearModel, optional
             The supervisor's anchor model, from which the replacement's step limit counts.
+        generations : (int, int), optional
+            Generations of the identification and the tuning loop for this instance (each
+            >= 1); the config's when None. The populations and their sizes carry over.
 
         Returns
         -------
@@ -477,6 +487,7 @@ class Learner:
         """
         w = _check_window(window)
         model = check_model(model)
+        self._use_generations(generations)
         step, ident_hist = self._identify(w, model)
         tune_res = None
         tuned_model = None
@@ -497,7 +508,20 @@ class Learner:
             tuned_model=tuned_model,
             n_samples=int(w.shape[0]),
             data=w,
+            generations=(self._ident._generations, self._tuner._generations),
         )
+
+    def _use_generations(self, generations: tuple[int, int] | None) -> None:
+        c = self._scaled
+        if generations is None:
+            generations = (c.ident_generations, c.tune_generations)
+        ident, tune = generations
+        _positive_int(ident, "ident_generations", 1)
+        _positive_int(tune, "tune_generations", 1)
+        # Both loops read their generation count at the start of each instance; setting it
+        # between instances changes the budget and nothing else (populations, streams).
+        self._ident._generations = int(ident)
+        self._tuner._generations = int(tune)
 
     def rate(self, window: npt.ArrayLike, model: LinearModel) -> Rating:
         """Rate ``model`` on ``window`` (N, 7) with eq. 5: the supervisor's monitoring."""
@@ -518,6 +542,7 @@ class Learner:
             tune=request.tune,
             replace_improvement=request.replace_improvement,
             anchor=request.anchor,
+            generations=request.generations,
         )
 
     def get_state(self) -> dict[str, Any]:

@@ -17,6 +17,10 @@ Commands (JSON objects, angles in degrees at this interface):
 ``fallback`` / ``pid``                     Hand over to the LQR+I fallback, held until ``pid``.
 ``estop`` / ``arm``                        Emergency stop: 0 V on both motors, the supervisor
                                            suspended, latched until ``arm``.
+``{"action": "budget", "scale": s}`` or    The genetic budget: generations per instance of the
+``{"action": "budget",                     identification and the tuning loop, as a factor of
+"ident_generations": n,                    the run's (0.1..10) or as counts (1..10 times the
+"tune_generations": m}``                   run's); from the next instance on (:class:`Budget`).
 =========================================  ====================================================
 
 The run side also publishes what the console shows: every sample row, every event, and a
@@ -41,6 +45,7 @@ from evoctl.runtime.supervisor import PITCH_STOP_DEG, Decision, Supervisor
 
 __all__ = [
     "ACTIONS",
+    "Budget",
     "ConsoleLink",
     "OperatorLimits",
     "RunHandles",
@@ -61,6 +66,7 @@ ACTIONS = (
     "pid",
     "estop",
     "arm",
+    "budget",
 )
 """Every operator action."""
 
@@ -83,6 +89,9 @@ class OperatorLimits:
         Least run time between two set-point commands.
     excitation_max_scale : float
         Largest excitation amplitude factor.
+    budget_min_scale, budget_max_scale : float
+        Range of the genetic budget as a factor of the run's own (its generations per
+        instance); a count of generations may go down to 1 and up to the largest factor.
     """
 
     stop_margin_deg: float = 2.5
@@ -91,11 +100,58 @@ class OperatorLimits:
     yaw_step_deg: float = 90.0
     setpoint_interval_s: float = 0.5
     excitation_max_scale: float = 3.0
+    budget_min_scale: float = 0.1
+    budget_max_scale: float = 10.0
 
     @property
     def pitch_max_deg(self) -> float:
         """Largest pitch set point magnitude (deg), exclusive."""
         return PITCH_STOP_DEG - self.stop_margin_deg
+
+
+@dataclass
+class Budget:
+    """The genetic loops' budget: generations per instance, the run's and the operator's.
+
+    The run makes one from its learner config and puts :attr:`generations` into every
+    :class:`~evoctl.runtime.learner.InstanceRequest`; an operator ``budget`` command changes it
+    between two samples, so it holds from the next instance on. Population sizes stay: the
+    populations carry over from one instance to the next.
+
+    Parameters
+    ----------
+    base_ident, base_tune : int
+        The run's generations per instance (Table 1 times ``--budget``), >= 1.
+    ident, tune : int, optional
+        Generations of the next instance; the run's by default.
+    scale : float or None
+        The factor of the run's the operator asked for; None when they gave counts.
+    """
+
+    base_ident: int
+    base_tune: int
+    ident: int = 0
+    tune: int = 0
+    scale: float | None = 1.0
+
+    def __post_init__(self) -> None:
+        self.ident = self.ident or self.base_ident
+        self.tune = self.tune or self.base_tune
+
+    @property
+    def generations(self) -> tuple[int, int]:
+        """(identification, tuning) generations of the next instance."""
+        return (self.ident, self.tune)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict for the status and the events."""
+        return {
+            "ident_generations": self.ident,
+            "tune_generations": self.tune,
+            "base_ident_generations": self.base_ident,
+            "base_tune_generations": self.base_tune,
+            "scale": self.scale,
+        }
 
 
 @dataclass
@@ -111,6 +167,8 @@ class _State:
     has_excitation: bool
     last_setpoint_t: float | None
     retune_pending: bool
+    budget: Budget | None = None
+    learner_gave_up: bool = False
 
 
 def _number(cmd: dict[str, Any], key: str) -> float | None:
@@ -120,6 +178,52 @@ def _number(cmd: dict[str, Any], key: str) -> float | None:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise ConfigError(f"{key} must be a finite number, got {v!r}")
     return float(v)
+
+
+def _count(cmd: dict[str, Any], key: str) -> int | None:
+    if key not in cmd or cmd[key] is None:
+        return None
+    v = cmd[key]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{key} must be a whole number of generations, got {v!r}")
+    return int(v)
+
+
+def _validate_budget(cmd: dict[str, Any], state: _State, limits: OperatorLimits) -> dict[str, Any]:
+    b = state.budget
+    if b is None:
+        raise ConfigError("this run has no genetic budget to change")
+    if state.learner_gave_up:
+        raise ConfigError("the learner has given up: no instance will run")
+    scale = _number(cmd, "scale")
+    counts = {"ident": _count(cmd, "ident_generations"), "tune": _count(cmd, "tune_generations")}
+    given = [k for k, v in counts.items() if v is not None]
+    if scale is None and not given:
+        raise ConfigError("budget needs scale or ident_generations/tune_generations")
+    if scale is not None and given:
+        raise ConfigError("budget takes scale or generation counts, not both")
+    lo, hi = limits.budget_min_scale, limits.budget_max_scale
+    base = {"ident": b.base_ident, "tune": b.base_tune}
+    if scale is not None:
+        if not lo <= scale <= hi:
+            raise ConfigError(f"budget scale {scale:g} outside [{lo:g}, {hi:g}] of the run's")
+        new = {k: max(1, round(n * scale)) for k, n in base.items()}
+    else:
+        new = {"ident": b.ident, "tune": b.tune}
+        for k in given:
+            n = counts[k]
+            top = max(1, math.floor(base[k] * hi))
+            assert n is not None
+            if not 1 <= n <= top:
+                raise ConfigError(
+                    f"{k}_generations {n} outside [1, {top}] ({hi:g} times the run's {base[k]})"
+                )
+            new[k] = n
+    if (new["ident"], new["tune"]) == b.generations:
+        raise ConfigError(
+            f"the budget is already {b.ident} identification and {b.tune} tuning generations"
+        )
+    return {"action": "budget", "ident": new["ident"], "tune": new["tune"], "scale": scale}
 
 
 def validate(cmd: dict[str, Any], state: _State, limits: OperatorLimits) -> dict[str, Any]:
@@ -200,6 +304,8 @@ def validate(cmd: dict[str, Any], state: _State, limits: OperatorLimits) -> dict
                 f"excitation scale {scale:g} outside [0, {limits.excitation_max_scale:g}]"
             )
         return {"action": "excitation", "on": on, "scale": scale}
+    if action == "budget":
+        return _validate_budget(cmd, state, limits)
     if action == "halt" and not state.evolving:
         raise ConfigError("the genetic loops are already halted")
     if action == "resume" and state.evolving:
@@ -247,6 +353,10 @@ class RunHandles:
         ``event(t, kind, reason, details)``: records an event (and publishes it).
     has_excitation : bool
         Whether the scenario excites the plant.
+    budget : Budget, optional
+        The genetic budget the run puts into its instance requests (None: not adjustable).
+    learner : LearnerBackend, optional
+        The learning layer (its ``gave_up``).
     """
 
     loop: Any
@@ -255,6 +365,8 @@ class RunHandles:
     to_fallback: Callable[[], None]
     event: Callable[[float, str, str, dict[str, Any]], None]
     has_excitation: bool
+    budget: Budget | None = None
+    learner: Any = None
 
 
 @dataclass
@@ -352,6 +464,7 @@ class ConsoleLink:
                 "retune_pending": sup.retune_pending,
                 "estop": self.stopped,
                 "excitation": {"on": self._excitation_on, "scale": self._excitation_scale},
+                "budget": None if h.budget is None else h.budget.as_dict(),
                 "loop": {"steps": loop.steps, "overruns": loop.overruns, **self._stats},
             }
         )
@@ -372,6 +485,8 @@ class ConsoleLink:
             has_excitation=h.has_excitation,
             last_setpoint_t=self._last_setpoint,
             retune_pending=h.supervisor.retune_pending is not None,
+            budget=h.budget,
+            learner_gave_up=bool(getattr(h.learner, "gave_up", False)),
         )
 
     def poll(self, t: float) -> list[Decision]:
@@ -452,6 +567,11 @@ class ConsoleLink:
                 self._excitation_scale = c["scale"]
             h.loop.excitation_scale = self._excitation_scale if self._excitation_on else 0.0
             return [], {"on": self._excitation_on, "scale": self._excitation_scale}
+        if action == "budget":
+            assert h.budget is not None  # validate() refuses a budget without one
+            h.budget.ident, h.budget.tune, h.budget.scale = c["ident"], c["tune"], c["scale"]
+            applied = {"ident_generations": c["ident"], "tune_generations": c["tune"]}
+            return [], applied if c["scale"] is None else {**applied, "scale": c["scale"]}
         if action == "estop":
             self.stopped = True
             h.loop.controller = _Stopped()
@@ -483,4 +603,6 @@ def _limits_dict(limits: OperatorLimits) -> dict[str, float]:
         "yaw_step_deg": limits.yaw_step_deg,
         "setpoint_interval_s": limits.setpoint_interval_s,
         "excitation_max_scale": limits.excitation_max_scale,
+        "budget_min_scale": limits.budget_min_scale,
+        "budget_max_scale": limits.budget_max_scale,
     }

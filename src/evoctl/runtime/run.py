@@ -79,6 +79,7 @@ from evoctl.runtime.learner import (
 from evoctl.runtime.loop import ControlLoop
 from evoctl.runtime.mailbox import GainSet, LatestValueMailbox
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
+from evoctl.runtime.operator import Budget
 from evoctl.runtime.realtime import RTStatus, enter_realtime, leave_realtime
 from evoctl.runtime.scenario import (
     PlantEvent,
@@ -222,6 +223,14 @@ def _history(h: Any) -> dict[str, list[float]] | None:
     return {"best": [float(x) for x in h.best], "mean": [float(x) for x in h.mean]}
 
 
+def _generations(result: InstanceResult) -> dict[str, int | None] | None:
+    """Return the budget an instance ran with (instance events, docs/run-directory.md)."""
+    if result.generations is None:
+        return None
+    ident, tune = result.generations
+    return {"ident": ident, "tune": tune if result.tune is not None else None}
+
+
 def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
     """Return the scenario as meta.json holds it, events in TOML form (docs/run-directory.md)."""
     events = [event_to_doc(e) for e in scenario.events]
@@ -316,6 +325,9 @@ class _Experiment:
         self.compute_latency = float(latency)
         self.mailbox: LatestValueMailbox[GainSet] = LatestValueMailbox()
         self.learner_config = replace(options.learner, decimation=decimation).scaled()
+        # generations per instance; an operator's budget command changes it between samples
+        lc = self.learner_config
+        self.budget = Budget(lc.ident_generations, lc.tune_generations)
         self.window = SharedWindow.create(self.learner_config.window * decimation)
         excitation = options.scenario.excitation
         exc = None
@@ -386,6 +398,8 @@ class _Experiment:
                     to_fallback=self._switch_to_fallback,
                     event=self._event,
                     has_excitation=exc is not None,
+                    budget=self.budget,
+                    learner=self.learner,
                 )
             )
 
@@ -533,6 +547,7 @@ class _Experiment:
                 else None
             ),
             "decision": decision,
+            "generations": _generations(result),
             "ident_history": _history(result.ident_history),
             "tune_history": _history(result.tune_history),
         }
@@ -585,6 +600,7 @@ class _Experiment:
             tune=with_tuning,
             replace_improvement=sup.config.replace_improvement,
             anchor=sup.anchor,
+            generations=self.budget.generations,
         )
         learner.submit(request, window, now)
 

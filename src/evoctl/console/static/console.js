@@ -114,7 +114,9 @@
       `<tr><td>jitter p50 / p99 / max</td><td>${us(lp.jitter_p50)} / ${us(lp.jitter_p99)} / ${us(lp.jitter_max)}</td></tr>` +
       `<tr><td>overruns</td><td>${lp.overruns ?? "–"} in ${lp.steps ?? "–"} steps</td></tr>` +
       `<tr><td>excitation</td><td>${st.excitation ? (st.excitation.on ? "on" : "off") + " × " + st.excitation.scale : "–"}</td></tr>` +
+      `<tr><td>GA budget</td><td id="budget">${budgetText(st.budget)}</td></tr>` +
       `<tr><td>page</td><td>${C.fps.toFixed(0)} fps, latency p95 ${p95().toFixed(0)} ms, ${C.dropped} frames dropped</td></tr>`;
+    document.getElementById("budget-now").textContent = st.budget ? "now " + budgetText(st.budget) : "";
     const g = st.gains;
     document.getElementById("gv").textContent = st.gains_version !== undefined && st.gains_version !== null ? "v" + st.gains_version : "";
     if (g) {
@@ -123,6 +125,13 @@
     }
     if (st.t !== undefined) document.getElementById("clock").textContent = `t = ${Number(st.t).toFixed(1)} s`;
     dirty = true;
+  }
+
+  function budgetText(b) {
+    // generations per instance of the identification and tuning loops, and the factor
+    if (!b) return "–";
+    const x = b.scale === null || b.scale === undefined ? "" : ` (× ${b.scale} of the run's)`;
+    return `ident ${b.ident_generations} / tune ${b.tune_generations} generations${x}`;
   }
 
   function addEvents(evs, initial = false) {
@@ -245,6 +254,9 @@
     };
     document.getElementById("b-exc").onclick = () => {
       post("api/excitation", { on: document.getElementById("exc-on").checked, scale: Number(document.getElementById("exc-scale").value) });
+    };
+    document.getElementById("b-budget").onclick = () => {
+      post("api/budget", { scale: Number(document.getElementById("budget-scale").value) });
     };
     for (const b of document.querySelectorAll("button[data-action]")) b.onclick = () => post("api/command", { action: b.dataset.action });
   }
