@@ -11,7 +11,10 @@ machine weighs on all of them alike:
   a slow browser), and a hostile client that completes the WebSocket handshake and never reads
   (its frames pile up until the server's send times out and drops it);
 - ``console, 3 browsers at nice 19``: the same with the browsers at the lowest CPU priority, which
-  tells the share of the browsers' CPU use (on the same cores as the loop) from anything else.
+  tells the share of the browsers' CPU use (on the same cores as the loop) from anything else;
+- ``console, 3 browsers away``: the browsers (and their Playwright driver) at nice 19 and pinned
+  (``taskset``) to the CPUs the loop does not use (:func:`evoctl.runtime.realtime.loop_cpu_plan`):
+  the set-up for a run that needs its timing, with ``--rt-priority`` (SCHED_FIFO, the loop pinned).
 
 Reported per case (medians over the repetitions, with the spread): the loop's own statistics
 from ``summary.json`` (release jitter p99 and max, overruns, period p50); for the console
@@ -24,6 +27,8 @@ Usage::
 
     python benchmarks/bench_console.py                  # 3 x 20 s per case
     python benchmarks/bench_console.py --repeat 5 --duration 30 --json
+    python benchmarks/bench_console.py --rt-priority 80 \
+        --cases "no console;console, 3 browsers;console, 3 browsers away"
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import shutil
 import socket
 import sys
@@ -44,6 +50,7 @@ from _harness import median, percentile, print_table
 from evoctl.console.channel import Channel
 from evoctl.console.process import start_console
 from evoctl.runtime.operator import ConsoleLink
+from evoctl.runtime.realtime import loop_cpu_plan
 from evoctl.runtime.run import RunOptions, run_experiment
 from evoctl.runtime.scenario import load_scenario
 
@@ -52,6 +59,7 @@ CASES = (
     "console, no browser",
     "console, 3 browsers",
     "console, 3 browsers at nice 19",
+    "console, 3 browsers away",
 )
 
 
@@ -96,16 +104,30 @@ def _stall(host: str, port: int, token: str) -> socket.socket:
 
 
 def _watch(
-    url: str, host: str, port: int, token: str, duration: float, nice: bool, results: Any
+    url: str,
+    host: str,
+    port: int,
+    token: str,
+    duration: float,
+    nice: bool,
+    cpus: list[int] | None,
+    results: Any,
 ) -> None:
     """Three clients of one console (a process of its own: Playwright's driver must not share
-    the run's interpreter, as a real browser does not)."""
+    the run's interpreter, as a real browser does not). ``cpus``: pin the clients there."""
     from playwright.sync_api import sync_playwright
 
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
+    prefix = ""
+    if cpus is not None:  # this process, the driver it spawns and the browsers: off the loop's CPU
+        os.sched_setaffinity(0, cpus)
+        os.nice(19)
+        prefix += f"taskset -c {','.join(map(str, cpus))} "
     if nice:  # the browsers at the lowest CPU priority: what is contention, what not
-        wrapper = Path(tempfile.mkdtemp()) / "chromium-nice"
-        wrapper.write_text(f'#!/bin/sh\nexec nice -n 19 {chromium} "$@"\n')
+        prefix += "nice -n 19 "
+    if prefix:
+        wrapper = Path(tempfile.mkdtemp()) / "chromium-wrapped"
+        wrapper.write_text(f'#!/bin/sh\nexec {prefix}{chromium} "$@"\n')
         wrapper.chmod(0o755)
         chromium = str(wrapper)
     with sync_playwright() as pw:
@@ -148,15 +170,24 @@ def _cpu(pid: int) -> float:
     return float(t.user + t.system)
 
 
-def one(case: str, duration: float, root: Path, seed: int) -> dict[str, Any]:
+def _load() -> float:
+    return float(open("/proc/loadavg", encoding="utf-8").read().split()[0])
+
+
+def one(case: str, duration: float, root: Path, seed: int, rt_priority: int) -> dict[str, Any]:
     """Run one case; return its measurements."""
     out = root / f"{case.replace(' ', '_').replace(',', '')}-{seed}"
     opts = RunOptions(
-        scenario=load_scenario("takeoff"), out=out, mode="realtime", duration=duration, seed=seed
+        scenario=load_scenario("takeoff"),
+        out=out,
+        mode="realtime",
+        duration=duration,
+        seed=seed,
+        rt_priority=rt_priority,
     )
     if case == "no console":
         summary = run_experiment(opts)
-        return {"loop": summary["loop"]}
+        return {"loop": summary["loop"], "rt": summary["rt"], "load": _load()}
     channel = Channel.create()
     proc = start_console(channel_name=channel.name, port=0)
     browsers = None
@@ -166,7 +197,8 @@ def one(case: str, duration: float, root: Path, seed: int) -> dict[str, Any]:
             ctx = multiprocessing.get_context("spawn")
             queue = ctx.Queue()
             nice = case.endswith("nice 19")
-            args = (proc.url, proc.host, proc.port, proc.token, duration, nice, queue)
+            cpus = loop_cpu_plan()[1] if case.endswith("away") else None
+            args = (proc.url, proc.host, proc.port, proc.token, duration, nice, cpus, queue)
             browsers = ctx.Process(target=_watch, args=args, daemon=True)
             browsers.start()
         cpu0 = _cpu(proc.process.pid)
@@ -175,7 +207,13 @@ def one(case: str, duration: float, root: Path, seed: int) -> dict[str, Any]:
         summary = run_experiment(opts, console=link)
         channel.publish({"op": "end"})
         cpu = (_cpu(proc.process.pid) - cpu0) / (time.monotonic() - w0)
-        res: dict[str, Any] = {"loop": summary["loop"], "console_cpu": cpu, "hooks": link.calls}
+        res: dict[str, Any] = {
+            "loop": summary["loop"],
+            "rt": summary["rt"],
+            "load": _load(),
+            "console_cpu": cpu,
+            "hooks": link.calls,
+        }
         if browsers is not None:
             try:
                 res.update(queue.get(timeout=90))
@@ -193,6 +231,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0 = off)"
+    )
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--cases", default=";".join(CASES), help="a subset of the cases, ;-separated")
     args = ap.parse_args()
@@ -201,7 +242,8 @@ def main() -> int:
     results: dict[str, list[dict[str, Any]]] = {c: [] for c in cases}
     for r in range(args.repeat):
         for case in cases:
-            results[case].append(one(case, args.duration, root, seed=r))
+            res = one(case, args.duration, root, seed=r, rt_priority=args.rt_priority)
+            results[case].append(res)
             print(f"  {case} #{r + 1} done", file=sys.stderr)
     rows = []
     out: dict[str, Any] = {}
@@ -209,6 +251,7 @@ def main() -> int:
         jp99 = [x["loop"]["jitter_p99"] for x in rs]
         jmax = [x["loop"]["jitter_max"] for x in rs]
         over = [x["loop"]["overruns"] / max(x["loop"]["steps"], 1) * 100 for x in rs]
+        loads = [x["load"] for x in rs]
         cpu = [x["console_cpu"] * 100 for x in rs if "console_cpu" in x]
         lat = [v for x in rs for v in x.get("latency_ms", [])]
         fps = [x["fps"] for x in rs if "fps" in x]
@@ -216,6 +259,10 @@ def main() -> int:
             "jitter_p99_ms": [v * 1e3 for v in jp99],
             "jitter_max_ms": [v * 1e3 for v in jmax],
             "overruns_pct": over,
+            "overruns": [x["loop"]["overruns"] for x in rs],
+            "steps": [x["loop"]["steps"] for x in rs],
+            "load": loads,
+            "rt": rs[0]["rt"],
             "console_cpu_pct": cpu,
             "latency_p50_ms": percentile(lat, 50) if lat else None,
             "latency_p95_ms": percentile(lat, 95) if lat else None,
@@ -227,7 +274,7 @@ def main() -> int:
         def fmt(v: list[float], unit: str = "") -> str:
             if not v:
                 return "-"
-            return f"{median(v):.2f}{unit} [{min(v):.2f}-{max(v):.2f}]"
+            return f"{median(v):.3g}{unit} [{min(v):.3g}-{max(v):.3g}]"
 
         rows.append(
             [
@@ -238,6 +285,7 @@ def main() -> int:
                 fmt(cpu, " %"),
                 "-" if not lat else f"{percentile(lat, 50):.0f} / {percentile(lat, 95):.0f}",
                 fmt(fps),
+                fmt(loads),
             ]
         )
     hook_rows = []
@@ -275,9 +323,12 @@ def main() -> int:
             "console CPU (1 core)",
             "latency p50/p95 (ms)",
             "fps",
+            "load",
         ],
         rows,
     )
+    rt = next(iter(out.values()))["rt"] if out else {}
+    print(f"loop scheduling: {rt.get('policy')} {rt.get('priority')}, cpus {rt.get('cpus')}")
     return 0
 
 

@@ -235,20 +235,27 @@ def main() -> None:
         default="thread",
         help="runs record through the recorder thread, deferred to the end, or both side by side",
     )
+    ap.add_argument("--repeat", type=int, default=1, help="repetitions of the whole set")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = ap.parse_args()
     load0 = open("/proc/loadavg", encoding="utf-8").read().split()[:3]
     deferred = {"thread": (False,), "deferred": (True,), "both": (False, True)}[args.recorder]
     results = []
-    for rate in args.rates:
-        for case in args.cases:
-            kind, sched = case.split("-")
-            priority = args.priority if sched == "fifo" else 0
-            if kind == "bare":
-                results.append(bare_case(rate, args.duration, priority))
-                continue
-            for d in deferred:
-                results.append(run_case(rate, args.duration, priority, args.budget, deferred=d))
+    for repetition in range(args.repeat):  # the cases alternate: the host's load weighs on all
+        for rate in args.rates:
+            for case in args.cases:
+                kind, sched = case.split("-")
+                priority = args.priority if sched == "fifo" else 0
+                if kind == "bare":
+                    batch = [bare_case(rate, args.duration, priority)]
+                else:
+                    batch = [
+                        run_case(rate, args.duration, priority, args.budget, deferred=d)
+                        for d in deferred
+                    ]
+                for r in batch:
+                    r["repetition"] = repetition + 1
+                results += batch
     restarts = restart_times(args.restarts) if args.restarts else []
     if args.json:
         print(json.dumps({"load_start": load0, "cases": results, "restart_times_s": restarts}))
@@ -262,6 +269,7 @@ def main() -> None:
         [
             f"{r['rate_hz']} Hz",
             r["case"],
+            str(r["repetition"]),
             str(r["steps"]),
             str(r["overruns"]),
             us(r["jitter_p50"]),
@@ -274,7 +282,8 @@ def main() -> None:
     ]
     print_table(
         f"Real-time loop, {args.duration:g} s per case, learner budget x{args.budget:g}",
-        ["rate", "case", "steps", "overruns", "p50 us", "p99 us", "max us", "instances", "load"],
+        ["rate", "case", "#", "steps", "overruns", "p50 us", "p99 us", "max us", "instances"]
+        + ["load"],
         rows,
     )
     if restarts:
