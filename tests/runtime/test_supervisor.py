@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ from evoctl.ga.result import History
 from evoctl.ident.identify import IdentStep
 from evoctl.models.linear import LinearModel, from_params
 from evoctl.plants.heli2dof import get_params
+from evoctl.runtime.events import DECISION_KINDS, EventKind
 from evoctl.runtime.supervisor import (
     Decision,
     Supervisor,
@@ -428,3 +430,92 @@ def test_replacements_stay_within_a_factor_of_the_anchor_model() -> None:
     further = MODEL._replace(k11=MODEL.k11 * 0.36)
     assert sup.on_identification(1.0, _step(-40.0, -36.0, further)) == []
     assert sup.model.k11 == pytest.approx(MODEL.k11 * 0.6)
+
+
+def test_each_halt_takes_its_own_monitor_level() -> None:
+    # A resume by degraded tracking forgets the level of the halt before: the next halt is
+    # levelled by the first rating after it (with the model's best fit, -30 here).
+    sup = _sup(hold_s=1.0, metric_window_s=1.0, monitor_threshold=3.0)
+    _settled(sup)
+    assert [d.kind for _, d in _feed(sup, 0.01, 5.0, 0.0, 0.0)].count("halt") == 1
+    assert sup.on_monitor(5.0, -40.0) == []  # a level well below the model's best
+    assert sup.on_monitor(5.5, -38.0) == []
+    events = _feed(sup, 5.5, 8.0, 2.0 * DEG, 0.0)  # tracking degrades: resume
+    assert [d.kind for _, d in events][:2] == ["resume", "retune"] and sup.evolving
+    assert sup.wants_instance(8.0) == (True, True)
+    assert sup.on_identification(8.0, _step(-30.0, -30.0, MODEL)) == []
+    new = DecoupledGains(PIDGains(220.0, 2.0, 0.05), PIDGains(150.0, 1.0, 0.1))
+    assert _kinds(sup.on_tuning(8.0, _result(new), model=MODEL)) == ["gains_applied"]
+    assert [d.kind for _, d in _feed(sup, 8.0, 20.0, 0.0, 0.0)].count("halt") == 1
+    # -30 would be 10 nat above the first halt's level; it is this halt's own level
+    assert sup.on_monitor(20.0, -30.0) == []
+    assert sup.on_monitor(20.5, -28.0) == [] and not sup.evolving
+    assert _kinds(sup.on_monitor(21.0, -26.5)) == ["resume", "retune"]
+
+
+def test_gains_whose_model_is_unknown_are_refused() -> None:
+    sup = _sup()
+    (d,) = sup.on_tuning(1.0, _result(), model=None)
+    assert d.kind == "gains_rejected" and "unknown model" in d.reason
+    assert sup.gains == FALLBACK_GAINS
+
+
+def test_gains_tuned_on_a_model_replaced_since_are_stale() -> None:
+    # The instance tuned on MODEL; the model was replaced (by another instance's
+    # identification) before its result was reviewed.
+    sup = _sup()
+    sup.on_sample(0.0, 0.0, 0.0, 0.0)
+    assert sup.wants_instance(0.0) == (True, True)
+    assert _kinds(sup.on_identification(0.5, _step(-36.0, -30.0))) == ["model_replaced", "retune"]
+    (d,) = sup.on_tuning(1.0, _result(), model=MODEL)
+    assert d.kind == "gains_rejected" and d.details["reasons"] == [
+        "tuned on a stale model (not the supervisor's current one)"
+    ]
+    (d,) = sup.on_tuning(1.0, _result(), model=OTHER)
+    assert d.kind == "gains_applied" and sup.gains == GOOD
+
+
+def test_decision_kinds_are_the_event_strings() -> None:
+    assert {k.value for k in DECISION_KINDS} == {
+        "model_replaced",
+        "retune",
+        "gains_applied",
+        "gains_rejected",
+        "halt",
+        "resume",
+        "fallback_engaged",
+        "fallback_released",
+    }
+    d = Decision("halt", "why", {})
+    assert d.kind is EventKind.HALT and d.kind == "halt" and json.dumps(d.kind) == '"halt"'
+    for bad in ("start", "instance", "halted", ""):
+        with pytest.raises(ConfigError, match="not a decision kind"):
+            Decision(bad, "", {})
+
+
+json_scalar = st.one_of(
+    st.none(), st.booleans(), st.integers(-(10**6), 10**6), st.floats(allow_nan=False), st.text()
+)
+json_value = st.recursive(
+    json_scalar,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=3), st.dictionaries(st.text(max_size=8), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    kind=st.sampled_from(sorted(DECISION_KINDS)),
+    reason=st.text(),
+    details=st.dictionaries(st.text(max_size=8), json_value, max_size=4),
+)
+def test_a_decision_round_trips_through_its_dict_and_json(
+    kind: str, reason: str, details: dict
+) -> None:
+    d = Decision(kind, reason, details)
+    doc = d.as_dict()
+    assert type(doc["kind"]) is str and doc == {"kind": kind, "reason": reason, "details": details}
+    assert Decision.from_dict(doc) == d
+    assert Decision.from_dict(json.loads(json.dumps({"t": 1.0, **doc}))) == d

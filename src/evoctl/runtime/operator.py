@@ -454,7 +454,7 @@ class ConsoleLink:
             return [], {"on": self._excitation_on, "scale": self._excitation_scale}
         if action == "estop":
             self.stopped = True
-            h.loop.use_controller(_Stopped(), h.loop.controller_code)
+            h.loop.controller = _Stopped()
             h.loop.excitation_scale = 0.0
             return [], {"volts": [0.0, 0.0]}
         if action == "arm":
