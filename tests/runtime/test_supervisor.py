@@ -519,3 +519,16 @@ def test_a_decision_round_trips_through_its_dict_and_json(
     assert type(doc["kind"]) is str and doc == {"kind": kind, "reason": reason, "details": details}
     assert Decision.from_dict(doc) == d
     assert Decision.from_dict(json.loads(json.dumps({"t": 1.0, **doc}))) == d
+
+
+def test_every_operator_decision_names_its_source() -> None:
+    sup = _sup()
+    _settled(sup)
+    ds = []
+    for t, action in enumerate(("retune", "halt", "resume", "fallback", "pid")):
+        ds += sup.operator_command(float(t + 1), action)
+    assert _kinds(ds) == ["retune", "halt", "resume", "fallback_engaged", "fallback_released"]
+    assert all(d.details["source"] == "operator" for d in ds)
+    assert all(d.reason.startswith("operator") for d in ds)
+    with pytest.raises(ConfigError, match="not a supervisor action"):
+        sup.operator_command(9.0, "land")

@@ -425,8 +425,6 @@ class ConsoleLink:
             f"{c['action']} {_describe(applied)}".strip(),
             {"source": "operator", "command": body, "accepted": True, "applied": applied},
         )
-        for d in decisions:
-            d.details.setdefault("source", "operator")
         self.channel.publish(
             {"op": "reply", "id": cid, "ok": True, "reason": "", "t": float(t), "applied": applied}
         )
