@@ -68,18 +68,20 @@ class SupervisorConfig:
     retune_interval_s : float
         While evolving, at most one "tracking degraded" retune per this interval (s).
     reference_grace_s : float
-        After a set-point change (when the references are given to :meth:`Supervisor.on_sample`)
-        the RMS window restarts and the degradation and satisfaction tests wait this long (s):
-        a set-point step is not a degradation.
+        After a set-point change (when the references are given to
+        :meth:`~evoctl.runtime.supervisor.Supervisor.on_sample`) the RMS window restarts and the
+        degradation and satisfaction tests wait this long (s): a set-point step is not a
+        degradation.
     instance_interval_s : float
         Least time between the starts of two instances (s). The paper runs them back to back;
         at 0.1 s the window moves by 10 samples between instances, which tracks a plant change
         within seconds and keeps a 120 s fast-mode run well under 2 s of wall time.
     monitor_threshold : float
         While halted, the model in use is rated on the moving window (one evaluation of eq. 5,
-        :meth:`Supervisor.on_monitor`): evolution resumes when its criterion rises this far
-        (nat) above its level at the halt. A 30 % drop of K_pp raises it by 6-13 nat at hover; the
-        window-to-window spread of a right model at hover is well under 1 nat.
+        :meth:`~evoctl.runtime.supervisor.Supervisor.on_monitor`): evolution resumes when its
+        criterion rises this far (nat) above its level at the halt. A 30 % drop of K_pp raises it by
+        6-13 nat at hover; the window-to-window spread of a right model at hover is well under 1
+        nat.
     min_evolve_s : float
         After the start or a resume, evolution goes on at least this long (s) before it may halt:
         one window length (N Ts), so that the model is confirmed on data taken wholly after

@@ -34,12 +34,12 @@ loop still follows a 30 % drop of K_pp within tens of instances (tests/runtime).
 MAX_MODEL_STEP = 2.0
 """Largest factor by which the model's gains and rates may move away from the anchor model.
 
-The anchor is the model at the start and at each halt (:attr:`Supervisor.anchor`). A genetic
-instance of the paper's size (10 x 5) on a window that straddles a change of the plant, or that
-holds the response to an unmeasured disturbance torque, can find a model far off (k11 a quarter
-of its value, say) that fits that window better than the running one, and a chain of such
-replacements would drift without bound; counting the limit from the anchor keeps such outliers
-out while a real change (30 % on K_pp) is followed."""
+The anchor is the model at the start and at each halt
+(:attr:`~evoctl.runtime.supervisor.Supervisor.anchor`). A genetic instance of the paper's size (10 x
+5) on a window that straddles a change of the plant, or that holds the response to an unmeasured
+disturbance torque, can find a model far off (k11 a quarter of its value, say) that fits that window
+better than the running one, and a chain of such replacements would drift without bound; counting
+the limit from the anchor keeps such outliers out while a real change (30 % on K_pp) is followed."""
 
 _STEP_LIMITED = ("k11", "k22", "a_p", "a_y")
 
@@ -80,8 +80,8 @@ def tune_model_for(
 ) -> LinearModel:
     """Return the model kept after ``step``: the evolved one if it replaces ``model``.
 
-    ``anchor`` is the model the step limit counts from (:attr:`Supervisor.anchor`; ``model``
-    when not given).
+    ``anchor`` is the model the step limit counts from
+    (:attr:`~evoctl.runtime.supervisor.Supervisor.anchor`; ``model`` when not given).
     """
     limit_from = model if anchor is None else anchor
     return step.model if should_replace(step, improvement, limit_from) else model
