@@ -540,8 +540,6 @@ class ConsoleLink:
             f"{c['action']} {_describe(applied)}".strip(),
             {"source": "operator", "command": body, "accepted": True, "applied": applied},
         )
-        for d in decisions:
-            d.details.setdefault("source", "operator")
         self.channel.publish(
             {"op": "reply", "id": cid, "ok": True, "reason": "", "t": float(t), "applied": applied}
         )
@@ -574,7 +572,7 @@ class ConsoleLink:
             return [], applied if c["scale"] is None else {**applied, "scale": c["scale"]}
         if action == "estop":
             self.stopped = True
-            h.loop.use_controller(_Stopped(), h.loop.controller_code)
+            h.loop.controller = _Stopped()
             h.loop.excitation_scale = 0.0
             return [], {"volts": [0.0, 0.0]}
         if action == "arm":
