@@ -5,10 +5,12 @@ with ``RunOptions(chunked=False)`` (one ``ControlLoop.step`` per sample) and ``c
 (:mod:`evoctl.runtime.fastpath`), after one warm-up run of each (compiled kernels loaded), so
 that both see the same host load. Reported per path: the median, p10 and p90 of the run's
 compute (the summary's ``wall_time_s``: from the experiment's set-up to its summary, start-up
-and imports excluded), and the time spent in the genetic loops (the learner's ``answer``),
-which both paths share. The issue's goal: at most 0.2 s of compute per ``paper`` run. The
-two paths give the same samples and events (``tests/runtime/test_fastpath.py``); the benchmark
-checks that the two runs' samples are equal.
+and imports excluded), the median CPU time of the calling thread over the whole
+``run_experiment`` call (set-up included; less sensitive to a loaded host than wall time), and
+the time spent in the genetic loops (the learner's ``answer``), which both paths share. The
+issue's goal: at most 0.2 s of compute per ``paper`` run. The two paths give the same
+samples and events (``tests/runtime/test_fastpath.py``); the benchmark checks that the two
+runs' samples are equal.
 
 Usage::
 
@@ -38,8 +40,8 @@ from evoctl.runtime.run import RunOptions, run_experiment  # noqa: E402
 from evoctl.runtime.scenario import load_scenario  # noqa: E402
 
 
-def _run(scenario: str, seed: int, chunked: bool, where: Path) -> tuple[float, float, Any]:
-    """One run; return its compute (s), the time in the genetic loops (s) and its samples."""
+def _run(scenario: str, seed: int, chunked: bool, where: Path) -> tuple[float, float, float, Any]:
+    """One run; return its compute and CPU time (s), the genetic loops' time (s), its samples."""
     spent = [0.0]
     answer = learner_module.Learner.answer
 
@@ -53,16 +55,18 @@ def _run(scenario: str, seed: int, chunked: bool, where: Path) -> tuple[float, f
     learner_module.Learner.answer = timed  # type: ignore[method-assign]
     out = where / f"run-{int(chunked)}"
     try:
+        cpu = time.thread_time()
         summary = run_experiment(
             RunOptions(
                 scenario=load_scenario(scenario), mode="fast", seed=seed, out=out, chunked=chunked
             )
         )
+        cpu = time.thread_time() - cpu
         samples = read_run(out).samples
     finally:
         learner_module.Learner.answer = answer  # type: ignore[method-assign]
         shutil.rmtree(out, ignore_errors=True)
-    return float(summary["wall_time_s"]), spent[0], samples
+    return float(summary["wall_time_s"]), cpu, spent[0], samples
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,27 +78,37 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     times: dict[bool, list[float]] = {False: [], True: []}
     genetic: dict[bool, list[float]] = {False: [], True: []}
+    cpus: dict[bool, list[float]] = {False: [], True: []}
     with tempfile.TemporaryDirectory() as tmp:
         where = Path(tmp)
         same = True
         first: dict[bool, Any] = {}
         for chunked in (False, True):  # warm-up: kernels loaded, caches filled
-            first[chunked] = _run(args.scenario, args.seed, chunked, where)[2]
+            first[chunked] = _run(args.scenario, args.seed, chunked, where)[3]
         for name in first[False]:
             a, b = first[False][name], first[True][name]
             same = same and a.shape == b.shape and bool((a == b).all())
         for _ in range(args.repeat):
             for chunked in (False, True):
-                wall, ga, _ = _run(args.scenario, args.seed, chunked, where)
+                wall, cpu, ga, _ = _run(args.scenario, args.seed, chunked, where)
                 times[chunked].append(wall)
+                cpus[chunked].append(cpu)
                 genetic[chunked].append(ga)
     result = {
         "scenario": args.scenario,
         "seed": args.seed,
         "repeat": args.repeat,
         "same_samples": same,
-        "per_sample": {**summarize(times[False]).as_dict(), "genetic_s": genetic[False]},
-        "chunked": {**summarize(times[True]).as_dict(), "genetic_s": genetic[True]},
+        "per_sample": {
+            **summarize(times[False]).as_dict(),
+            "cpu_s": cpus[False],
+            "genetic_s": genetic[False],
+        },
+        "chunked": {
+            **summarize(times[True]).as_dict(),
+            "cpu_s": cpus[True],
+            "genetic_s": genetic[True],
+        },
     }
     if args.json:
         print(json.dumps(result, indent=2))
@@ -103,10 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     for label, chunked in (("per sample", False), ("chunked", True)):
         t = summarize(times[chunked])
         g = summarize(genetic[chunked])
-        rows.append([label, format_seconds(t.median), t.spread(), format_seconds(g.median)])
+        c = summarize(cpus[chunked])
+        rows.append(
+            [label, format_seconds(t.median), t.spread(), format_seconds(c.median),
+             format_seconds(g.median)]
+        )  # fmt: skip
     print_table(
         f"fast-mode run of {args.scenario!r} (seed {args.seed}), {args.repeat} runs per path",
-        ["path", "compute median", "p10-p90", "of which genetic loops"],
+        ["path", "compute median", "p10-p90", "CPU median", "genetic loops"],
         rows,
     )
     ratio = summarize(times[False]).median / summarize(times[True]).median

@@ -540,6 +540,7 @@ class ChunkRunner:
         self._slew_largest = np.zeros(2)
         self._slew_max = np.array(self.slew.max_step, dtype=np.float64)
         self._pid_k = np.zeros(13)
+        self._pid_gains: tuple[object, object] | None = None
         self._row_const = np.zeros(4)
         self._times = np.zeros(0)
         self._n = 0
@@ -654,11 +655,14 @@ class ChunkRunner:
         pid = self.pid
         self._pid_p[:] = pid.pitch._state
         self._pid_y[:] = pid.yaw._state
-        k = self._pid_k
-        for i, axis in enumerate((pid.pitch, pid.yaw)):
-            g = axis._gains
-            k[6 * i : 6 * i + 6] = (g.kp, g.ki, g.kd, axis._u_min, axis._u_max, axis._tf)
-        k[12] = pid.pitch._Ts
+        gains = (pid.pitch._gains, pid.yaw._gains)
+        if gains != self._pid_gains:  # the gains change a few times per run
+            k = self._pid_k
+            for i, axis in enumerate((pid.pitch, pid.yaw)):
+                g = axis._gains
+                k[6 * i : 6 * i + 6] = (g.kp, g.ki, g.kd, axis._u_min, axis._u_max, axis._tf)
+            k[12] = pid.pitch._Ts
+            self._pid_gains = gains
         rc = self._row_const
         rc[0] = loop.disturbance[0]
         rc[1] = loop.disturbance[1]

@@ -863,6 +863,28 @@ class _Experiment:
             return t >= self.next_monitor
         return t >= self.next_try - 1e-9
 
+    def _learn_time(self) -> float:
+        """About when :meth:`_learn_may_act` turns true (s); :meth:`_first` finds the sample."""
+        if self.learner.busy:
+            return self._learner_due
+        return self.next_try if self.supervisor.evolving else self.next_monitor
+
+    def _first(self, k: int, last: int, test: Callable[[float], bool], near: float) -> int:
+        """Return the first sample in ``[k, last]`` whose time passes ``test``, else ``last``.
+
+        ``test`` is monotone in time (false, then true); ``near`` is about where it turns, so
+        that only a few samples are tried.
+        """
+        Ts = self.o.Ts
+        j = k
+        if math.isfinite(near):
+            j = min(max(k, math.floor(near / Ts) - 2), last)
+            while j > k and test((j - 1) * Ts):
+                j -= 1
+        while j < last and not test(j * Ts):
+            j += 1
+        return j
+
     def _learn_tracked(self, t: float) -> None:
         was_busy = self.learner.busy
         self._learn(t, t)
@@ -905,11 +927,10 @@ class _Experiment:
                 end = scenario_ks[next_s + 1] if next_s + 1 < len(scenario_ks) else n
                 if next_s < len(scenario_ks) and scenario_ks[next_s] > k:
                     end = scenario_ks[next_s]
-                last = k
-                while last < end - 1 and not self._learn_may_act(last * Ts):
-                    if self.on_status is not None and last * Ts >= self.next_status:
-                        break
-                    last += 1
+                last = self._first(k, end - 1, self._learn_may_act, self._learn_time())
+                if self.on_status is not None:
+                    status = self._first(k, last, lambda t: t >= self.next_status, self.next_status)
+                    last = min(last, status)
                 rows = chunks.compute(last + 1 - k)
             if rows is None or rows.shape[0] == 0:
                 # the per-sample path for this one sample (run's loop body)
