@@ -212,3 +212,80 @@ def test_rows_pushed_in_blocks_fill_the_window_alike():
         for w in (a, b):
             w.close()
             w.unlink()
+
+
+def _loop_pair(seed):
+    """Two identical loops over noisy simulated helicopters, with excitation, guard and slew."""
+    from evoctl.clock import SimClock
+    from evoctl.control.pid import DecoupledGains, DecoupledPID, PIDGains
+    from evoctl.io.simulated import SimulatedIO
+    from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
+
+    gains = DecoupledGains(PIDGains(20.0, 0.8, 0.3), PIDGains(6.0, 0.2, 0.5))
+    exc = np.random.default_rng(seed).normal(0.0, 1.0, size=(400, 2))
+    out = []
+    for _ in range(2):
+        clock = SimClock()
+        plant = Heli2DOF(
+            sensors=SensorConfig(noise_std=(0.003, 0.07)), rng=np.random.default_rng(seed)
+        )
+        io = SimulatedIO(plant, clock, ts=0.01)
+        pid = DecoupledPID(gains, 0.01)
+        loop = ControlLoop(
+            io, pid, clock, excitation=exc, guard=SensorGuard(0.01), slew=CommandSlewLimiter()
+        )
+        loop.start()
+        out.append((loop, io, pid))
+    return out
+
+
+def _state(loop, io, pid):
+    g = loop.guard
+    return {
+        "loop": (loop._u.tolist(), loop._last_good.tolist(), loop._prev_ref.tolist(),
+                 loop._ref.tolist(), list(loop._meas), loop._last_seq, loop._k, loop._steps,
+                 loop.row.tolist(), loop.stats().as_dict(), loop.clock.now()),
+        "io": (io._k, io._u, tuple(io._sample)),
+        "plant": (io.plant._w.tolist(), io.plant._s.tolist(), io.plant._y.tolist(),
+                  io.plant.time, io.plant.nonfinite_inputs, io.plant.noise_ahead(3).tolist()),
+        "guard": (g.stats(), g._sat_run, g._top_run, g._low_run,
+                  [[getattr(ch, a) for a in ch.__slots__] for ch in g._ch]),
+        "pid": (pid.pitch._state.tolist(), pid.yaw._state.tolist(), pid.pitch._started),
+        "slew": loop.slew.stats(),
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_chunks_leave_every_object_as_the_steps_do(seed):
+    from evoctl.runtime.fastpath import ChunkRunner
+
+    (a, io_a, pid_a), (b, io_b, pid_b) = _loop_pair(seed)
+    n = 900
+    rng = np.random.default_rng(100 + seed)
+    refs = np.zeros((n, 2))
+    for k0 in sorted(rng.choice(n, size=6, replace=False)):  # set-point steps (slew exempt)
+        refs[k0:] = rng.uniform(-0.15, 0.15, size=2)
+    a.reference = b.reference = lambda t: tuple(refs[round(t / 0.01)])
+    expected = []
+    for _ in range(n):
+        assert a.step()
+        expected.append(a.row.copy())
+    runner = ChunkRunner(b, io_b, pid_b, refs)
+    got = []
+    per_sample = 0
+    while b.steps < n:
+        assert runner.ready()
+        rows = runner.compute(int(rng.integers(1, 60)))
+        if rows.shape[0] == 0:
+            assert b.step()
+            got.append(b.row.copy())
+            per_sample += 1
+            continue
+        got.extend(rows.copy())
+        runner.commit()
+        assert _state(b, io_b, pid_b)["loop"][7] == len(got)
+    assert 0 < per_sample < n / 5  # bridged readings went per sample, the rest in chunks
+    assert np.array_equal(np.array(got), np.array(expected))
+    sa, sb = _state(a, io_a, pid_a), _state(b, io_b, pid_b)
+    for key in sa:
+        assert repr(sb[key]) == repr(sa[key]), key
