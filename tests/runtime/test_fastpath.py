@@ -10,6 +10,7 @@ a latched sensor fault and faults injected behind the seam (which run per sample
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -21,7 +22,7 @@ from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.record.rundir import SAMPLE_COLUMNS, RunWriter
 from evoctl.runtime.fastpath import disturbance_table, reference_table
 from evoctl.runtime.loop import ControlLoop
-from evoctl.runtime.run import RunOptions, run_experiment
+from evoctl.runtime.run import RunOptions, RunStatus, run_experiment
 from evoctl.runtime.scenario import load_scenario, parse_scenario
 from evoctl.runtime.window import SharedWindow
 from evoctl.schema import WINDOW_FROM_SAMPLE
@@ -50,11 +51,19 @@ def _both_ways(tmp_path, monkeypatch, scenario, **options):
 
     monkeypatch.setattr(ControlLoop, "step", counted)
     out = {}
+    shown = {}
     for chunked in (False, True):
         steps["n"] = 0
         d = tmp_path / ("chunked" if chunked else "per-sample")
-        summary = run_experiment(RunOptions(scenario=scenario, out=d, chunked=chunked, **options))
+        statuses: list[RunStatus] = []
+        summary = run_experiment(
+            RunOptions(scenario=scenario, out=d, chunked=chunked, **options),
+            on_status=lambda s, into=statuses: into.append(dataclasses.replace(s, wall=0.0)),
+        )
         out[chunked] = (d, summary, steps["n"])
+        shown[chunked] = statuses
+    assert shown[True] == shown[False]  # the progress reports, at the same samples
+    assert len(shown[True]) >= 2
     return out[False], out[True]
 
 
@@ -289,3 +298,11 @@ def test_chunks_leave_every_object_as_the_steps_do(seed):
     sa, sb = _state(a, io_a, pid_a), _state(b, io_b, pid_b)
     for key in sa:
         assert repr(sb[key]) == repr(sa[key]), key
+
+
+def test_a_1_khz_loop_comes_out_the_same_in_chunks(tmp_path, monkeypatch):
+    ref, fast = _both_ways(
+        tmp_path, monkeypatch, load_scenario("setpoints"), seed=0, duration=6.0, Ts=0.001
+    )
+    _assert_same(ref, fast)
+    assert fast[2] < ref[2] / 10
