@@ -92,7 +92,6 @@ class SharedWindow:
         self._ring = np.ndarray(
             (cap, WINDOW_WIDTH), dtype=np.float64, buffer=shm.buf, offset=_HEADER_BYTES
         )
-        self._copy = np.empty((cap, WINDOW_WIDTH), dtype=np.float64)
 
     @classmethod
     def create(cls, capacity: int = DEFAULT_CAPACITY, *, name: str | None = None) -> SharedWindow:
@@ -194,17 +193,17 @@ class SharedWindow:
         cap = self._cap
         hdr = self._hdr
         ring = self._ring
-        buf = self._copy
         for _ in range(attempts):
             c1 = int(hdr[0])
-            buf[:] = ring
-            s2 = int(hdr[2])
-            lo = max(c1 - cap, s2 - cap, 0)
+            first = max(c1 - cap, 0)
             if max_rows is not None:
-                lo = max(lo, c1 - max_rows)
+                first = max(first, c1 - max_rows)
+            data = ring[np.arange(first, c1) % cap]  # only the rows asked for
+            # Rows the writer announced meanwhile overwrote the slots of rows < s2 - cap.
+            s2 = int(hdr[2])
+            lo = max(first, s2 - cap)
             if lo < c1 or c1 == 0:
-                idx = np.arange(lo, c1) % cap
-                return WindowSnapshot(lo, buf[idx])
+                return WindowSnapshot(lo, data[lo - first :])
         return WindowSnapshot(int(hdr[0]), np.empty((0, WINDOW_WIDTH)))
 
     def close(self) -> None:
