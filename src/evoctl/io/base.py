@@ -157,7 +157,7 @@ def validate_command(u: Sequence[float] | npt.NDArray[np.float64]) -> tuple[floa
         If ``u`` does not hold exactly two numbers.
     """
     try:
-        a, b = u  # exactly two (a generator here cost a microsecond per sample)
+        a, b = u  # exactly two; cheaper than unpacking a generator
         v_p, v_y = float(a), float(b)
     except (TypeError, ValueError):
         raise ConfigError(f"a command must be two voltages [V_p, V_y] (V), got {u!r}") from None
