@@ -27,6 +27,11 @@ class FakeLoop:
         self.excitation_scale = 1.0
         self.steps = 0
         self.overruns = 0
+        self.controller_code = 0
+
+    def use_controller(self, controller, code):  # noqa: ANN001
+        self.controller = controller
+        self.controller_code = code
 
     def stats(self):
         return SimpleNamespace(period_p50=0.01, jitter_p50=1e-5, jitter_p99=5e-5, jitter_max=1e-4)

@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 
-from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains, gravity_ff_voltage
+from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, gravity_ff_voltage
 from evoctl.errors import ConfigError
 from evoctl.models.linear import LinearModel, augmented, check_model, from_params
 from evoctl.plants.heli2dof import HeliParams
@@ -274,19 +274,6 @@ class LQRI:
             self._v[i] = min(max(self._v[i] + self._ts * dv, -self._vmax), self._vmax)
         self._u[:] = u_sat
         return u_sat
-
-    def set_gains(self, gains: DecoupledGains) -> None:
-        """Refuse PID gains: the LQR+I controller's gain comes from its design.
-
-        It exists so that the controller fits the control loop's seam, which offers new gains to
-        whatever controller runs; a loop that runs this fallback counts them as rejected.
-
-        Raises
-        ------
-        ConfigError
-            Always.
-        """
-        raise ConfigError("the LQR+I controller takes no PID gains")
 
     def state(self) -> LQRIState:
         """Return a snapshot of the integrators and the last output."""

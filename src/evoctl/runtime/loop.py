@@ -54,6 +54,7 @@ __all__ = [
     "ControlLoop",
     "Controller",
     "GainSource",
+    "GainsSettable",
     "LoopStats",
     "MeasurementGuard",
     "PlantIOLike",
@@ -126,11 +127,15 @@ class PlantIOLike(Protocol):
 
 
 class Controller(Protocol):
-    """A two-axis controller (:class:`evoctl.control.pid.DecoupledPID`)."""
+    """A two-axis controller (:class:`evoctl.control.pid.DecoupledPID`, the LQR+I fallback)."""
 
     def step(self, reference: Sequence[float] | FloatArray, measurement: Sequence[float]) -> Any:
         """Return ``[V_p, V_y]`` (V) for one sample."""
         ...
+
+
+class GainsSettable(Protocol):
+    """A controller that takes new gains (:class:`evoctl.control.pid.DecoupledPID`)."""
 
     def set_gains(self, gains: DecoupledGains) -> None:
         """Change gains bumplessly from the next step on."""
@@ -452,8 +457,11 @@ class ControlLoop:
         """
         gs = self.mailbox.take() if self.mailbox is not None else None
         if gs is not None:
+            set_gains = getattr(self.controller, "set_gains", None)
             try:
-                self.controller.set_gains(gs.gains)
+                if set_gains is None:  # the running controller (LQR+I) takes no gains
+                    raise ConfigError(f"{type(self.controller).__name__} takes no gains")
+                set_gains(gs.gains)
             except ConfigError:
                 self._rejected += 1
             else:

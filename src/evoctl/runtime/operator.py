@@ -572,7 +572,7 @@ class ConsoleLink:
             return [], applied if c["scale"] is None else {**applied, "scale": c["scale"]}
         if action == "estop":
             self.stopped = True
-            h.loop.controller = _Stopped()
+            h.loop.use_controller(_Stopped(), h.loop.controller_code)
             h.loop.excitation_scale = 0.0
             return [], {"volts": [0.0, 0.0]}
         if action == "arm":
