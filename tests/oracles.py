@@ -366,6 +366,28 @@ def ident_sosfilt_oracle(sos, x):
     return y
 
 
+def ident_segment_rows_oracle(sos, n, segments, max_rows=24):
+    """The raw nuisance rows of excluded segments, filtered: hats on knots c samples apart
+    (c = ceil(length / max_rows)) over each segment, then the unit step after it."""
+    import numpy as np
+    import scipy.signal
+
+    rows = []
+    for k0, k1 in segments:
+        c = -(-(k1 - k0 + 1) // max_rows)
+        knots = list(range(k0, k1 + 1, c))
+        if knots[-1] != k1:
+            knots.append(k1)
+        for knot in knots:
+            t = np.arange(n)
+            hat = np.clip(1.0 - np.abs(t - knot) / c, 0.0, None)
+            hat[(t < k0) | (t > k1)] = 0.0
+            rows.append(hat)
+        if k1 + 1 < n:
+            rows.append((np.arange(n) > k1).astype(float))
+    return scipy.signal.sosfilt(sos, np.array(rows), axis=1)
+
+
 def ident_criterion_oracle(u, y, ts, sos, model):
     """Eq. 5 with the initial state and trim estimated, from raw data, the obvious way.
 

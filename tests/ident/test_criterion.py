@@ -26,6 +26,7 @@ from evoctl.ident.criterion import (
 from evoctl.ident.preprocess import BandPass, preprocess
 from tests.oracles import (
     ident_criterion_oracle,
+    ident_segment_rows_oracle,
     ident_simulate_oracle,
     ident_sosfilt_oracle,
     ident_zoh_oracle,
@@ -185,3 +186,44 @@ def test_errors_name_the_problem(window, data):
         criterion_fixed_batch(window_factor(window, 9.0, 3.0), TRUE[None])
     with pytest.raises(ConfigError, match="same shape"):
         make_window(window.uf, window.yf[:-1], SOS, TS)
+
+
+def _projector(rows):
+    """Orthogonal projector onto the span of ``rows`` (m, n), by SVD with a rank cut."""
+    u, sv, _ = np.linalg.svd(np.asarray(rows).T, full_matrices=False)
+    u = u[:, sv > 1e-10 * sv[0]]
+    return u @ u.T
+
+
+@pytest.mark.parametrize(
+    "segments",
+    [[(5, 5)], [(0, 23)], [(40, 140)], [(10, 60), (200, 399)], [(300, 399)], [(61, 70), (71, 90)]],
+)
+def test_segment_basis_spans_the_oracle_rows(window, segments):
+    # The kernel filters each distinct row shape once and shifts it; the oracle builds and
+    # filters every row with scipy. Same span, orthonormal rows (dependent ones zero).
+    n = window.uf.shape[0]
+    q0 = window.basis.q0
+    q = _kernels._segment_basis(SOS, n, q0, np.array(segments, dtype=np.int64))
+    raw = ident_segment_rows_oracle(SOS, n, segments)
+    assert q.shape == (q0.shape[0] + raw.shape[0], n)
+    np.testing.assert_array_equal(q[: q0.shape[0]], q0)
+    norms = np.linalg.norm(q, axis=1)
+    live = q[norms > 0]
+    np.testing.assert_allclose(live @ live.T, np.eye(live.shape[0]), atol=1e-12)
+    np.testing.assert_allclose(_projector(live), _projector(np.vstack([q0, raw])), atol=1e-8)
+
+
+def test_dots3_and_excitation_sums_match_plain_sums(rng):
+    for n in (1, 3, 4, 7, 1000, 1001):
+        a, b, c, x = rng.standard_normal((4, n))
+        assert _kernels._dots3(a, b, c, x) == (
+            _kernels._dot(a, x),
+            _kernels._dot(b, x),
+            _kernels._dot(c, x),
+        )  # the same partial sums, bit for bit
+        uf, yf = rng.standard_normal((2, n, 2))
+        got = _kernels._excitation_sums(uf, yf)
+        exp = [uf[:, 0] @ uf[:, 0], uf[:, 1] @ uf[:, 1], uf[:, 0] @ uf[:, 1]]
+        exp += [yf[:, 0] @ yf[:, 0], yf[:, 1] @ yf[:, 1]]
+        np.testing.assert_allclose(got, exp, rtol=1e-12, atol=1e-12 * n)

@@ -230,6 +230,43 @@ def _axpy(alpha: float, x: np.ndarray, y: np.ndarray) -> None:
 
 
 @njit
+def _dots3(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, x: np.ndarray
+) -> tuple[float, float, float]:
+    """``(_dot(a, x), _dot(b, x), _dot(c, x))``: the same sums, three in one loop.
+
+    Each sum alone is bound by the latency of its additions; three overlap.
+    """
+    n = x.shape[0]
+    m = n - n % 4
+    a0 = a1 = a2 = a3 = 0.0
+    b0 = b1 = b2 = b3 = 0.0
+    c0 = c1 = c2 = c3 = 0.0
+    for k in range(0, m, 4):
+        x0 = x[k]
+        x1 = x[k + 1]
+        x2 = x[k + 2]
+        x3 = x[k + 3]
+        a0 += a[k] * x0
+        a1 += a[k + 1] * x1
+        a2 += a[k + 2] * x2
+        a3 += a[k + 3] * x3
+        b0 += b[k] * x0
+        b1 += b[k + 1] * x1
+        b2 += b[k + 2] * x2
+        b3 += b[k + 3] * x3
+        c0 += c[k] * x0
+        c1 += c[k + 1] * x1
+        c2 += c[k + 2] * x2
+        c3 += c[k + 3] * x3
+    for k in range(m, n):
+        a0 += a[k] * x[k]
+        b0 += b[k] * x[k]
+        c0 += c[k] * x[k]
+    return (a0 + a1) + (a2 + a3), (b0 + b1) + (b2 + b3), (c0 + c1) + (c2 + c3)
+
+
+@njit
 def _normalise_or_zero(x: np.ndarray, norm0: float) -> float:
     """Scale ``x`` to unit norm and return its norm; zero it (return 0) if it is negligible."""
     norm = math.sqrt(_dot(x, x))
@@ -277,24 +314,14 @@ def _fixed_basis(sos: np.ndarray, ts: float, n: int) -> tuple[np.ndarray, np.nda
 
 
 @njit
-def _rate_basis(
-    a: float, ts: float, q0: np.ndarray, h: np.ndarray, starts: np.ndarray, out: np.ndarray
-) -> None:
-    """Rate-dependent nuisance vectors for damping rate ``a``, orthonormalised against ``q0``.
+def _rate_rows(q0: np.ndarray, starts: np.ndarray, out: np.ndarray) -> None:
+    """Shift row 0 of ``out`` to the later ``starts``, then orthonormalise the rows.
 
-    Row ``r`` of ``out`` (n_starts, n) is ``F p^(k - s)`` from sample ``s = starts[r]`` on (zero
-    before): the filtered free response of the rate from that sample. ``F p^k = sum_j h_j
-    p^(k-j)`` obeys ``g_k = p g_(k-1) + h_k``, and the filter is time-invariant, so a later start
-    is the same recursion shifted. A vector that ``q0`` and the earlier rows already span (``a``
-    near 0, where ``p^k`` tends to ``1 - a t``) becomes zero.
+    Row 0 holds the response from sample 0; each row is orthonormalised against ``q0`` and the
+    rows before it (:func:`_rate_basis`).
     """
-    p = math.exp(-a * ts)
-    n = h.shape[0]
-    g = 0.0
+    n = out.shape[1]
     base = out[0]
-    for k in range(n):
-        g = p * g + h[k]
-        base[k] = g
     for r in range(out.shape[0] - 1, -1, -1):
         s = starts[r]
         row = out[r]
@@ -313,6 +340,44 @@ def _rate_basis(
 
 
 @njit
+def _rate_basis(
+    a_p: float,
+    a_y: float,
+    ts: float,
+    q0: np.ndarray,
+    h: np.ndarray,
+    starts: np.ndarray,
+    out_p: np.ndarray,
+    out_y: np.ndarray,
+) -> None:
+    """Rate-dependent nuisance vectors for ``a_p`` into ``out_p`` and ``a_y`` into ``out_y``.
+
+    Row ``r`` of ``out`` (n_starts, n) is ``F p^(k - s)`` from sample ``s = starts[r]`` on (zero
+    before), ``p = exp(-a ts)``: the filtered free response of the rate from that sample,
+    orthonormalised against ``q0`` and the rows before it. ``F p^k = sum_j h_j p^(k-j)`` obeys
+    ``g_k = p g_(k-1) + h_k``, and the filter is time-invariant, so a later start is the same
+    recursion shifted. A vector that ``q0`` and the earlier rows already span (``a`` near 0,
+    where ``p^k`` tends to ``1 - a t``) becomes zero. The two recursions share one loop: each
+    alone is bound by the latency of its multiply-add, together they overlap.
+    """
+    pp = math.exp(-a_p * ts)
+    py = math.exp(-a_y * ts)
+    n = h.shape[0]
+    gp = 0.0
+    gy = 0.0
+    base_p = out_p[0]
+    base_y = out_y[0]
+    for k in range(n):
+        hk = h[k]
+        gp = pp * gp + hk
+        gy = py * gy + hk
+        base_p[k] = gp
+        base_y[k] = gy
+    _rate_rows(q0, starts, out_p)
+    _rate_rows(q0, starts, out_y)
+
+
+@njit
 def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
     """Remove from ``x`` (n,) its components along the rows of ``q0`` and ``q3``, in place.
 
@@ -326,11 +391,18 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
     m3 = q3.shape[0]
     d = np.empty(m0 + m3)
     before = _dot(x, x)
+    m = m0 + m3
     for _ in range(2):
-        for i in range(m0):
-            d[i] = _dot(q0[i], x)
-        for i in range(m3):
-            d[m0 + i] = _dot(q3[i], x)
+        i = 0
+        while i + 3 <= m:  # the products are independent: three at a time
+            a = q0[i] if i < m0 else q3[i - m0]
+            b = q0[i + 1] if i + 1 < m0 else q3[i + 1 - m0]
+            c = q0[i + 2] if i + 2 < m0 else q3[i + 2 - m0]
+            d[i], d[i + 1], d[i + 2] = _dots3(a, b, c, x)
+            i += 3
+        while i < m:
+            d[i] = _dot(q0[i] if i < m0 else q3[i - m0], x)
+            i += 1
         if m0 == 2 and m3 == 1:  # the common case, fused into one pass
             a = q0[0]
             b = q0[1]
@@ -365,6 +437,10 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
     filtered unit step from ``k1 + 1`` (a new initial angle after it; the new initial rate is
     the rate-dependent row that :func:`_rate_basis` adds for the start ``k1 + 1``). Returns
     ``q0``'s rows followed by the new ones, all orthonormalised (dependent ones zero).
+
+    The filter is time-invariant and starts from zero state, so rows of the same shape are the
+    same filtered sequence shifted: only the distinct shapes (the impulse, or the full hat and
+    the hats cut by the segment's ends, and the step) are filtered, each once.
     """
     count = 0
     for j in range(segments.shape[0]):
@@ -374,7 +450,11 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
         if segments[j, 1] + 1 < n:
             count += 1
     m0 = q0.shape[0]
-    raw = np.zeros((count, n))
+    # Each row: first and last sample of its support, its knot, its knot spacing (0: step).
+    lo = np.empty(count, dtype=np.int64)
+    hi = np.empty(count, dtype=np.int64)
+    at = np.empty(count, dtype=np.int64)
+    cs = np.empty(count, dtype=np.int64)
     r = 0
     for j in range(segments.shape[0]):
         k0 = segments[j, 0]
@@ -383,22 +463,58 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
         c = (length + SEGMENT_ROWS - 1) // SEGMENT_ROWS
         knot = k0
         while r < count:
-            for k in range(max(k0, knot - c + 1), min(k1, knot + c - 1) + 1):
-                raw[r, k] = 1.0 - abs(k - knot) / c
+            lo[r] = max(k0, knot - c + 1)
+            hi[r] = min(k1, knot + c - 1)
+            at[r] = knot
+            cs[r] = c
             r += 1
             if knot >= k1:
                 break
             knot = min(knot + c, k1)
         if k1 + 1 < n:
-            for k in range(k1 + 1, n):
-                raw[r, k] = 1.0
+            lo[r] = k1 + 1
+            hi[r] = n - 1
+            at[r] = k1 + 1
+            cs[r] = 0
             r += 1
-    f = _sosfilt_rows(sos, raw[:r])
+    # Distinct shapes (support length, knot offset, spacing), each placed at sample 0.
+    shape = np.empty(count, dtype=np.int64)
+    n_shapes = 0
+    first = np.empty(count, dtype=np.int64)  # a row of each shape
+    for i in range(r):
+        shape[i] = -1
+        for t in range(n_shapes):
+            f0 = first[t]
+            same_hat = hi[i] - lo[i] == hi[f0] - lo[f0] and at[i] - lo[i] == at[f0] - lo[f0]
+            if cs[i] == cs[f0] and (cs[i] == 0 or same_hat):
+                shape[i] = t
+                break
+        if shape[i] < 0:
+            first[n_shapes] = i
+            shape[i] = n_shapes
+            n_shapes += 1
+    raw = np.zeros((n_shapes, n))
+    for t in range(n_shapes):
+        i = first[t]
+        if cs[i] == 0:
+            for k in range(n):
+                raw[t, k] = 1.0
+        else:
+            c = cs[i]
+            off = at[i] - lo[i]
+            for k in range(hi[i] - lo[i] + 1):
+                raw[t, k] = 1.0 - abs(k - off) / c
+    f = _sosfilt_rows(sos, raw)
     q = np.empty((m0 + r, n))
     q[:m0] = q0
     for i in range(r):
         row = q[m0 + i]
-        row[:] = f[i]
+        s = lo[i]
+        proto = f[shape[i]]
+        for k in range(s):
+            row[k] = 0.0
+        for k in range(s, n):
+            row[k] = proto[k - s]
         norm0 = math.sqrt(_dot(row, row))
         for _ in range(2):
             for j in range(m0 + i):
@@ -435,25 +551,26 @@ def _errors_one(
 ) -> None:
     """Projected prediction errors of one candidate into ``work[1]`` (pitch), ``work[2]`` (yaw).
 
-    ``work`` is scratch (3, n), row 0 is overwritten; ``qp`` and ``qy`` (n_starts, n) receive
-    the rate-dependent nuisance rows.
+    ``work`` is scratch (3, n) (row 0 unused); ``qp`` and ``qy`` (n_starts, n) receive the
+    rate-dependent nuisance rows.
     """
     n = uf0.shape[0]
     k11, k12, k21, k22, a_p, a_y = params[0], params[1], params[2], params[3], params[4], params[5]
-    drive = work[0]
     ep = work[1]
     ey = work[2]
-    _rate_basis(a_p, ts, q0, h, starts, qp)
-    _rate_basis(a_y, ts, q0, h, starts, qy)
+    _rate_basis(a_p, a_y, ts, q0, h, starts, qp, qy)
+    # The two outputs' simulations (_simulate's recursion) in one loop: the same numbers, the
+    # two latency-bound recursions overlapped.
+    p12, p22, g1, g2 = _zoh_coeffs(a_p, ts)
+    y12, y22, h1, h2 = _zoh_coeffs(a_y, ts)
+    xa1 = xa2 = xb1 = xb2 = 0.0
     for k in range(n):
-        drive[k] = k11 * uf0[k] + k12 * uf1[k]
-    _simulate(a_p, ts, drive, ep)
-    for k in range(n):
-        ep[k] = yf0[k] - ep[k]
-        drive[k] = k21 * uf0[k] + k22 * uf1[k]
-    _simulate(a_y, ts, drive, ey)
-    for k in range(n):
-        ey[k] = yf1[k] - ey[k]
+        ep[k] = yf0[k] - xa1
+        ey[k] = yf1[k] - xb1
+        va = k11 * uf0[k] + k12 * uf1[k]
+        vb = k21 * uf0[k] + k22 * uf1[k]
+        xa1, xa2 = xa1 + p12 * xa2 + g1 * va, p22 * xa2 + g2 * va
+        xb1, xb2 = xb1 + y12 * xb2 + h1 * vb, y22 * xb2 + h2 * vb
     _project_out(q0, qp, ep)
     _project_out(q0, qy, ey)
 
@@ -573,8 +690,7 @@ def _window_factor(
     c = _columns(uf, yf)
     qp = np.empty((starts.shape[0], n))
     qy = np.empty((starts.shape[0], n))
-    _rate_basis(a_p, ts, q0, h, starts, qp)
-    _rate_basis(a_y, ts, q0, h, starts, qy)
+    _rate_basis(a_p, a_y, ts, q0, h, starts, qp, qy)
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
     w[2, :] = c[2]
@@ -738,4 +854,21 @@ def _fit_kept(yf: np.ndarray, e: np.ndarray, keep: np.ndarray) -> np.ndarray:
             out[i] = 100.0 if num == 0.0 else -math.inf
         else:
             out[i] = 100.0 * (1.0 - math.sqrt(num / den))
+    return out
+
+
+@njit
+def _excitation_sums(uf: np.ndarray, yf: np.ndarray) -> np.ndarray:
+    """``[uf0.uf0, uf1.uf1, uf0.uf1, yf0.yf0, yf1.yf1]`` of the columns of (n, 2) arrays."""
+    out = np.zeros(5)
+    for k in range(uf.shape[0]):
+        a = uf[k, 0]
+        b = uf[k, 1]
+        c = yf[k, 0]
+        d = yf[k, 1]
+        out[0] += a * a
+        out[1] += b * b
+        out[2] += a * b
+        out[3] += c * c
+        out[4] += d * d
     return out

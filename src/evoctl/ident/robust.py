@@ -210,10 +210,11 @@ def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
     errors: list[str] = []
     warnings: list[str] = []
     n = window.uf.shape[0]
-    gram = window.uf.T @ window.uf  # the band-passed inputs have (nearly) zero mean
-    rms_u = np.sqrt(np.diag(gram) / n)
-    rms_y = np.sqrt(np.einsum("ki,ki->i", window.yf, window.yf) / n)
-    for name, r in zip(names_u, rms_u.tolist(), strict=True):
+    # The band-passed inputs have (nearly) zero mean: their Gram matrix gives RMS and correlation.
+    uu0, uu1, uu01, yy0, yy1 = _kernels._excitation_sums(window.uf, window.yf).tolist()
+    rms_u = (math.sqrt(uu0 / n), math.sqrt(uu1 / n))
+    rms_y = (math.sqrt(yy0 / n), math.sqrt(yy1 / n))
+    for name, r in zip(names_u, rms_u, strict=True):
         if not r > 1e-12:
             errors.append(f"too little excitation: input {name} is constant over the data")
         elif r < MIN_INPUT_RMS_V:
@@ -221,11 +222,11 @@ def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
                 f"too little excitation: input {name} has {r:.3g} V RMS in the band "
                 f"(< {MIN_INPUT_RMS_V:g} V)"
             )
-    for name, r in zip(names_y, rms_y.tolist(), strict=True):
+    for name, r in zip(names_y, rms_y, strict=True):
         if not r > 1e-15:
             errors.append(f"too little excitation: output {name} is constant over the data")
     if not errors:
-        c = float(gram[0, 1] / math.sqrt(gram[0, 0] * gram[1, 1]))
+        c = uu01 / (math.sqrt(uu0) * math.sqrt(uu1))
         if math.isfinite(c) and abs(c) > MAX_INPUT_CORRELATION:
             warnings.append(
                 f"too little excitation: the inputs are correlated ({c:.3f}), the gains of "
