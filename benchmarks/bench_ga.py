@@ -12,6 +12,7 @@ Usage::
     python benchmarks/bench_ga.py            # full run (20 seeds), about a minute
     python benchmarks/bench_ga.py --quick    # 10 seeds
     python benchmarks/bench_ga.py --json     # one JSON object on stdout
+    python benchmarks/bench_ga.py --seeds 100 --first-seed 1000   # other seeds
 
 The peers are optional (``pip install .[bench]``); a missing one is skipped with a note.
 
@@ -30,8 +31,9 @@ PyGAD
     ``mutation_probability=0.02``, batch fitness (``fitness_batch_size=P``), the initial
     population drawn uniformly in the box from ``numpy.random.default_rng(seed)``.
 evoctl
-    :func:`evoctl.ga.evolve` with its defaults (BLX-alpha 0.5 reflected into the bounds, uniform
-    mutation, binary tournaments, one elite), batch fitness.
+    :func:`evoctl.ga.evolve` with its defaults (BLX-alpha 0.5 reflected into the bounds, a pair
+    not crossed perturbed by polynomial steps, uniform mutation, binary tournaments, one elite),
+    batch fitness.
 
 Both peers run through :mod:`evoctl.peers` (the runners ``evoctl bench`` uses). Every run
 includes the library's set-up (toolbox, GA object), as a user's call does.
@@ -176,9 +178,13 @@ LIBRARIES: dict[
 
 
 def compare(
-    problems: Sequence[str], settings: Sequence[tuple[int, int]], n_seeds: int, warmup: int
+    problems: Sequence[str],
+    settings: Sequence[tuple[int, int]],
+    n_seeds: int,
+    warmup: int,
+    first_seed: int = 0,
 ) -> tuple[list[dict[str, Any]], list[str]]:
-    """Run every library on every problem and setting over ``n_seeds`` seeds.
+    """Run every library on every problem and setting over seeds ``first_seed ..`` (``n_seeds``).
 
     Each seeded run is one timing sample, so the time is a median over ``n_seeds`` repetitions
     and the fitness a median over ``n_seeds`` seeds.
@@ -197,7 +203,7 @@ def compare(
                 for k in range(warmup):
                     run(problem, size, generations, 10_000 + k)
                 times, bests, evals = [], [], []
-                for seed in range(n_seeds):
+                for seed in range(first_seed, first_seed + n_seeds):
                     t0 = time.perf_counter()
                     best, nfev = run(problem, size, generations, seed)
                     times.append(time.perf_counter() - t0)
@@ -303,8 +309,9 @@ def print_report(
         row += [f"{by[(problem, size, gens, lib)]['median_evaluations']:.0f}" for lib in libs]
         rows.append(row)
     print_table(
-        f"GA, 6 genes, crossover 0.8 (mutation: evoctl and PyGAD uniform 0.02 per gene, DEAP "
-        f"polynomial 1/G): median time per run, best fitness and evaluations over {n} seeds",
+        f"GA, 6 genes, crossover 0.8 (mutation: evoctl and PyGAD uniform 0.02 per gene, evoctl's "
+        f"pairs not crossed polynomial 1/G, DEAP polynomial 1/G): median time per run, best "
+        f"fitness and evaluations over {n} seeds",
         header,
         rows,
         plain=plain,
@@ -341,6 +348,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "--smoke", action="store_true", help="a few seconds: 2 seeds, one problem (tests)"
     )
     parser.add_argument("--seeds", type=int, default=None, help="number of seeds (timing samples)")
+    parser.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--plain", action="store_true", help="plain-text tables (no rich)")
     args = parser.parse_args(argv)
@@ -355,7 +363,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     if args.seeds is not None:
         n_seeds = args.seeds
 
-    records, notes = compare(problems, settings, n_seeds, warmup)
+    records, notes = compare(problems, settings, n_seeds, warmup, args.first_seed)
     overhead = engine_overhead(ov_gens, ov_repeat)
     report = {"comparison": records, "engine_overhead_per_generation": overhead, "notes": notes}
     if args.json:

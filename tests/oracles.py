@@ -147,13 +147,36 @@ def ga_mutate_oracle(x, low, high, rate, u):
     return min(low + (u / rate) * (high - low), high) if u < rate else x
 
 
+def ga_polynomial_oracle(x, low, high, eta, v):
+    """Deb's polynomial bounded mutation at uniform v (as DEAP's mutPolynomialBounded)."""
+    d1, d2 = (x - low) / (high - low), (high - x) / (high - low)
+    if v < 0.5:
+        val = 2.0 * v + (1.0 - 2.0 * v) * (1.0 - d1) ** (eta + 1.0)
+        dq = val ** (1.0 / (eta + 1.0)) - 1.0
+    else:
+        val = 2.0 * (1.0 - v) + 2.0 * (v - 0.5) * (1.0 - d2) ** (eta + 1.0)
+        dq = 1.0 - val ** (1.0 / (eta + 1.0))
+    return min(max(x + dq * (high - low), low), high)
+
+
+def ga_perturb_pair_oracle(a, b, low, high, n_genes, eta, v):
+    """Genes of a pair not crossed: opposite polynomial steps with probability 1 / n_genes."""
+    if v * n_genes >= 1.0:
+        return a, b
+    w = v * n_genes
+    return ga_polynomial_oracle(a, low, high, eta, w), ga_polynomial_oracle(
+        b, low, high, eta, 1 - w
+    )
+
+
 def ga_elite_oracle(fitness, n_elite):
     """The n_elite lowest fitness values, best first, lower index first among ties."""
     return sorted(range(len(fitness)), key=lambda i: (fitness[i], i))[:n_elite]
 
 
-def ga_generation_step_oracle(population, fitness, bounds, n_elite, pc, pm, alpha, u):
-    """One generation: elite, then pairs of tournament winners, BLX-alpha, uniform mutation.
+def ga_generation_step_oracle(population, fitness, bounds, n_elite, pc, pm, alpha, u, eta=100.0):
+    """One generation: elite, then pairs of tournament winners, BLX-alpha (or, a pair not
+    crossed, the polynomial perturbation), uniform mutation.
 
     Returns (new population as a list of rows, new fitness list with NaN for offspring).
     """
@@ -168,11 +191,15 @@ def ga_generation_step_oracle(population, fitness, bounds, n_elite, pc, pm, alph
         w = u[p * stride : (p + 1) * stride]
         ia, ib = ga_tournament_oracle(fitness, [(w[0], w[1]), (w[2], w[3])])
         children = [[float(v) for v in population[ia]], [float(v) for v in population[ib]]]
-        if w[4] < pc:
-            for g in range(n_genes):
-                low, high = bounds[g]
+        for g in range(n_genes):
+            low, high = bounds[g]
+            if w[4] < pc:
                 children[0][g], children[1][g] = ga_blend_pair_oracle(
                     children[0][g], children[1][g], low, high, alpha, w[5 + g]
+                )
+            elif pm > 0.0:
+                children[0][g], children[1][g] = ga_perturb_pair_oracle(
+                    children[0][g], children[1][g], low, high, n_genes, eta, w[5 + g]
                 )
         for c in range(2):
             for g in range(n_genes):

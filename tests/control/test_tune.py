@@ -79,7 +79,7 @@ def test_noise_aware_gains_chatter_less_than_eq9_gains():
     plain = tune(MODEL, rng=np.random.default_rng(0), scenario=EQ9)
     aware = tune(MODEL, rng=np.random.default_rng(0))
     rig = simulate_closed_loop(plain.gains, MODEL)
-    assert plain.gains.pitch.kp == BOUNDS[0, 1]
+    assert plain.gains.pitch.kp > 0.95 * BOUNDS[0, 1]  # at or next to its bound
     assert max(aware.run.mean_du) < 0.3 * min(rig.mean_du)
     assert aware.itae < rig.itae  # the rig's fitness of the eq. 9 gains
 

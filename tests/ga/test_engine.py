@@ -96,7 +96,10 @@ def test_population_fitness_matches_population() -> None:
     res = _run(1)
     np.testing.assert_allclose(res.population_fitness, rastrigin(res.population))
     assert np.all((res.population >= -5.12) & (res.population <= 5.12))
-    assert res.population_fitness[0] == res.fun  # the elite comes first
+    # The elite comes first: the best of the generation before the last (an offspring of the
+    # last generation may have beaten it since).
+    assert res.population_fitness[0] == res.history.best[-2]
+    assert res.fun == res.population_fitness.min()
 
 
 # -- injected individuals (guarantee policy) ---------------------------------------------------

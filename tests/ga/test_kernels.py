@@ -15,6 +15,8 @@ from tests.oracles import (
     ga_elite_oracle,
     ga_generation_step_oracle,
     ga_mutate_oracle,
+    ga_perturb_pair_oracle,
+    ga_polynomial_oracle,
     ga_reflect_oracle,
     ga_store_fitness_oracle,
     ga_tournament_oracle,
@@ -123,10 +125,47 @@ def test_generation_step_matches_oracle(
     out, out_f = np.empty_like(pop), np.empty(n)
     K.generation_step_kernel(pop, fit, b, pc, pm, 0.5, u, out, out_f, np.empty(n_elite, np.int64))
     exp_pop, exp_fit = ga_generation_step_oracle(
-        pop.tolist(), fit.tolist(), b.tolist(), n_elite, pc, pm, 0.5, u.tolist()
+        pop.tolist(), fit.tolist(), b.tolist(), n_elite, pc, pm, 0.5, u.tolist(), K.PERTURB_ETA
     )
     np.testing.assert_allclose(out, exp_pop, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(out_f, exp_fit)
+
+
+@SETTINGS
+@given(
+    low=st.floats(-10, 10),
+    width=st.floats(1e-3, 10),
+    t=st.floats(0, 1),
+    v=st.floats(0, 1, exclude_max=True),
+    eta=st.sampled_from([1.0, 20.0, K.PERTURB_ETA]),
+)
+def test_polynomial_matches_oracle(
+    low: float, width: float, t: float, v: float, eta: float
+) -> None:
+    high = low + width
+    x = min(low + t * width, high)
+    y = K._polynomial(x, low, high, eta, v)
+    assert low <= y <= high
+    assert math.isclose(y, ga_polynomial_oracle(x, low, high, eta, v), rel_tol=1e-12, abs_tol=1e-12)
+    # Below 0.5 a step down, above it a step up (never across the parent).
+    assert (y <= x) if v < 0.5 else (y >= x)
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_genes=st.integers(1, 8),
+    v=st.floats(0, 1, exclude_max=True),
+)
+def test_perturb_pair_matches_oracle(seed: int, n_genes: int, v: float) -> None:
+    rng = np.random.default_rng(seed)
+    b = _bounds(rng, 1)[0]
+    a0, b0 = _population(rng, b[None, :], 2)[:, 0]
+    got = K._perturb_pair(a0, b0, b[0], b[1], n_genes, v)
+    exp = ga_perturb_pair_oracle(a0, b0, b[0], b[1], n_genes, K.PERTURB_ETA, v)
+    np.testing.assert_allclose(got, exp, rtol=1e-12, atol=1e-12)
+    if v * n_genes >= 1.0:
+        assert got == (a0, b0)  # untouched: the pair passes on as it is
 
 
 @SETTINGS

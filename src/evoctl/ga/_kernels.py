@@ -15,7 +15,8 @@ offset                use
 0, 1                  first binary tournament (two contestants)
 2, 3                  second binary tournament
 4                     crossover decision (cross when ``u < crossover_rate``)
-5 + g                 BLX-alpha position of gene ``g``, shared by the two children
+5 + g                 BLX-alpha position of gene ``g``, shared by the two children, or
+                      (pair not crossed) the perturbation of gene ``g``
 5 + G + c G + g       mutation of gene ``g`` of child ``c`` (0 or 1)
 ====================  ==========================================================
 
@@ -25,6 +26,14 @@ interval, as in DEAP's ``cxBlend`` (each child alone is BLX-alpha distributed); 
 when ``u < rate``, its new value then being ``u / rate``, which is uniform on [0, 1) given the
 decision, so one uniform serves both.
 
+A pair that is not crossed does not pass on two copies of its parents, whose evaluations would be
+wasted on a deterministic fitness: each gene takes, with probability ``1 / G``, a polynomial step
+of distribution index :data:`PERTURB_ETA` (Deb and Goyal's mutation), in opposite directions in
+the two children, drawn from the crossover's unused uniform (unless the mutation rate is 0,
+which turns every random change of a gene off). On Rosenbrock-6 at 30 x 50 this
+lowers the median best from 4.05 to 3.52 over 100 seeds (3.35 to 3.14 over seeds 1000-1019),
+Rastrigin-6 from 4.31 to 3.62 (``benchmarks/bench_ga.py``).
+
 References
 ----------
 .. [1] D. E. Goldberg and K. Deb, "A comparative analysis of selection schemes used in genetic
@@ -33,6 +42,8 @@ References
    Foundations of Genetic Algorithms 2, 1993, pp. 187-202 (BLX-alpha crossover).
 .. [3] Z. Michalewicz, "Genetic Algorithms + Data Structures = Evolution Programs", Springer,
    1992, ch. 6 (uniform mutation of real-coded genes).
+.. [4] K. Deb and M. Goyal, "A combined genetic adaptive search (GeneAS) for engineering
+   design", Computer Science and Informatics 26(4), 1996, pp. 30-45 (polynomial mutation).
 """
 
 from __future__ import annotations
@@ -143,6 +154,44 @@ def _mutate(x: float, low: float, high: float, rate: float, u: float) -> float:
     return x
 
 
+PERTURB_ETA = 100.0
+"""Distribution index of the polynomial perturbation of a pair that is not crossed (large: steps
+of about a hundredth of the range; chosen by ``benchmarks/bench_ga.py``, eta 50-200 measure
+alike)."""
+
+
+@njit
+def _polynomial(x: float, low: float, high: float, eta: float, v: float) -> float:
+    # Deb's polynomial bounded mutation (DEAP's mutPolynomialBounded) at the uniform v: below
+    # 0.5 a step towards low, above it towards high, both within the bounds.
+    width = high - low
+    power = 1.0 / (eta + 1.0)
+    if v < 0.5:
+        xy = 1.0 - (x - low) / width
+        val = 2.0 * v + (1.0 - 2.0 * v) * xy ** (eta + 1.0)
+        dq = val**power - 1.0
+    else:
+        xy = 1.0 - (high - x) / width
+        val = 2.0 * (1.0 - v) + 2.0 * (v - 0.5) * xy ** (eta + 1.0)
+        dq = 1.0 - val**power
+    return min(max(x + dq * width, low), high)
+
+
+@njit
+def _perturb_pair(
+    a: float, b: float, low: float, high: float, n_genes: int, v: float
+) -> tuple[float, float]:
+    # A pair that is not crossed: with probability 1 / G (v < 1 / G) the gene takes a polynomial
+    # step, in opposite directions in the two children (v G and 1 - v G, uniform on [0, 1)).
+    if v * n_genes < 1.0:
+        w = v * n_genes
+        return (
+            _polynomial(a, low, high, PERTURB_ETA, w),
+            _polynomial(b, low, high, PERTURB_ETA, 1.0 - w),
+        )
+    return a, b
+
+
 @njit
 def uniform_mutation_kernel(
     x: np.ndarray, bounds: np.ndarray, rate: float, u: np.ndarray, out: np.ndarray
@@ -184,7 +233,7 @@ def generation_step_kernel(
     out_fitness: np.ndarray,
     elite: np.ndarray,
 ) -> None:
-    """Breed one generation: elitism, binary tournaments, BLX-alpha, uniform mutation.
+    """Breed one generation: elitism, tournaments, BLX-alpha or perturbation, uniform mutation.
 
     Rows ``0 .. E - 1`` of ``out_population`` (E = ``elite.shape[0]``) receive the elite, best
     first, and ``out_fitness`` their fitness; the other rows receive offspring, with fitness NaN
@@ -201,6 +250,7 @@ def generation_step_kernel(
 
     stride = 5 + 3 * n_genes
     n_pairs = (n - n_elite + 1) // 2
+    perturb = mutation_rate > 0.0  # a zero rate turns every random change of a gene off
     for p in range(n_pairs):
         base = p * stride
         ia = _tournament(fitness, u[base], u[base + 1])
@@ -218,6 +268,8 @@ def generation_step_kernel(
                 a, b = _blend_pair(a, b, alpha, u[base + 5 + g])
                 a = reflect(a, low, high)
                 b = reflect(b, low, high)
+            elif perturb:
+                a, b = _perturb_pair(a, b, low, high, n_genes, u[base + 5 + g])
             m = base + 5 + n_genes + g
             out_population[row_a, g] = _mutate(a, low, high, mutation_rate, u[m])
             if has_b:

@@ -19,6 +19,8 @@ References
 .. [4] M. D. McKay, R. J. Beckman and W. J. Conover, "A comparison of three methods for selecting
    values of input variables in the analysis of output from a computer code", Technometrics
    21(2), 1979, pp. 239-245 (Latin hypercube sampling).
+.. [5] K. Deb and M. Goyal, "A combined genetic adaptive search (GeneAS) for engineering
+   design", Computer Science and Informatics 26(4), 1996, pp. 30-45 (polynomial mutation).
 """
 
 from __future__ import annotations
@@ -381,7 +383,10 @@ def generation_step(
             a, b <- two binary-tournament winners                 (Goldberg and Deb [1]_)
             with probability crossover_rate: children <- BLX-alpha(a, b), reflected into the
                                                       bounds       (Eshelman and Schaffer [2]_)
-            otherwise:                        children <- copies of a and b
+            otherwise:                        children <- a and b, each gene with
+                                                      probability 1/G moved by opposite
+                                                      polynomial steps (eta 100, Deb [5]_;
+                                                      none when mutation_rate is 0)
             each gene of each child, with probability mutation_rate, is redrawn uniformly
                                                       within its bounds   (Michalewicz [3]_)
 
