@@ -120,6 +120,7 @@ def catalogue(d: Path, w: Path) -> list[list[str]]:
     one(ident, "--generations", [*bad_int, "100000000", "0"])
     one(ident, "--seed", ["-1", "abc"])
     one(ident, "--high-hz", bad_float)
+    one(ident, "--high-rad-s", bad_float)
     one(ident, "--a-p", ["nan", "inf", "abc"])
     one(ident, "--plot", [*bad_out_file, str(w / "plot.txt")])
     one(ident, "--structure", ["nope", ""])

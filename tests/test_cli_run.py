@@ -91,3 +91,16 @@ def test_kernel_cache_is_found_where_numba_writes_it(tmp_path, monkeypatch) -> N
     (cache / "evoctl" / "plants").mkdir(parents=True)
     (cache / "evoctl" / "plants" / "_kernels.rk4-10.py311.nbi").write_bytes(b"")
     assert kernels_cached()
+
+
+def test_a_scenario_in_the_old_hz_keys_runs_and_says_how_to_update(tmp_path, capsys):
+    scenario = tmp_path / "old.toml"
+    scenario.write_text('duration = 2.0\n[excitation]\nkind = "multisine"\nf_low = 0.5\n')
+    out = tmp_path / "run"
+    assert main(["run", "--scenario", str(scenario), "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "warning: scenario key 'excitation.f_low' (Hz) is deprecated" in captured.err
+    assert "'w_low' = 3.14159" in captured.err
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["config"]["scenario"]["excitation"]["w_low"] == 2 * 3.141592653589793 * 0.5
+    assert json.loads(captured.out)["run_dir"] == str(out)

@@ -202,3 +202,25 @@ def test_push_gives_warnings_in_json_and_text(capsys, tmp_path):
     assert [s for s in out["excluded_s"] if s[0] <= 5.0 <= s[1]]
     assert main(["identify", str(path)]) == 0
     assert "transient not explained" in capsys.readouterr().out
+
+
+def test_high_rad_s_and_the_deprecated_high_hz_give_the_same_model(capsys, csv_file):
+    small = ["--generations", "3", "--population", "20", "--seed", "2", "--json", "--no-polish"]
+    new = _json(capsys, ["identify", str(csv_file), "--high-rad-s", repr(2 * np.pi * 8.0), *small])
+    assert main(["identify", str(csv_file), "--high-hz", "8", *small]) == 0
+    captured = capsys.readouterr()
+    assert "--high-hz is deprecated: use --high-rad-s 50.2655" in captured.err
+    old = json.loads(captured.out)
+    for key in ("k11", "k12", "k21", "k22", "criterion"):
+        assert old[key] == pytest.approx(new[key], rel=1e-9), key
+    default = _json(capsys, ["identify", str(csv_file), *small])
+    assert default["criterion"] != new["criterion"]  # the option does change the band
+
+
+def test_bad_high_rad_s_is_a_user_error(capsys, csv_file):
+    assert main(["identify", str(csv_file), "--high-rad-s", "400"]) == 2
+    assert "Nyquist frequency pi/Ts = 314.2 rad/s" in capsys.readouterr().err
+    assert main(["identify", str(csv_file), "--high-rad-s", "1.0"]) == 2
+    assert "lower edge 1.885 rad/s" in capsys.readouterr().err
+    assert main(["identify", str(csv_file), "--high-rad-s", "30", "--high-hz", "5"]) == 2
+    assert "not both" in capsys.readouterr().err

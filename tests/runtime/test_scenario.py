@@ -373,3 +373,96 @@ def test_pitch_set_points_keep_clear_of_the_stop_margin():
             tomllib.loads("duration = 5.0\n[[events]]\nt = 0\nset = {pitch_ref_deg = -40}")
         )
     parse_scenario(tomllib.loads("duration = 5.0\n[[events]]\nt = 0\nset = {pitch_ref_deg = -38}"))
+
+
+# -- the multisine band: rad/s, with the Hz keys of earlier versions still read -----------------
+
+band_hz = st.tuples(st.floats(0.01, 40.0), st.floats(0.01, 40.0)).filter(lambda b: b[0] < b[1])
+
+
+@settings(max_examples=100, deadline=None)
+@given(doc=valid_docs(), band=band_hz, kind=st.sampled_from(["prbs", "multisine", "none"]))
+def test_hz_and_rad_s_band_keys_parse_to_the_same_scenario(doc, band, kind):
+    old = {**doc, "excitation": {"kind": kind, "f_low": band[0], "f_high": band[1]}}
+    new = {
+        **doc,
+        "excitation": {
+            "kind": kind,
+            "w_low": 2 * math.pi * band[0],
+            "w_high": 2 * math.pi * band[1],
+        },
+    }
+    with pytest.warns(DeprecationWarning) as caught:
+        from_hz = parse_scenario(old)
+    assert sorted(str(w.message).split("'")[1] for w in caught) == [
+        "excitation.f_high",
+        "excitation.f_low",
+    ]
+    assert from_hz == parse_scenario(new)
+    assert from_hz.excitation.w_low == 2 * math.pi * band[0]
+    # written back in the new keys only
+    assert {"w_low", "w_high"} <= set(from_hz.to_doc()["excitation"])
+    assert not {"f_low", "f_high"} & set(from_hz.to_doc()["excitation"])
+
+
+def test_default_band_is_unchanged_by_the_unit():
+    exc = parse_scenario({"duration": 1.0}).excitation
+    assert (exc.w_low, exc.w_high) == (2 * math.pi * 0.3, 2 * math.pi * 3.0)
+
+
+@pytest.mark.parametrize(
+    ("excitation", "match"),
+    [
+        ({"f_low": 0.3, "w_low": 1.9}, "same band edge"),
+        ({"w_low": 20.0, "w_high": 10.0}, "0 < w_low < w_high"),
+        ({"f_low": 5.0, "f_high": 3.0}, "0 < w_low < w_high"),
+        ({"w_high": -1.0}, "w_high"),
+        ({"f_hi": 3.0}, "unknown key"),
+    ],
+)
+def test_bad_band_keys_name_the_problem(excitation, match):
+    import warnings
+
+    with warnings.catch_warnings(), pytest.raises(ConfigError, match=match):
+        warnings.simplefilter("ignore", DeprecationWarning)
+        parse_scenario({"duration": 1.0, "excitation": excitation})
+
+
+def test_builtin_scenarios_use_no_deprecated_key():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        for name in BUILTIN_SCENARIOS:
+            load_scenario(name)
+
+
+def test_a_run_with_the_hz_band_equals_the_run_with_the_rad_s_band(tmp_path):
+    from evoctl.record.rundir import read_run
+    from evoctl.runtime.run import RunOptions, run_experiment
+
+    base = (
+        "duration = 4.0\n[[events]]\nt = 0.0\nset = { pitch_ref_deg = 0.0 }\n"
+        '[excitation]\nkind = "multisine"\n'
+    )
+    old = tmp_path / "old.toml"
+    old.write_text(base + "f_low = 0.3\nf_high = 5.0\n")
+    new = tmp_path / "new.toml"
+    new.write_text(base + f"w_low = {2 * math.pi * 0.3!r}\nw_high = {2 * math.pi * 5.0!r}\n")
+    with pytest.warns(DeprecationWarning):
+        old_scenario = load_scenario(old)
+    new_scenario = load_scenario(new)
+    signals = [
+        sc.excitation.signal(400, 0.01, np.random.default_rng(0))
+        for sc in (old_scenario, new_scenario)
+    ]
+    np.testing.assert_array_equal(signals[0], signals[1])
+    assert np.ptp(signals[0]) > 0.0
+    runs = []
+    for name, scenario in (("old", old_scenario), ("new", new_scenario)):
+        run_experiment(RunOptions(scenario=scenario, out=tmp_path / name, seed=3))
+        runs.append(read_run(tmp_path / name).samples)
+    assert runs[0].keys() == runs[1].keys()
+    for column in runs[0]:
+        np.testing.assert_array_equal(runs[0][column], runs[1][column], err_msg=column)
+    assert np.ptp(runs[0]["v_pitch"]) > 0.0

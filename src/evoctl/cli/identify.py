@@ -67,7 +67,14 @@ def identify_command(
     ),
     a_p: float | None = typer.Option(None, "--a-p", help="Fixed pitch damping rate a_p (1/s)."),
     a_y: float | None = typer.Option(None, "--a-y", help="Fixed yaw damping rate a_y (1/s)."),
-    high_hz: float = typer.Option(5.0, "--high-hz", help="Upper edge of the band-pass (Hz)."),
+    high_rad_s: float | None = typer.Option(
+        None,
+        "--high-rad-s",
+        help="Upper edge of the band-pass (rad/s); 31.4 rad/s (5 Hz) by default.",
+    ),
+    high_hz: float | None = typer.Option(
+        None, "--high-hz", help="Deprecated: the upper edge in Hz; use --high-rad-s."
+    ),
     polish: bool = typer.Option(
         True,
         "--polish/--no-polish",
@@ -103,7 +110,7 @@ def identify_command(
     import numpy as np
     from rich.progress import Progress
 
-    from evoctl.cli._validate import check_number, check_output_file, check_seed
+    from evoctl.cli._validate import check_output_file, check_seed
     from evoctl.datafile import read_data
     from evoctl.errors import ConfigError
     from evoctl.ident.fit import empirical_frequency_response
@@ -115,7 +122,7 @@ def identify_command(
     if structure not in ("paper", "extended"):
         raise ConfigError(f"--structure must be paper or extended, got {structure!r}")
     check_seed(seed)
-    check_number(high_hz, "--high-hz", 0.0, 1e4, lo_open=True, unit="Hz")
+    band_high_hz = _band_high_hz(high_rad_s, high_hz)
     if plot is not None:
         check_output_file(plot, "--plot")
     for name, value in (("--t0", t0), ("--t1", t1)):
@@ -148,7 +155,14 @@ def identify_command(
     u = np.column_stack([table.column("v_pitch"), table.column("v_yaw")])[keep]
     y = np.column_stack([table.column("pitch"), table.column("yaw")])[keep]
     t_start = float(t_all[keep][0])
-    band = BandPass(high_hz=high_hz, Ts=ts)
+    if high_rad_s is not None:  # BandPass speaks Hz: say what is wrong in the option's unit
+        lo, nyq = 2.0 * math.pi * BandPass().low_hz, math.pi / ts
+        if not lo < high_rad_s < nyq:
+            raise ConfigError(
+                f"--high-rad-s must lie above the lower edge {lo:.4g} rad/s and below the Nyquist "
+                f"frequency pi/Ts = {nyq:.4g} rad/s of the data, got {high_rad_s!r}"
+            )
+    band = BandPass(Ts=ts) if band_high_hz is None else BandPass(high_hz=band_high_hz, Ts=ts)
     with Progress(
         console=err_console, transient=True, disable=as_json or not err_console.is_terminal
     ) as progress:
@@ -241,3 +255,29 @@ def identify_command(
         else "warnings:\n" + "\n".join(f"  - {w}" for w in result.warnings)
     )
     console.print("\n".join(lines), highlight=False, markup=False)
+
+
+def _band_high_hz(high_rad_s: float | None, high_hz: float | None) -> float | None:
+    """Return the band-pass's upper edge in Hz (BandPass's unit) from the options.
+
+    None keeps BandPass's default (5 Hz) exactly. ``--high-hz`` still works, with a warning.
+    """
+    from evoctl.cli._validate import check_number
+
+    if high_rad_s is not None and high_hz is not None:
+        raise ConfigError("give --high-rad-s or the deprecated --high-hz, not both")
+    if high_hz is not None:
+        check_number(high_hz, "--high-hz", 0.0, 1e4, lo_open=True, unit="Hz")
+        err_console.print(
+            f"warning: --high-hz is deprecated: use --high-rad-s {2.0 * math.pi * high_hz:.6g}",
+            style="yellow",
+            markup=False,
+            highlight=False,
+        )
+        return float(high_hz)
+    if high_rad_s is not None:
+        check_number(
+            high_rad_s, "--high-rad-s", 0.0, 2.0 * math.pi * 1e4, lo_open=True, unit="rad/s"
+        )
+        return float(high_rad_s) / (2.0 * math.pi)
+    return None

@@ -150,6 +150,7 @@ def run_command(
         )
 
     import shutil
+    import warnings
     from pathlib import Path
 
     from rich.live import Live
@@ -188,7 +189,11 @@ def run_command(
     mode: Literal["fast", "realtime"] = (
         "realtime" if realtime or (not fast and plant != "sim") else "fast"
     )
-    spec = load_scenario(scenario)
+    with warnings.catch_warnings(record=True) as caught:  # a CLI hides DeprecationWarning
+        warnings.simplefilter("always", DeprecationWarning)
+        spec = load_scenario(scenario)
+    for w in caught:
+        err_console.print(f"warning: {w.message}", style="yellow", markup=False, soft_wrap=True)
     if duration is None and spec.duration > MAX_RUN_DURATION:
         raise ConfigError(
             f"scenario {spec.name!r} lasts {spec.duration:g} s; a run lasts at most "

@@ -30,8 +30,8 @@ A scenario TOML document::
     amplitude_pitch = 0.5            # V, in [0, 3]
     amplitude_yaw = 0.5              # V, in [0, 3]
     clock = 10                       # prbs: samples per bit (>= 1)
-    f_low = 0.3                      # multisine: band (Hz)
-    f_high = 3.0
+    w_low = 1.885                    # multisine: band (rad/s)
+    w_high = 18.85
 
 Each event table holds ``t`` and exactly one of ``set``, ``disturbance``, ``plant``, ``fault``.
 Unknown keys are rejected with a :class:`~evoctl.errors.ConfigError` that names the key and the
@@ -42,6 +42,10 @@ Several ``plant`` events do not compound: each factor scales the value at the st
 A ``[plant]`` override must lie within a factor :data:`PARAM_FACTOR` (10) of the preset's value
 (the cross torques ``K_py``, ``K_yp``: ``|value| <= 10 |preset value|``, zero allowed).
 
+The multisine band is in rad/s, as every frequency in evoctl. The keys ``f_low`` and ``f_high``
+(Hz) of earlier versions are still read, each converted to ``2 pi f`` rad/s with a
+:class:`DeprecationWarning`; giving both forms of one edge is an error.
+
 Faults (:class:`FaultEvent`, injected by :class:`evoctl.io.faulty.FaultyIO`): ``target`` is
 ``pitch_sensor``/``yaw_sensor`` with ``kind`` off, stuck, nan, garbage, jump (``offset_deg``,
 default 360), delayed (``delay`` s, default 0.05) or intermittent (``every`` samples, default
@@ -51,7 +55,7 @@ or stuck (``voltage`` V, default 0); ``duration`` (s, > 0) is required.
 :meth:`Scenario.to_doc` writes a scenario back as a document: ``parse_scenario(s.to_doc()) == s``.
 
 The excitation is on by default and small (PRBS, 0.5 V per axis, bits of 0.1 s at 100 Hz): it
-gives the identification persistent excitation from about 0.1 to 4 Hz without spoiling tracking
+gives the identification persistent excitation from about 0.6 to 25 rad/s without spoiling tracking
 (the hover voltage is about 12.5 V); see :mod:`evoctl.signals`.
 
 Built-in scenarios (:data:`BUILTIN_SCENARIOS`, files in ``evoctl/data/scenarios``): ``takeoff``,
@@ -67,6 +71,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -136,7 +141,11 @@ _SET_KEYS = ("pitch_ref_deg", "yaw_ref_deg")
 _DIST_KEYS = ("axis", "torque", "duration")
 _AXES = ("pitch", "yaw")
 _EXC_KINDS = ("prbs", "multisine", "none")
-_EXC_KEYS = ("kind", "amplitude_pitch", "amplitude_yaw", "clock", "f_low", "f_high")
+_EXC_KEYS = ("kind", "amplitude_pitch", "amplitude_yaw", "clock", "w_low", "w_high")
+_EXC_HZ_KEYS = {"w_low": "f_low", "w_high": "f_high"}
+"""The deprecated Hz key of each rad/s band key."""
+MAX_EXCITATION_RAD_S = 2.0 * math.pi * 1e4
+"""Largest multisine band edge accepted (rad/s); the loop's Nyquist limit applies as well."""
 _SCALE_KEYS = tuple(f"{name}_scale" for name in HeliParams._fields)
 
 
@@ -216,15 +225,15 @@ class Excitation:
         Amplitudes (pitch, yaw) (V).
     clock : int
         PRBS samples per bit.
-    f_low, f_high : float
-        Multisine band (Hz).
+    w_low, w_high : float
+        Multisine band (rad/s); 0.3 to 3 Hz by default.
     """
 
     kind: Literal["prbs", "multisine", "none"] = "prbs"
     amplitude: tuple[float, float] = (0.5, 0.5)
     clock: int = 10
-    f_low: float = 0.3
-    f_high: float = 3.0
+    w_low: float = 2.0 * math.pi * 0.3
+    w_high: float = 2.0 * math.pi * 3.0
 
     def signal(self, n: int, Ts: float, rng: np.random.Generator) -> NDArray[np.float64]:
         """Return the excitation voltages, shape (n, 2) [V_p, V_y] (V), for the loop.
@@ -249,7 +258,7 @@ class Excitation:
             if self.kind == "prbs":
                 out[:, j] = signals.prbs(n, amplitude=amp, rng=rng, clock=self.clock)
             else:
-                s = signals.multisine(n, Ts, f_low=self.f_low, f_high=self.f_high, amplitude=amp)
+                s = signals.multisine(n, Ts, w_low=self.w_low, w_high=self.w_high, amplitude=amp)
                 out[:, j] = np.roll(s, j * (n // 2))  # shifted copy: little cross-correlation
         return out
 
@@ -329,8 +338,8 @@ class Scenario:
             "amplitude_pitch": x.amplitude[0],
             "amplitude_yaw": x.amplitude[1],
             "clock": x.clock,
-            "f_low": x.f_low,
-            "f_high": x.f_high,
+            "w_low": x.w_low,
+            "w_high": x.w_high,
         }
         return doc
 
@@ -536,7 +545,7 @@ def _check_override(preset: HeliParams, key: str, value: float) -> None:
 
 def _parse_excitation(obj: Any) -> Excitation:
     path = "excitation"
-    sub = _check_keys(obj, _EXC_KEYS, path)
+    sub = _check_keys(obj, (*_EXC_KEYS, *_EXC_HZ_KEYS.values()), path)
     kind = sub.get("kind", "prbs")
     if kind not in _EXC_KINDS:
         raise ConfigError(
@@ -555,14 +564,36 @@ def _parse_excitation(obj: Any) -> Excitation:
                 f"scenario key 'excitation.clock' must be an int in [1, 10000], got {c!r}"
             )
         clock = c
-    f_low = _number(sub, "f_low", path, 0.0, 1e4) if "f_low" in sub else d.f_low
-    f_high = _number(sub, "f_high", path, 0.0, 1e4) if "f_high" in sub else d.f_high
-    if not 0.0 < f_low < f_high:
+    w_low = _band_edge(sub, "w_low", d.w_low)
+    w_high = _band_edge(sub, "w_high", d.w_high)
+    if not 0.0 < w_low < w_high:
         raise ConfigError(
-            f"scenario keys 'excitation.f_low' and 'f_high' need 0 < f_low < f_high, "
-            f"got {f_low!r}, {f_high!r}"
+            f"scenario keys 'excitation.w_low' and 'w_high' need 0 < w_low < w_high (rad/s), "
+            f"got {w_low!r}, {w_high!r}"
         )
-    return Excitation(kind, (amp[0], amp[1]), clock, f_low, f_high)
+    return Excitation(kind, (amp[0], amp[1]), clock, w_low, w_high)
+
+
+def _band_edge(sub: dict[str, Any], key: str, default: float) -> float:
+    """Return a multisine band edge (rad/s) from its key or the deprecated Hz key (module doc)."""
+    old = _EXC_HZ_KEYS[key]
+    if key in sub and old in sub:
+        raise ConfigError(
+            f"scenario keys 'excitation.{key}' (rad/s) and 'excitation.{old}' (Hz, deprecated) "
+            f"give the same band edge: keep '{key}' only"
+        )
+    if old in sub:
+        hz = _number(sub, old, "excitation", 0.0, MAX_EXCITATION_RAD_S / (2.0 * math.pi))
+        warnings.warn(
+            f"scenario key 'excitation.{old}' (Hz) is deprecated: write '{key}' = "
+            f"{2.0 * math.pi * hz!r} (rad/s) instead (docs/file-formats.md)",
+            DeprecationWarning,
+            stacklevel=4,
+        )
+        return 2.0 * math.pi * hz
+    if key in sub:
+        return _number(sub, key, "excitation", 0.0, MAX_EXCITATION_RAD_S)
+    return default
 
 
 def parse_scenario(doc: dict[str, Any], name: str = "scenario") -> Scenario:
