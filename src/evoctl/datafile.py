@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import scipy.io
 
 from evoctl._atomic import atomic_path
 from evoctl.errors import ConfigError, DataFileError
@@ -307,6 +306,8 @@ def _read_csv(path: Path) -> tuple[dict[str, object], Callable[[int], str]]:
 
 
 def _read_mat(path: Path) -> dict[str, object]:
+    import scipy.io  # here: a run imports this module (replayed plants) but reads no .mat file
+
     try:
         contents = scipy.io.loadmat(str(path), squeeze_me=False)
     except NotImplementedError:
@@ -363,6 +364,8 @@ def write_data(path: str | os.PathLike[str], data: DataTable) -> None:
                     rows = zip(*(arr.tolist() for arr in columns.values()), strict=True)
                     fh.writelines(",".join(map(repr, r)) + "\n" for r in rows)
             else:
+                import scipy.io
+
                 scipy.io.savemat(
                     str(tmp), {k: v.reshape(-1, 1) for k, v in columns.items()}, do_compression=True
                 )
