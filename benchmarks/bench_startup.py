@@ -18,7 +18,10 @@ Usage::
     python benchmarks/bench_startup.py [--repeat N] [--no-first] [--json]
 
 Medians of ``--repeat`` runs (default 5) with the 10th-90th percentile range; the machine's
-load average is printed with them, since a loaded host stretches every number here.
+load average is printed with them, since a loaded host stretches every number here. The
+interpreters may write byte code (into a temporary ``PYTHONPYCACHEPREFIX``, whatever
+``PYTHONDONTWRITEBYTECODE`` says), as an installed package has it: compiling evoctl's sources at
+every start is not what a user waits for.
 """
 
 from __future__ import annotations
@@ -35,18 +38,23 @@ from pathlib import Path
 from _harness import format_seconds, print_table, summarize
 
 RUN = ["run", "--scenario", "paper", "--fast", "--seed", "0", "--json"]
+LIMITS = {"help": 0.3, "cached": 1.5, "first": 30.0, "notice": 1.0}
+"""The goals (s) the start-up is held to: a user's patience, on the project's 2-core host."""
 
 
-def _time(argv: list[str], env: dict[str, str] | None = None) -> float:
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def _time(argv: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(argv, check=True, capture_output=True, env=env)
+    subprocess.run(argv, check=True, capture_output=True, env=ENV)
     return time.perf_counter() - t0
 
 
 def _time_run(argv: list[str]) -> tuple[float, float]:
     """Process wall time and the run's own ``wall_time_s`` (s)."""
     t0 = time.perf_counter()
-    out = subprocess.run(argv, check=True, capture_output=True, text=True).stdout
+    out = subprocess.run(argv, check=True, capture_output=True, text=True, env=ENV).stdout
     return time.perf_counter() - t0, float(json.loads(out)["wall_time_s"])
 
 
@@ -77,17 +85,23 @@ def main() -> None:
     rows = []
     results: dict[str, dict[str, float | int]] = {}
 
-    def add(name: str, values: list[float]) -> None:
+    def add(name: str, values: list[float], limit: float | None = None) -> None:
         t = summarize(values)
-        results[name] = t.as_dict()
-        rows.append([name, format_seconds(t.median), t.spread(), str(t.n)])
+        results[name] = {**t.as_dict(), "limit_s": limit}
+        goal = "-" if limit is None else f"< {format_seconds(limit)}"
+        rows.append([name, format_seconds(t.median), t.spread(), str(t.n), goal])
 
     with tempfile.TemporaryDirectory() as tmp:
-        # warm the cache (and the OS file cache) once, untimed
+        ENV["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
+        # warm the caches (kernels, byte code, the OS's file cache) once, untimed
         subprocess.run(
-            [py, "-m", "evoctl", *RUN, "--out", f"{tmp}/warm"], check=True, capture_output=True
+            [py, "-m", "evoctl", *RUN, "--out", f"{tmp}/warm"],
+            check=True,
+            capture_output=True,
+            env=ENV,
         )
-        add("evoctl --help", [_time([py, "-m", "evoctl", "--help"]) for _ in range(args.repeat)])
+        help_times = [_time([py, "-m", "evoctl", "--help"]) for _ in range(args.repeat)]
+        add("evoctl --help", help_times, LIMITS["help"])
         add(
             "import evoctl.runtime.run",
             [_time([py, "-c", "import evoctl.runtime.run"]) for _ in range(args.repeat)],
@@ -96,23 +110,23 @@ def main() -> None:
             _time_run([py, "-m", "evoctl", *RUN, "--out", f"{tmp}/cached-{k}"])
             for k in range(args.repeat)
         ]
-        add("evoctl run (cached), process", [p for p, _ in runs])
+        add("evoctl run (cached), process", [p for p, _ in runs], LIMITS["cached"])
         add("  of which the run (wall_time_s)", [w for _, w in runs])
         add("  of which outside the run", [p - w for p, w in runs])
         if not args.no_first:
-            env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "empty-cache"))
+            env = dict(ENV, NUMBA_CACHE_DIR=str(Path(tmp) / "empty-cache"))
             t_first, t_line = _first_run(
                 [py, "-m", "evoctl", *RUN, "--out", f"{tmp}/first"], env=env
             )
-            add("evoctl run (first), process", [t_first])
-            add("  'compiling kernels' line after", [t_line])
+            add("evoctl run (first), process", [t_first], LIMITS["first"])
+            add("  'compiling kernels' line after", [t_line], LIMITS["notice"])
     load = os.getloadavg()
     if args.json:
         print(json.dumps({"cases": results, "loadavg": load}, indent=2))
         return
     print_table(
         "process wall time of the command line (fresh interpreter each run)",
-        ["case", "median", "p10-p90", "runs"],
+        ["case", "median", "p10-p90", "runs", "goal"],
         rows,
     )
     print(f"load average while measuring: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
