@@ -377,7 +377,10 @@ def test_pitch_set_points_keep_clear_of_the_stop_margin():
 
 # -- the multisine band: rad/s, with the Hz keys of earlier versions still read -----------------
 
-band_hz = st.tuples(st.floats(0.01, 40.0), st.floats(0.01, 40.0)).filter(lambda b: b[0] < b[1])
+# (two Hz edges a rounding apart may become one rad/s value: the band must stay a band)
+band_hz = st.tuples(st.floats(0.01, 40.0), st.floats(0.01, 40.0)).filter(
+    lambda b: 2 * math.pi * b[0] < 2 * math.pi * b[1]
+)
 
 
 @settings(max_examples=100, deadline=None)
