@@ -408,3 +408,38 @@ def test_elapsed_uses_the_given_clock() -> None:
     )
     # One reading at the start, one per evaluated generation (3), one at the end.
     assert res.elapsed == pytest.approx(0.5 * 4)
+
+
+def test_a_history_limit_keeps_the_last_generations_and_changes_nothing_else() -> None:
+    def make(limit: int | None) -> GeneticAlgorithm:
+        return GeneticAlgorithm(
+            BOUNDS, population_size=8, rng=np.random.default_rng(5), history_limit=limit
+        )
+
+    full, short = make(None), make(3)
+    runs_full = [full.run(rastrigin, MaxGenerations(4)) for _ in range(3)]
+    runs_short = [short.run(rastrigin, MaxGenerations(4)) for _ in range(3)]
+    for a, b in zip(runs_full, runs_short, strict=True):  # each run reports all of its own
+        np.testing.assert_array_equal(a.history.best, b.history.best)
+        np.testing.assert_array_equal(a.history.mean, b.history.mean)
+        assert a.fun == b.fun
+    assert full.history.best.shape == (13,) and short.history.best.shape == (3,)
+    np.testing.assert_array_equal(short.history.best, full.history.best[-3:])
+    restored = GeneticAlgorithm.from_state(pickle.loads(pickle.dumps(short.get_state())))
+    np.testing.assert_array_equal(restored.history.mean, short.history.mean)
+    restored.tell(rastrigin(restored.ask()))
+    assert restored.history.best.shape == (3,)
+    with pytest.raises(ConfigError, match="history_limit"):
+        make(0)
+
+
+def test_run_beats_the_heartbeat_once_per_evaluated_generation() -> None:
+    beat = np.zeros(1, dtype=np.int64)
+    ga = GeneticAlgorithm(BOUNDS, population_size=6, rng=np.random.default_rng(0))
+    ga.run(sphere, MaxGenerations(4), heartbeat=beat)
+    assert beat[0] == 5  # the initial population and 4 bred generations
+    ga.run(sphere, MaxGenerations(2), heartbeat=beat)
+    assert beat[0] == 7
+    for bad in (np.zeros(1), np.zeros((1, 1), dtype=np.int64), [0]):
+        with pytest.raises(ConfigError, match="heartbeat"):
+            ga.run(sphere, MaxGenerations(1), heartbeat=bad)  # type: ignore[arg-type]

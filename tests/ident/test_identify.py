@@ -140,6 +140,35 @@ def test_loop_keeps_state_and_never_loses_the_injected_model(records):
     assert a.criterion <= a.current_criterion
 
 
+def test_a_step_beats_per_generation_and_reports_its_own_history(records):
+    d = records[4]
+    loop = IdentificationLoop(d.ts, rng=np.random.default_rng(2))
+    beat = np.zeros(1, dtype=np.int64)
+    first = loop.step(d.u[:500], d.y[:500], heartbeat=beat)
+    assert beat[0] == 6 and first.history is not None  # the initial population and 5 bred
+    assert first.history.best.shape == (6,) and first.history.best[-1] == first.criterion
+    second = loop.step(d.u[100:600], d.y[100:600], heartbeat=beat)
+    assert beat[0] == 11 and second.history is not None
+    assert second.history.best.shape == (5,) and second.history.best[-1] == second.criterion
+    assert loop.ga.history.best.shape == (6,)  # the engine keeps one instance's generations
+
+
+def test_identify_reports_every_generation_of_its_first_round(records):
+    d = records[5]
+    seen = []
+    kw = {"population_size": 12, "generations": 8, "polish": False}
+    r = identify(
+        d.u,
+        d.y,
+        d.ts,
+        rng=np.random.default_rng(0),
+        callback=lambda g, f: seen.append((g, f)),
+        **kw,
+    )
+    assert [g for g, _ in seen] == list(range(9))
+    assert [f for _, f in seen] == list(r.history.best) and r.nfev == 12 + 8 * 11
+
+
 def test_loop_tracks_another_unit_over_windows():
     d = closed_loop_data(
         get_params(K_pp=0.204 * 0.6, K_yy=0.072 * 0.5, B_p=0.8 * 0.7, B_y=0.318 * 1.5),

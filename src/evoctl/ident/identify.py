@@ -1,11 +1,14 @@
 """Genetic identification of the helicopter's linear model (paper section 3.2).
 
-Two entry points over the same criterion (:mod:`evoctl.ident.criterion`, eq. 5):
+Two entry points over the same criterion (:mod:`evoctl.ident.criterion`, eq. 5) and the same
+generation loop (:class:`IdentificationLoop`'s, the engine's ask/tell cycle):
 
-- :func:`identify`: offline, from a whole record: preprocess, evolve, report the model, the
-  criterion, the fit per output (MATLAB ``compare``'s NRMSE) and the wall time T_M of the genetic
-  loop. Its default budget (population 60, 150 generations) is larger than the paper's on-line
-  instance because an offline run starts from nothing but the search bounds.
+- :func:`identify`: offline, from a whole record: preprocess, run the loop's generations on the
+  record (a static fitness: the data do not move), then what only offline needs: a polish by a
+  local search, rounds that leave out transients the fit does not explain, warnings; it reports
+  the model, the criterion, the fit per output (MATLAB ``compare``'s NRMSE) and the wall time
+  T_M of the genetic loop. Its default budget (population 60, 150 generations) is larger than
+  the paper's on-line instance because an offline run starts from nothing but the search bounds.
 - :class:`IdentificationLoop`: on-line, one optimisation instance per data window with the
   paper's Table 1 budget (population 10, 5 generations, crossover 0.8, mutation 0.02); the GA
   population persists across windows, the running model is injected into it every window (the
@@ -354,7 +357,7 @@ def identify(
     errors, excitation_notes = robust.excitation_problems(window)
     if errors:
         raise ConfigError("; ".join(errors))
-    _warm_up(coding, window, pop)  # also designs the filter once: band caches its sections
+    _warm_up(coding, window, pop, band)  # also designs the filter once: band caches its sections
     t0 = time.perf_counter()
     window = prepare_window(u, y, ts, band=band, basis=window.basis)
     fit_window = window
@@ -371,7 +374,7 @@ def identify(
             x_best, fun, used_fev = _profile_fit(coding, fit_window, x_best)
             nfev += used_fev
         else:
-            x_best, fun, used, used_fev = _evolve(
+            x_best, fun, used_history, used_nit, used_fev = _evolve(
                 coding,
                 fit_window,
                 pop,
@@ -382,10 +385,11 @@ def identify(
                 init,
                 polish,
                 callback if history is None else None,
+                band,
             )
             nfev += used_fev
-            nit += used.nit
-            history = used.history if history is None else history
+            nit += used_nit
+            history = used_history if history is None else history
         if not exclude_transients:
             break
         model = _model_of(coding, x_best)
@@ -443,27 +447,31 @@ def _evolve(
     init: FloatArray | None,
     polish: bool,
     callback: Callable[[int, float], Any] | None,
-) -> tuple[FloatArray, float, GeneticAlgorithm, int]:
-    """One GA run on ``window`` (then the polish): best genes, criterion, engine, evaluations."""
+    band: BandPass,
+) -> tuple[FloatArray, float, History, int, int]:
+    """Run one instance of the loop on ``window``, then the polish.
+
+    Returns the best genes, their criterion, the history, the generations and the evaluations.
+    """
     fitness = _fitness(coding, window)
-    ga = GeneticAlgorithm(
-        coding.bounds,
-        population_size=pop,
+    loop = IdentificationLoop._one_record(
+        coding,
+        window,
+        band,
         rng=rng,
+        population_size=pop,
+        generations=gens,
         crossover_rate=crossover_rate,
         mutation_rate=mutation_rate,
         initial=init,
     )
-    for gen in range(gens + 1):
-        x = ga.ask()
-        ga.tell(fitness(np.asarray(x)))
-        if callback is not None:
-            callback(gen, ga.best.fun)
+    history = loop._generations_on(fitness, new_heartbeat(), callback)
+    ga = loop.ga
     x_best, fun = ga.best.x, float(ga.best.fun)
     extra = 0
     if polish:
         x_best, fun, extra = _polish(fitness, coding, x_best, fun)
-    return x_best, fun, ga, ga.nfev + extra
+    return x_best, fun, history, ga.nit, ga.nfev + extra
 
 
 def _profile_fit(coding: _Coding, window: Window, x0: FloatArray) -> tuple[FloatArray, float, int]:
@@ -532,18 +540,24 @@ def _spans(
     return tuple((t0 + a * ts, t0 + b * ts) for a, b in segments)
 
 
-def _warm_up(coding: _Coding, window: Window, population_size: int) -> None:
+def _warm_up(coding: _Coding, window: Window, population_size: int, band: BandPass) -> None:
     """Load the compiled kernels (from numba's cache) before the clock of T_M starts.
 
     The first call of each kernel in a process costs milliseconds of loading; T_M is meant to
     measure the genetic loop, as it runs on line where the kernels are loaded once.
     """
-    fitness = _fitness(coding, window)
-    ga = GeneticAlgorithm(
-        coding.bounds, population_size=population_size, rng=np.random.default_rng(0)
+    loop = IdentificationLoop._one_record(
+        coding,
+        window,
+        band,
+        rng=np.random.default_rng(0),
+        population_size=population_size,
+        generations=1,
+        crossover_rate=CROSSOVER_RATE,
+        mutation_rate=MUTATION_RATE,
+        initial=None,
     )
-    ga.tell(fitness(np.asarray(ga.ask())))
-    ga.tell(fitness(np.asarray(ga.ask())))
+    loop._generations_on(_fitness(coding, window), new_heartbeat())
 
 
 def _polish(
@@ -696,6 +710,47 @@ class IdentificationLoop:
         self._bounds_arg = None if bounds is None else dict(bounds)
         self._log = bool(log_genes)
 
+    @classmethod
+    def _one_record(
+        cls,
+        coding: _Coding,
+        window: Window,
+        band: BandPass,
+        *,
+        rng: np.random.Generator,
+        population_size: int,
+        generations: int,
+        crossover_rate: float,
+        mutation_rate: float,
+        initial: FloatArray | None,
+    ) -> IdentificationLoop:
+        """Make the loop as :func:`identify` runs it: one instance on one whole record.
+
+        The data do not move, so the fitness is static (the elite is not rated again); there
+        are no immigrants, and the engine draws from ``rng`` itself and keeps its whole
+        history. ``initial`` (k, G) are genes put into the initial population.
+        """
+        self = cls.__new__(cls)
+        self._ts = float(window.ts)
+        self._band = band
+        self._coding = coding
+        self._generations = generations
+        self._immigrants = 0
+        self._spread = 0.01
+        self._imm_rng = rng
+        self._ga = GeneticAlgorithm(
+            coding.bounds,
+            population_size=population_size,
+            rng=rng,
+            crossover_rate=crossover_rate,
+            mutation_rate=mutation_rate,
+            initial=initial,
+        )
+        self._basis = window.basis
+        self._bounds_arg = None
+        self._log = bool(np.any(coding.log))
+        return self
+
     @property
     def structure(self) -> str:
         """Name of the structure evolved."""
@@ -762,16 +817,7 @@ class IdentificationLoop:
             newcomers.append(np.clip(ga.best.x + step * z, b[:, 0], b[:, 1]))
         if newcomers:
             ga.inject(np.concatenate(newcomers) if len(newcomers) > 1 else newcomers[0])
-        # A fresh engine first rates its initial population; later instances breed at once.
-        # The engine's ask/tell cycle (its run() adds microseconds per generation to the 30 of
-        # a paper-sized instance).
-        n_gen = self._generations + (0 if ga.nfev else 1)
-        for _ in range(n_gen):
-            x = ga.ask()
-            ga.tell(fitness(np.asarray(x)))
-            beat[0] += 1
-        h = ga.history  # the engine keeps the last generations + 1: this instance's
-        history = History(h.best[h.best.size - n_gen :], h.mean[h.mean.size - n_gen :])
+        history = self._generations_on(fitness, beat)
         best = ga.best
         model = _model_of(self._coding, best.x)
         e = robust.residual(fit_window, model)
@@ -798,6 +844,31 @@ class IdentificationLoop:
             excluded=_spans(segments, float(t0), self._ts),
             history=history,
         )
+
+    def _generations_on(
+        self,
+        fitness: Callable[[FloatArray], FloatArray],
+        heartbeat: npt.NDArray[np.int64],
+        callback: Callable[[int, float], Any] | None = None,
+    ) -> History:
+        """Run one instance's generations on ``fitness``; return their best and mean criterion.
+
+        The generation loop of the on-line and the offline identification alike. A fresh
+        engine first rates its initial population; later instances breed at once. It is the
+        engine's ask/tell cycle: its ``run`` would add a few microseconds per generation, a
+        tenth of a paper-sized instance. ``heartbeat[0]`` is incremented and ``callback``
+        (generation, best criterion) called after every evaluated generation.
+        """
+        ga = self._ga
+        n_gen = self._generations + (0 if ga.nfev else 1)
+        for k in range(n_gen):
+            x = ga.ask()
+            ga.tell(fitness(np.asarray(x)))
+            heartbeat[0] += 1
+            if callback is not None:
+                callback(k, ga.best.fun)
+        h = ga.history  # the engine keeps at least the last generations + 1: this instance's
+        return History(h.best[h.best.size - n_gen :], h.mean[h.mean.size - n_gen :])
 
     def get_state(self) -> dict[str, Any]:
         """Picklable state (GA state included) for :meth:`from_state`."""

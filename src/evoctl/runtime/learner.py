@@ -568,6 +568,7 @@ class Learner:
 
         ``heartbeat`` is as for the constructor (it is not part of the state).
         """
+        heartbeat = None if heartbeat is None else check_heartbeat(heartbeat)
         try:
             if state["format"] != _STATE_FORMAT:
                 raise ValueError(f"format {state['format']!r}")
