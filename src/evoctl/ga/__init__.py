@@ -13,6 +13,12 @@ Termination (compose with ``|`` and ``&``)
 ------------------------------------------
 MaxGenerations, MaxEvaluations, TargetFitness, Stall, TimeBudget, AnyOf, AllOf, Termination
 
+Compiled loops and heartbeat
+----------------------------
+evoctl.ga.compiled  -- static_loop specialises the compiled generation loop of a static fitness
+                       to its kernels at import; CompiledGA runs it with the engine's draws.
+evoctl.ga.heartbeat -- the int64 counter every generation loop increments per generation.
+
 Operators
 ---------
 evoctl.ga.operators -- checked operators one by one: binary tournament, BLX-alpha crossover,

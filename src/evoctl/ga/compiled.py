@@ -42,13 +42,7 @@ from evoctl._jit import njit
 from evoctl.errors import ConfigError
 from evoctl.ga._kernels import generation_step_kernel, n_generation_uniforms, store_fitness_kernel
 from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
-from evoctl.ga.operators import (
-    _check_alpha,
-    _check_rate,
-    _check_rng,
-    as_bounds,
-    initial_population,
-)
+from evoctl.ga.operators import _check_alpha, _check_rate, as_bounds, initial_population
 from evoctl.ga.result import History
 
 FloatArray = npt.NDArray[np.float64]
@@ -336,10 +330,9 @@ class CompiledGA:
         if generations < 0:
             raise ConfigError(f"generations must be an integer >= 0, got {generations!r}")
         beat = self._spare_beat if heartbeat is None else check_heartbeat(heartbeat)
-        b = as_bounds(bounds)
-        rng = _check_rng(rng)
         gens = int(generations)
-        pop = initial_population(b, self._size, rng, initial=initial)
+        pop = initial_population(bounds, self._size, rng, initial=initial)  # checks both
+        b = np.ascontiguousarray(bounds, dtype=np.float64)
         n_u = n_generation_uniforms(self._size, b.shape[0], self._n_elite)
         uniforms = rng.random((gens, n_u))
         fit = np.empty(self._size)

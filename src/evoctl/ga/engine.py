@@ -242,11 +242,12 @@ class GeneticAlgorithm:
         self._awaiting = True
         return self._views[(self._cur, self._start)]
 
-    def tell(self, fitness: ArrayLike) -> None:
+    def tell(self, fitness: ArrayLike) -> tuple[float, float]:
         """Record the fitness (n,) of the individuals returned by the last :meth:`ask`.
 
         NaN values are stored as +inf. Raises :class:`AskTellError` without a pending ``ask``
-        and :class:`~evoctl.errors.ConfigError` when the shape is not (n,).
+        and :class:`~evoctl.errors.ConfigError` when the shape is not (n,). Returns the best and
+        the mean fitness of the population now (its entry in :attr:`history`).
         """
         if not self._awaiting:
             raise AskTellError("tell() needs a preceding ask(): there is no population to rate")
@@ -266,6 +267,7 @@ class GeneticAlgorithm:
             self._nit += 1
         self._evaluated = True
         self._awaiting = False
+        return fun, mean
 
     def inject(self, individuals: ArrayLike) -> None:
         """Queue known individuals (k, G) to replace offspring of the next generation.
@@ -413,9 +415,10 @@ class GeneticAlgorithm:
 
         Of the last ``history_limit`` generations only, when the engine was given one.
         """
+        n = len(self._hist_best)  # fromiter: a third of np.array's time on a deque
         return History(
-            np.array(self._hist_best, dtype=np.float64),
-            np.array(self._hist_mean, dtype=np.float64),
+            np.fromiter(self._hist_best, dtype=np.float64, count=n),
+            np.fromiter(self._hist_mean, dtype=np.float64, count=n),
         )
 
     @property

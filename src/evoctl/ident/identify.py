@@ -861,14 +861,15 @@ class IdentificationLoop:
         """
         ga = self._ga
         n_gen = self._generations + (0 if ga.nfev else 1)
+        best = np.empty(n_gen)
+        mean = np.empty(n_gen)
         for k in range(n_gen):
             x = ga.ask()
-            ga.tell(fitness(np.asarray(x)))
+            best[k], mean[k] = ga.tell(fitness(np.asarray(x)))
             heartbeat[0] += 1
             if callback is not None:
-                callback(k, ga.best.fun)
-        h = ga.history  # the engine keeps at least the last generations + 1: this instance's
-        return History(h.best[h.best.size - n_gen :], h.mean[h.mean.size - n_gen :])
+                callback(k, float(best[k]))
+        return History(best, mean)
 
     def get_state(self) -> dict[str, Any]:
         """Picklable state (GA state included) for :meth:`from_state`."""
