@@ -10,11 +10,12 @@ For each rate, in one invocation and under the same host load, four cases side b
   with the learner at a large budget so that it is busy nearly all the time, the recorder
   writing the run directory.
 - ``bare, normal`` and ``run, normal``: the same with real-time scheduling off.
-- ``run, FIFO, rec deferred`` (``--recorder both``): the FIFO run with the recorder's work
-  moved out of the loop's time: the rows are kept in memory while the loop runs and handed to
-  the recorder after its last step (:class:`DeferredRunWriter`). Beside ``run, FIFO`` it shows
-  what the recorder thread (Arrow conversion and writes in the loop's process, sharing its
-  interpreter lock and its CPU) costs the loop.
+- recorder variants of the runs (``--recorder``): ``process`` (what a real-time run does: the
+  Arrow writes in a recorder process, a thread of the loop's process hands it the bytes),
+  ``thread`` (the Arrow conversion and writes in a thread of the loop's process, sharing its
+  interpreter lock and its CPU) and ``deferred`` (no recording work while the loop runs: the
+  rows are kept in memory and written after its last step, :class:`DeferredRunWriter`), side
+  by side they show what recording costs the loop.
 
 Reported per case: steps, overruns (missed cycles), release jitter p50/p99/max (lateness of the
 wake-up after the deadline), the load average at the end, and for runs the learner instances
@@ -28,7 +29,8 @@ Usage::
     python benchmarks/bench_loop.py                               # 10 s per case
     python benchmarks/bench_loop.py --duration 120 --rates 100    # 2 minutes at 100 Hz
     python benchmarks/bench_loop.py --duration 60 --rates 1000 --json
-    python benchmarks/bench_loop.py --duration 60 --cases run-fifo --recorder both
+    python benchmarks/bench_loop.py --duration 60 --cases run-fifo \
+        --recorder process thread deferred
 """
 
 from __future__ import annotations
@@ -107,7 +109,14 @@ def bare_case(rate: int, duration: float, priority: int) -> dict[str, Any]:
     }
 
 
-class DeferredRunWriter(RunWriter):
+class ThreadRunWriter(RunWriter):
+    """A :class:`RunWriter` that writes in a thread of this process, also in real time."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **{**kwargs, "process": False})
+
+
+class DeferredRunWriter(ThreadRunWriter):
     """A :class:`RunWriter` that does no recording work while the loop runs.
 
     :meth:`append` copies the row into blocks held in memory; the first :meth:`sync` or
@@ -145,16 +154,22 @@ class DeferredRunWriter(RunWriter):
         super().close(summary)
 
 
+RECORDERS: dict[str, type[RunWriter]] = {
+    "process": RunWriter,
+    "thread": ThreadRunWriter,
+    "deferred": DeferredRunWriter,
+}
+
+
 def run_case(
-    rate: int, duration: float, priority: int, budget: float, *, deferred: bool = False
+    rate: int, duration: float, priority: int, budget: float, *, recorder: str = "process"
 ) -> dict[str, Any]:
     """``evoctl run --realtime`` on the simulator with a busy learner.
 
-    With ``deferred`` the run records through :class:`DeferredRunWriter`.
+    ``recorder``: ``process`` (the run's own choice in real time), ``thread`` or ``deferred``.
     """
     writer_class = run_module.RunWriter
-    if deferred:
-        run_module.RunWriter = DeferredRunWriter  # type: ignore[misc]
+    run_module.RunWriter = RECORDERS[recorder]  # type: ignore[misc]
     try:
         with tempfile.TemporaryDirectory() as tmp:
             summary = run_experiment(
@@ -173,7 +188,7 @@ def run_case(
     loop, rt = summary["loop"], summary["rt"]
     sched = "FIFO " + str(rt["priority"]) if rt["policy"] == "fifo" else "normal"
     return {
-        "case": f"run, {sched}" + (", rec deferred" if deferred else ""),
+        "case": f"run, {sched}, rec {recorder}",
         "rate_hz": rate,
         "steps": loop["steps"],
         "overruns": loop["overruns"],
@@ -231,15 +246,15 @@ def main() -> None:
     )
     ap.add_argument(
         "--recorder",
-        choices=("thread", "deferred", "both"),
-        default="thread",
-        help="runs record through the recorder thread, deferred to the end, or both side by side",
+        nargs="+",
+        choices=tuple(RECORDERS),
+        default=["process"],
+        help="how runs record: a recorder process, a thread, or deferred to the end (side by side)",
     )
     ap.add_argument("--repeat", type=int, default=1, help="repetitions of the whole set")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = ap.parse_args()
     load0 = open("/proc/loadavg", encoding="utf-8").read().split()[:3]
-    deferred = {"thread": (False,), "deferred": (True,), "both": (False, True)}[args.recorder]
     results = []
     for repetition in range(args.repeat):  # the cases alternate: the host's load weighs on all
         for rate in args.rates:
@@ -250,8 +265,8 @@ def main() -> None:
                     batch = [bare_case(rate, args.duration, priority)]
                 else:
                     batch = [
-                        run_case(rate, args.duration, priority, args.budget, deferred=d)
-                        for d in deferred
+                        run_case(rate, args.duration, priority, args.budget, recorder=rec)
+                        for rec in args.recorder
                     ]
                 for r in batch:
                     r["repetition"] = repetition + 1

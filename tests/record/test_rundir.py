@@ -29,10 +29,12 @@ def _rows(n: int, rng: np.random.Generator) -> np.ndarray:
     return r
 
 
-def test_round_trip(tmp_path, rng):
+@pytest.mark.parametrize("process", [False, True], ids=["thread", "process"])
+def test_round_trip(tmp_path, rng, process):
     rows = _rows(537, rng)
     d = tmp_path / "run"
-    with RunWriter(d, config={"scenario": "paper", "Ts": 0.01}, Ts=0.01, seed=5) as w:
+    config = {"scenario": "paper", "Ts": 0.01}
+    with RunWriter(d, config=config, Ts=0.01, seed=5, process=process) as w:
         for r in rows:
             w.append(r)
         w.event(1.5, "gain_swap", "better ITAE", {"version": 2})
@@ -44,7 +46,7 @@ def test_round_trip(tmp_path, rng):
         run = read_run(d)
     assert run.summary is None and run.n_samples == 537 and len(run.events) == 2
     d2 = tmp_path / "run2"
-    w2 = RunWriter(d2, config={}, Ts=0.01)
+    w2 = RunWriter(d2, config={}, Ts=0.01, process=process)
     for r in rows:
         w2.append(r)
     w2.event(0.5, "model_replacement", "det improved", {"k11": 1.0})
@@ -116,7 +118,7 @@ WRITER = textwrap.dedent(
     """
     import sys, numpy as np
     from evoctl.record.rundir import RunWriter, SAMPLE_COLUMNS
-    w = RunWriter(sys.argv[1], config={}, Ts=0.01)
+    w = RunWriter(sys.argv[1], config={}, Ts=0.01, process=sys.argv[2] == "process")
     row = np.zeros(len(SAMPLE_COLUMNS))
     k = 0
     while True:
@@ -135,10 +137,11 @@ WRITER = textwrap.dedent(
 
 
 @pytest.mark.slow
-def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
+@pytest.mark.parametrize("backend", ["thread", "process"])
+def test_sigkilled_writer_leaves_a_readable_log(tmp_path, backend):
     d = tmp_path / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-c", WRITER, str(d)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", WRITER, str(d), backend], stdout=subprocess.PIPE, text=True
     )
     try:
         assert proc.stdout is not None
@@ -157,3 +160,47 @@ def test_sigkilled_writer_leaves_a_readable_log(tmp_path):
     np.testing.assert_allclose(run.samples["t"], np.arange(n) * 0.01)
     assert len(run.events) >= 12
     assert [e["details"]["k"] for e in run.events] == list(range(99, 100 * len(run.events), 100))
+
+
+def test_a_dead_recorder_process_is_a_failure_and_never_a_hang(tmp_path, rng):
+    w = RunWriter(tmp_path / "r", config={}, Ts=0.01, process=True)
+    for r in _rows(150, rng):
+        w.append(r)
+    w.sync()
+    assert w.rows_on_disk == 150 and w.failure is None  # sync flushes the partial batch
+    os.kill(w.recorder_pid, signal.SIGKILL)
+    for r in _rows(300, rng):  # the loop goes on appending: nothing blocks
+        w.append(r)
+    w.sync()
+    assert w.failure is not None and "recorder process" in w.failure
+    w.close({"x": 1})  # returns; what reached the disk stays readable
+    assert read_run(tmp_path / "r").n_samples == 150
+
+
+FULL_DISK = textwrap.dedent(
+    """
+    import resource, signal, sys, numpy as np
+    from evoctl.record.rundir import RunWriter, SAMPLE_COLUMNS
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    w = RunWriter(sys.argv[1], config={}, Ts=0.01, process=True)
+    # the recorder process exists already: limit its file sizes (a disk that fills up)
+    resource.prlimit(w.recorder_pid, resource.RLIMIT_FSIZE, (20_000, 20_000))
+    row = np.zeros(len(SAMPLE_COLUMNS))
+    for k in range(2000):
+        w.append(row)
+    w.sync()
+    w.close()
+    print(w.failure)
+    """
+)
+
+
+def test_a_full_disk_in_the_recorder_process_is_reported(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-c", FULL_DISK, str(tmp_path / "full")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("writing samples:"), out.stdout

@@ -27,11 +27,14 @@ docs/safety.md, G15 (ULog, MCAP, Parquet footer, Arrow IPC).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import multiprocessing
 import os
 import platform
 import queue
+import signal
 import threading
 import warnings
 from dataclasses import dataclass, field
@@ -148,6 +151,11 @@ class RunWriter:
         Seed of the run, stored in ``meta.json``.
     flush_s : float, optional
         Samples per record batch, in seconds of samples (0 < flush_s <= 1 by default 1 s).
+    process : bool, optional
+        Write the files in a process of its own (:func:`_recorder_main`, for real-time runs):
+        the thread in this process only hands each batch's bytes and each event line to it
+        through a pipe, so the Arrow conversion and the writes never hold this process's
+        interpreter lock. By default a thread of this process writes (no start-up cost).
 
     Notes
     -----
@@ -165,6 +173,7 @@ class RunWriter:
         Ts: float,
         seed: int | None = None,
         flush_s: float = 1.0,
+        process: bool = False,
     ) -> None:
         if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
             raise ConfigError(f"Ts must be a period > 0 s, got {Ts!r}")
@@ -190,11 +199,16 @@ class RunWriter:
             "versions": _versions(),
         }
         _write_json_atomic(self.path / META_FILE, self._meta)
-        self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
-        self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
-        self._sink.flush()
-        self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
         self._closed = False
+        self._proc: Any = None
+        self._conn: Any = None
+        if process:
+            self._start_process()
+        else:
+            self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
+            self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
+            self._sink.flush()
+            self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
         # File writes can stall for tens of milliseconds: a thread does them, in order, so that
         # the control loop only copies rows into a queue (pyarrow releases the interpreter lock
         # while it writes).
@@ -203,11 +217,35 @@ class RunWriter:
         self.failure: str | None = None
         """Why writing failed (disk full, file-size limit, ...), or None. Set by the recorder
         thread; the run checks it and ends. Rows and events after a failure are dropped."""
-        self._thread = threading.Thread(target=self._drain, name="evoctl-recorder", daemon=True)
+        drain = self._drain if self._proc is None else self._hand_over
+        self._thread = threading.Thread(target=drain, name="evoctl-recorder", daemon=True)
         self._thread.start()
         # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
         # first flush inside a running control loop.
         _record_batch(self._buf[:1])
+
+    def _start_process(self) -> None:
+        """Spawn the recorder process; return once it has created the files."""
+        ctx = multiprocessing.get_context("spawn")
+        ours, theirs = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(
+            target=_recorder_main,
+            args=(theirs, str(self.path), len(SAMPLE_COLUMNS)),
+            name="evoctl-recorder",
+            daemon=True,
+        )
+        self._proc.start()
+        theirs.close()
+        self._conn = ours
+        reply = ours.recv() if ours.poll(120.0) else ("failure", "recorder process did not start")
+        if reply[0] != "ready":
+            self._proc.kill()
+            raise DataFileError(f"cannot write {str(self.path)!r}: {reply[1]}")
+
+    @property
+    def recorder_pid(self) -> int | None:
+        """Process id of the recorder process, or None when a thread writes."""
+        return None if self._proc is None else int(self._proc.pid)
 
     @property
     def thread_id(self) -> int | None:
@@ -278,6 +316,56 @@ class RunWriter:
             except (OSError, pa.ArrowException) as exc:
                 self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
 
+    def _hand_over(self) -> None:
+        # The process backend's thread: the bytes go through the pipe (the interpreter lock is
+        # released while they are written); the answers say what is on disk or what failed.
+        conn = self._conn
+        while True:
+            try:
+                task = self._queue.get(timeout=0.1)
+            except queue.Empty:  # nothing to hand over: take the answers (rows on disk, failure)
+                try:
+                    self._answers()
+                except (OSError, EOFError) as exc:
+                    self.failure = self.failure or f"recorder process: {exc!r}"
+                continue
+            if task is None:
+                break
+            kind, payload = task
+            try:
+                if kind == "sync":
+                    conn.send_bytes(b"S")
+                    self._answers(until="synced")
+                    payload.set()
+                    continue
+                if self.failure is None:
+                    if kind == "samples":
+                        conn.send_bytes(b"R" + payload.tobytes())
+                    else:
+                        conn.send_bytes(b"E" + payload.encode("utf-8"))
+                self._answers()
+            except (OSError, EOFError) as exc:  # the process died (killed, out of memory)
+                self.failure = self.failure or f"recorder process: {exc!r}"
+                if kind == "sync":
+                    payload.set()
+        try:
+            conn.send_bytes(b"Q")
+            self._answers(until="closed")
+        except (OSError, EOFError) as exc:
+            self.failure = self.failure or f"recorder process: {exc!r}"
+
+    def _answers(self, until: str | None = None) -> None:
+        """Take the recorder process's answers: all waiting, or up to ``until``."""
+        conn = self._conn
+        while until is not None or conn.poll():
+            what, value = conn.recv()
+            if what == "written":
+                self._on_disk = int(value)
+            elif what == "failure":
+                self.failure = self.failure or str(value)
+            if what == until:
+                return
+
     def event(
         self, t: float, kind: str, reason: str = "", details: dict[str, Any] | None = None
     ) -> None:
@@ -305,11 +393,17 @@ class RunWriter:
         self._closed = True
         self._queue.put(None)
         self._thread.join()
-        for closing in (self._writer.close, self._sink.close, self._events.close):
-            try:
-                closing()
-            except (OSError, pa.ArrowException) as exc:
-                self.failure = self.failure or f"closing the files: {exc}"
+        if self._proc is not None:
+            self._proc.join(timeout=60)
+            if self._proc.is_alive():
+                self._proc.kill()
+            self._conn.close()
+        else:
+            for closing in (self._writer.close, self._sink.close, self._events.close):
+                try:
+                    closing()
+                except (OSError, pa.ArrowException) as exc:
+                    self.failure = self.failure or f"closing the files: {exc}"
         if summary is not None:
             _write_json_atomic(self.path / SUMMARY_FILE, summary)
 
@@ -323,6 +417,68 @@ class RunWriter:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _recorder_main(conn: Any, path: str, n_columns: int) -> None:
+    """Write a run directory's samples and events for :class:`RunWriter` (``process=True``).
+
+    Messages in (bytes): ``R`` + rows (float64, ``n_columns`` each) for one record batch,
+    ``E`` + one event line, ``S`` (answer ``("synced", rows)``), ``Q`` (close the files,
+    answer ``("closed", rows)``, end). Answers ``("written", rows on disk)`` after each batch
+    and ``("failure", why)`` once when a write fails; later rows and events are dropped, but
+    every message is still read, so that the run never waits on a full pipe. When the run's
+    process dies the pipe ends: what came through is written and the stream closed.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run ends on Ctrl-C and closes us
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a file-size limit fails the write (EFBIG)
+    folder = Path(path)
+    try:
+        sink = pa.OSFile(str(folder / SAMPLES_FILE), "wb")
+        writer = pa.ipc.new_stream(sink, _SCHEMA)
+        sink.flush()
+        events = open(folder / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
+    except (OSError, pa.ArrowException) as exc:
+        conn.send(("failure", str(exc)))
+        return
+    _record_batch(np.zeros((1, n_columns)))  # load pyarrow's kernels before the first batch
+    conn.send(("ready", None))
+    rows = 0
+    failure: str | None = None
+    while True:
+        try:
+            msg = conn.recv_bytes()
+        except (EOFError, OSError):  # the run's process is gone
+            break
+        kind, body = msg[:1], msg[1:]
+        if kind == b"Q":
+            break
+        if kind == b"S":
+            conn.send(("synced", rows))
+            continue
+        if failure is not None:
+            continue
+        try:
+            if kind == b"R":
+                batch = np.frombuffer(body, dtype=np.float64).reshape(-1, n_columns)
+                writer.write_batch(_record_batch(batch))
+                sink.flush()
+                rows += batch.shape[0]
+                conn.send(("written", rows))
+            else:
+                events.write(body.decode("utf-8"))
+                events.flush()
+        except (OSError, pa.ArrowException) as exc:
+            failure = f"writing {'samples' if kind == b'R' else 'events'}: {exc}"
+            conn.send(("failure", failure))
+    for closing in (writer.close, sink.close, events.close):
+        try:
+            closing()
+        except (OSError, pa.ArrowException) as exc:
+            failure = failure or f"closing the files: {exc}"
+            with contextlib.suppress(OSError):  # the run's process has gone
+                conn.send(("failure", failure))
+    with contextlib.suppress(OSError):
+        conn.send(("closed", rows))
 
 
 @dataclass(frozen=True)

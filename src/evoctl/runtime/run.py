@@ -338,7 +338,14 @@ class _Experiment:
             slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
             exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
         self.out_existed = Path(options.out).exists()
-        self.writer = RunWriter(options.out, config=self._config(params), Ts=Ts, seed=options.seed)
+        # real time: the Arrow writes in a process of their own, off the loop's interpreter lock
+        self.writer = RunWriter(
+            options.out,
+            config=self._config(params),
+            Ts=Ts,
+            seed=options.seed,
+            process=options.mode == "realtime",
+        )
         self.loop = ControlLoop(
             self.io,
             self.pid,
