@@ -141,6 +141,7 @@ def test_a_refused_set_point_shows_its_reason(page):
     assert "stops" in page.inner_text("#reply")
 
 
+@pytest.mark.slow  # waits for two instances of a real-time run
 def test_a_budget_set_in_the_page_holds_for_the_next_instances(live, page):
     page.wait_for_function(
         "() => window.__console.status && window.__console.status.budget", timeout=30_000

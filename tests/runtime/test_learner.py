@@ -230,6 +230,7 @@ def test_restart_policy_backs_off_and_is_bounded() -> None:
         RestartPolicy(hang_timeout=0.0)
 
 
+@pytest.mark.slow  # starts, stops and restarts a worker process
 def test_a_busy_learner_is_not_hung_but_a_stopped_one_is(data: np.ndarray) -> None:
     """The heartbeat comes from the worker whatever it computes; time is injected (``now``)."""
     from evoctl.runtime.learner import InstanceRequest, RestartPolicy

@@ -169,8 +169,9 @@ def test_a_learner_killed_mid_run_is_restarted_and_the_loop_goes_on(tmp_path):
     def kill_the_learner_once(status):
         if not killed and status.t > 1.0:
             for child in multiprocessing.active_children():
-                child.kill()
-                killed.append(child.pid)
+                if child.name == "evoctl-learner":  # not the recorder process
+                    child.kill()
+                    killed.append(child.pid)
 
     out = tmp_path / "kill"
     summary = run_experiment(
