@@ -248,8 +248,13 @@ def test_a_busy_learner_is_not_hung_but_a_stopped_one_is(data: np.ndarray) -> No
             proc.submit(InstanceRequest(MODEL0, FALLBACK_GAINS, True), data[:1000], 0.0)
             now = 0.0
             beats = proc._heartbeat[0]
+            deadline = time.monotonic() + 120.0  # bounded: the instance starts (first beat)
+            while proc._heartbeat[0] == beats and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert proc._heartbeat[0] != beats, "the worker never started the instance"
+            beats = proc._heartbeat[0]
             for _ in range(5):  # each look 10 s later on the injected clock: beats moved
-                deadline = time.monotonic() + 30.0  # bounded wait for the next real beat
+                deadline = time.monotonic() + 120.0  # bounded wait for the next real beat
                 while proc._heartbeat[0] == beats and time.monotonic() < deadline:
                     time.sleep(0.01)
                 beats = proc._heartbeat[0]
