@@ -29,7 +29,35 @@ from typing import Protocol, runtime_checkable
 
 from evoctl.errors import ConfigError
 
-__all__ = ["Clock", "MonotonicClock", "SimClock"]
+__all__ = ["Clock", "MonotonicClock", "SimClock", "missed_periods"]
+
+
+def missed_periods(now: float, deadline: float, period: float) -> int:
+    """Return how many releases of a periodic schedule ``now`` has missed, the rule of evoctl.
+
+    A periodic task (the control loop, the plant server) that finds the deadline of its next
+    release already past at ``now`` has missed ``ceil((now - deadline) / period)`` releases; it
+    skips them and releases at the first deadline still ahead, never as a catch-up burst
+    (ros2_control ``sleep_for_periodic_cycle``).
+
+    Parameters
+    ----------
+    now : float
+        Current time (s).
+    deadline : float
+        Scheduled time of the next release (s).
+    period : float
+        Period of the schedule (s), > 0.
+
+    Returns
+    -------
+    int
+        Missed releases, 0 if the deadline is still ahead (or now).
+    """
+    if now <= deadline:
+        return 0
+    # (a lateness of a whole number of periods, up to rounding, misses exactly that many)
+    return max(math.ceil((now - deadline) / period - 1e-9), 0)
 
 
 @runtime_checkable

@@ -43,7 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
 
-from evoctl.clock import Clock, MonotonicClock
+from evoctl.clock import Clock, MonotonicClock, missed_periods
 from evoctl.errors import ConfigError, PlantIOError
 from evoctl.io.auth import KEY_SIZE, ReplayGuard, derive_session_key, new_nonce
 from evoctl.io.base import validate_command
@@ -312,7 +312,7 @@ class PlantServer:
 
     @property
     def overruns(self) -> int:
-        """Sample instants missed by :meth:`serve` (the server was late by a period or more)."""
+        """Sample instants missed by :meth:`serve` (:func:`evoctl.clock.missed_periods`)."""
         return self._overruns
 
     # --- one cycle ----------------------------------------------------------------------------
@@ -484,10 +484,12 @@ class PlantServer:
             now = clock.now()
             if now >= next_step:
                 self.step()
-                late = math.floor((now - next_step) / self._ts)
-                if late > 0:
-                    self._overruns += late
-                k += 1 + late
+                k += 1
+                # the control loop's rule: the deadlines this step already passed are missed,
+                # and skipped
+                missed = missed_periods(clock.now(), t0 + k * self._ts, self._ts)
+                self._overruns += missed
+                k += missed
 
     def shutdown(self) -> None:
         """Ask :meth:`serve` (running in another thread) to return after the current cycle."""

@@ -4,8 +4,9 @@ One :meth:`ControlLoop.step` is one sample k, released at ``t_k = t0 + k Ts`` on
 :class:`~evoctl.clock.Clock`:
 
 1. Overrun check (before sleeping): if the previous step ended after ``t_k``, the
-   ``ceil(lateness / Ts)`` missed cycles are counted and the schedule moves forward by as many
-   periods; missed cycles are never run as a burst (ros2_control ``sleep_for_periodic_cycle``).
+   ``ceil(lateness / Ts)`` missed cycles are counted (:func:`evoctl.clock.missed_periods`, the
+   plant server's rule too) and the schedule moves forward by as many periods; missed cycles
+   are never run as a burst (ros2_control ``sleep_for_periodic_cycle``).
    An optional overrun policy (``max_lateness``, ``max_consecutive_overruns``) turns a large
    or repeated overrun into a latched fault (0 V, stop).
 2. Sleep until ``t_k``; release jitter = release time - ``t_k``.
@@ -43,7 +44,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from evoctl.clock import Clock
+from evoctl.clock import Clock, missed_periods
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
 from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_CODES, CONTROLLER_PID, SAMPLE_COLUMNS
@@ -479,28 +480,26 @@ class ControlLoop:
         # Overrun handling before sleeping: skip the missed cycles, no catch-up burst.
         t_sched = self._t0 + self._k * Ts
         now = clock.now()
-        missed = 0
-        if now > t_sched:
+        missed = missed_periods(now, t_sched, Ts)
+        if missed:
             lateness = now - t_sched
-            missed = math.ceil(lateness / Ts - 1e-9)
-            if missed > 0:
-                self._k += missed
-                self._overruns += missed
-                t_sched = self._t0 + self._k * Ts
-                self._consec += 1
-                if self._max_late is not None and lateness > self._max_late:
-                    return self._fault(
-                        f"overrun policy: step ended {lateness * 1e3:.1f} ms after its "
-                        f"deadline (limit {self._max_late * 1e3:.1f} ms)",
-                        "overrun",
-                    )
-                if self._max_consec is not None and self._consec > self._max_consec:
-                    return self._fault(
-                        f"overrun policy: {self._consec} overrunning steps in a row "
-                        f"(limit {self._max_consec})",
-                        "overrun",
-                    )
-        if missed == 0:
+            self._k += missed
+            self._overruns += missed
+            t_sched = self._t0 + self._k * Ts
+            self._consec += 1
+            if self._max_late is not None and lateness > self._max_late:
+                return self._fault(
+                    f"overrun policy: step ended {lateness * 1e3:.1f} ms after its "
+                    f"deadline (limit {self._max_late * 1e3:.1f} ms)",
+                    "overrun",
+                )
+            if self._max_consec is not None and self._consec > self._max_consec:
+                return self._fault(
+                    f"overrun policy: {self._consec} overrunning steps in a row "
+                    f"(limit {self._max_consec})",
+                    "overrun",
+                )
+        else:
             self._consec = 0
         clock.sleep_until(t_sched)
         t_rel = clock.now()
