@@ -46,6 +46,36 @@ def step_angles_oracle(model, t, input_index, amplitude):
     return out
 
 
+# --- evoctl.control._lqr_kernels --------------------------------------------------------------
+
+
+def lqri_step_oracle(k, ts, ff, lo, hi, vmax, tr, v, u_last, reference, measurement):
+    """One sample of Quanser's FF + LQR + I law (docs/baseline.md), as lists of floats.
+
+    ``v`` (integrators) and ``u_last`` (held output) are lists of two floats, updated in place;
+    returns ``[V_p, V_y]``. A non-finite reference, reading or output holds ``u_last``.
+    """
+    import math
+
+    r_p, r_y = float(reference[0]), float(reference[1])
+    th, ps, thd, psd = (float(measurement[i]) for i in range(4))
+    if not all(math.isfinite(x) for x in (r_p, r_y, th, ps, thd, psd)):
+        return list(u_last)
+    e_p = r_p - th
+    e_y = r_y - ps
+    x = (e_p, e_y, -thd, -psd)
+    u = [k[i][0] * x[0] + k[i][1] * x[1] + k[i][2] * x[2] + k[i][3] * x[3] + v[i] for i in (0, 1)]
+    u[0] += ff * math.cos(r_p)
+    if not all(math.isfinite(x) for x in u):
+        return list(u_last)
+    u_sat = [min(max(u[i], lo[i]), hi[i]) for i in (0, 1)]
+    for i in (0, 1):
+        dv = k[i][4] * e_p + k[i][5] * e_y + (u_sat[i] - u[i]) / tr
+        v[i] = min(max(v[i] + ts * dv, -vmax), vmax)
+    u_last[:] = u_sat
+    return list(u_sat)
+
+
 # --- evoctl.control._kernels ------------------------------------------------------------------
 
 

@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from evoctl.control.lqr import LQR_Q, LQRI, lqr_gain, quanser_lqri
+from evoctl.control.lqr import LQR_Q, LQRI, LQRIState, care, lqr_gain, quanser_lqri
 from evoctl.control.pid import gravity_ff_voltage
 from evoctl.errors import ConfigError
 from evoctl.models.linear import from_params
 from evoctl.plants.heli2dof import HeliParams, hover_voltages
 from evoctl.plants.sensors import Measurement
+from tests.oracles import lqri_step_oracle
 
 # docs/baseline.md (python-control lqr, Q = diag(200, 150, 100, 200, 50, 50), R = I).
 K_PLANT_MD = np.array(
@@ -110,3 +111,62 @@ def test_bad_weights_are_rejected():
         lqr_gain(from_params(HeliParams()), q=(1.0, 2.0))
     with pytest.raises(ConfigError, match="r must"):
         lqr_gain(from_params(HeliParams()), r=(0.0, 1.0))
+
+
+def test_compiled_step_matches_the_oracle_bit_for_bit():
+    # Random gains, limits and readings, with saturation, the integrator clamp and bad readings.
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        k = rng.normal(0.0, 10.0, (2, 6))
+        ts = float(rng.choice([0.001, 0.01, 0.02]))
+        ff = float(rng.uniform(0.0, 15.0))
+        lo = [-float(rng.uniform(5, 24)), -float(rng.uniform(5, 15))]
+        hi = [float(rng.uniform(5, 24)), float(rng.uniform(5, 15))]
+        vmax, tr = float(rng.uniform(0.5, 5.0)), float(rng.uniform(0.1, 2.0))
+        ctl = LQRI(
+            k, ts, gravity_ff=ff, pitch_limits=(lo[0], hi[0]), yaw_limits=(lo[1], hi[1]),
+            integrator_limit=vmax, reset_time=tr,
+        )  # fmt: skip
+        v, u_last = [0.0, 0.0], [0.0, 0.0]
+        for step in range(300):
+            ref = rng.normal(0.0, 0.5, 2)
+            meas = rng.normal(0.0, 0.5 if trial % 2 else 3.0, 4)
+            if step % 37 == 5:
+                meas[step % 4] = float("nan")
+            if step % 53 == 7:
+                ref[1] = float("inf")
+            want = lqri_step_oracle(k, ts, ff, lo, hi, vmax, tr, v, u_last, ref, meas)
+            got = ctl.step(ref, meas)
+            assert got.tolist() == want
+            assert ctl.state() == LQRIState(tuple(v), tuple(u_last))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_riccati_solution_matches_scipy(seed):
+    # Plants with every constant moved by up to +-30 %, and random weights.
+    from scipy.linalg import solve_continuous_are
+
+    from evoctl.models.linear import augmented
+
+    rng = np.random.default_rng(seed)
+    base = HeliParams()
+    p = base._replace(**{f: getattr(base, f) * rng.uniform(0.7, 1.3) for f in base._fields})
+    q = LQR_Q if seed == 0 else tuple(rng.uniform(1.0, 300.0, 6))
+    r = (1.0, 1.0) if seed == 0 else tuple(rng.uniform(0.1, 10.0, 2))
+    a, b, _, _ = augmented(from_params(p))
+    want = solve_continuous_are(a, b, np.diag(q), np.diag(r))
+    got = care(a, b, np.diag(q), np.diag(r))
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+    k_want = np.linalg.solve(np.diag(r), b.T @ want)
+    np.testing.assert_allclose(lqr_gain(from_params(p), q, r), k_want, rtol=1e-10, atol=1e-12)
+
+
+def test_riccati_refuses_an_unstabilisable_pair():
+    # The yaw integrator cannot be reached without any yaw input.
+    a = np.zeros((2, 2))
+    a[1, 0] = 1.0
+    b = np.array([[1.0], [0.0]])
+    b2 = np.zeros((2, 1))
+    with pytest.raises(ConfigError, match="no LQR gain"):
+        care(a, b2, np.eye(2), np.eye(1))
+    assert np.all(np.linalg.eigvals(a - b @ (b.T @ care(a, b, np.eye(2), np.eye(1)))).real < 0)

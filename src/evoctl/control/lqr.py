@@ -30,8 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-import scipy.linalg
 
+from evoctl.control import _lqr_kernels as _k
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, gravity_ff_voltage
 from evoctl.errors import ConfigError
 from evoctl.models.linear import LinearModel, augmented, check_model, from_params
@@ -54,7 +54,7 @@ def lqr_gain(
     q: Sequence[float] = LQR_Q,
     r: Sequence[float] = LQR_R,
 ) -> FloatArray:
-    """LQR gain of the augmented model, by python-control's ``lqr``.
+    """LQR gain of the augmented model: python-control's ``lqr``, computed by :func:`care`.
 
     Parameters
     ----------
@@ -87,18 +87,86 @@ def lqr_gain(
     if ra.shape != (2,) or not np.all(np.isfinite(ra)) or np.any(ra <= 0.0):
         raise ConfigError(f"r must be 2 finite weights > 0, got {r!r}")
     a, b, _, _ = augmented(check_model(model))
-    # K = R^-1 B^T P with P the stabilising solution of the continuous algebraic Riccati
-    # equation: what python-control's lqr computes (the tests compare), without importing it
-    # (and the plotting library it pulls in) on the way to the control loop.
-    try:
-        p = scipy.linalg.solve_continuous_are(a, b, np.diag(qa), np.diag(ra))
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise ConfigError(f"no LQR gain for this model and these weights: {exc}") from None
+    p = care(a, b, np.diag(qa), np.diag(ra))
     k = np.linalg.solve(np.diag(ra), b.T @ p)
     closed = np.linalg.eigvals(a - b @ k)
     if not (np.all(np.isfinite(k)) and np.all(closed.real < 0.0)):
         raise ConfigError("no stabilising LQR gain for this model and these weights")
     return np.asarray(k, dtype=np.float64)
+
+
+def _lyapunov(a: FloatArray, q: FloatArray) -> FloatArray:
+    """``X`` of ``a^T X + X a + q = 0`` through its Kronecker form (small ``n`` only)."""
+    n = a.shape[0]
+    eye = np.eye(n)
+    # row-major vec: vec(a^T X) = (a^T (x) I) vec(X), vec(X a) = (I (x) a^T) vec(X)
+    op = np.kron(a.T, eye) + np.kron(eye, a.T)
+    x = np.linalg.solve(op, -q.reshape(-1)).reshape(n, n)
+    return np.asarray(0.5 * (x + x.T), dtype=np.float64)
+
+
+def care(a: FloatArray, b: FloatArray, q: FloatArray, r: FloatArray) -> FloatArray:
+    """Stabilising solution of the continuous algebraic Riccati equation, numpy only.
+
+    ``a^T P + P a - P b r^-1 b^T P + q = 0``: the stable invariant subspace of the Hamiltonian
+    ``[[a, -b r^-1 b^T], [-q, -a^T]]`` (its eigenvectors ``[U1; U2]``, ``P = U2 U1^-1``), refined
+    by Newton-Kleinman steps (each a Lyapunov equation of the closed loop) until ``P`` stops
+    changing. numpy has no Schur decomposition; the eigenvectors are accurate enough for the
+    Newton steps, which converge quadratically from there.
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+    b : ndarray, shape (n, m)
+    q : ndarray, shape (n, n)
+        Symmetric, positive semi-definite.
+    r : ndarray, shape (m, m)
+        Symmetric, positive definite.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        ``P``, symmetric; ``a - b r^-1 b^T P`` is stable.
+
+    Raises
+    ------
+    ConfigError
+        If the Hamiltonian has eigenvalues on the imaginary axis (the pair is not stabilisable
+        or not detectable through ``q``) or the subspace is singular.
+
+    References
+    ----------
+    Laub, "A Schur method for solving algebraic Riccati equations", IEEE TAC 24 (1979);
+    Kleinman, "On an iterative technique for Riccati equation computations", IEEE TAC 13 (1968).
+    """
+    n = a.shape[0]
+    rinv_bt = np.linalg.solve(r, b.T)
+    g = b @ rinv_bt
+    h = np.block([[a, -g], [-q, -a.T]])
+    w, vec = np.linalg.eig(h)
+    scale = max(1.0, float(np.max(np.abs(w))))
+    stable = w.real < 0.0
+    if int(np.count_nonzero(stable)) != n or np.min(np.abs(w.real)) <= 1e-10 * scale:
+        raise ConfigError(
+            "no LQR gain for this model and these weights: the Hamiltonian has eigenvalues on "
+            "the imaginary axis (not stabilisable or not detectable)"
+        )
+    u1 = vec[:n, stable]
+    u2 = vec[n:, stable]
+    if np.linalg.cond(u1) > 1e12:
+        raise ConfigError("no LQR gain for this model and these weights: singular subspace")
+    p = np.real(np.linalg.solve(u1.T, u2.T).T)
+    p = 0.5 * (p + p.T)
+    for _ in range(20):  # 2-3 steps in practice
+        k = rinv_bt @ p
+        p_new = _lyapunov(a - b @ k, q + k.T @ r @ k)
+        change = float(np.max(np.abs(p_new - p)))
+        p = p_new
+        if not np.all(np.isfinite(p)):
+            raise ConfigError("no LQR gain for this model and these weights")
+        if change <= 8.0 * np.finfo(np.float64).eps * float(np.max(np.abs(p))):
+            break
+    return np.asarray(p, dtype=np.float64)
 
 
 class LQRIState(NamedTuple):
@@ -185,8 +253,19 @@ class LQRI:
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
         self._vmax = float(integrator_limit)
         self._tr = float(reset_time)
-        self._v = np.zeros(2)
-        self._u = np.zeros(2)
+        # The compiled kernel's configuration and state (evoctl.control._lqr_kernels).
+        c = np.zeros(_k.N_CONFIG)
+        c[:12] = k.reshape(-1)
+        c[_k.C_TS] = ts
+        c[_k.C_FF] = self._ff
+        c[_k.C_LO : _k.C_LO + 2] = self._lo
+        c[_k.C_HI : _k.C_HI + 2] = self._hi
+        c[_k.C_VMAX] = self._vmax
+        c[_k.C_TR] = self._tr
+        self._c = c
+        self._st = np.zeros(_k.N_STATE)
+        self._v = self._st[_k.V : _k.V + 2]  # views of the state
+        self._u = self._st[_k.U : _k.U + 2]
         self.reset(v0)
 
     @property
@@ -253,27 +332,17 @@ class LQRI:
                 "LQRI.step needs the four readings (pitch, yaw, pitch_rate, yaw_rate), "
                 f"got {len(measurement)}"
             )
-        r_p, r_y = float(reference[0]), float(reference[1])
-        th, ps, thd, psd = (float(measurement[i]) for i in range(4))
-        if not all(math.isfinite(x) for x in (r_p, r_y, th, ps, thd, psd)):
-            return self._u.copy()
-        k = self._k
-        e_p = r_p - th
-        e_y = r_y - ps
-        x = (e_p, e_y, -thd, -psd)
-        ff = self._ff * math.cos(r_p)
-        u = np.empty(2)
-        for i in range(2):
-            u[i] = k[i, 0] * x[0] + k[i, 1] * x[1] + k[i, 2] * x[2] + k[i, 3] * x[3] + self._v[i]
-        u[0] += ff
-        u_sat = np.minimum(np.maximum(u, self._lo), self._hi)
-        if not np.all(np.isfinite(u)):
-            return self._u.copy()
-        for i in range(2):
-            dv = k[i, 4] * e_p + k[i, 5] * e_y + (u_sat[i] - u[i]) / self._tr
-            self._v[i] = min(max(self._v[i] + self._ts * dv, -self._vmax), self._vmax)
-        self._u[:] = u_sat
-        return u_sat
+        u0, u1 = _k.lqri_step(
+            self._st,
+            self._c,
+            float(reference[0]),
+            float(reference[1]),
+            float(measurement[0]),
+            float(measurement[1]),
+            float(measurement[2]),
+            float(measurement[3]),
+        )
+        return np.array((u0, u1))
 
     def state(self) -> LQRIState:
         """Return a snapshot of the integrators and the last output."""
@@ -313,6 +382,7 @@ __all__ = [
     "LQR_R",
     "RESET_TIME_S",
     "LQRIState",
+    "care",
     "lqr_gain",
     "quanser_lqri",
 ]
