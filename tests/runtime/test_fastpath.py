@@ -306,3 +306,57 @@ def test_a_1_khz_loop_comes_out_the_same_in_chunks(tmp_path, monkeypatch):
     )
     _assert_same(ref, fast)
     assert fast[2] < ref[2] / 10
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_long_fallback_stretch_runs_in_chunks_as_the_steps_do(seed):
+    # The PID flies 300 samples, the LQR+I fallback the next 2700 (set-point steps, bridged
+    # readings, the fallback's integrators and saturation), then the PID again.
+    from evoctl.control.lqr import quanser_lqri
+    from evoctl.runtime.fastpath import ChunkRunner
+
+    (a, io_a, pid_a), (b, io_b, pid_b) = _loop_pair(seed)
+    fb_a, fb_b = quanser_lqri(Ts=0.01), quanser_lqri(Ts=0.01)
+    n, k_on, k_off = 3300, 300, 3000
+    rng = np.random.default_rng(200 + seed)
+    refs = np.zeros((n, 2))
+    for k0 in sorted(rng.choice(n, size=8, replace=False)):
+        refs[k0:] = rng.uniform(-0.3, 0.3, size=2)
+    a.reference = b.reference = lambda t: tuple(refs[round(t / 0.01)])
+
+    def switch(loop, pid, fb, k):
+        if k == k_on:
+            fb.reset(fb.integrators_for(tuple(loop._u.tolist()), refs[k, 0]))
+            loop.use_controller(fb, 1)
+        elif k == k_off:
+            loop.use_controller(pid, 0)
+
+    expected = []
+    for k in range(n):
+        switch(a, pid_a, fb_a, k)
+        assert a.step()
+        expected.append(a.row.copy())
+    runner = ChunkRunner(b, io_b, pid_b, refs, fallback=fb_b)
+    got = []
+    per_sample = chunked_fallback = 0
+    while b.steps < n:
+        k = b.steps
+        switch(b, pid_b, fb_b, k)
+        assert runner.ready()
+        stop = k_on if k < k_on else (k_off if k < k_off else n)
+        rows = runner.compute(min(int(rng.integers(1, 400)), stop - k))
+        if rows.shape[0] == 0:
+            assert b.step()
+            got.append(b.row.copy())
+            per_sample += 1
+            continue
+        got.extend(rows.copy())
+        if k_on <= k < k_off:
+            chunked_fallback += rows.shape[0]
+        runner.commit()
+    assert chunked_fallback > 0.9 * (k_off - k_on)  # the fallback flew in chunks
+    assert np.array_equal(np.array(got), np.array(expected))
+    assert fb_b.state() == fb_a.state()
+    sa, sb = _state(a, io_a, pid_a), _state(b, io_b, pid_b)
+    for key in sa:
+        assert repr(sb[key]) == repr(sa[key]), key

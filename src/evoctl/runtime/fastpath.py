@@ -36,12 +36,14 @@ from numpy.typing import NDArray
 
 from evoctl._jit import njit
 from evoctl.control._kernels import pid_step
+from evoctl.control._lqr_kernels import lqri_step
 from evoctl.io.base import Sample
 from evoctl.plants._kernels import step_and_sample
 from evoctl.record.rundir import COLUMN_INDEX, SAMPLE_COLUMNS
 from evoctl.runtime import sensor_guard as _sg
 
 if TYPE_CHECKING:
+    from evoctl.control.lqr import LQRI
     from evoctl.control.pid import DecoupledPID
     from evoctl.io.simulated import SimulatedIO
     from evoctl.runtime.loop import ControlLoop
@@ -84,6 +86,8 @@ _G_LEN = _G_CH + 2 * _G_CH_LEN
 # Integer bookkeeping: plant periods done, noise rows used, non-finite inputs, slew hits,
 # last sequence number seen (-1: none).
 _I_IOK, _I_NOISE, _I_BAD, _I_SLEW, _I_SEQ = range(5)
+# The controller a chunk runs: the PID, or the LQR+I fallback.
+CTL_PID, CTL_LQRI = 0, 1
 
 
 @njit
@@ -121,6 +125,9 @@ def advance_chunk(
     pid_p: np.ndarray,
     pid_y: np.ndarray,
     pid_k: np.ndarray,
+    ctl: int,
+    lq_c: np.ndarray,
+    lq_st: np.ndarray,
     loop_u: np.ndarray,
     last_good: np.ndarray,
     lim: np.ndarray,
@@ -172,6 +179,10 @@ def advance_chunk(
         PID states of pitch and yaw.
     pid_k : numpy.ndarray, shape (13,)
         ``kp, ki, kd, u_min, u_max, tf`` of pitch, the same of yaw, then ``T``.
+    ctl : int
+        The controller: ``CTL_PID`` (``pid_*``) or ``CTL_LQRI`` (``lq_*``).
+    lq_c, lq_st : numpy.ndarray
+        LQR+I configuration and state (:mod:`evoctl.control._lqr_kernels`).
     loop_u, last_good : numpy.ndarray, shape (2,)
         The loop's last written and last good command (V).
     lim : numpy.ndarray, shape (2,)
@@ -201,6 +212,7 @@ def advance_chunk(
     bg = np.empty(g.shape[0])
     bpp = np.empty(pid_p.shape[0])
     bpy = np.empty(pid_y.shape[0])
+    blq = np.empty(lq_st.shape[0])
     meas = np.empty(4)
     u = np.empty(2)
     band = gk[_K_BAND]
@@ -215,6 +227,7 @@ def advance_chunk(
         bg[:] = g
         bpp[:] = pid_p
         bpy[:] = pid_y
+        blq[:] = lq_st
         b_time = plant_time[0]
         b_iok = ints[_I_IOK]
         b_noise = ints[_I_NOISE]
@@ -304,20 +317,24 @@ def advance_chunk(
                     ok = False
             else:
                 g[_G_LOW] = 0.0
-        # -- controller (DecoupledPID.step without feed-forward) and the loop's command guard
+        # -- controller (DecoupledPID.step without feed-forward, or LQRI.step) and the loop's
+        # command guard
         if ok:
             pitch = meas[0]
             yaw = meas[1]
             r0 = refs[j, 0]
             r1 = refs[j, 1]
-            u0 = pid_step(
-                pid_p, pid_k[0], pid_k[1], pid_k[2], r0 - pitch, T, pid_k[3], pid_k[4],
-                pid_k[5], 0.0,
-            )  # fmt: skip
-            u1 = pid_step(
-                pid_y, pid_k[6], pid_k[7], pid_k[8], r1 - yaw, T, pid_k[9], pid_k[10],
-                pid_k[11], 0.0,
-            )  # fmt: skip
+            if ctl == CTL_PID:
+                u0 = pid_step(
+                    pid_p, pid_k[0], pid_k[1], pid_k[2], r0 - pitch, T, pid_k[3], pid_k[4],
+                    pid_k[5], 0.0,
+                )  # fmt: skip
+                u1 = pid_step(
+                    pid_y, pid_k[6], pid_k[7], pid_k[8], r1 - yaw, T, pid_k[9], pid_k[10],
+                    pid_k[11], 0.0,
+                )  # fmt: skip
+            else:
+                u0, u1 = lqri_step(lq_st, lq_c, r0, r1, pitch, yaw, meas[2], meas[3])
             if not (
                 math.isfinite(u0) and math.isfinite(u1) and abs(u0) <= lim[0] and abs(u1) <= lim[1]
             ):
@@ -329,6 +346,7 @@ def advance_chunk(
             g[:] = bg
             pid_p[:] = bpp
             pid_y[:] = bpy
+            lq_st[:] = blq
             plant_time[0] = b_time
             ints[_I_IOK] = b_iok
             ints[_I_NOISE] = b_noise
@@ -494,9 +512,11 @@ class ChunkRunner:
     io : SimulatedIO
         The loop's plant I/O.
     pid : DecoupledPID
-        The PID; chunks run only while it is the loop's controller.
+        The PID; chunks run while it (or ``fallback``) is the loop's controller.
     refs : numpy.ndarray, shape (n_steps, 2)
         Set points of every loop step (rad): ``loop.reference`` at each step's time.
+    fallback : LQRI, optional
+        The LQR+I fallback; while it flies, chunks run it (else those samples go per sample).
 
     Notes
     -----
@@ -511,12 +531,16 @@ class ChunkRunner:
         io: SimulatedIO,
         pid: DecoupledPID,
         refs: FloatArray,
+        fallback: LQRI | None = None,
     ) -> None:
         assert loop.guard is not None and loop.slew is not None
         self.loop = loop
         self.io = io
         self.plant = io.plant
         self.pid = pid
+        self.fallback = fallback
+        self._lq_c = np.zeros(0) if fallback is None else fallback._c
+        self._lq_st = np.zeros(0) if fallback is None else fallback._st.copy()
         self.guard: SensorGuard = loop.guard  # type: ignore[assignment]
         self.slew: CommandSlewLimiter = loop.slew  # type: ignore[assignment]
         self.refs = np.ascontiguousarray(refs, dtype=np.float64)
@@ -544,19 +568,25 @@ class ChunkRunner:
         self._row_const = np.zeros(4)
         self._times = np.zeros(0)
         self._n = 0
+        self._ctl = CTL_PID
 
     def ready(self) -> bool:
         """Whether the next sample may run in a chunk (else use ``loop.step()``).
 
-        The loop must be running the PID (gravity feed-forward off) with no gain change
-        waiting, the guard unlatched, the plant the simulated one, the clock not past the
-        next release, the loop's reference the scenario's.
+        The loop must be running the PID (gravity feed-forward off, no gain change waiting)
+        or the LQR+I fallback, the guard unlatched, the plant the simulated one, the clock not
+        past the next release, the loop's reference the scenario's.
         """
         loop = self.loop
         pid = self.pid
-        if loop.faulted or loop._stopped or not loop._started or loop.controller is not pid:
+        if loop.faulted or loop._stopped or not loop._started:
             return False
-        if pid.gravity_ff != 0.0 or pid.pitch._pending is not None or pid.yaw._pending is not None:
+        if loop.controller is pid:
+            if pid.gravity_ff != 0.0 or pid.pitch._pending is not None:
+                return False
+            if pid.yaw._pending is not None:
+                return False
+        elif self.fallback is None or loop.controller is not self.fallback:
             return False
         if self.guard.latched is not None or self.io._plant is not self.plant:
             return False
@@ -590,6 +620,7 @@ class ChunkRunner:
         if coef is None:
             coef = plant._filter_for(io._ts)
         self._pack()
+        self._ctl = CTL_PID if loop.controller is self.pid else CTL_LQRI
         m = advance_chunk(
             n,
             self._w,
@@ -613,6 +644,9 @@ class ChunkRunner:
             self._pid_p,
             self._pid_y,
             self._pid_k,
+            self._ctl,
+            self._lq_c,
+            self._lq_st,
             self._u,
             self._last_good,
             loop._lim,
@@ -663,6 +697,8 @@ class ChunkRunner:
                 k[6 * i : 6 * i + 6] = (g.kp, g.ki, g.kd, axis._u_min, axis._u_max, axis._tf)
             k[12] = pid.pitch._Ts
             self._pid_gains = gains
+        if self.fallback is not None:
+            self._lq_st[:] = self.fallback._st
         rc = self._row_const
         rc[0] = loop.disturbance[0]
         rc[1] = loop.disturbance[1]
@@ -700,11 +736,15 @@ class ChunkRunner:
         io._u = (u[0], u[1])
         # guard, PID, slew
         _guard_unpack(self._g, self.guard)
-        pid = self.pid
-        pid.pitch._state[:] = self._pid_p
-        pid.yaw._state[:] = self._pid_y
-        pid.pitch._started = True
-        pid.yaw._started = True
+        if self._ctl == CTL_PID:
+            pid = self.pid
+            pid.pitch._state[:] = self._pid_p
+            pid.yaw._state[:] = self._pid_y
+            pid.pitch._started = True
+            pid.yaw._started = True
+        else:
+            assert self.fallback is not None
+            self.fallback._st[:] = self._lq_st
         slew = self.slew
         slew._last[0], slew._last[1] = self._slew_last.tolist()
         slew.largest_step[0], slew.largest_step[1] = self._slew_largest.tolist()

@@ -863,7 +863,8 @@ class _Experiment:
         ks = np.arange(self.n_steps, dtype=np.float64)  # k Ts as in the loop: k is exact
         # the times the loop asks its reference at: (t0 + k Ts) - t0
         t_rel: FloatArray = (loop.t0 + ks * loop.Ts) - loop.t0
-        runner = ChunkRunner(loop, self.io, self.pid, reference_table(o.scenario, t_rel))
+        refs = reference_table(o.scenario, t_rel)
+        runner = ChunkRunner(loop, self.io, self.pid, refs, fallback=self.fallback)
         # Samples where _apply_scenario acts: an event falls due, or the disturbance changes.
         t: FloatArray = ks * o.Ts
         due = [int(np.searchsorted(t + 1e-9, e.t, side="left")) for e in self.events]
