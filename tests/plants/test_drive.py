@@ -87,3 +87,61 @@ def test_driver_refuses_bad_shapes():
         run_closed_loop(plant, ctrl, 10, TS, excitation=np.zeros((10, 3)))
     with pytest.raises(ConfigError, match="n must"):
         run_closed_loop(plant, ctrl, 0, TS)
+
+
+class _PerSample:
+    """The LQR+I without its compiled closed loop: the driver steps it sample by sample."""
+
+    def __init__(self, ctrl):
+        self.ctrl = ctrl
+
+    def step(self, reference, measurement):
+        return self.ctrl.step(reference, measurement)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_compiled_closed_loop_is_the_per_sample_loop_byte_for_byte(seed):
+    # A unit with its constants moved, noisy quantised encoders, set-point steps, pushes from a
+    # table, plant changes (one at t = 0, two at the same time), with and without excitation.
+    rng = np.random.default_rng(seed)
+    base = get_params("quanser-2006")
+    p = base._replace(**{f: getattr(base, f) * rng.uniform(0.7, 1.3) for f in base._fields})
+    n = 1500
+    ref = np.zeros((n, 2))
+    for k0 in sorted(rng.choice(n, 5, replace=False)):
+        ref[k0:] = rng.uniform(-0.3, 0.6, 2)
+    tau = np.zeros((n, 2))
+    tau[700:750] = (0.4, -0.3)
+    changes = [(0.0, p), (4.0, p._replace(K_pp=0.7 * p.K_pp)), (9.005, p._replace(B_y=2 * p.B_y))]
+    changes.append((9.005, p._replace(B_y=1.5 * p.B_y)))
+    exc = None if seed == 0 else rng.uniform(-2.0, 2.0, (n, 2))
+    runs, plants, ctrls = [], [], []
+    for compiled in (True, False):
+        plant = Heli2DOF(
+            p, sensors=SensorConfig(noise_std=(3e-4, 3e-4)), rng=np.random.default_rng(seed)
+        )
+        ctrl = quanser_lqri(p, TS)
+        runs.append(
+            run_closed_loop(
+                plant,
+                ctrl if compiled else _PerSample(ctrl),
+                n,
+                TS,
+                reference=ref,
+                excitation=exc,
+                disturbance=tau,
+                plant_changes=changes,
+            )  # fmt: skip
+        )
+        plants.append(plant)
+        ctrls.append(ctrl)
+    a, b = runs
+    for field in a._fields:
+        assert getattr(a, field).tobytes() == getattr(b, field).tobytes(), field
+    pa, pb = plants
+    assert pa.time == pb.time and pa.params == pb.params and pa.disturbance == pb.disturbance
+    assert pa.nonfinite_inputs == pb.nonfinite_inputs
+    assert pa._w.tobytes() == pb._w.tobytes() and pa._s.tobytes() == pb._s.tobytes()
+    assert np.array_equal(pa.noise_ahead(5), pb.noise_ahead(5))  # the same noise rows used up
+    assert ctrls[0].state() == ctrls[1].state()
+    assert np.ptp(a.voltages[:, 0]) > 5.0  # the loop did fly

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from evoctl._jit import njit
+from evoctl.plants._kernels import step_and_sample
 
 C_TS = 12
 C_FF = 13
@@ -96,4 +97,56 @@ def lqri_step(
     return s0, s1
 
 
-__all__ = ["C_TS", "N_CONFIG", "N_STATE", "U", "V", "lqri_step"]
+@njit
+def closed_loop_lqri(
+    c: np.ndarray,
+    st: np.ndarray,
+    w: np.ndarray,
+    p: np.ndarray,
+    cfg: np.ndarray,
+    s: np.ndarray,
+    y: np.ndarray,
+    coef: np.ndarray,
+    ptime: np.ndarray,
+    ref: np.ndarray,
+    exc: np.ndarray,
+    tau: np.ndarray,
+    noise: np.ndarray,
+    ts: float,
+    k0: int,
+    k1: int,
+    measured: np.ndarray,
+    states: np.ndarray,
+    volts: np.ndarray,
+) -> int:
+    """Run samples ``k0 <= k < k1`` of :func:`evoctl.plants.drive.run_closed_loop` (LQR+I).
+
+    Per sample: record the reading ``y`` and the state, step the controller, add the excitation
+    (row ``k`` of ``exc``; an empty ``exc`` adds nothing), hold the voltages on the plant for
+    ``ts`` with the torques ``tau[k]`` and the noise row ``noise[k - k0]``, record the delivered
+    voltages. The plant arrays (:mod:`evoctl.plants._kernels` layouts) and ``ptime`` (plant time,
+    shape (1,)) are updated in place, as ``Heli2DOF.step`` does. Returns the count of
+    non-finite voltages the amplifiers received.
+    """
+    bad = 0
+    has_exc = exc.shape[0] > 0
+    for k in range(k0, k1):
+        measured[k, 0] = y[0]
+        measured[k, 1] = y[1]
+        for i in range(4):
+            states[k, i] = w[i]
+        u0, u1 = lqri_step(st, c, ref[k, 0], ref[k, 1], y[0], y[1], y[2], y[3])
+        if has_exc:
+            u0 = u0 + exc[k, 0]
+            u1 = u1 + exc[k, 1]
+        j = k - k0
+        bad += step_and_sample(
+            w, p, cfg, u0, u1, tau[k, 0], tau[k, 1], ts, s, coef, noise[j, 0], noise[j, 1], y
+        )
+        ptime[0] += ts
+        volts[k, 0] = w[6]
+        volts[k, 1] = w[7]
+    return bad
+
+
+__all__ = ["C_TS", "N_CONFIG", "N_STATE", "U", "V", "closed_loop_lqri", "lqri_step"]

@@ -25,7 +25,7 @@ Quanser, ``d_heli_2d_lqr_i.m`` and ``setup_lab_heli_2d.m`` (2005-2006); docs/bas
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -343,6 +343,17 @@ class LQRI:
             float(measurement[3]),
         )
         return np.array((u0, u1))
+
+    def closed_loop_kernel(self) -> tuple[Callable[..., int], FloatArray, FloatArray]:
+        """Return the compiled closed loop of this controller (:mod:`evoctl.plants.drive`).
+
+        Returns
+        -------
+        tuple
+            ``(kernel, config, state)``: :func:`evoctl.control._lqr_kernels.closed_loop_lqri`
+            and this controller's arrays (the state is updated in place, as :meth:`step` does).
+        """
+        return _k.closed_loop_lqri, self._c, self._st
 
     def state(self) -> LQRIState:
         """Return a snapshot of the integrators and the last output."""

@@ -27,18 +27,19 @@ from matplotlib.figure import Figure
 
 from evoctl._atomic import write_text_atomic
 from evoctl.control.gainsfile import gains_from_dict
-from evoctl.control.lqr import quanser_lqri
 from evoctl.control.pid import DecoupledGains
 from evoctl.errors import EvoctlError
 from evoctl.ident.fit import empirical_frequency_response
 from evoctl.metrics import Segment, segment_metrics
 from evoctl.models import LinearModel, frequency_response, from_params, linear_model_at
 from evoctl.models import step_response as model_step_response
-from evoctl.plants.drive import ClosedLoopRun, run_closed_loop
-from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, Heli2DOF, HeliParams, get_params
+from evoctl.plants.drive import ClosedLoopRun
+from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, HeliParams, get_params
+from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.record.rundir import Run, read_run
 from evoctl.report import figures
 from evoctl.report.html import FigureEntry, Table, render_report
+from evoctl.runtime.baseline import BASELINE_FIELDS, baseline_metrics, simulate_baseline
 from evoctl.runtime.metrics import segments
 from evoctl.runtime.scenario import (
     DisturbanceEvent,
@@ -50,7 +51,14 @@ from evoctl.runtime.scenario import (
     parse_scenario,
 )
 
-__all__ = ["FIGURE_FILES", "PAPER_T", "ReportResult", "Segment", "build_report"]
+__all__ = [
+    "FIGURE_FILES",
+    "PAPER_T",
+    "ReportResult",
+    "Segment",
+    "build_report",
+    "simulate_baseline",
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -212,38 +220,31 @@ def _segments(run: Run, scenario: Scenario | None, t_end: float, Ts: float) -> l
 # --- the LQR+I baseline on the run's scenario ------------------------------------------------
 
 
-def simulate_baseline(scenario: Scenario, p0: HeliParams, Ts: float, n: int) -> ClosedLoopRun:
-    """Quanser's LQR+I on the nonlinear plant through ``n`` samples of the scenario.
+def _sensors_of(meta: dict[str, Any], notes: list[str]) -> SensorConfig:
+    """Return the run's sensors (meta.json ``config.plant.sensors``), else noise-free encoders."""
+    given = (meta.get("config", {}).get("plant", {}) or {}).get("sensors")
+    if not isinstance(given, dict):
+        return ENCODER_SENSORS
+    try:
+        fields: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in given.items()
+        }
+        return SensorConfig(**fields)
+    except (EvoctlError, TypeError, ValueError) as exc:
+        notes.append(f"meta.json's sensors are unreadable ({exc}): the baseline reads noise-free")
+        return ENCODER_SENSORS
 
-    Parameters
-    ----------
-    scenario : Scenario
-        Set points, disturbances and plant changes of the run.
-    p0 : HeliParams
-        The plant at the start (the controller is designed for it and never retuned).
-    Ts : float
-        Sample period (s).
-    n : int
-        Samples.
 
-    Returns
-    -------
-    ClosedLoopRun
-        From rest on the lower stop; the identification excitation is left out.
-    """
-    changes = [
-        (e.t, _params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
-    ]
-    return run_closed_loop(
-        Heli2DOF(p0),
-        quanser_lqri(p0, Ts),
-        n,
-        Ts,
-        theta0=THETA_MIN,
-        reference=scenario.reference_at,
-        disturbance=scenario.disturbance_at,
-        plant_changes=changes,
-    )
+def _baseline_rows(
+    summary_rows: list[Any], parts: list[Segment], baseline: ClosedLoopRun | None
+) -> list[dict[str, Any]] | None:
+    """Return the baseline's metrics per segment: summary.json's, else the trajectory's."""
+    names = tuple(BASELINE_FIELDS.values())
+    if len(summary_rows) == len(parts) and all(
+        isinstance(r, dict) and all(k in r for k in names) for r in summary_rows
+    ):
+        return [{k: r[k] for k in names} for r in summary_rows]
+    return None if baseline is None else baseline_metrics(baseline, parts)
 
 
 # --- figures ----------------------------------------------------------------------------------
@@ -381,10 +382,19 @@ def build_report(
     add("fig6_bode.png", f"Bode diagram of {what}, and an empirical H1 estimate.", fig6)
     add("fig7_step.png", f"Open-loop step responses of {what}.", fig7)
 
-    # The LQR+I baseline on the same scenario (simulated afresh for this report).
+    # The LQR+I baseline on the same scenario, the trajectory for the figures (the run's own
+    # sensors and seed: the numbers of summary.json).
     baseline: ClosedLoopRun | None = None
     if scenario is not None and n >= 2:
-        baseline = simulate_baseline(scenario, p0, Ts, n)
+        seed = meta.get("seed")
+        baseline = simulate_baseline(
+            scenario,
+            p0,
+            Ts,
+            n,
+            sensors=_sensors_of(meta, notes),
+            seed=seed if isinstance(seed, int) else None,
+        )
     plant_times = (
         [e.t for e in scenario.events if isinstance(e, PlantEvent) and e.t <= t_end]
         if scenario
@@ -486,7 +496,7 @@ def build_report(
     )
 
     tables = [
-        _tracking_table(_segments(run, scenario, t_end, Ts), t, angles, refs, volts, baseline),
+        _tracking_table(run, _segments(run, scenario, t_end, Ts), t, angles, refs, volts, baseline),
         _budget_table(config),
         _params_table(p0, scenario),
         _timing_table(inst, config, Ts),
@@ -670,6 +680,7 @@ _TRACKING_COLUMNS = (
 
 
 def _tracking_table(
+    run: Run,
     parts: list[Segment],
     t: FloatArray,
     angles: FloatArray,
@@ -678,13 +689,7 @@ def _tracking_table(
     baseline: ClosedLoopRun | None,
 ) -> Table:
     mine = segment_metrics(t, refs - angles, parts, volts)
-    base = (
-        None
-        if baseline is None
-        else segment_metrics(
-            baseline.t, baseline.reference - baseline.measured, parts, baseline.voltages
-        )
-    )
+    base = _baseline_rows((run.summary or {}).get("segments") or [], parts, baseline)
     rows = []
     for k, seg in enumerate(parts):
         if not np.any((t >= seg.t0) & (t < seg.t1)):
@@ -692,7 +697,7 @@ def _tracking_table(
         cells = [seg.name, f"{seg.t0:g} to {seg.t1:g}"]
         for key, _, _, digits in _TRACKING_COLUMNS:
             cells.append(_fmt(mine[k][key], digits))
-            cells.append(_fmt(None if base is None else base[k][key], digits))
+            cells.append(_fmt(None if base is None else base[k][BASELINE_FIELDS[key]], digits))
         rows.append(tuple(cells))
     header = ["segment", "t (s)"]
     for _, label, unit, _ in _TRACKING_COLUMNS:
@@ -705,8 +710,9 @@ def _tracking_table(
         "start (each sample held over its period, as eq. 9 is summed), on the measured angles; "
         "mean |du| is the mean change of the voltage written from one sample to the next. The "
         "baseline is Quanser's FF+LQR+I designed for the initial plant (docs/baseline.md), "
-        "simulated afresh on the nonlinear plant through the run's set points, disturbances and "
-        "plant changes, without the identification excitation.",
+        "simulated on the nonlinear plant through the run's set points, disturbances and plant "
+        "changes, with the run's sensors (encoder quantisation, noise from the run's seed), "
+        "without the identification excitation; its numbers are summary.json's.",
     )
 
 

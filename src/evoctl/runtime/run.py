@@ -65,6 +65,7 @@ from evoctl.record.rundir import (
     RunWriter,
     read_run,
 )
+from evoctl.runtime.baseline import with_baseline
 from evoctl.runtime.fastpath import ChunkRunner, disturbance_table, reference_table
 from evoctl.runtime.learner import (
     InProcessLearner,
@@ -427,6 +428,7 @@ class _Experiment:
                 "address": None if o.plant == "sim" else o.plant,
                 "preset": o.scenario.params_name,
                 "params": params._asdict(),
+                "sensors": asdict(o.sensors),
             },
             "scenario": _scenario_dict(o.scenario),
             "duration": self.duration,
@@ -1045,8 +1047,15 @@ class _Experiment:
             "model_replacements": self.n_replacements,
             "retunes": self.n_retunes,
             "adaptation_latency_s": adaptation_latencies(t, error, scenario),
-            "segments": segment_metrics(
-                t, error, parts, np.column_stack([samples["v_pitch"], samples["v_yaw"]])
+            "segments": with_baseline(  # the LQR+I's numbers beside the run's
+                segment_metrics(
+                    t, error, parts, np.column_stack([samples["v_pitch"], samples["v_yaw"]])
+                ),
+                scenario,
+                self.o.Ts,
+                self.n_steps,
+                sensors=self.o.sensors,
+                seed=self.o.seed,
             ),
             "final_model": _model_dict(self.supervisor.model),
             "final_gains": gains_to_dict(self.supervisor.gains),
