@@ -63,10 +63,12 @@ def test_campaign_with_a_failing_cell_resumes_and_reports(write_spec, tmp_path):
         lqri = r["lqri_itae_pitch"] + r["lqri_itae_yaw"]
         assert r["itae_ratio"] == pytest.approx((r["itae_pitch"] + r["itae_yaw"]) / lqri)
         assert 0 <= r["segments_beating_lqri"] <= 2
+        assert 0.0 < r["lqri_mean_abs_du_pitch"] < 1.0 and 0.0 < r["lqri_mean_abs_du_yaw"] < 1.0
         assert r["adaptation_latency_s"] >= 0.0
         assert r["wall_time_s"] > 0.0 and r["mean_abs_du_pitch"] > 0.0
     ok = [r for r in rows if r["status"] == "ok"]
-    assert ok[0]["seg0_lqri_itae_pitch"] == ok[1]["seg0_lqri_itae_pitch"]  # seeds share it
+    # noise-free sensors: the seeds share the baseline (each run simulates it)
+    assert ok[0]["seg0_lqri_itae_pitch"] == ok[1]["seg0_lqri_itae_pitch"]
     assert ok[0]["itae_pitch"] != ok[1]["itae_pitch"]  # the seeds differ
     assert not list(out.glob("part-*.parquet")) and not (out / "runs").exists()
 

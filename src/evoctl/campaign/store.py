@@ -73,6 +73,8 @@ _FLOAT = (
     "itae_yaw",
     "lqri_itae_pitch",
     "lqri_itae_yaw",
+    "lqri_mean_abs_du_pitch",
+    "lqri_mean_abs_du_yaw",
     "itae_ratio",
     "max_abs_error_pitch_deg",
     "max_abs_error_yaw_deg",

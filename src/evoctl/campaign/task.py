@@ -8,7 +8,6 @@ function is pickled by reference), so they need the same evoctl installed.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import shutil
@@ -26,7 +25,6 @@ from evoctl import __version__
 from evoctl.campaign.spec import Cell, unit_scenario
 from evoctl.models import LinearModel, from_params
 from evoctl.record.rundir import read_run
-from evoctl.runtime.metrics import segment_metrics, segments
 from evoctl.runtime.scenario import PlantEvent, Scenario
 
 __all__ = ["MODEL_FIELDS", "ROW_STATUSES", "run_cell", "worker_info"]
@@ -47,15 +45,31 @@ def worker_info() -> dict[str, Any]:
     return {"evoctl": __version__, "host": socket.gethostname(), "pid": os.getpid()}
 
 
-@functools.lru_cache(maxsize=64)
-def _baseline(scenario: Scenario, Ts: float, n: int) -> np.ndarray:
-    """Per-segment LQR+I ITAE, shape (n_segments, 2); cached because seeds share it."""
-    from evoctl.report.build import simulate_baseline
+def _baseline(segs: list[dict[str, Any]]) -> np.ndarray:
+    """Per-segment LQR+I ITAE, shape (n_segments, 2), from summary.json's segments.
 
-    run = simulate_baseline(scenario, scenario.params(), Ts, n)
-    parts = segments(scenario, n * Ts)
-    rows = segment_metrics(run.t, run.reference - run.measured, parts)
-    return np.array([[r["itae_pitch"], r["itae_yaw"]] for r in rows], dtype=np.float64)
+    Every run simulates the baseline on its own scenario and sensors and writes its numbers
+    beside its own (:func:`evoctl.runtime.baseline.with_baseline`).
+    """
+    return np.array(
+        [[float(s["itae_lqri_pitch"]), float(s["itae_lqri_yaw"])] for s in segs], dtype=np.float64
+    ).reshape(-1, 2)
+
+
+def _baseline_du(segs: list[dict[str, Any]], Ts: float) -> tuple[float, float]:
+    """LQR+I's mean ``|dV|`` per sample over the run, from the segments' means (V)."""
+    # samples with a predecessor in each segment: the first sample of the run has none
+    counts = np.array([max(0, round((s["t1"] - s["t0"]) / Ts)) for s in segs], dtype=np.float64)
+    if counts.size:
+        counts[0] = max(0.0, counts[0] - 1.0)
+    total = counts.sum()
+    if total <= 0:
+        return math.nan, math.nan
+    means = np.array(
+        [[float(s["mean_abs_du_lqri_pitch"]), float(s["mean_abs_du_lqri_yaw"])] for s in segs]
+    )
+    out = counts @ means / total
+    return float(out[0]), float(out[1])
 
 
 def _model_error(final: LinearModel, true: LinearModel) -> float:
@@ -112,7 +126,7 @@ def _metrics(
         peak[:] = math.nan
     row["max_abs_error_pitch_deg"], row["max_abs_error_yaw_deg"] = float(peak[0]), float(peak[1])
     if cell.baseline:
-        base = _baseline(scenario, Ts, n)
+        base = _baseline(segs)
         beats = 0
         for i in range(min(len(segs), base.shape[0])):
             row[f"seg{i}_lqri_itae_pitch"] = float(base[i, 0])
@@ -121,6 +135,7 @@ def _metrics(
             beats += int(ours < base[i, 0] + base[i, 1])
         lp, ly = float(base[:, 0].sum()), float(base[:, 1].sum())
         row["lqri_itae_pitch"], row["lqri_itae_yaw"] = lp, ly
+        row["lqri_mean_abs_du_pitch"], row["lqri_mean_abs_du_yaw"] = _baseline_du(segs, Ts)
         row["itae_ratio"] = (row["itae_pitch"] + row["itae_yaw"]) / (lp + ly)
         row["segments_beating_lqri"] = beats
     # The final model against the true linearisation at the end of the run.
