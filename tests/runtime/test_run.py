@@ -110,6 +110,17 @@ def test_summary_segments_follow_the_scenario(plant_change):
     assert names[0] == "takeoff" and any(n.startswith("plant") for n in names)
     for seg in summary["segments"]:
         assert seg["t0"] < seg["t1"] and seg["itae_pitch"] >= 0.0
+        # the LQR+I baseline beside the run (docs/run-directory.md)
+        for key in (
+            "itae_lqri_pitch",
+            "itae_lqri_yaw",
+            "max_abs_error_lqri_pitch_deg",
+            "max_abs_error_lqri_yaw_deg",
+            "mean_abs_du_lqri_pitch",
+            "mean_abs_du_lqri_yaw",
+        ):
+            assert math.isfinite(seg[key]) and seg[key] >= 0.0, key
+        assert seg["mean_abs_du_lqri_pitch"] > 0.0  # fmt: skip
 
 
 def test_an_existing_run_directory_is_refused(tmp_path):
