@@ -13,6 +13,7 @@ from evoctl.record import read_run
 from evoctl.record.export import export_run
 from evoctl.report.build import FIGURE_FILES, build_report
 from evoctl.report.html import LONG_TABLE_ROWS
+from evoctl.runtime.baseline import BASELINE_FIELDS
 from evoctl.runtime.run import RunOptions, run_experiment
 from evoctl.runtime.scenario import load_scenario
 
@@ -97,7 +98,11 @@ def test_summary_and_report_agree_on_every_segment(paper_run):
             # the very same number, rounded for the page (a 0.3 % difference shows at 4 digits)
             assert cell == f"{value:.{digits}g}", (seg["name"], key)
         base_cells = cells[3::2]
-        assert all(math.isfinite(float(c)) for c in base_cells)  # the baseline has its numbers
+        for (key, digits), cell in zip(KEYS, base_cells, strict=True):
+            # the baseline's numbers of summary.json (docs/run-directory.md)
+            value = seg[BASELINE_FIELDS[key]]
+            assert math.isfinite(value) and value >= 0.0
+            assert cell == f"{value:.{digits}g}", (seg["name"], key, "LQR+I")
     # the PID moves its voltages: mean |du| is positive somewhere on both axes
     assert max(s["mean_abs_du_pitch"] for s in segs) > 0.0
     assert max(s["mean_abs_du_yaw"] for s in segs) > 0.0

@@ -120,7 +120,7 @@ def test_summary_segments_follow_the_scenario(plant_change):
             "mean_abs_du_lqri_yaw",
         ):
             assert math.isfinite(seg[key]) and seg[key] >= 0.0, key
-        assert seg["mean_abs_du_lqri_pitch"] > 0.0  # fmt: skip
+        assert seg["mean_abs_du_lqri_pitch"] > 0.0
 
 
 def test_an_existing_run_directory_is_refused(tmp_path):
