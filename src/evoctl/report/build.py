@@ -39,7 +39,12 @@ from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.record.rundir import Run, read_run
 from evoctl.report import figures
 from evoctl.report.html import FigureEntry, Table, render_report
-from evoctl.runtime.baseline import BASELINE_FIELDS, baseline_metrics, simulate_baseline
+from evoctl.runtime.baseline import (
+    BASELINE_FIELDS,
+    baseline_metrics,
+    params_at,
+    simulate_baseline,
+)
 from evoctl.runtime.metrics import segments
 from evoctl.runtime.scenario import (
     DisturbanceEvent,
@@ -169,19 +174,6 @@ def _initial_params(meta: dict[str, Any], scenario: Scenario | None) -> HeliPara
     if scenario is not None:
         return scenario.params()
     return get_params(plant.get("preset", "quanser-2006"))
-
-
-def _params_at(p0: HeliParams, scenario: Scenario | None, t: float) -> HeliParams:
-    """Return the true parameters at ``t``: plant-event factors on the initial values."""
-    if scenario is None:
-        return p0
-    scales: dict[str, float] = {}
-    for e in scenario.events:
-        if e.t > t:
-            break
-        if isinstance(e, PlantEvent):
-            scales.update(dict(e.scales))
-    return p0._replace(**{k: getattr(p0, k) * f for k, f in scales.items()}) if scales else p0
 
 
 def _model(obj: Any) -> LinearModel | None:
@@ -348,9 +340,7 @@ def build_report(
         if np.any(sel):
             theta_op = float(np.clip(np.mean(angles[sel, 0]), -_THETA_LIMIT, _THETA_LIMIT))
     theta_op = float(np.clip(theta_op, THETA_MIN + 1e-3, THETA_MAX - 1e-3))
-    true_model = (
-        linear_model_at(_params_at(p0, scenario, chosen_t), theta_op) if simulated else None
-    )
+    true_model = linear_model_at(params_at(p0, scenario, chosen_t), theta_op) if simulated else None
     empirical = _empirical(t, volts, angles, Ts, window, scenario, chosen_t, notes)
     what = (
         f"the model at t = {chosen_t:.1f} s; true linearisation at pitch "
@@ -433,7 +423,7 @@ def build_report(
         tt = [0.0] + (
             [e.t for e in scenario.events if isinstance(e, PlantEvent)] if scenario else []
         )
-        true_ms = [from_params(_params_at(p0, scenario, x)) for x in tt]
+        true_ms = [from_params(params_at(p0, scenario, x)) for x in tt]
         return figures.params_timeline_figure(
             np.array(m_times),
             models,

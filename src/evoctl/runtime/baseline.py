@@ -33,6 +33,7 @@ __all__ = [
     "BASELINE_FIELDS",
     "baseline_metrics",
     "noise_generator",
+    "params_at",
     "simulate_baseline",
     "with_baseline",
 ]
@@ -60,8 +61,10 @@ def noise_generator(seed: int | None) -> np.random.Generator:
     return np.random.default_rng(seed).spawn(3)[0]
 
 
-def _params_at(p0: HeliParams, scenario: Scenario, t: float) -> HeliParams:
-    """Return the true parameters at ``t``: plant-event factors on the initial values."""
+def params_at(p0: HeliParams, scenario: Scenario | None, t: float) -> HeliParams:
+    """Return the true parameters at ``t`` (s): the scenario's plant-event factors on ``p0``."""
+    if scenario is None:
+        return p0
     scales: dict[str, float] = {}
     for e in scenario.events:
         if e.t > t:
@@ -103,7 +106,7 @@ def simulate_baseline(
         From rest on the lower stop; the identification excitation is left out.
     """
     changes = [
-        (e.t, _params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
+        (e.t, params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
     ]
     t = np.arange(n, dtype=np.float64) * float(Ts)  # the driver's sample times
     rng = noise_generator(seed) if sensors.has_noise else None
