@@ -72,15 +72,16 @@ _OV = COLUMN_INDEX["overrun"]
 _NCOL = len(SAMPLE_COLUMNS)
 
 # Guard state array: shared part, then one block per channel (pitch, yaw).
-_G_SAMPLES, _G_SAT0, _G_SAT1, _G_TOP, _G_LOW = 0, 1, 2, 3, 4
-_G_CH = 5
+_G_SAMPLES, _G_SAT0, _G_SAT1, _G_TOP, _G_LOW, _G_SERR0, _G_SERR1 = range(7)
+_G_CH = 7
 _G_CH_LEN = 11
 (_C_KNOWN, _C_GOOD, _C_RATE, _C_HELD, _C_BAD, _C_DENS, _C_RAW, _C_SAME, _C_UMIN, _C_UMAX,
  _C_MOVED) = range(_G_CH_LEN)  # fmt: skip
 _G_LEN = _G_CH + 2 * _G_CH_LEN
 # Guard constants.
 (_K_BAND, _K_SAT_N, _K_LIM0, _K_LIM1, _K_STEP, _K_TOL, _K_MAXRATE, _K_SPAN, _K_STUCK_N,
- _K_STOP_N, _K_STOP_LO, _K_STOP_HI, _K_LO0, _K_HI0, _K_LO1, _K_HI1) = range(16)  # fmt: skip
+ _K_STOP_N, _K_STOP_LO, _K_STOP_HI, _K_LO0, _K_HI0, _K_LO1, _K_HI1,
+ _K_PROGRESS) = range(17)  # fmt: skip
 # Integer bookkeeping: plant periods done, noise rows used, non-finite inputs, slew hits,
 # last sequence number seen (-1: none).
 _I_IOK, _I_NOISE, _I_BAD, _I_SLEW, _I_SEQ = range(5)
@@ -246,8 +247,19 @@ def advance_chunk(
             for i in range(2):
                 if abs(loop_u[i]) >= gk[_K_LIM0 + i] - band:
                     g[_G_SAT0 + i] += 1.0
-                    if g[_G_SAT0 + i] >= gk[_K_SAT_N]:
-                        ok = False
+                    c = _G_CH + i * _G_CH_LEN
+                    err = math.nan
+                    if g[c + _C_KNOWN] != 0.0:
+                        err = abs(refs[j, i] - g[c + _C_GOOD])
+                    if g[_G_SAT0 + i] == 1.0:
+                        g[_G_SERR0 + i] = err
+                    elif g[_G_SAT0 + i] >= gk[_K_SAT_N]:
+                        m = gk[_K_PROGRESS]
+                        if g[_G_SERR0 + i] - err >= m or err <= m:
+                            g[_G_SAT0 + i] = 1.0  # recovering or holding: a new window
+                            g[_G_SERR0 + i] = err
+                        else:
+                            ok = False
                 else:
                     g[_G_SAT0 + i] = 0.0
         if ok:
@@ -437,6 +449,7 @@ def _guard_constants(guard: SensorGuard) -> FloatArray:
             ch[0].hi,
             ch[1].lo,
             ch[1].hi,
+            c.progress_min,
         ]
     )
 
@@ -447,6 +460,8 @@ def _guard_pack(guard: SensorGuard, g: FloatArray) -> None:
     g[_G_SAT1] = guard._sat_run[1]
     g[_G_TOP] = guard._top_run
     g[_G_LOW] = guard._low_run
+    g[_G_SERR0] = guard._sat_err[0]
+    g[_G_SERR1] = guard._sat_err[1]
     for i, ch in enumerate(guard._ch):
         c = _G_CH + i * _G_CH_LEN
         g[c + _C_KNOWN] = 0.0 if ch.good is None else 1.0
@@ -469,6 +484,8 @@ def _guard_unpack(g: FloatArray, guard: SensorGuard) -> None:
     guard._sat_run[1] = int(v[_G_SAT1])
     guard._top_run = int(v[_G_TOP])
     guard._low_run = int(v[_G_LOW])
+    guard._sat_err[0] = v[_G_SERR0]
+    guard._sat_err[1] = v[_G_SERR1]
     for i, ch in enumerate(guard._ch):
         c = _G_CH + i * _G_CH_LEN
         ch.good = v[c + _C_GOOD] if v[c + _C_KNOWN] != 0.0 else None

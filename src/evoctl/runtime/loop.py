@@ -146,8 +146,11 @@ class GainsSettable(Protocol):
 class MeasurementGuard(Protocol):
     """Sensor plausibility (:class:`evoctl.runtime.sensor_guard.SensorGuard`)."""
 
-    def check(self, meas: list[float], u: FloatArray) -> str | None:
-        """Bridge ``meas`` in place; return a fault reason once a fault latched."""
+    def check(self, meas: list[float], u: FloatArray, ref: FloatArray) -> str | None:
+        """Bridge ``meas`` in place; return a fault reason once a fault latched.
+
+        ``u``: the last written voltages (V); ``ref``: this sample's set points (rad).
+        """
         ...
 
 
@@ -545,7 +548,7 @@ class ControlLoop:
         ref_changed = ref[0] != self._prev_ref[0] or ref[1] != self._prev_ref[1]
         self._prev_ref[:] = ref
         if self.guard is not None:
-            reason = self.guard.check(meas, self._u)
+            reason = self.guard.check(meas, self._u, ref)
             if reason is not None:
                 return self._fault(reason)
             pitch = meas[0]  # the bridged values are the ones controlled and recorded

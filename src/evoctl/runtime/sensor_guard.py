@@ -18,10 +18,17 @@ encoder (``pitch_sensor``, ``yaw_sensor``), with these rules (:data:`RULES`):
     One 2 pi encoder jump breaks it by a factor of 30 at 100 Hz.
 ``saturated`` (a motor, ``pitch_motor`` or ``yaw_motor``)
     The command stayed within :attr:`GuardConfig.saturation_band` (1 V) of its amplifier limit
-    for :attr:`GuardConfig.saturation_time` (5 s): the plant does not follow its command (a
-    lost or stuck actuator, a thrust loss beyond the controller's authority). Longest such run
-    in the paper scenario (seed 0): 0.23 s on pitch, 0.50 s on yaw; a yaw push of 3 N m for
-    1 s, three times what the yaw motor can oppose, saturates it for 3.1 s.
+    for :attr:`GuardConfig.saturation_time` (5 s) and, over those 5 s, the axis neither
+    approached its set point by :attr:`GuardConfig.progress_min` (1 deg) nor ended within 1 deg
+    of it: the plant does not follow its command (a lost or stuck actuator, a thrust loss
+    beyond the controller's authority). An axis that does follow starts a new 5 s window, so a
+    marginal unit climbing at full voltage towards its set point is not cut off. Each window
+    that counts as progress uses up 1 deg of error, so a failed motor whose axis drifts towards
+    the set point (gravity, the rotor coupling) delays the latch by a bounded time. Longest
+    saturated run in the paper scenario (seed 0): 0.23 s on pitch, 0.50 s on yaw; a yaw push of
+    3 N m for 1 s, three times what the yaw motor can oppose, saturates it for 3.1 s.
+    Without set points (:meth:`SensorGuard.check` called without ``ref``) every saturated
+    sample counts.
 ``upper_stop`` (``pitch_motor``)
     The measured pitch stayed within 1 deg of the upper stop for
     :attr:`GuardConfig.stop_time` (0.5 s). No set point goes there (they keep 2.5 deg clear of
@@ -73,7 +80,9 @@ References
 ----------
 PX4-Autopilot ``src/modules/sensors/data_validator/DataValidator.cpp`` (timeout, stale data,
 leaky error density); ArduPilot ``ArduCopter/ekf_check.cpp`` (consecutive failing checks before
-a failsafe); Quanser HIL API (watchdog: 0 V on expiry).
+a failsafe) and ``ArduCopter/crash_check.cpp`` (thrust loss: high throttle while descending,
+i.e. a saturated actuator together with a measurement moving the wrong way); Quanser HIL API
+(watchdog: 0 V on expiry).
 """
 
 from __future__ import annotations
@@ -153,6 +162,10 @@ class GuardConfig:
     saturation_band: float = 1.0
     """A command within this much of the limit counts as saturated (V): the excitation (0.5 V
     by default) rides on a saturated controller output."""
+    progress_min: float = math.radians(1.0)
+    """A saturated axis that approached its set point by this much over one
+    ``saturation_time`` window (1 deg in 5 s, 0.2 deg/s), or ends the window this close to it,
+    follows its motor: no ``saturated`` fault (rad)."""
 
     def __post_init__(self) -> None:
         for name in (
@@ -166,6 +179,7 @@ class GuardConfig:
             "saturation_time",
             "saturation_band",
             "stop_time",
+            "progress_min",
         ):
             _positive(name, getattr(self, name))
         for name in ("density_gain", "density_limit"):
@@ -234,6 +248,9 @@ class SensorGuard:
         self.stuck_n = max(2, round(c.stuck_time / self.Ts))
         self.saturation_n = max(2, round(c.saturation_time / self.Ts))
         self._sat_run = [0, 0]
+        # |set point - angle| of each axis at the start of its saturated window (rad; NaN when
+        # unknown, which never counts as progress)
+        self._sat_err = [math.nan, math.nan]
         self.stop_n = max(2, round(c.stop_time / self.Ts))
         self._top_run = 0
         self._low_run = 0
@@ -259,7 +276,12 @@ class SensorGuard:
             return f"{rule} (error density {ch.density} >= {self.config.density_limit})"
         return None
 
-    def check(self, meas: list[float], u: NDArray[np.float64]) -> str | None:
+    def check(
+        self,
+        meas: list[float],
+        u: NDArray[np.float64],
+        ref: NDArray[np.float64] | None = None,
+    ) -> str | None:
         """Check one measurement; bridge it in place; return a fault reason once latched.
 
         Parameters
@@ -268,7 +290,12 @@ class SensorGuard:
             ``[pitch, yaw, pitch_rate, yaw_rate]`` (rad, rad/s) as read; a bad channel is
             replaced by its last good angle and rate.
         u : numpy.ndarray, shape (2,)
-            The voltages written at the previous sample (V), for the ``stuck`` rule.
+            The voltages written at the previous sample (V), for the ``stuck`` and
+            ``saturated`` rules.
+        ref : numpy.ndarray, shape (2,), optional
+            This sample's set points ``[pitch, yaw]`` (rad). A saturated axis that approaches
+            its set point is recovering, not failed (``saturated`` rule); without set points
+            every saturated sample counts.
 
         Returns
         -------
@@ -280,13 +307,28 @@ class SensorGuard:
             return self._reason()
         self.samples += 1
         # saturated: the last commands sat at an amplifier limit (the plant does not follow)
+        # and the axis neither approached its set point by progress_min over that window nor
+        # ended it within progress_min of the set point
         sat = self._sat_run
         for i in (0, 1):
             if abs(float(u[i])) >= _LIMITS[i] - self.config.saturation_band:
                 sat[i] += 1
-                if sat[i] >= self.saturation_n:
-                    why = f"saturated (at {float(u[i]):+.1f} V for {sat[i]} samples)"
-                    return self._latch(ACTUATORS[i], why, float(u[i]))
+                good = self._ch[i].good  # the last good angle, before this reading's checks
+                err = math.nan if ref is None or good is None else abs(float(ref[i]) - good)
+                if sat[i] == 1:
+                    self._sat_err[i] = err
+                elif sat[i] >= self.saturation_n:
+                    m = self.config.progress_min
+                    if self._sat_err[i] - err >= m or err <= m:
+                        sat[i] = 1  # recovering, or holding the set point: a new window
+                        self._sat_err[i] = err
+                    else:
+                        e0, e1 = math.degrees(self._sat_err[i]), math.degrees(err)
+                        why = (
+                            f"saturated (at {float(u[i]):+.1f} V for {sat[i]} samples, "
+                            f"error {e0:.1f} -> {e1:.1f} deg)"
+                        )
+                        return self._latch(ACTUATORS[i], why, float(u[i]))
             else:
                 sat[i] = 0
         for ch in self._ch:
