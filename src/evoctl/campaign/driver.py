@@ -81,19 +81,49 @@ class CampaignResult:
         }
 
 
-def warm_up() -> dict[str, Any]:
-    """Import the run machinery on a worker (seconds: numba kernels); return :func:`worker_info`."""
+WARM_UP_S = 3.0
+"""Simulated seconds of the ``paper`` run each worker flies before it gets cells (s)."""
+
+
+def warm_up(seconds: float = WARM_UP_S) -> dict[str, Any]:
+    """Ready a worker for cells; return :func:`worker_info` and the time it took.
+
+    Imports the run machinery and flies a short fast-mode ``paper`` run into a temporary
+    directory: a worker's first run otherwise loads the compiled kernels of the plant, the
+    chunked loop and the genetic loops on the way, which cost its first cell 0.3 to 1.0 s more
+    than the others (200-unit campaign, 2 workers), and a campaign's scaling with it. Each cell
+    is its own seeded run, so this changes no result.
+    """
+    import tempfile
+
     import evoctl.report.build  # noqa: F401  (the LQR+I baseline)
-    import evoctl.runtime.run  # noqa: F401
+    from evoctl.runtime.run import RunOptions, run_experiment
+    from evoctl.runtime.scenario import load_scenario
 
-    return {**worker_info(), "numba_threads": os.environ.get("NUMBA_NUM_THREADS")}
+    t0 = time.perf_counter()
+    if seconds > 0:
+        with tempfile.TemporaryDirectory(prefix="evoctl-warm-") as tmp:
+            options = RunOptions(
+                scenario=load_scenario("paper"),
+                out=Path(tmp) / "run",
+                mode="fast",
+                seed=0,
+                duration=seconds,
+            )
+            run_experiment(options)
+    return {
+        **worker_info(),
+        "numba_threads": os.environ.get("NUMBA_NUM_THREADS"),
+        "warm_up_s": time.perf_counter() - t0,
+    }
 
 
-def _check_workers(client: Any) -> None:
-    """Import evoctl on every worker (one pinned task each) and check its version."""
+def _check_workers(client: Any, warm_up_s: float = WARM_UP_S) -> None:
+    """Warm every worker (one pinned :func:`warm_up` task each) and check its evoctl version."""
     workers = list(client.scheduler_info()["workers"])
     futures = [
-        client.submit(warm_up, workers=[w], allow_other_workers=False, pure=False) for w in workers
+        client.submit(warm_up, warm_up_s, workers=[w], allow_other_workers=False, pure=False)
+        for w in workers
     ]
     try:
         infos = client.gather(futures)
@@ -110,7 +140,11 @@ def _check_workers(client: Any) -> None:
 
 @contextlib.contextmanager
 def connect(
-    scheduler: str | None = None, workers: int | None = None, *, processes: bool = True
+    scheduler: str | None = None,
+    workers: int | None = None,
+    *,
+    processes: bool = True,
+    warm_up_s: float = WARM_UP_S,
 ) -> Iterator[Any]:
     """Yield a :class:`distributed.Client` on a new LocalCluster or on an existing scheduler.
 
@@ -123,6 +157,8 @@ def connect(
         LocalCluster worker processes (one thread each); the usable cores by default.
     processes : bool
         LocalCluster workers as processes (True) or as threads of this process (tests).
+    warm_up_s : float
+        Simulated seconds of the run each worker flies first (:func:`warm_up`; 0: imports only).
 
     Raises
     ------
@@ -151,7 +187,7 @@ def connect(
                 client.get_versions(check=True)
             except ValueError as exc:
                 raise ConfigError(f"Dask cluster versions differ: {exc}") from None
-            _check_workers(client)
+            _check_workers(client, warm_up_s)
             yield client
         finally:
             client.close()
@@ -174,7 +210,7 @@ def connect(
         ) as cluster,
         Client(cluster) as client,
     ):
-        _check_workers(client)
+        _check_workers(client, warm_up_s)
         yield client
 
 
@@ -206,6 +242,7 @@ def run_campaign(
     keep_runs: bool = False,
     processes: bool = True,
     on_progress: Callable[[CampaignProgress], None] | None = None,
+    client: Any | None = None,
 ) -> CampaignResult:
     """Run the cells of ``spec`` that ``out`` does not hold yet; compact the results.
 
@@ -220,6 +257,9 @@ def run_campaign(
         Keep each cell's run directory in ``out/runs/<cell_id>`` (the workers must see ``out``).
     on_progress : callable, optional
         Called with a :class:`CampaignProgress` at the start and after each batch of results.
+    client : distributed.Client, optional
+        A client whose workers :func:`connect` already checked and warmed; ``scheduler``,
+        ``workers`` and ``processes`` are then unused (benchmarks time the cluster apart).
 
     Returns
     -------
@@ -247,7 +287,11 @@ def run_campaign(
     done = failed = 0
     n_threads = 0
     if todo:
-        with connect(scheduler, workers, processes=processes) as client:
+        with (
+            contextlib.nullcontext(client)
+            if client is not None
+            else connect(scheduler, workers, processes=processes)
+        ) as client:
             n_threads = sum(client.nthreads().values())
             pending = iter(todo)
             by_key: dict[str, Cell] = {}
