@@ -258,3 +258,19 @@ def test_resume_after_the_driver_is_killed(write_spec, tmp_path):
     assert result.skipped == len(written) and result.done == 8 - len(written)
     ids = [r["cell_id"] for r in _rows(out)]
     assert sorted(ids) == sorted(c.cell_id for c in spec.cells()) and len(set(ids)) == 8
+
+
+def test_warm_up_flies_a_short_run_and_a_ready_client_runs_the_campaign(write_spec, tmp_path):
+    from evoctl import __version__
+    from evoctl.campaign.driver import warm_up
+
+    info = warm_up(0.5)  # a short paper run in a temporary directory
+    assert info["evoctl"] == __version__ and info["warm_up_s"] > 0.0
+    assert warm_up(0.0)["warm_up_s"] < info["warm_up_s"]
+    spec = load_spec(write_spec("seeds = [0, 1]\n"))
+    with connect(workers=2, processes=False, warm_up_s=0.5) as client:
+        result = run_campaign(spec, tmp_path / "c", client=client, workers=99)
+        assert client.status == "running"  # the campaign leaves the caller's client open
+    assert (result.cells, result.done, result.failed, result.workers) == (2, 2, 0, 2)
+    rows = pq.read_table(tmp_path / "c" / "results.parquet").to_pylist()
+    assert [r["status"] for r in rows] == ["ok", "ok"]
