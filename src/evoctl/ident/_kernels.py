@@ -554,11 +554,31 @@ def _errors_one(
     ``work`` is scratch (3, n) (row 0 unused); ``qp`` and ``qy`` (n_starts, n) receive the
     rate-dependent nuisance rows.
     """
+    _rate_basis(params[4], params[5], ts, q0, h, starts, qp, qy)
+    _errors_given(uf0, uf1, yf0, yf1, ts, q0, params, work, qp, qy)
+
+
+@njit
+def _errors_given(
+    uf0: np.ndarray,
+    uf1: np.ndarray,
+    yf0: np.ndarray,
+    yf1: np.ndarray,
+    ts: float,
+    q0: np.ndarray,
+    params: np.ndarray,
+    work: np.ndarray,
+    qp: np.ndarray,
+    qy: np.ndarray,
+) -> None:
+    """:func:`_errors_one` with the rate-dependent rows ``qp``, ``qy`` already computed.
+
+    ``qp`` and ``qy`` must be :func:`_rate_basis` of ``params[4]``, ``params[5]`` on ``q0``.
+    """
     n = uf0.shape[0]
     k11, k12, k21, k22, a_p, a_y = params[0], params[1], params[2], params[3], params[4], params[5]
     ep = work[1]
     ey = work[2]
-    _rate_basis(a_p, a_y, ts, q0, h, starts, qp, qy)
     # The two outputs' simulations (_simulate's recursion) in one loop: the same numbers, the
     # two latency-bound recursions overlapped.
     p12, p22, g1, g2 = _zoh_coeffs(a_p, ts)
@@ -653,12 +673,34 @@ def _residuals_one(
     params: np.ndarray,
 ) -> np.ndarray:
     """Projected prediction error (n, 2) of one candidate ``params`` (6,), for fit and plots."""
-    n = uf.shape[0]
-    c = _columns(uf, yf)
-    work = np.empty((3, n))
+    qp, qy = _rates(params[4], params[5], ts, q0, h, starts)
+    return _residuals_given(_columns(uf, yf), ts, q0, qp, qy, params)
+
+
+@njit
+def _rates(
+    a_p: float, a_y: float, ts: float, q0: np.ndarray, h: np.ndarray, starts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Compute the rate-dependent nuisance rows (n_starts, n) of both outputs (_rate_basis).
+
+    They depend on the window only through its basis (``q0``, ``h``, ``starts``), not on its
+    data: a caller may keep them for the next window with the same basis and rates.
+    """
+    n = h.shape[0]
     qp = np.empty((starts.shape[0], n))
     qy = np.empty((starts.shape[0], n))
-    _errors_one(c[0], c[1], c[2], c[3], ts, q0, h, starts, params, work, qp, qy)
+    _rate_basis(a_p, a_y, ts, q0, h, starts, qp, qy)
+    return qp, qy
+
+
+@njit
+def _residuals_given(
+    c: np.ndarray, ts: float, q0: np.ndarray, qp: np.ndarray, qy: np.ndarray, params: np.ndarray
+) -> np.ndarray:
+    """:func:`_residuals_one` from the columns ``c`` (:func:`_columns`) and :func:`_rates`."""
+    n = c.shape[1]
+    work = np.empty((3, n))
+    _errors_given(c[0], c[1], c[2], c[3], ts, q0, params, work, qp, qy)
     e = np.empty((n, 2))
     for k in range(n):
         e[k, 0] = work[1, k]
@@ -686,11 +728,16 @@ def _window_factor(
     the nuisance basis. The returned ``R`` has ``W = Q R`` with orthonormal ``Q``, so that
     ``||e||^2 = ||R c||^2`` without forming the ill-conditioned Gram matrix ``W^T W``.
     """
-    n = uf.shape[0]
-    c = _columns(uf, yf)
-    qp = np.empty((starts.shape[0], n))
-    qy = np.empty((starts.shape[0], n))
-    _rate_basis(a_p, a_y, ts, q0, h, starts, qp, qy)
+    qp, qy = _rates(a_p, a_y, ts, q0, h, starts)
+    return _factor_given(_columns(uf, yf), ts, q0, qp, qy, a_p, a_y)
+
+
+@njit
+def _factor_given(
+    c: np.ndarray, ts: float, q0: np.ndarray, qp: np.ndarray, qy: np.ndarray, a_p: float, a_y: float
+) -> np.ndarray:
+    """:func:`_window_factor` from the columns ``c`` (:func:`_columns`) and :func:`_rates`."""
+    n = c.shape[1]
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
     w[2, :] = c[2]

@@ -426,10 +426,22 @@ def exclude_segments(window: Window, segments: npt.ArrayLike) -> Window:
         raise ConfigError(f"segments must be ranges [k0, k1] with 0 <= k0 <= k1 < {n}, got {seg}")
     if seg.shape[0] == 0:
         return w
-    q = _kernels._segment_basis(w.sos, n, w.basis.q0, seg)
-    restarts = seg[:, 1] + 1
-    starts = np.unique(np.concatenate([w.basis.starts, restarts[restarts < n]]))
-    return w._replace(basis=NuisanceBasis(q, w.basis.h, starts.astype(np.int64)))
+    return w._replace(basis=excluded_basis(w.sos, w.basis, seg))
+
+
+def excluded_basis(
+    sos: FloatArray, basis: NuisanceBasis, segments: npt.NDArray[np.int64]
+) -> NuisanceBasis:
+    """Compute the basis of :func:`exclude_segments` without its checks (valid ``segments``).
+
+    It depends on the filter, the length, the basis and the segments only, not on the data: a
+    loop whose windows share a basis may keep it for a later window with the same segments.
+    """
+    n = basis.h.shape[0]
+    q = _kernels._segment_basis(sos, n, basis.q0, segments)
+    restarts = segments[:, 1] + 1
+    starts = np.unique(np.concatenate([basis.starts, restarts[restarts < n]]))
+    return NuisanceBasis(q, basis.h, starts.astype(np.int64))
 
 
 def log_det_criterion(e: npt.ArrayLike) -> float:
@@ -464,6 +476,7 @@ __all__ = [
     "criterion_batch",
     "criterion_fixed_batch",
     "exclude_segments",
+    "excluded_basis",
     "log_det_criterion",
     "make_window",
     "nuisance_basis",

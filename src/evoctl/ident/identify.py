@@ -40,7 +40,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
@@ -52,6 +52,7 @@ from evoctl.ga.engine import GeneticAlgorithm
 from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
 from evoctl.ident import _kernels, robust
+from evoctl.ident._reuse import BasisReuse
 from evoctl.ident.criterion import (
     NuisanceBasis,
     Window,
@@ -241,15 +242,22 @@ def _fast(coding: _Coding) -> bool:
     return not ({"a_p", "a_y"} & set(coding.structure.genes))
 
 
-def _fitness(coding: _Coding, window: Window) -> Callable[[FloatArray], FloatArray]:
-    """Batch fitness genes (P, G) -> eq. 5 (P,) on one window."""
+def _fitness(
+    coding: _Coding, window: Window, factor: FloatArray | None = None
+) -> Callable[[FloatArray], FloatArray]:
+    """Batch fitness genes (P, G) -> eq. 5 (P,) on one window.
+
+    ``factor``, if given, is the window's factor at the fixed damping rates (fixed-rate
+    structures only), already computed by the caller.
+    """
     if _fast(coding):
-        ap = float(coding.fixed[4])
-        ay = float(coding.fixed[5])
-        b = window.basis
-        factor = _kernels._window_factor(
-            window.uf, window.yf, window.ts, b.q0, b.h, b.starts, ap, ay
-        )
+        if factor is None:
+            ap = float(coding.fixed[4])
+            ay = float(coding.fixed[5])
+            b = window.basis
+            factor = _kernels._window_factor(
+                window.uf, window.yf, window.ts, b.q0, b.h, b.starts, ap, ay
+            )
 
         def fast(genes: FloatArray) -> FloatArray:
             return _kernels._criterion_batch_factor(factor, _models(coding, genes))
@@ -707,6 +715,7 @@ class IdentificationLoop:
             history_limit=self._generations + 1,
         )
         self._basis: NuisanceBasis | None = None
+        self._reuse: BasisReuse | None = None
         self._bounds_arg = None if bounds is None else dict(bounds)
         self._log = bool(log_genes)
 
@@ -747,6 +756,7 @@ class IdentificationLoop:
             initial=initial,
         )
         self._basis = window.basis
+        self._reuse = None
         self._bounds_arg = None
         self._log = bool(np.any(coding.log))
         return self
@@ -795,13 +805,24 @@ class IdentificationLoop:
         clock = time.perf_counter()
         beat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
         window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
+        if self._reuse is None or window.basis is not self._reuse.basis:
+            self._reuse = BasisReuse(window.basis)
+        reuse = self._reuse
         self._basis = window.basis
+        columns = _kernels._columns(window.uf, window.yf)
         errors, excitation_notes = robust.excitation_problems(window)
         segments: list[tuple[int, int]] = []
         if current is not None and not errors:
-            segments = robust.find_transients(window, check_model(current))
-        fit_window = exclude_segments(window, segments) if segments else window
-        fitness = _fitness(self._coding, fit_window)
+            cur = np.array(check_model(current), dtype=np.float64)
+            e0 = self._residual(reuse, window, columns, (), cur)
+            segments = robust.find_transients(window, current, e=e0)
+        fit_window = reuse.exclude(window, segments)
+        factor = None
+        if _fast(self._coding):
+            ap, ay = float(self._coding.fixed[4]), float(self._coding.fixed[5])
+            qp, qy = reuse.rates(fit_window, segments, ap, ay)
+            factor = _kernels._factor_given(columns, window.ts, fit_window.basis.q0, qp, qy, ap, ay)
+        fitness = _fitness(self._coding, fit_window, factor)
         ga = self._ga
         cur_fit = math.nan
         newcomers = []
@@ -820,7 +841,7 @@ class IdentificationLoop:
         history = self._generations_on(fitness, beat)
         best = ga.best
         model = _model_of(self._coding, best.x)
-        e = robust.residual(fit_window, model)
+        e = self._residual(reuse, fit_window, columns, segments, np.array(model, dtype=np.float64))
         if not errors:
             # The evolved model may see a transient the running one hid in a larger misfit.
             found = robust.find_transients(fit_window, model, excluded=segments, e=e)
@@ -844,6 +865,22 @@ class IdentificationLoop:
             excluded=_spans(segments, float(t0), self._ts),
             history=history,
         )
+
+    @staticmethod
+    def _residual(
+        reuse: BasisReuse,
+        window: Window,
+        columns: FloatArray,
+        segments: Sequence[tuple[int, int]],
+        model: FloatArray,
+    ) -> FloatArray:
+        """:func:`robust.residual` of ``model`` (6,) on ``window`` (``segments`` excluded).
+
+        ``columns`` are the window's data as :func:`_kernels._columns` gives them; the
+        rate-dependent rows come from ``reuse``.
+        """
+        qp, qy = reuse.rates(window, segments, model[4], model[5])
+        return _kernels._residuals_given(columns, window.ts, window.basis.q0, qp, qy, model)
 
     def _generations_on(
         self,
@@ -911,6 +948,7 @@ class IdentificationLoop:
             bit_generator.state = rng_state
             self._imm_rng = np.random.Generator(bit_generator)
             self._basis = None
+            self._reuse = None
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(
                 f"identification loop state is incomplete or malformed: {exc!r}"
