@@ -421,6 +421,117 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
         before = after
 
 
+@njit
+def _dots_by3(
+    a: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray
+) -> tuple[float, float, float]:
+    """``(_dot(a, x), _dot(a, y), _dot(a, z))``: the same sums, ``a`` read once."""
+    n = a.shape[0]
+    m = n - n % 4
+    x0 = x1 = x2 = x3 = 0.0
+    y0 = y1 = y2 = y3 = 0.0
+    z0 = z1 = z2 = z3 = 0.0
+    for k in range(0, m, 4):
+        a0 = a[k]
+        a1 = a[k + 1]
+        a2 = a[k + 2]
+        a3 = a[k + 3]
+        x0 += a0 * x[k]
+        x1 += a1 * x[k + 1]
+        x2 += a2 * x[k + 2]
+        x3 += a3 * x[k + 3]
+        y0 += a0 * y[k]
+        y1 += a1 * y[k + 1]
+        y2 += a2 * y[k + 2]
+        y3 += a3 * y[k + 3]
+        z0 += a0 * z[k]
+        z1 += a1 * z[k + 1]
+        z2 += a2 * z[k + 2]
+        z3 += a3 * z[k + 3]
+    for k in range(m, n):
+        x0 += a[k] * x[k]
+        y0 += a[k] * y[k]
+        z0 += a[k] * z[k]
+    return (x0 + x1) + (x2 + x3), (y0 + y1) + (y2 + y3), (z0 + z1) + (z2 + z3)
+
+
+@njit
+def _project_out3(
+    q0: np.ndarray, q3: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray
+) -> None:
+    """:func:`_project_out` of ``x``, ``y`` and ``z`` with the same rows: the same numbers.
+
+    While all three vectors need the pass, each basis row is read once for the three inner
+    products and once for the three updates (in the order of :func:`_project_out`, so every
+    element sees the same operations); a vector whose first pass suffices leaves the others to
+    finish on their own.
+    """
+    n = x.shape[0]
+    m0 = q0.shape[0]
+    m3 = q3.shape[0]
+    m = m0 + m3
+    vs = (x, y, z)
+    d = np.empty((3, m))
+    before = np.array([_dot(x, x), _dot(y, y), _dot(z, z)])
+    active = np.ones(3, dtype=np.bool_)
+    for _ in range(2):
+        if active[0] and active[1] and active[2]:
+            for i in range(m):
+                a = q0[i] if i < m0 else q3[i - m0]
+                d[0, i], d[1, i], d[2, i] = _dots_by3(a, x, y, z)
+        else:
+            for j in range(3):
+                if active[j]:
+                    v = vs[j]
+                    i = 0
+                    while i + 3 <= m:
+                        a = q0[i] if i < m0 else q3[i - m0]
+                        b = q0[i + 1] if i + 1 < m0 else q3[i + 1 - m0]
+                        c = q0[i + 2] if i + 2 < m0 else q3[i + 2 - m0]
+                        d[j, i], d[j, i + 1], d[j, i + 2] = _dots3(a, b, c, v)
+                        i += 3
+                    while i < m:
+                        d[j, i] = _dot(q0[i] if i < m0 else q3[i - m0], v)
+                        i += 1
+        if m0 == 2 and m3 == 1:  # the fused update of _project_out's common case
+            a = q0[0]
+            b = q0[1]
+            c = q3[0]
+            for j in range(3):
+                if active[j]:
+                    v = vs[j]
+                    da, db, dc = d[j, 0], d[j, 1], d[j, 2]
+                    for k in range(n):
+                        v[k] -= da * a[k] + db * b[k] + dc * c[k]
+        elif active[0] and active[1] and active[2]:
+            for i in range(m):
+                a = q0[i] if i < m0 else q3[i - m0]
+                ax = -d[0, i]
+                ay = -d[1, i]
+                az = -d[2, i]
+                for k in range(n):
+                    ak = a[k]
+                    x[k] += ax * ak
+                    y[k] += ay * ak
+                    z[k] += az * ak
+        else:
+            for j in range(3):
+                if active[j]:
+                    v = vs[j]
+                    for i in range(m):
+                        _axpy(-d[j, i], q0[i] if i < m0 else q3[i - m0], v)
+        for j in range(3):
+            if active[j]:
+                v = vs[j]
+                after = _dot(v, v)
+                if after >= 0.5 * before[j]:
+                    active[j] = False
+                else:
+                    before[j] = after
+        if not (active[0] or active[1] or active[2]):
+            break
+
+
 SEGMENT_ROWS = 24
 """Most nuisance rows per excluded segment for its free output (see :func:`_segment_basis`)."""
 
@@ -742,9 +853,8 @@ def _factor_given(
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
     w[2, :] = c[2]
     w[5, :] = c[3]
-    for j in range(3):
-        _project_out(q0, qp, w[j])
-        _project_out(q0, qy, w[3 + j])
+    _project_out3(q0, qp, w[0], w[1], w[2])
+    _project_out3(q0, qy, w[3], w[4], w[5])
     # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass
     # cancelled more than half of the norm (as in _project_out): the data column of each
     # output is mostly explained by its regressors.
