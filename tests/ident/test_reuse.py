@@ -1,0 +1,168 @@
+"""Reuse between windows and the fused kernels: bit for bit what the plain computation gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evoctl.ident import IdentificationLoop, _kernels, closed_loop_data, robust
+from evoctl.ident._reuse import MAX_EXCLUSIONS, BasisReuse
+from evoctl.ident.criterion import exclude_segments, prepare_window
+from evoctl.ident.datagen import Push
+
+TS = 0.01
+N = 1000
+TRUE = np.array([2.3613, 0.07871, 0.24015, 0.78955, 9.2602, 3.4872])
+
+
+@pytest.fixture(scope="module")
+def record():
+    # Two pushes, so that windows sliding over the record see transients at several places.
+    pushes = (Push(9.0, 0.4, 0.0, 0.5), Push(17.0, 0.0, -0.3, 0.5))
+    return closed_loop_data(
+        rng=np.random.default_rng(3), duration=26.0, noise_std=(1e-3, 1e-3), pushes=pushes
+    )
+
+
+@pytest.fixture(scope="module")
+def window(record):
+    return prepare_window(record.u[700 : 700 + N], record.y[700 : 700 + N], TS)
+
+
+def _project_oracle(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``x`` minus its least-squares fit on ``rows`` (numpy's lstsq, any rank)."""
+    coef, *_ = np.linalg.lstsq(rows.T, x, rcond=None)
+    return x - rows.T @ coef
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 7, 1000, 1001])
+def test_dots_by3_are_the_plain_dots(rng, n):
+    a, x, y, z = rng.standard_normal((4, n))
+    assert _kernels._dots_by3(a, x, y, z) == (
+        _kernels._dot(a, x),
+        _kernels._dot(a, y),
+        _kernels._dot(a, z),
+    )
+
+
+@pytest.mark.parametrize("segments", [[], [(420, 649)], [(0, 23), (300, 340)], [(950, 999)]])
+@settings(max_examples=25, deadline=None)
+@given(
+    scale=st.lists(st.floats(1e-6, 1e6), min_size=3, max_size=3),
+    inside=st.lists(st.floats(0.0, 1.0), min_size=3, max_size=3),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_project_out3_is_project_out_one_by_one(window, segments, scale, inside, seed):
+    # Vectors mostly inside the span need the second pass, others not: any mixture.
+    fw = exclude_segments(window, segments) if segments else window
+    b = fw.basis
+    qp, _ = _kernels._rates(TRUE[4], TRUE[5], TS, b.q0, b.h, b.starts)
+    rows = np.vstack([b.q0, qp])
+    r = np.random.default_rng(seed)
+    x = np.empty((3, N))
+    for j in range(3):
+        coef = r.standard_normal(rows.shape[0])
+        x[j] = scale[j] * (inside[j] * (coef @ rows) + (1 - inside[j]) * r.standard_normal(N))
+    one = x.copy()
+    for j in range(3):
+        _kernels._project_out(b.q0, qp, one[j])
+    three = x.copy()
+    _kernels._project_out3(b.q0, qp, three[0], three[1], three[2])
+    assert three.tobytes() == one.tobytes()
+    for j in range(3):
+        ref = _project_oracle(rows, x[j])
+        np.testing.assert_allclose(three[j], ref, rtol=0, atol=1e-9 * (1 + np.abs(x[j]).max()))
+
+
+@pytest.mark.parametrize("segments", [[], [(420, 649)], [(0, 23), (300, 340)]])
+def test_kernels_from_kept_rates_are_the_kernels(window, segments):
+    fw = exclude_segments(window, segments) if segments else window
+    b = fw.basis
+    qp, qy = _kernels._rates(TRUE[4], TRUE[5], TS, b.q0, b.h, b.starts)
+    c = _kernels._columns(fw.uf, fw.yf)
+    got = _kernels._factor_given(c, TS, b.q0, qp, qy, TRUE[4], TRUE[5])
+    ref = _kernels._window_factor(fw.uf, fw.yf, TS, b.q0, b.h, b.starts, TRUE[4], TRUE[5])
+    assert got.tobytes() == ref.tobytes()
+    got_e = _kernels._residuals_given(c, TS, b.q0, qp, qy, TRUE)
+    ref_e = _kernels._residuals_one(fw.uf, fw.yf, TS, b.q0, b.h, b.starts, TRUE)
+    assert got_e.tobytes() == ref_e.tobytes()
+    # And the rows are what _rate_basis writes.
+    ep, ey = np.empty_like(qp), np.empty_like(qy)
+    _kernels._rate_basis(TRUE[4], TRUE[5], TS, b.q0, b.h, b.starts, ep, ey)
+    assert qp.tobytes() == ep.tobytes() and qy.tobytes() == ey.tobytes()
+
+
+def test_basis_reuse_hands_out_what_exclusion_computes(window, record):
+    reuse = BasisReuse(window.basis)
+    segs = [(420, 649), (800, 849)]
+    first = reuse.exclude(window, segs)
+    ref = exclude_segments(window, segs)
+    for a, b in zip(first.basis, ref.basis, strict=True):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    # Another window of the same length: the same basis object, its own data.
+    other = prepare_window(record.u[:N], record.y[:N], TS, basis=window.basis)
+    again = reuse.exclude(other, segs)
+    assert again.basis is first.basis
+    assert again.uf is other.uf
+    assert reuse.exclude(other, []) is other
+    qp, qy = reuse.rates(first, segs, TRUE[4], TRUE[5])
+    assert reuse.rates(again, segs, TRUE[4], TRUE[5])[0] is qp
+    ref_q = _kernels._rates(TRUE[4], TRUE[5], TS, *ref.basis)
+    assert qp.tobytes() == ref_q[0].tobytes() and qy.tobytes() == ref_q[1].tobytes()
+
+
+def test_basis_reuse_is_bounded(window):
+    reuse = BasisReuse(window.basis)
+    for k in range(MAX_EXCLUSIONS + 5):
+        reuse.exclude(window, [(10 * k, 10 * k + 5)])
+    assert len(reuse._excluded) == MAX_EXCLUSIONS
+    assert ((0, 5),) not in reuse._excluded  # the oldest went first
+
+
+def _steps(record, keep: bool, hop: int = 30, count: int = 40):
+    loop = IdentificationLoop(TS, rng=np.random.default_rng(11))
+    current = None
+    out = []
+    for i in range(count):
+        k = i * hop
+        if not keep:
+            loop._reuse = None  # nothing kept from the windows before
+        s = loop.step(record.u[k : k + N], record.y[k : k + N], current, t0=k * TS)
+        current = s.model
+        out.append(s._replace(T_M=0.0))
+    return out
+
+
+def test_loop_with_reuse_gives_the_same_steps_as_without(record):
+    kept = _steps(record, keep=True)
+    fresh = _steps(record, keep=False)
+    assert sum(bool(s.excluded) for s in kept) >= 5  # the pushes were seen and left out
+    for a, b in zip(kept, fresh, strict=True):
+        assert a.model == b.model
+        assert a.criterion == b.criterion
+        assert a.current_criterion == b.current_criterion or (
+            np.isnan(a.current_criterion) and np.isnan(b.current_criterion)
+        )
+        assert a.warnings == b.warnings and a.excluded == b.excluded
+        assert a.history.best.tobytes() == b.history.best.tobytes()
+
+
+def test_loop_steps_match_the_public_functions(record):
+    # One instance written with the public, checked functions (no reuse, no fused kernels).
+    loop = IdentificationLoop(TS, rng=np.random.default_rng(5))
+    k = 620
+    u, y = record.u[k : k + N], record.y[k : k + N]
+    s = loop.step(u, y, None)
+    w = prepare_window(u, y, TS)
+    segs = robust.find_transients(w, s.model)
+    s2 = loop.step(u, y, s.model)
+    fw = exclude_segments(w, segs) if segs else w
+    e = robust.residual(fw, s2.model)
+    found = robust.find_transients(fw, s2.model, excluded=segs, e=e)
+    segs_all = robust.merge_segments(segs + found) if found else segs
+    assert s2.excluded == tuple((a * TS, b * TS) for a, b in segs_all)
+    fit = robust.fit_of(fw, s2.model, segs_all, e=e)
+    for name, f in zip(("pitch", "yaw"), fit.tolist(), strict=True):
+        assert (f"poor fit on {name}" in " ".join(s2.warnings)) == (f < robust.POOR_FIT_PERCENT)
