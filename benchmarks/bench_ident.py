@@ -18,16 +18,29 @@ of closed-loop data (simulated hover with PRBS excitation, quantised encoders, 1
 ``--accuracy`` also prints the identification accuracy over seeds and noise levels (the table of
 docs/identification.md).
 
-Run: ``python benchmarks/bench_ident.py [--quick] [--accuracy] [--json]``.
+``--against TREE`` compares this source tree with another checkout (``TREE/src``) side by side:
+in one invocation, alternating between the trees, each round a fresh process per tree that runs
+a fast-mode ``paper`` run twice (the second one timed, the compiled kernels loaded) and reports
+the identification cost per instance in that run (the ``T_M`` of every instance: everything the
+learner does for one identification), and ``T_M`` at Table 1 settings
+(:func:`evoctl.bench.time_identification`, 30 instances). Medians over instances, then over
+rounds.
+
+Run: ``python benchmarks/bench_ident.py [--quick] [--accuracy] [--json]`` or
+``python benchmarks/bench_ident.py --against /path/to/other/checkout [--rounds 5] [--json]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -201,6 +214,70 @@ def design(seeds: int) -> dict[str, Any]:
     return {"genes_offline_extended": genes, "online_40_instances": online}
 
 
+_RUN_WORKER = """
+import json, sys, tempfile, time
+from pathlib import Path
+import numpy as np
+from evoctl import bench
+from evoctl.runtime.run import RunOptions, run_experiment
+from evoctl.runtime.scenario import load_scenario
+seed = int(sys.argv[1])
+def run():
+    out = Path(tempfile.mkdtemp()) / "run"
+    t = time.process_time()
+    run_experiment(RunOptions(scenario=load_scenario("paper"), out=out, seed=seed))
+    cpu = time.process_time() - t
+    summary = json.loads((out / "summary.json").read_text())
+    return cpu, [i["T_M"] for i in summary["instances"]]
+run()  # loads the compiled kernels
+cpu, t_m = run()
+table1 = bench.time_identification(repeat=30).median
+print(json.dumps({"run_cpu_s": cpu, "instance_T_M_s": t_m, "table1_T_M_s": table1}))
+"""
+
+
+def _tree_sample(tree: Path, seed: int) -> dict[str, Any]:
+    """One round for one source tree: a fresh process with ``tree/src`` first on the path."""
+    env = dict(os.environ, PYTHONPATH=str(tree / "src"))
+    out = subprocess.run(
+        [sys.executable, "-c", _RUN_WORKER, str(seed)],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def against(other: Path, rounds: int, seed: int) -> dict[str, Any]:
+    """Per-instance identification cost in a fast ``paper`` run and Table 1 T_M, two trees.
+
+    Returns medians over rounds of: the median and mean ``T_M`` over the run's instances, the
+    run's process time, and Table 1's median ``T_M``; plus the instance count.
+    """
+    trees = {"this tree": Path(__file__).resolve().parents[1], "other tree": other.resolve()}
+    samples: dict[str, list[dict[str, Any]]] = {k: [] for k in trees}
+    for r in range(rounds):
+        order = list(trees) if r % 2 == 0 else list(reversed(trees))  # alternate who goes first
+        for name in order:
+            samples[name].append(_tree_sample(trees[name], seed))
+    report: dict[str, Any] = {"rounds": rounds, "seed": seed}
+    for name, rows in samples.items():
+        report[name] = {
+            "path": str(trees[name]),
+            "instances": len(rows[0]["instance_T_M_s"]),
+            "instance_median_s": statistics.median(
+                statistics.median(x["instance_T_M_s"]) for x in rows
+            ),
+            "instance_mean_s": statistics.median(
+                statistics.fmean(x["instance_T_M_s"]) for x in rows
+            ),
+            "run_cpu_s": statistics.median(x["run_cpu_s"] for x in rows),
+            "table1_T_M_s": statistics.median(x["table1_T_M_s"] for x in rows),
+        }
+    return report
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
@@ -209,7 +286,33 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--design", action="store_true", help="also log genes and immigrants")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--plain", action="store_true", help="plain-text tables")
+    parser.add_argument("--against", type=Path, help="another checkout to compare with")
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of --against")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the --against run")
     args = parser.parse_args(argv)
+    if args.against is not None:
+        rep = against(args.against, args.rounds, args.seed)
+        if args.json:
+            sys.stdout.write(json.dumps(rep, indent=2) + "\n")
+            return rep
+        keys = [k for k in rep if isinstance(rep[k], dict)]
+        print_table(
+            f"identification, fast paper run seed {args.seed}, medians of {args.rounds} rounds",
+            ["tree", "instances", "per instance (median)", "mean", "run CPU", "Table 1 T_M"],
+            [
+                [
+                    f"{k} ({rep[k]['path']})",
+                    str(rep[k]["instances"]),
+                    format_seconds(rep[k]["instance_median_s"]),
+                    format_seconds(rep[k]["instance_mean_s"]),
+                    format_seconds(rep[k]["run_cpu_s"]),
+                    format_seconds(rep[k]["table1_T_M_s"]),
+                ]
+                for k in keys
+            ],
+            plain=args.plain,
+        )
+        return rep
     n = 5 if args.smoke else (30 if args.quick else 100)
     d = _data(30.0, 0)
     cases = {
