@@ -45,7 +45,7 @@ from evoctl.ga.operators import (
     _check_rate,
     _check_rng,
     as_bounds,
-    check_in_bounds,
+    checked_in_bounds,
     initial_population,
 )
 from evoctl.ga.result import EvolveResult, GenerationInfo, History, Individual
@@ -278,7 +278,7 @@ class GeneticAlgorithm:
         injects the running model or gains each window. Before the first evaluation they replace
         rows of the initial population. Out-of-bound individuals are rejected, not clipped.
         """
-        inj = check_in_bounds(individuals, self._bounds, name="individuals")
+        inj = checked_in_bounds(individuals, self._bounds, name="individuals")
         room = self._size - (self._n_elite if self._evaluated else 0)
         total = self._pending.shape[0] + inj.shape[0]
         if total > room:

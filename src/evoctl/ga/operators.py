@@ -39,6 +39,7 @@ __all__ = [
     "binary_tournament",
     "blend_crossover",
     "check_in_bounds",
+    "checked_in_bounds",
     "elite_indices",
     "generation_step",
     "initial_population",
@@ -112,7 +113,16 @@ def check_in_bounds(x: ArrayLike, bounds: ArrayLike, *, name: str = "individuals
         names the row, the gene and the bounds. Out-of-bound individuals are rejected rather than
         clipped: a clipped individual is a different point, whose fitness nobody has vouched for.
     """
-    b = as_bounds(bounds)
+    return checked_in_bounds(x, as_bounds(bounds), name=name)
+
+
+def checked_in_bounds(x: ArrayLike, bounds: FloatArray, *, name: str = "individuals") -> FloatArray:
+    """:func:`check_in_bounds` with ``bounds`` already validated by :func:`as_bounds`.
+
+    For callers that hold validated bounds (an engine checking what is injected into it), so
+    that the bounds are not validated again on every call.
+    """
+    b = bounds
     a = _population(x, b.shape[0], name)
     bad = ~(np.isfinite(a) & (a >= b[:, 0]) & (a <= b[:, 1]))
     if bad.any():
