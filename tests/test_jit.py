@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 import numba
+import numpy as np
 
 import evoctl
 from evoctl import _jit
@@ -45,3 +46,109 @@ def test_asking_for_the_cache_does_not_import_numba() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+_KERNEL_MODULE = '''
+import numpy as np
+from evoctl._jit import njit
+
+
+@njit
+def scaled_sum(x, k):
+    s = 0.0
+    for v in x:
+        s += k * v
+    return s
+'''
+
+_LOAD_AND_CALL = '''
+import json, sys
+import numpy as np
+import numba
+import numpy as np
+import kern
+
+out = {"f64": kern.scaled_sum(np.arange(5.0), 0.5)}
+out["hits"] = sum(kern.scaled_sum.stats.cache_hits.values())
+out["misses"] = sum(kern.scaled_sum.stats.cache_misses.values())
+out["refreshed"] = "numba.cpython.setobj" in sys.modules  # numba's full target set-up
+if len(sys.argv) > 1:  # a signature not in the cache still compiles, after the set-up
+    out["i64"] = kern.scaled_sum(np.arange(5), 2)
+    out["refreshed_after_compile"] = "numba.cpython.setobj" in sys.modules
+print(json.dumps(out))
+'''
+
+
+def _call_kernel(tmp_path: Path, *extra: str) -> dict[str, object]:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(
+        os.environ,
+        NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+        PYTHONPATH=os.pathsep.join([str(tmp_path), str(Path(evoctl.__file__).parent.parent)]),
+    )
+    argv = [sys.executable, "-c", _LOAD_AND_CALL, *extra]
+    out = subprocess.run(argv, capture_output=True, text=True, check=True, env=env, cwd=tmp_path)
+    result: dict[str, object] = json.loads(out.stdout)
+    return result
+
+
+def test_a_cached_kernel_loads_without_numbas_compiler_set_up(tmp_path: Path) -> None:
+    (tmp_path / "kern.py").write_text(_KERNEL_MODULE)
+    first = _call_kernel(tmp_path)
+    assert first["misses"] == 1 and first["hits"] == 0 and first["refreshed"]
+    again = _call_kernel(tmp_path, "and compile another")
+    assert again["hits"] == 1 and again["misses"] == 0
+    assert again["f64"] == first["f64"] == 0.5 * sum(range(5))
+    assert not again["refreshed"]  # the load skipped the half second of set-up ...
+    assert again["i64"] == 20 and again["refreshed_after_compile"]  # ... a compile does not
+
+
+def test_every_save_and_load_of_a_kernels_cache_holds_the_lock(tmp_path, monkeypatch) -> None:
+    # numba's save reads the index, picks a free data file and writes the index back: two
+    # processes saving two signatures of one kernel at once could swap them. Whoever holds the
+    # lock file's flock excludes every other save and load in that folder.
+    import fcntl
+    import importlib
+    import sys
+
+    from numba.core.caching import IndexDataCacheFile
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "kern_locked.py").write_text(_KERNEL_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    seen: list[str] = []
+
+    def held_by_someone(self: IndexDataCacheFile) -> bool:
+        with open(Path(self._cache_path) / _jit._LOCK_FILE, "a+b") as probe:
+            try:
+                fcntl.flock(probe, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(probe, fcntl.LOCK_UN)
+            return False
+
+    def spy(name: str) -> None:
+        original = getattr(IndexDataCacheFile, name)
+
+        def wrapped(self: IndexDataCacheFile, *args: object) -> object:
+            seen.append(f"{name} {'locked' if held_by_someone(self) else 'UNLOCKED'}")
+            return original(self, *args)
+
+        monkeypatch.setattr(IndexDataCacheFile, name, wrapped)
+
+    spy("save")
+    spy("load")
+    kern = importlib.import_module("kern_locked")
+    try:
+        assert kern.scaled_sum(np.arange(3.0), 1.0) == 3.0  # a miss: load, compile, save
+        kern.scaled_sum._cache.load_overload(  # a hit, from this process's cache object
+            kern.scaled_sum.signatures[0], kern.scaled_sum.targetctx
+        )
+    finally:
+        sys.modules.pop("kern_locked", None)
+    assert seen == ["load locked", "save locked", "load locked"]

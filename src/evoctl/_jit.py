@@ -19,11 +19,12 @@ module: the command line asks :func:`kernels_cached` before anything else, to sa
 first run compiles.
 """
 
+import contextlib
 import hashlib
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, TypeVar, cast
@@ -33,6 +34,8 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 _PACKAGE = Path(__file__).parent
 _KEEP = 3
 """Cache folders of earlier source states kept beside the current one."""
+_LOCK_FILE = "evoctl-cache.lock"
+"""In each folder of cached kernels: held while a kernel's cache is read or written."""
 
 
 def source_digest(root: Path = _PACKAGE) -> str:
@@ -83,17 +86,83 @@ def _use_cache_dir(numba: Any) -> None:
 
 
 _compile: Callable[[Any], Any] | None = None
+_cache_class: Any = None
+
+
+def _quick_load_cache() -> Any:
+    """Return numba's cache class, loading without the compiler's set-up, saving under a lock.
+
+    Before every load of a cached kernel, numba refreshes its whole compilation target: it
+    imports and registers the implementations of every Python and NumPy construct it can
+    compile, and the typing templates of all of them. That costs about half a second per
+    process (more than importing numba), and a load uses none of it: the cached machine code is
+    complete, and all a load links it against is numba's runtime (the allocator and reference
+    counting), which is initialised here. A compilation still refreshes the target itself
+    (``numba.core.compiler.CompilerBase`` does on every compile), so a kernel that is not in the
+    cache compiles as before.
+
+    The lock: numba's cache of a kernel is an index (signature -> data file) beside numbered
+    data files, each written atomically, but a save reads the index, picks the first free
+    number and writes the index back. Two processes that save two signatures of one kernel at
+    once (the first run's compiling helper beside the run, a learner process beside the loop,
+    the workers of a campaign) may both pick number 1: the index then names the data of the
+    other signature, and a later load would call machine code compiled for other types. An
+    exclusive ``flock`` on a file in the cache folder around every save and load makes each
+    one whole. (Where ``fcntl`` does not exist, numba's own behaviour stays.)
+    """
+    from numba.core.caching import FunctionCache
+    from numba.core.runtime import rtsys
+
+    fcntl: Any
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        fcntl = None
+
+    @contextlib.contextmanager
+    def locked(folder: str) -> Iterator[None]:
+        try:
+            f = open(os.path.join(folder, _LOCK_FILE), "a+b")  # noqa: SIM115 (closed below)
+        except OSError:  # a read-only cache (nobody can be writing it): no lock needed
+            f = None
+        try:
+            if f is not None and fcntl is not None:
+                fcntl.flock(f, fcntl.LOCK_EX)  # released with the file's closing
+            yield
+        finally:
+            if f is not None:
+                f.close()
+
+    class QuickLoadCache(FunctionCache):
+        def load_overload(self, sig: Any, target_context: Any) -> Any:
+            if not os.path.isdir(self._cache_path):
+                return None  # nothing saved yet
+            rtsys.initialize(target_context)  # what a load needs of ``target_context.refresh()``
+            with self._guard_against_spurious_io_errors(), locked(self._cache_path):
+                return self._load_overload(sig, target_context)
+
+        def save_overload(self, sig: Any, data: Any) -> None:
+            self._impl.locator.ensure_cache_path()
+            with self._guard_against_spurious_io_errors(), locked(self._cache_path):
+                self._save_overload(sig, data)
+
+    return QuickLoadCache
 
 
 def njit(fn: _F) -> _F:
     """Compile ``fn`` with evoctl's numba options, keeping its signature for the type checker."""
-    global _compile
+    global _compile, _cache_class
     if _compile is None:
         import numba
 
         _use_cache_dir(numba)
-        _compile = numba.njit(cache=True, fastmath=False, nogil=True)
-    return cast(_F, _compile(fn))
+        _cache_class = _quick_load_cache()
+        # cache=False here, the cache is set below: numba's own ``enable_caching`` is this
+        # assignment, with numba's cache class.
+        _compile = numba.njit(cache=False, fastmath=False, nogil=True)
+    dispatcher: Any = _compile(fn)
+    dispatcher._cache = _cache_class(fn)
+    return cast(_F, dispatcher)
 
 
 def kernels_cached() -> bool:
