@@ -93,6 +93,57 @@ def test_kernel_cache_is_found_where_numba_writes_it(tmp_path, monkeypatch) -> N
     assert kernels_cached()
 
 
+class _Helper:
+    """Stands for the first run's compiling process: records that it was ended."""
+
+    def __init__(self, log: list[str]) -> None:
+        self.log = log
+
+    def kill(self) -> None:
+        self.log.append("killed")
+
+    def wait(self) -> int:
+        self.log.append("waited")
+        return -9
+
+
+def test_a_first_run_says_it_compiles_and_compiles_beside_itself(tmp_path, capsys, monkeypatch):
+    import evoctl._jit
+    import evoctl.cli.run as cli_run
+
+    log: list[str] = []
+
+    def start(budget: float) -> _Helper:
+        log.append(f"started {budget}")
+        return _Helper(log)
+
+    monkeypatch.setattr(cli_run, "_start_compile_helper", start)
+    monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: False)
+    args = ["run", "--scenario", "takeoff", "--duration", "1", "--budget", "0.5", "--json"]
+    assert main([*args, "--out", str(tmp_path / "first")]) == 0
+    assert capsys.readouterr().err.startswith("compiling kernels (first run only")
+    assert log == ["started 0.5", "killed", "waited"]  # ended with the run, never left behind
+    log.clear()
+    monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: True)
+    assert main([*args, "--out", str(tmp_path / "cached")]) == 0
+    assert log == [] and "compiling" not in capsys.readouterr().err
+
+
+def test_the_compile_helper_compiles_the_learners_kernels_and_exits(tmp_path) -> None:
+    # run for real: its code is a string, so only running it shows that it works (with the
+    # kernels cached it loads them and exits; on a fresh cache it compiles them)
+    import subprocess
+
+    from evoctl.cli.run import _start_compile_helper
+
+    helper = _start_compile_helper(0.5)
+    try:
+        assert helper.wait(timeout=600) == 0
+    except subprocess.TimeoutExpired:
+        helper.kill()
+        raise
+
+
 def test_a_scenario_in_the_old_hz_keys_runs_and_says_how_to_update(tmp_path, capsys):
     scenario = tmp_path / "old.toml"
     scenario.write_text('duration = 2.0\n[excitation]\nkind = "multisine"\nf_low = 0.5\n')

@@ -48,7 +48,7 @@ def test_asking_for_the_cache_does_not_import_numba() -> None:
     assert out.stdout.strip() == "False"
 
 
-_KERNEL_MODULE = '''
+_KERNEL_MODULE = """
 import numpy as np
 from evoctl._jit import njit
 
@@ -59,9 +59,9 @@ def scaled_sum(x, k):
     for v in x:
         s += k * v
     return s
-'''
+"""
 
-_LOAD_AND_CALL = '''
+_LOAD_AND_CALL = """
 import json, sys
 import numpy as np
 import numba
@@ -76,7 +76,7 @@ if len(sys.argv) > 1:  # a signature not in the cache still compiles, after the 
     out["i64"] = kern.scaled_sum(np.arange(5), 2)
     out["refreshed_after_compile"] = "numba.cpython.setobj" in sys.modules
 print(json.dumps(out))
-'''
+"""
 
 
 def _call_kernel(tmp_path: Path, *extra: str) -> dict[str, object]:

@@ -142,7 +142,8 @@ def run_command(
     """
     from evoctl._jit import kernels_cached
 
-    if not kernels_cached():  # said before the imports and the compilation it announces
+    first_run = not kernels_cached()
+    if first_run:  # said before the imports and the compilation it announces
         err_console.print(
             "compiling kernels (first run only, about 20 s; cached afterwards) ...",
             highlight=False,
@@ -235,12 +236,17 @@ def run_command(
     )
     if replace_run:  # every option checked: only now does the old run go
         shutil.rmtree(run_dir)
+    helper = _start_compile_helper(budget) if first_run and mode == "fast" else None
     try:
         with _console_session(console_on, host, port, view_only, as_json) as link:
             summary = _run(options, as_json, run_experiment, Live, link)
     except PlantIOError as exc:
         err_console.print(f"error: {exc}", style="bold red", markup=False, soft_wrap=True)
         raise typer.Exit(EXIT_PLANT) from None
+    finally:
+        if helper is not None:  # what it has not saved yet, the run compiled for itself
+            helper.kill()
+            helper.wait()
     end = summary.get("end", {"exit_code": 0, "reason": "run complete"})
     code = int(end["exit_code"])
     if as_json:
@@ -270,6 +276,31 @@ def run_command(
         console.print(f"next: evoctl report {run_dir}", markup=False, soft_wrap=True)
     if code != 0:
         raise typer.Exit(code)
+
+
+def _start_compile_helper(budget: float) -> Any:
+    """Start a process that compiles the learner's identification kernels into the cache.
+
+    The first run compiles its kernels as it first calls them, one after the other: the tuning
+    loop at the start (about half of the compilation), the loop's kernels, then, when the first
+    window is full, those of the identification (about a quarter). This process compiles the
+    latter on the other CPU meanwhile, so that the run finds them in the cache (numba's cache
+    is locked for each save and load, :mod:`evoctl._jit`). It computes nothing the run uses
+    but machine code, the same the run would compile: the run's numbers stay the same.
+    """
+    import subprocess
+    import sys
+
+    code = (
+        "from evoctl.runtime.learner import LearnerConfig, warm_up_identification\n"
+        f"warm_up_identification(LearnerConfig(budget_scale={budget!r}))\n"
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any, link: Any) -> Any:

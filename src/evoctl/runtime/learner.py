@@ -390,14 +390,7 @@ class Learner:
         ident_rng, tune_rng = rng.spawn(2)
         self._setup(config, fallback, tune_rng, heartbeat)
         c = self._scaled
-        self._ident = IdentificationLoop(
-            c.ts,
-            rng=ident_rng,
-            structure=c.structure,
-            population_size=c.ident_population,
-            generations=c.ident_generations,
-            immigrants=min(c.ident_immigrants, c.ident_population - 2),
-        )
+        self._ident = _identification_loop(c, ident_rng)
 
     def _setup(
         self,
@@ -746,23 +739,57 @@ def _worker_main(
         win.close()
 
 
-def _warm_up(learner: Learner) -> None:
-    """Answer an instance (tuning included) and a rating with a copy of ``learner``.
+def _identification_loop(c: LearnerConfig, rng: np.random.Generator) -> IdentificationLoop:
+    """Build the learner's identification loop for the scaled config ``c``."""
+    return IdentificationLoop(
+        c.ts,
+        rng=rng,
+        structure=c.structure,
+        population_size=c.ident_population,
+        generations=c.ident_generations,
+        immigrants=min(c.ident_immigrants, c.ident_population - 2),
+    )
 
-    On a made-up window (seeded noise, so that the data are not degenerate) and the nominal
-    model; the copy has its own generators and heartbeat, so that neither the learner's random
-    streams nor the watcher see anything of it.
-    """
-    c = learner.budget
+
+def _made_up_window(c: LearnerConfig) -> FloatArray:
+    """Return a window (c.window, 7) of seeded noise (not degenerate data) to warm kernels on."""
     rng = np.random.default_rng(0)
     w = np.zeros((c.window, WINDOW_WIDTH))
     w[:, TIME] = np.arange(c.window) * c.ts
     w[:, VOLTAGES] = rng.normal(size=(c.window, 2))
     w[:, ANGLES] = np.cumsum(0.01 * rng.normal(size=(c.window, 2)), axis=0)
+    return w
+
+
+def _warm_up(learner: Learner) -> None:
+    """Answer an instance (tuning included) and a rating with a copy of ``learner``.
+
+    On a made-up window and the nominal model; the copy has its own generators and heartbeat,
+    so that neither the learner's random streams nor the watcher see anything of it.
+    """
+    w = _made_up_window(learner.budget)
     spare = Learner.from_state(learner.get_state())
     nominal = from_params(get_params())
     spare.answer(InstanceRequest(nominal, FALLBACK_GAINS, True), w)
     spare.answer(RatingRequest(nominal), w)
+
+
+def warm_up_identification(config: LearnerConfig) -> None:
+    """Load (or compile) the kernels of a learner's identification and rating, not tuning's.
+
+    What :meth:`Learner.instance` (without tuning) and :meth:`Learner.rate` run, on a made-up
+    window, with a loop of its own: the first ``evoctl run`` calls this in a second process
+    while it compiles the tuning loop, so that its learner finds these kernels cached. (A
+    :class:`Learner` would compile the tuning loop on construction.)
+    """
+    c = config.scaled()
+    w = _check_window(_made_up_window(c))
+    nominal = from_params(get_params())
+    ident = _identification_loop(c, np.random.default_rng(0))
+    ident.step(voltages(w), angles(w), current=nominal, t0=float(times(w)[0]),
+               heartbeat=new_heartbeat())  # fmt: skip
+    prepared = prepare_window(voltages(w), angles(w), c.ts)
+    criterion_batch(prepared, np.array([tuple(nominal)]))
 
 
 class _Inbox:
