@@ -155,3 +155,22 @@ def test_a_scenario_in_the_old_hz_keys_runs_and_says_how_to_update(tmp_path, cap
     meta = json.loads((out / "meta.json").read_text())
     assert meta["config"]["scenario"]["excitation"]["w_low"] == 2 * 3.141592653589793 * 0.5
     assert json.loads(captured.out)["run_dir"] == str(out)
+
+
+def test_a_run_imports_only_what_it_uses(tmp_path) -> None:
+    # what a simulated run never needs: the report's libraries, the network link and server,
+    # the replay, pandas, scipy's signal module (each costs start-up time)
+    import subprocess
+    import sys
+
+    argv = ["run", "--scenario", "takeoff", "--duration", "1", "--json", "--out", str(tmp_path)]
+    code = (
+        "import sys\n"
+        "from evoctl.cli import main\n"
+        f"main({argv!r})\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('matplotlib', 'pandas', 'control') or m in ('scipy.signal', 'evoctl.io.network', "
+        "'evoctl.io.server', 'evoctl.io.replay', 'evoctl.report')))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip().splitlines()[-1] == "[]"
