@@ -118,12 +118,16 @@ def test_a_first_run_says_it_compiles_and_compiles_beside_itself(tmp_path, capsy
         return _Helper(log)
 
     monkeypatch.setattr(cli_run, "_start_compile_helper", start)
+    monkeypatch.setattr(cli_run, "_idle_cpu", lambda: True)
     monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: False)
     args = ["run", "--scenario", "takeoff", "--duration", "1", "--budget", "0.5", "--json"]
     assert main([*args, "--out", str(tmp_path / "first")]) == 0
     assert capsys.readouterr().err.startswith("compiling kernels (first run only")
     assert log == ["started 0.5", "killed", "waited"]  # ended with the run, never left behind
     log.clear()
+    monkeypatch.setattr(cli_run, "_idle_cpu", lambda: False)  # a busy host: no helper
+    assert main([*args, "--out", str(tmp_path / "busy")]) == 0
+    assert log == [] and capsys.readouterr().err.startswith("compiling kernels")
     monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: True)
     assert main([*args, "--out", str(tmp_path / "cached")]) == 0
     assert log == [] and "compiling" not in capsys.readouterr().err

@@ -236,7 +236,9 @@ def run_command(
     )
     if replace_run:  # every option checked: only now does the old run go
         shutil.rmtree(run_dir)
-    helper = _start_compile_helper(budget) if first_run and mode == "fast" else None
+    helper = None
+    if first_run and mode == "fast" and _idle_cpu():
+        helper = _start_compile_helper(budget)
     try:
         with _console_session(console_on, host, port, view_only, as_json) as link:
             summary = _run(options, as_json, run_experiment, Live, link)
@@ -276,6 +278,24 @@ def run_command(
         console.print(f"next: evoctl report {run_dir}", markup=False, soft_wrap=True)
     if code != 0:
         raise typer.Exit(code)
+
+
+def _idle_cpu() -> bool:
+    """Whether a CPU is free for the first run's compiling helper (1-minute load average).
+
+    On a busy host the helper only takes CPU time from the run: measured on the 2-core host at
+    a load of 5-14, the run's own compilation fell by 8-11 s of CPU time, but its wall time
+    rose (65 s against 51 s; 186 s against 158 s), as the helper's extra work (its own imports
+    and numba's set-up, the kernels both compile) came out of the same CPUs.
+    """
+    import os
+
+    try:
+        cpus = len(os.sched_getaffinity(0))
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # not on this platform: no helper
+        return False
+    return load <= cpus - 1.0
 
 
 def _start_compile_helper(budget: float) -> Any:
