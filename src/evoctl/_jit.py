@@ -17,6 +17,12 @@ then owns the cache and its invalidation).
 numba itself (about half a second to import) is imported by the first :func:`njit`, not by this
 module: the command line asks :func:`kernels_cached` before anything else, to say at once that a
 first run compiles.
+
+How the cache is read and written (:func:`_quick_load_cache`): a cached kernel loads without
+numba's set-up of its compiler (about half a second a process, paid now only when something
+compiles), and every save and load holds a file lock, so that processes compiling at the same
+time (a run and its learner process, a campaign's workers, the first run's helper) never mix
+up the signatures of one kernel.
 """
 
 import contextlib
