@@ -119,6 +119,12 @@ def _quick_load_cache() -> Any:
     from numba.core.caching import FunctionCache
     from numba.core.runtime import rtsys
 
+    # These are numba's private pieces (stable from 0.59 to 0.68 at least); another numba
+    # keeps its own cache class, whole, rather than a half-fitting subclass.
+    private = ("_load_overload", "_save_overload", "_guard_against_spurious_io_errors")
+    if not all(hasattr(FunctionCache, name) for name in private):
+        return FunctionCache
+
     fcntl: Any
     try:
         import fcntl
