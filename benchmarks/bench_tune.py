@@ -112,7 +112,8 @@ _NOISE = ARGS.noise.tolist()
 
 
 def python_fitness_1(genes: Any) -> float:
-    """One individual's closed loop in plain Python: encoders, noise, eq. 6-8, ZOH, eq. 9 + du."""
+    """One individual's closed loop in plain Python: encoders, noise, eq. 6-8 with the derivative
+    filter, load step and pushes, ZOH, eq. 9 + du."""
     g = [min(max(float(x), lo), hi) for x, lo, hi in zip(genes, LO, HI, strict=True)]
     a01p, a11p, g11, g12, b11, b12, a01y, a11y, g21, g22, b21, b22 = _PLANT
     ts, n = _SC[K.S_TS], int(_SC[K.S_N])
@@ -123,9 +124,15 @@ def python_fitness_1(genes: Any) -> float:
     k_dist, dist = int(_SC[K.S_K_DIST]), (_SC[K.S_D_P], _SC[K.S_D_Y])
     check = int(_SC[K.S_CHECK])
     q = (_SC[K.S_Q_P], _SC[K.S_Q_Y])
+    tf = (_SC[K.S_TF_P], _SC[K.S_TF_Y])
+    push = (
+        (_SC[K.S_PUSH_P], _SC[K.S_K_PUSH_P0], _SC[K.S_K_PUSH_P1]),
+        (_SC[K.S_PUSH_Y], _SC[K.S_K_PUSH_Y0], _SC[K.S_K_PUSH_Y1]),
+    )
     th = thd = ps = psd = 0.0
     z = [0.0, 0.0]
     e_prev = [0.0, 0.0]
+    d_prev = [0.0, 0.0]
     u_prev = [0.0, 0.0]
     acc = du = 0.0
     for k in range(n):
@@ -139,7 +146,14 @@ def python_fitness_1(genes: Any) -> float:
         for a in range(2):
             kp, ki, kd = g[3 * a : 3 * a + 3]
             lo, hi = lim[a]
-            v = kp * (e[a] + ki * z[a] + kd * ((e[a] - e_prev[a]) / ts))
+            c = 1.0 / (tf[a] + ts)  # derivative filter (pid_step's rounding)
+            d = (
+                (tf[a] * c) * d_prev[a] + c * (e[a] - e_prev[a])
+                if tf[a] > 0
+                else ((e[a] - e_prev[a]) * c)
+            )
+            d_prev[a] = d
+            v = kp * (e[a] + ki * z[a] + kd * d)
             u[a] = min(max(v, lo), hi)
             gi = kp * ki
             if gi != 0.0 and not ((v > hi and gi * e[a] > 0) or (v < lo and gi * e[a] < 0)):
@@ -148,10 +162,16 @@ def python_fitness_1(genes: Any) -> float:
             e_prev[a] = e[a]
         du += abs(u[0] - u_prev[0]) + abs(u[1] - u_prev[1])
         u_prev = list(u)
-        if k >= k_dist:
-            u = [u[0] + dist[0], u[1] + dist[1]]
-        th, thd = th + a01p * thd + g11 * u[0] + g12 * u[1], a11p * thd + b11 * u[0] + b12 * u[1]
-        ps, psd = ps + a01y * psd + g21 * u[0] + g22 * u[1], a11y * psd + b21 * u[0] + b22 * u[1]
+        d_p, d_y = dist if k >= k_dist else (0.0, 0.0)
+        t_p, t_y = (amp if k0 <= k < k1 else 0.0 for amp, k0, k1 in push)  # one axis each
+        th, thd = (
+            th + a01p * thd + g11 * u[0] + g12 * u[1] + (g11 * (d_p + t_p) + g12 * d_y),
+            a11p * thd + b11 * u[0] + b12 * u[1] + (b11 * (d_p + t_p) + b12 * d_y),
+        )
+        ps, psd = (
+            ps + a01y * psd + g21 * u[0] + g22 * u[1] + (g21 * d_p + g22 * (d_y + t_y)),
+            a11y * psd + b21 * u[0] + b22 * u[1] + (b21 * d_p + b22 * (d_y + t_y)),
+        )
         tk = k * ts
         acc += (tk * w[0]) * true_e[0] + (tk * w[1]) * true_e[1]
         if (k + 1) % check == 0 and not (

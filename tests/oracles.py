@@ -62,8 +62,9 @@ def pid_step_oracle(state, kp, ki, kd, e, T, u_min, u_max, tf, u_ff):
     if not (math.isfinite(e) and math.isfinite(u_ff)):
         state[4] = 0.0
         return u_last
-    raw = (e - e_prev) / T if primed != 0.0 else 0.0
-    d = (tf * d_prev + T * raw) / (tf + T) if tf > 0.0 else raw
+    diff = e - e_prev if primed != 0.0 else 0.0
+    c = 1.0 / (tf + T)  # the kernel's rounding: products with 1 / (tf + T), no division
+    d = (tf * c) * d_prev + c * diff if tf > 0.0 else diff * c
     v = kp * (e + ki * z + kd * d) + u_ff  # eq. 6
     if math.isnan(v) or not math.isfinite(d):
         state[4] = 0.0
@@ -94,8 +95,9 @@ def pid_retune_oracle(state, old, new, e, T, u_min, u_max, tf, u_ff):
     if not (math.isfinite(e) and math.isfinite(u_ff)):
         return False
     z, e_prev, d_prev, _, primed = (float(v) for v in state[:5])
-    raw = (e - e_prev) / T if primed != 0.0 else 0.0
-    d = (tf * d_prev + T * raw) / (tf + T) if tf > 0.0 else raw
+    diff = e - e_prev if primed != 0.0 else 0.0
+    c = 1.0 / (tf + T)  # the kernel's rounding: products with 1 / (tf + T), no division
+    d = (tf * c) * d_prev + c * diff if tf > 0.0 else diff * c
     kp0, ki0, kd0 = old
     kp1, ki1, kd1 = new
     v_old = kp0 * (e + ki0 * z + kd0 * d) + u_ff
@@ -481,8 +483,12 @@ def closed_loop_itae_oracle(
     quantization=(0.0, 0.0),
     noise=None,
     du_weight=0.0,
+    pushes=(),
 ):
     """Fitness of one gain set (eq. 9 plus control variation) on the linear model, plain loops.
+
+    ``pushes``: ``(axis, volts, k0, k1)`` tuples, a torque on one axis (0 pitch, 1 yaw) over
+    samples ``[k0, k1)``, entering through that axis' own column of Bd only.
 
     From a settled hover at zero (a primed PID with e(-1) = 0) the references step to ``ref`` at
     sample 0; each sample: the encoders read ``q floor(angle / q)`` (exact angles for q = 0)
@@ -519,8 +525,14 @@ def closed_loop_itae_oracle(
         true_e = [abs(ref[0] - x[0]), abs(ref[1] - x[1])]
         if k >= k_dist:
             u = [u[0] + dist[0], u[1] + dist[1]]
+        torque = [0.0, 0.0]
+        for axis, volts, k0, k1 in pushes:
+            if k0 <= k < k1:
+                torque[axis] += volts
         x = [
-            sum(ad[i][j] * x[j] for j in range(4)) + sum(bd[i][j] * u[j] for j in range(2))
+            sum(ad[i][j] * x[j] for j in range(4))
+            + sum(bd[i][j] * u[j] for j in range(2))
+            + bd[i][i % 2] * torque[i % 2]
             for i in range(4)
         ]
         acc += k * ts * (weights[0] * true_e[0] + weights[1] * true_e[1])

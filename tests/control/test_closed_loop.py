@@ -26,7 +26,7 @@ from evoctl.control.closed_loop import (
     scenario_array,
     simulate_closed_loop,
 )
-from evoctl.control.pid import DecoupledGains, PIDGains
+from evoctl.control.pid import DERIVATIVE_FILTER, DecoupledGains, PIDGains
 from evoctl.control.tune import FALLBACK_GAINS
 from evoctl.errors import ConfigError
 from evoctl.models.discretize import discretize
@@ -56,6 +56,10 @@ def _oracle(gains, model, sc):
         sc.quantization,
         noise_array(sc).tolist(),
         sc.du_weight,
+        [
+            (axis, sc.push[axis], int(arr[k0]), int(arr[k0 + 1]))
+            for axis, k0 in ((0, K.S_K_PUSH_P0), (1, K.S_K_PUSH_Y0))
+        ],
     )
 
 
@@ -188,7 +192,10 @@ def test_the_noise_is_seeded_and_shared_and_the_variation_punishes_chatter():
     high = np.array([300.0, 3.0, 0.15, 300.0, 3.0, 0.15])
     low = high.copy()
     low[[2, 5]] = 0.01
-    quiet = ReferenceScenario(pitch_step=1e-9, yaw_step=1e-9, disturbance=(0.0, 0.0))
+    # (Unfiltered derivative, eq. 6; the filter test below covers the default.)
+    quiet = ReferenceScenario(
+        pitch_step=1e-9, yaw_step=1e-9, disturbance=(0.0, 0.0), push=(0.0, 0.0), tf=(0.0, 0.0)
+    )
     du_high = simulate_closed_loop(high, MODEL, quiet).mean_du
     du_low = simulate_closed_loop(low, MODEL, quiet).mean_du
     assert du_high[0] > 5 * du_low[0] and du_high[1] > 5 * du_low[1] and du_low[0] > 0.1
@@ -202,7 +209,9 @@ def test_the_disturbance_needs_integral_action():
     without_i = with_i.copy()
     without_i[[1, 4]] = 0.0
     # The ITAE of eq. 9 alone, with exact sensors.
-    eq9 = ReferenceScenario(quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0)
+    eq9 = ReferenceScenario(
+        quantization=(0.0, 0.0), noise_std=(0.0, 0.0), du_weight=0.0, push=(0.0, 0.0)
+    )
     quiet = replace(eq9, disturbance=(0.0, 0.0))
     # Without the load step the integral only costs on the (integrating) model ...
     assert itae(without_i, MODEL, quiet)[0] < itae(with_i, MODEL, quiet)[0]
@@ -283,3 +292,48 @@ def test_batch_fitness_equals_itae(rng):
 def test_any_finite_gains_give_a_finite_non_negative_fitness(values):
     f = itae(np.array(values), MODEL, ReferenceScenario(n_steps=200))
     assert f.shape == (1,) and math.isfinite(f[0]) and f[0] >= 0.0
+
+
+def test_a_push_is_a_torque_on_its_own_axis():
+    # Without control (zero gains) a pitch push moves pitch only and a yaw push yaw only; the
+    # load step on the motor voltages moves both (the coupling k12, k21 of the input matrix).
+    quiet = ReferenceScenario(
+        pitch_step=1e-9, yaw_step=1e-9, disturbance=(0.0, 0.0), quantization=(0.0, 0.0),
+        noise_std=(0.0, 0.0), push_times=(1.0, 1.0),
+    )  # fmt: skip
+    zero = np.zeros(6)
+    pitch_only = simulate_closed_loop(zero, MODEL, replace(quiet, push=(2.0, 0.0))).states
+    yaw_only = simulate_closed_loop(zero, MODEL, replace(quiet, push=(0.0, 4.0))).states
+    load = simulate_closed_loop(zero, MODEL, replace(quiet, disturbance=(1.0, 0.0))).states
+    assert np.all(pitch_only[:, 1] == 0.0) and pitch_only[-1, 0] > 0.0
+    assert np.all(yaw_only[:, 0] == 0.0) and yaw_only[-1, 1] > 0.0
+    assert load[-1, 0] > 0.0 and load[-1, 1] > 0.0
+    # Before the push nothing moves; the pitch push's velocity change over its 0.5 s is the
+    # model's response to 2 V on the pitch motor alone: k11 * 2 V * (1 - exp(-a_p T)) / a_p.
+    assert np.all(pitch_only[:100] == 0.0)
+    dv = MODEL.k11 * 2.0 * (1.0 - math.exp(-MODEL.a_p * 0.5)) / MODEL.a_p
+    assert pitch_only[150, 2] == pytest.approx(dv, rel=1e-9)
+
+
+def test_the_pushes_ask_for_stiff_loops():
+    # The same loops with a tenth of the gains on one axis reject that axis' push worse.
+    sc = ReferenceScenario(disturbance=(0.0, 0.0), du_weight=0.0)
+    base = np.array([150.0, 2.0, 0.05, 150.0, 2.0, 0.1])
+    soft_yaw = base.copy()
+    soft_yaw[3] = 15.0
+    with_push = itae(np.vstack([base, soft_yaw]), MODEL, sc)
+    without = itae(np.vstack([base, soft_yaw]), MODEL, replace(sc, push=(0.0, 0.0)))
+    assert with_push[1] - without[1] > 2.0 * (with_push[0] - without[0]) > 0.0
+
+
+def test_the_derivative_filter_quiets_the_same_gains():
+    # At hover with the rig's sensors the default filter moves the voltages of a high-kd gain set
+    # less per sample than eq. 6's raw difference, and the filtered loop is still rated finite.
+    high = np.array([300.0, 3.0, 0.15, 300.0, 3.0, 0.15])
+    quiet = ReferenceScenario(
+        pitch_step=1e-9, yaw_step=1e-9, disturbance=(0.0, 0.0), push=(0.0, 0.0)
+    )
+    assert quiet.tf == DERIVATIVE_FILTER and min(DERIVATIVE_FILTER) > 0.0
+    raw = simulate_closed_loop(high, MODEL, replace(quiet, tf=(0.0, 0.0))).mean_du
+    filtered = simulate_closed_loop(high, MODEL, quiet).mean_du
+    assert filtered[0] < 0.5 * raw[0] and filtered[1] < 0.5 * raw[1]

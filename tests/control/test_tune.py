@@ -80,7 +80,8 @@ def test_noise_aware_gains_chatter_less_than_eq9_gains():
     aware = tune(MODEL, rng=np.random.default_rng(0))
     rig = simulate_closed_loop(plain.gains, MODEL)
     assert plain.gains.pitch.kp > 0.95 * BOUNDS[0, 1]  # at or next to its bound
-    assert max(aware.run.mean_du) < 0.3 * min(rig.mean_du)
+    # (The derivative filter already quiets the eq. 9 gains: about 0.5 here, 0.1-0.2 without it.)
+    assert max(aware.run.mean_du) < 0.6 * min(rig.mean_du)
     assert aware.itae < rig.itae  # the rig's fitness of the eq. 9 gains
 
 

@@ -121,14 +121,15 @@ def test_noisy_encoders_with_bridged_readings_come_out_the_same(tmp_path, monkey
 
 
 def test_a_latched_sensor_fault_ends_both_runs_alike(tmp_path, monkeypatch):
-    # A pitch push far beyond the motor's authority holds the helicopter on its upper stop:
-    # the guard's upper_stop rule latches, the run ends with 0 V (exit 3).
+    # A pitch push beyond the motor's authority (5 N m down with gravity's 2.5 N m, against at
+    # most 4.9 N m up from the motor) holds the helicopter on its lower stop: the guard latches,
+    # the run ends with 0 V (exit 3).
     scenario = parse_scenario(
         {
             "duration": 20.0,
             "events": [
                 {"t": 0.0, "set": {"pitch_ref_deg": 0.0, "yaw_ref_deg": 0.0}},
-                {"t": 12.0, "disturbance": {"axis": "pitch", "torque": 5.0, "duration": 5.0}},
+                {"t": 12.0, "disturbance": {"axis": "pitch", "torque": -5.0, "duration": 5.0}},
             ],
         },
         "latch",

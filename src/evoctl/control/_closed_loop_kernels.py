@@ -11,8 +11,12 @@ axis is a damped double integrator driven by both voltages, so the exact discret
 
 with the twelve coefficients packed, in this order, in the ``plant`` array (:data:`N_PLANT`):
 ``[a01p, a11p, g11, g12, b11, b12, a01y, a11y, g21, g22, b21, b22]`` (the non-zero entries of
-``Ad`` and ``Bd`` of :func:`evoctl.models.discretize`). ``U = u + d`` is the PID's voltage plus an
-input disturbance ``d`` (V) that acts from sample ``k_dist`` on (0 before).
+``Ad`` and ``Bd`` of :func:`evoctl.models.discretize`). Two kinds of disturbance act on the plant
+besides the PID's voltages ``u``: a load step ``d`` (V) added to both motor voltages from sample
+``k_dist`` on (through the whole input matrix), and torque pushes on one axis each, for a few
+samples, expressed as the voltage of that axis' own motor that gives the same torque (through the
+column ``g11, b11`` for pitch, ``g22, b22`` for yaw only): a push on pitch reaches yaw only through
+the PID's reaction, as a push on the rig does.
 
 The PID does not see the true angles but what a rig's sensors give (noise-aware tuning): the
 encoder reading ``q floor(theta / q)`` (whole counts of ``q`` rad from the hover angle, as
@@ -69,7 +73,10 @@ S_K_DIST = 15  # first sample of the input disturbance
 S_D_P, S_D_Y = 16, 17  # input disturbance (V)
 S_Q_P, S_Q_Y = 18, 19  # encoder resolutions (rad per count), 0 for exact angles
 S_W_DU = 20  # weight of the control variation (s/V)
-N_SCEN = 21
+S_PUSH_P, S_PUSH_Y = 21, 22  # torque pushes on one axis each, as volts of its own motor (V)
+S_K_PUSH_P0, S_K_PUSH_P1 = 23, 24  # samples [k0, k1) of the pitch push
+S_K_PUSH_Y0, S_K_PUSH_Y1 = 25, 26  # samples [k0, k1) of the yaw push
+N_SCEN = 27
 """Length of the ``scen`` array."""
 
 DIVERGED = 1.0e9
@@ -150,6 +157,25 @@ def _move_lane(c: np.ndarray, s: np.ndarray, src: int, dst: int) -> None:
         s[r, dst] = s[r, src]
 
 
+@njit
+def _disturbance_increments(
+    plant: np.ndarray, scen: np.ndarray, k: int, k_dist: int
+) -> tuple[float, float, float, float]:
+    # What the disturbances add to theta, theta_dot, psi, psi_dot over sample k (the same for
+    # every candidate): the load step d on both motor voltages goes through the whole input
+    # matrix; a push is a torque on one axis only, so it goes through that axis' own column.
+    d_p = scen[S_D_P] if k >= k_dist else 0.0
+    d_y = scen[S_D_Y] if k >= k_dist else 0.0
+    t_p = scen[S_PUSH_P] if scen[S_K_PUSH_P0] <= k < scen[S_K_PUSH_P1] else 0.0
+    t_y = scen[S_PUSH_Y] if scen[S_K_PUSH_Y0] <= k < scen[S_K_PUSH_Y1] else 0.0
+    return (
+        plant[2] * (d_p + t_p) + plant[3] * d_y,
+        plant[4] * (d_p + t_p) + plant[5] * d_y,
+        plant[8] * d_p + plant[9] * (d_y + t_y),
+        plant[10] * d_p + plant[11] * (d_y + t_y),
+    )
+
+
 def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
     # `filtered` and `quantised` are compile-time constants of each kernel: the loop without
     # derivative filter carries no filter code at all (a run-time branch in it stops LLVM
@@ -186,6 +212,11 @@ def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
         tf_y = scen[S_TF_Y]
         filt_p = tf_p > 0.0
         filt_y = tf_y > 0.0
+        # pid_step's derivative constants (no division per sample): c = 1 / (tf + T), a = tf c.
+        c_p = 1.0 / (tf_p + ts)
+        c_y = 1.0 / (tf_y + ts)
+        a_p = tf_p * c_p
+        a_y = tf_y * c_y
         w_p = scen[S_W_P]
         w_y = scen[S_W_Y]
         bound_p = scen[S_BOUND_P]
@@ -215,8 +246,7 @@ def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
                     tk = kk * ts
                     twp = tk * w_p
                     twy = tk * w_y
-                    dist_p = scen[S_D_P] if kk >= k_dist else 0.0
-                    dist_y = scen[S_D_Y] if kk >= k_dist else 0.0
+                    ith, ithd, ips, ipsd = _disturbance_increments(plant, scen, kk, k_dist)
                     n_p = noise[kk, 0]
                     n_y = noise[kk, 1]
                     for i in range(m):
@@ -235,11 +265,13 @@ def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
                         else:
                             ep = r_p - ((q_p * np.floor(th * iq_p) + keep_p * th) + n_p)
                             ey = r_y - ((q_y * np.floor(ps * iq_y) + keep_y * ps) + n_y)
-                        dp = (ep - s[_E0_P, i]) / ts
-                        dy = (ey - s[_E0_Y, i]) / ts
+                        diff_p = ep - s[_E0_P, i]
+                        diff_y = ey - s[_E0_Y, i]
+                        dp = diff_p * c_p
+                        dy = diff_y * c_y
                         if filtered:
-                            fp = (tf_p * s[_D_P, i] + ts * dp) / (tf_p + ts)
-                            fy = (tf_y * s[_D_Y, i] + ts * dy) / (tf_y + ts)
+                            fp = a_p * s[_D_P, i] + c_p * diff_p
+                            fy = a_y * s[_D_Y, i] + c_y * diff_y
                             dp = fp if filt_p else dp
                             dy = fy if filt_y else dy
                             s[_D_P, i] = dp
@@ -270,13 +302,11 @@ def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
                         s[_DU, i] += abs(up - s[_U0_P, i]) + abs(uy - s[_U0_Y, i])
                         s[_U0_P, i] = up
                         s[_U0_Y, i] = uy
-                        # The plant over the sample (zero-order hold), disturbance added.
-                        up = up + dist_p
-                        uy = uy + dist_y
-                        s[_TH, i] = th + a01p * thd + g11 * up + g12 * uy
-                        s[_THD, i] = a11p * thd + b11 * up + b12 * uy
-                        s[_PS, i] = ps + a01y * psd + g21 * up + g22 * uy
-                        s[_PSD, i] = a11y * psd + b21 * up + b22 * uy
+                        # The plant over the sample (zero-order hold), disturbances added.
+                        s[_TH, i] = th + a01p * thd + g11 * up + g12 * uy + ith
+                        s[_THD, i] = a11p * thd + b11 * up + b12 * uy + ithd
+                        s[_PS, i] = ps + a01y * psd + g21 * up + g22 * uy + ips
+                        s[_PSD, i] = a11y * psd + b21 * up + b22 * uy + ipsd
                         s[_ACC, i] += twp * abs(r_p - th) + twy * abs(r_y - ps)
                 k = k_end
                 j = 0
@@ -318,7 +348,7 @@ def itae_batch_kernel(
         Rows ``[kp_p, ki_p, kd_p, kp_y, ki_y, kd_y]`` (ideal form, eq. 6), finite.
     plant : ndarray, shape (12,)
         Discrete model coefficients (module docstring).
-    scen : ndarray, shape (21,)
+    scen : ndarray, shape (N_SCEN,)
         The scenario (``S_*`` indices): from a settled hover at zero (a primed PID with
         e(-1) = 0, so the steps give eq. 6's derivative kick), the references step at sample 0.
     noise : ndarray, shape (n_steps, 2)
@@ -420,12 +450,11 @@ def simulate_kernel(
         du += abs(up - u0p) + abs(uy - u0y)
         u0p = up
         u0y = uy
-        up = up + (scen[S_D_P] if k >= k_dist else 0.0)
-        uy = uy + (scen[S_D_Y] if k >= k_dist else 0.0)
-        th_new = th + plant[0] * thd + plant[2] * up + plant[3] * uy
-        thd = plant[1] * thd + plant[4] * up + plant[5] * uy
-        ps_new = ps + plant[6] * psd + plant[8] * up + plant[9] * uy
-        psd = plant[7] * psd + plant[10] * up + plant[11] * uy
+        ith, ithd, ips, ipsd = _disturbance_increments(plant, scen, k, k_dist)
+        th_new = th + plant[0] * thd + plant[2] * up + plant[3] * uy + ith
+        thd = plant[1] * thd + plant[4] * up + plant[5] * uy + ithd
+        ps_new = ps + plant[6] * psd + plant[8] * up + plant[9] * uy + ips
+        psd = plant[7] * psd + plant[10] * up + plant[11] * uy + ipsd
         th = th_new
         ps = ps_new
         tk = k * ts

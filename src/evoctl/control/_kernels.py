@@ -70,16 +70,20 @@ def pid_init(state: np.ndarray, z0: float, u_min: float, u_max: float) -> None:
 
 @njit
 def _derivative(state: np.ndarray, e: float, T: float, tf: float) -> float:
-    # Backward-difference first-order filter D(k) = (tf D(k-1) + T (e(k) - e(k-1))/T) / (tf + T):
-    # at tf == 0 it is exactly the paper's (e(k) - e(k-1)) / T, hence the separate branch.
+    # Backward-difference first-order filter D(k) = (tf D(k-1) + T (e(k) - e(k-1)) / T) / (tf + T)
+    # written as a D(k-1) + c (e(k) - e(k-1)) with c = 1 / (tf + T), a = tf c: per sample that
+    # is multiplications only, which the batch tuning kernel (the same expressions, constants
+    # hoisted) vectorises far better than divisions. At tf == 0 it is the paper's
+    # (e(k) - e(k-1)) / T (times the reciprocal of T), hence the separate branch.
+    c = 1.0 / (tf + T)
     if state[PRIMED] != 0.0:
-        raw = (e - state[E_PREV]) / T
+        diff = e - state[E_PREV]
     else:
         # No valid previous error (first sample after a reset or a fault): no derivative kick.
-        raw = 0.0
+        diff = 0.0
     if tf > 0.0:
-        return (tf * state[D_FILT] + T * raw) / (tf + T)
-    return raw
+        return (tf * c) * state[D_FILT] + c * diff
+    return diff * c
 
 
 @njit
@@ -98,7 +102,8 @@ def pid_step(
     """Advance one PID axis by one sample and return its output.
 
     ``u(k) = kp (e(k) + ki z(k) + kd D(k)) + u_ff`` clipped to ``[u_min, u_max]``, with
-    ``D(k) = (e(k) - e(k-1)) / T`` (or its first-order filtered version when ``tf > 0``) and
+    ``D(k) = (e(k) - e(k-1)) / T`` (or its first-order filtered version
+    ``D(k) = (tf D(k-1) + e(k) - e(k-1)) / (tf + T)`` when ``tf > 0``) and
     ``z(k+1) = z(k) + T e(k)`` (eq. 6-8) under conditional-integration anti-windup.
 
     Parameters

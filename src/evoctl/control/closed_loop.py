@@ -51,7 +51,13 @@ import numpy as np
 import numpy.typing as npt
 
 from evoctl.control import _closed_loop_kernels as _k
-from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains, PIDGains
+from evoctl.control.pid import (
+    DERIVATIVE_FILTER,
+    PITCH_LIMIT_V,
+    YAW_LIMIT_V,
+    DecoupledGains,
+    PIDGains,
+)
 from evoctl.errors import ConfigError
 from evoctl.metrics import StepMetrics, step_metrics
 from evoctl.models.discretize import check_sample_time, discretize
@@ -82,6 +88,18 @@ hover as Quanser's LQR+I; at 0.2 all five stay below 0.5 times, with a step ITAE
 tenth of LQR+I's. The price is damping: the search drops most of the derivative gain, whose
 differences of encoder counts are the chatter, and the steps overshoot more (docs/tuning.md).
 """
+
+PUSH = (2.0, 4.0)
+"""Default torque pushes of the reference scenario on pitch and on yaw, in volts of the axis' own
+motor (V): about the 0.4 N m (pitch) and 0.3 N m (yaw) pushes of the rig's disturbance tests
+(0.4 / K_pp = 1.96 V, 0.3 / K_yy = 4.2 V with the nominal thrust constants)."""
+
+PUSH_TIMES = (6.5, 8.0)
+"""Start times (s) of the pitch and the yaw push, after the load step, each settled before the
+next event."""
+
+PUSH_DURATION = 0.5
+"""Length of each push (s), as on the rig."""
 
 _NOMINAL_TRIM = tuple(float(v) for v in hover_voltages(HeliParams()))
 
@@ -127,6 +145,13 @@ class ReferenceScenario:
         ``disturbance_time`` on; (0, 0) for none.
     disturbance_time : float
         Time of the disturbance step (s), >= 0.
+    push : tuple of float
+        Torque pushes on pitch and on yaw (:data:`PUSH`), each as the voltage of that axis' own
+        motor that gives the torque (V); it acts on its axis only. (0, 0) for none.
+    push_times : tuple of float
+        Start times of the pitch and the yaw push (s), >= 0.
+    push_duration : float
+        Length of each push (s), >= 0.
     divergence_factor : float
         A candidate whose error exceeds this many step sizes is stopped as diverged, > 1.
     check_every : int
@@ -151,9 +176,12 @@ class ReferenceScenario:
     trim: tuple[float, float] = field(default=_NOMINAL_TRIM)  # type: ignore[assignment]
     pitch_limits: tuple[float, float] = (-PITCH_LIMIT_V, PITCH_LIMIT_V)
     yaw_limits: tuple[float, float] = (-YAW_LIMIT_V, YAW_LIMIT_V)
-    tf: tuple[float, float] = (0.0, 0.0)
+    tf: tuple[float, float] = DERIVATIVE_FILTER
     disturbance: tuple[float, float] = (1.0, 1.0)
     disturbance_time: float = 5.0
+    push: tuple[float, float] = PUSH
+    push_times: tuple[float, float] = PUSH_TIMES
+    push_duration: float = PUSH_DURATION
     divergence_factor: float = 10.0
     check_every: int = 50
     quantization: tuple[float, float] = ENCODER_RESOLUTION
@@ -174,7 +202,8 @@ class ReferenceScenario:
                 raise ConfigError(f"scenario {name} must be a non-zero angle (rad), got 0")
             object.__setattr__(self, name, v)
         for name in (
-            "trim", "pitch_limits", "yaw_limits", "tf", "disturbance", "quantization", "noise_std"
+            "trim", "pitch_limits", "yaw_limits", "tf", "disturbance", "quantization", "noise_std",
+            "push", "push_times",
         ):  # fmt: skip
             object.__setattr__(self, name, _pair(getattr(self, name), f"scenario {name}"))
         for name in ("quantization", "noise_std"):
@@ -205,6 +234,12 @@ class ReferenceScenario:
         if dt < 0.0:
             raise ConfigError(f"scenario disturbance_time must be >= 0 s, got {dt!r}")
         object.__setattr__(self, "disturbance_time", dt)
+        if min(self.push_times) < 0.0:
+            raise ConfigError(f"scenario push_times must be >= 0 s, got {self.push_times!r}")
+        pd = _finite(self.push_duration, "scenario push_duration")
+        if pd < 0.0:
+            raise ConfigError(f"scenario push_duration must be >= 0 s, got {pd!r}")
+        object.__setattr__(self, "push_duration", pd)
         df = _finite(self.divergence_factor, "scenario divergence_factor")
         if df <= 1.0:
             raise ConfigError(f"scenario divergence_factor must be > 1, got {df!r}")
@@ -319,7 +354,7 @@ class _KernelArgs(NamedTuple):
 
 
 def scenario_array(scenario: ReferenceScenario) -> FloatArray:
-    """Pack a scenario into the float64 array (18,) that the kernels take.
+    """Pack a scenario into the float64 array (N_SCEN,) that the kernels take.
 
     Parameters
     ----------
@@ -327,7 +362,7 @@ def scenario_array(scenario: ReferenceScenario) -> FloatArray:
 
     Returns
     -------
-    ndarray, shape (21,)
+    ndarray, shape (N_SCEN,)
         Layout of the ``S_*`` indices of :mod:`evoctl.control._closed_loop_kernels`.
     """
     if not isinstance(scenario, ReferenceScenario):
@@ -349,6 +384,14 @@ def scenario_array(scenario: ReferenceScenario) -> FloatArray:
     sc[_k.S_D_Y] = scenario.disturbance[1]
     sc[_k.S_Q_P], sc[_k.S_Q_Y] = scenario.quantization
     sc[_k.S_W_DU] = scenario.du_weight
+    sc[_k.S_PUSH_P], sc[_k.S_PUSH_Y] = scenario.push
+    width = round(scenario.push_duration / scenario.ts)
+    for k0, t in (
+        (_k.S_K_PUSH_P0, scenario.push_times[0]),
+        (_k.S_K_PUSH_Y0, scenario.push_times[1]),
+    ):
+        sc[k0] = math.ceil(t / scenario.ts - 1e-9)
+        sc[k0 + 1] = sc[k0] + width
     return sc
 
 
@@ -481,7 +524,7 @@ class ModelRun:
         Mean ``|V[k] - V[k-1]|`` per sample of pitch and yaw (V), from the settled hover on.
     pitch : StepMetrics
         Step metrics of the pitch response to its reference step, from the samples before the
-        load disturbance.
+        first disturbance (load step or push).
     yaw : StepMetrics
         Step metrics of the yaw response, likewise.
     """
@@ -534,8 +577,12 @@ def simulate_closed_loop(
     # Step metrics before the load disturbance, so that its (small) excursion is not mistaken
     # for overshoot or a late settling.
     k = n
+    arr = scenario_array(scenario)
     if scenario.disturbance != (0.0, 0.0):
-        k = min(n, int(scenario_array(scenario)[_k.S_K_DIST]))
+        k = min(k, int(arr[_k.S_K_DIST]))
+    for axis, k0 in ((0, _k.S_K_PUSH_P0), (1, _k.S_K_PUSH_Y0)):
+        if scenario.push[axis] != 0.0 and arr[k0 + 1] > arr[k0]:
+            k = min(k, int(arr[k0]))
     return ModelRun(
         t=t,
         reference=ref,
@@ -568,6 +615,9 @@ __all__ = [
     "ENCODER_RESOLUTION",
     "GENE_NAMES",
     "NOISE_STD",
+    "PUSH",
+    "PUSH_DURATION",
+    "PUSH_TIMES",
     "REFERENCE_SCENARIO",
     "ModelRun",
     "ReferenceScenario",

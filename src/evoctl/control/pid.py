@@ -51,6 +51,15 @@ YAW_LIMIT_V = V_Y_MAX
 """Amplifier limit of the yaw motor, |V_y| <= 15 V (the plant's ``V_Y_MAX``)."""
 
 
+DERIVATIVE_FILTER = (0.04, 0.04)
+"""Derivative filter time constants (pitch, yaw) (s) of the two loops as they fly and as the
+tuning rates them (:class:`DecoupledPID`, :class:`evoctl.control.closed_loop.ReferenceScenario`).
+
+A first-order filter on the derivative (Astrom and Hagglund 2006, section 3.4): the derivative of
+eq. 6 differences encoder counts and noise, and unfiltered it turns them into voltage chatter.
+Chosen by measurement on the ``paper`` scenario (docs/tuning.md)."""
+
+
 class PIDGains(NamedTuple):
     """Gains of one axis in the ideal form of eq. 6."""
 
@@ -375,7 +384,8 @@ class DecoupledPID:
     pitch_limits, yaw_limits : tuple of float, optional
         Output limits (V) of the two amplifiers, +-24 V and +-15 V by default.
     tf : tuple of float, optional
-        Derivative filter time constants (pitch, yaw) (s); off by default.
+        Derivative filter time constants (pitch, yaw) (s); :data:`DERIVATIVE_FILTER` by default,
+        (0, 0) for eq. 6 exactly.
     gravity_ff : float, optional
         Amplitude A (V) of the pitch gravity feed-forward ``A cos(pitch_ref)``; 0 (off, as in the
         paper) by default; :func:`gravity_ff_voltage` gives the plant's value.
@@ -395,7 +405,7 @@ class DecoupledPID:
         *,
         pitch_limits: tuple[float, float] = (-PITCH_LIMIT_V, PITCH_LIMIT_V),
         yaw_limits: tuple[float, float] = (-YAW_LIMIT_V, YAW_LIMIT_V),
-        tf: tuple[float, float] = (0.0, 0.0),
+        tf: tuple[float, float] = DERIVATIVE_FILTER,
         gravity_ff: float = 0.0,
         z0: tuple[float, float] = (0.0, 0.0),
     ) -> None:
