@@ -36,6 +36,8 @@ from tests.oracles import closed_loop_itae_oracle
 
 MODEL = from_params(HeliParams())
 HIGH = np.array([300.0, 5.0, 1.0, 300.0, 5.0, 1.0])
+# The same events spread over the paper's 10 s window.
+LONG = replace(REFERENCE_SCENARIO, n_steps=1000, disturbance_time=5.0, push_times=(6.5, 8.0))
 
 
 def _oracle(gains, model, sc):
@@ -140,10 +142,10 @@ def test_unstable_candidates_get_finite_bad_fitness_never_nan():
 
 def test_diverged_fitness_ranks_by_survival():
     n = REFERENCE_SCENARIO.n_steps
-    assert K.diverged_fitness(50, n) > K.diverged_fitness(500, n) > DIVERGED
+    assert K.diverged_fitness(50, n) > K.diverged_fitness(n - 50, n) > DIVERGED
     # A slowly diverging candidate is found later than a fast one, so it ranks better.
-    fast = itae([-300.0, 0.0, 0.0, 10.0, 0.0, 0.5], MODEL)[0]
-    slow = itae([-2.0, 0.0, 0.0, 10.0, 0.0, 0.5], MODEL)[0]
+    fast = itae([-300.0, 0.0, 0.0, 10.0, 0.0, 0.5], MODEL, LONG)[0]
+    slow = itae([-2.0, 0.0, 0.0, 10.0, 0.0, 0.5], MODEL, LONG)[0]
     assert DIVERGED <= slow < fast
 
 
@@ -154,7 +156,8 @@ def test_an_open_loop_unstable_model_stays_finite():
 
 
 def test_fallback_gains_track_the_reference_scenario():
-    run = simulate_closed_loop(FALLBACK_GAINS, MODEL)
+    # (In 10 s: the soft fallback needs more than the default's 3.5 s after the load step.)
+    run = simulate_closed_loop(FALLBACK_GAINS, MODEL, LONG)
     assert run.itae < 20.0
     assert abs(run.states[-1, 0] - REFERENCE_SCENARIO.pitch_step) < math.radians(0.5)
     assert abs(run.states[-1, 1] - REFERENCE_SCENARIO.yaw_step) < math.radians(0.5)
@@ -216,7 +219,7 @@ def test_the_disturbance_needs_integral_action():
     # Without the load step the integral only costs on the (integrating) model ...
     assert itae(without_i, MODEL, quiet)[0] < itae(with_i, MODEL, quiet)[0]
     # ... with it, a loop without integral keeps an offset that the time weight punishes.
-    assert itae(without_i, MODEL, eq9)[0] > 5 * itae(with_i, MODEL, eq9)[0]
+    assert itae(without_i, MODEL, eq9)[0] > 3 * itae(with_i, MODEL, eq9)[0]
 
 
 def test_plant_coefficients_are_the_zoh_matrices():
@@ -230,7 +233,7 @@ def test_plant_coefficients_are_the_zoh_matrices():
 def test_scenario_defaults_and_deviation_limits():
     sc = REFERENCE_SCENARIO
     hv = hover_voltages(HeliParams())
-    assert sc.n_steps == 1000 and sc.ts == 0.01 and sc.duration == pytest.approx(10.0)
+    assert sc.n_steps == 500 and sc.ts == 0.01 and sc.duration == pytest.approx(5.0)
     assert sc.pitch_step == pytest.approx(math.radians(10)) and sc.yaw_step == math.radians(30)
     lo_p, hi_p, lo_y, hi_y = sc.deviation_limits
     assert (lo_p, hi_p) == pytest.approx((-24 - hv.v_pitch, 24 - hv.v_pitch))
@@ -252,6 +255,9 @@ def test_scenario_defaults_and_deviation_limits():
         ({"divergence_factor": 1.0}, "divergence_factor"),
         ({"disturbance_time": -1.0}, "disturbance_time"),
         ({"check_every": 0}, "check_every"),
+        ({"push_times": (-1.0, 1.0)}, "push_times"),
+        ({"push_duration": -0.5}, "push_duration"),
+        ({"push": (float("inf"), 0.0)}, "push"),
     ],
 )
 def test_bad_scenarios_are_rejected(kwargs, field):

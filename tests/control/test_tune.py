@@ -68,7 +68,7 @@ def test_tuned_gains_lie_within_the_bounds_and_behave_on_the_model(results):
         row = gains_to_row(r.gains)
         assert np.all(row >= BOUNDS[:, 0]) and np.all(row <= BOUNDS[:, 1])
         # Noise-aware: little voltage chatter, paid for with less damping (docs/tuning.md).
-        assert max(r.run.mean_du) < 0.3
+        assert max(r.run.mean_du) < 0.4  # steps and pushes included
         assert r.run.pitch.overshoot < 60.0 and r.run.yaw.overshoot < 60.0
         assert r.run.pitch.settling_time < 3.5 and r.run.yaw.settling_time < 3.5
 
@@ -80,8 +80,8 @@ def test_noise_aware_gains_chatter_less_than_eq9_gains():
     aware = tune(MODEL, rng=np.random.default_rng(0))
     rig = simulate_closed_loop(plain.gains, MODEL)
     assert plain.gains.pitch.kp > 0.95 * BOUNDS[0, 1]  # at or next to its bound
-    # (The derivative filter already quiets the eq. 9 gains: about 0.5 here, 0.1-0.2 without it.)
-    assert max(aware.run.mean_du) < 0.6 * min(rig.mean_du)
+    # (The derivative filter already quiets the eq. 9 gains: about 0.6 here, 0.1-0.2 without it.)
+    assert max(aware.run.mean_du) < 0.7 * min(rig.mean_du)
     assert aware.itae < rig.itae  # the rig's fitness of the eq. 9 gains
 
 

@@ -38,7 +38,7 @@ def test_closed_loop_matrix_reproduces_the_unsaturated_simulation(gains, tf):
     step = 1e-4
     sc = ReferenceScenario(
         pitch_step=step, yaw_step=step, trim=(0.0, 0.0), pitch_limits=(-1e6, 1e6),
-        yaw_limits=(-1e6, 1e6), tf=tf, disturbance=(0.0, 0.0), n_steps=300,
+        yaw_limits=(-1e6, 1e6), tf=tf, disturbance=(0.0, 0.0), push=(0.0, 0.0), n_steps=300,
         quantization=(0.0, 0.0), noise_std=(0.0, 0.0),  # exact angles: a linear loop
     )  # fmt: skip
     run = simulate_closed_loop(gains, MODEL, sc)
