@@ -459,7 +459,8 @@ def main(argv: list[str] | None = None) -> int:
         itae = f"{r.get('median_itae', math.nan):.4g}"
         rows.append([r["case"], format_seconds(t["median_s"]), spread, ratio, itae])
     print_table(
-        f"One tuning instance (P = {POP}, {GENS} generations, N = {REFERENCE_SCENARIO.n_steps}), paper T_C = 30 s",
+        f"One tuning instance (P = {POP}, {GENS} generations, "
+        f"N = {REFERENCE_SCENARIO.n_steps}), paper T_C = 30 s",
         ["case", "median", "p10-p90", "vs paper", "median ITAE"],
         rows,
     )
