@@ -3,7 +3,7 @@
 T_C is the computational time of one optimisation instance of the control-tuning loop (paper
 eq. 10): population 30, 20 generations (Table 1: crossover 0.8, mutation 0.02, one elite), each
 candidate rated by the ITAE of eq. 9 in the reference scenario of :mod:`evoctl.control.closed_loop`
-(N = 500 samples at Ts = 0.01 s on the nominal linear model); the paper reports T_C = 30 s in
+(N = 400 samples at Ts = 0.01 s on the nominal linear model); the paper reports T_C = 30 s in
 MATLAB on a Pentium III. All cases run in this process on the same fitness (genes within the
 bounds widened by ``BOUND_MARGIN``, the gains clipped into the bounds, as evoctl does):
 

@@ -7,7 +7,7 @@ One optimisation instance of each loop (paper eq. 10, Table 1):
   running model injected, as :class:`evoctl.ident.IdentificationLoop` does on line
   (preprocessing included);
 - control tuning, ``T_C``: population 30, 20 generations, the ITAE of the reference scenario
-  (N = 500 samples, 5 s) on the nominal linear model (:func:`evoctl.control.tune.tune`).
+  (N = 400 samples, 4 s) on the nominal linear model (:func:`evoctl.control.tune.tune`).
 
 Each is the median of ``repeat`` instances after ``warmup`` instances that load the compiled
 kernels. The paper reports T_M = 20 s and T_C = 30 s (MATLAB, Pentium III 933 MHz). Where DEAP or

@@ -156,7 +156,7 @@ def test_an_open_loop_unstable_model_stays_finite():
 
 
 def test_fallback_gains_track_the_reference_scenario():
-    # (In 10 s: the soft fallback needs more than the default's 3.5 s after the load step.)
+    # (In 10 s: the soft fallback needs more than the default's 2.8 s after the load step.)
     run = simulate_closed_loop(FALLBACK_GAINS, MODEL, LONG)
     assert run.itae < 20.0
     assert abs(run.states[-1, 0] - REFERENCE_SCENARIO.pitch_step) < math.radians(0.5)
@@ -233,7 +233,7 @@ def test_plant_coefficients_are_the_zoh_matrices():
 def test_scenario_defaults_and_deviation_limits():
     sc = REFERENCE_SCENARIO
     hv = hover_voltages(HeliParams())
-    assert sc.n_steps == 500 and sc.ts == 0.01 and sc.duration == pytest.approx(5.0)
+    assert sc.n_steps == 400 and sc.ts == 0.01 and sc.duration == pytest.approx(4.0)
     assert sc.pitch_step == pytest.approx(math.radians(10)) and sc.yaw_step == math.radians(30)
     lo_p, hi_p, lo_y, hi_y = sc.deviation_limits
     assert (lo_p, hi_p) == pytest.approx((-24 - hv.v_pitch, 24 - hv.v_pitch))

@@ -12,17 +12,17 @@ default) is what every candidate gain set is rated on:
 - from a settled hover at 0 (a running, primed PID with e(-1) = 0), simultaneous steps of the
   references at t = 0: pitch 0 -> 10 deg and yaw 0 -> 30 deg, so that the pitch step disturbs yaw
   through k21 and both loops work against the cross-coupling;
-- a load disturbance at t = 1.5 s: 1 V added to each motor voltage (V_p and V_y, beyond the
+- a load disturbance at t = 1.2 s: 1 V added to each motor voltage (V_p and V_y, beyond the
   PID's limits, as a torque would act), standing for the mismatch between the trim and what the
   rig really needs (gravity away from pitch 0, a re-identified thrust constant). The model needs
   no integral action for the steps alone (the plant integrates), and gains tuned without the
   disturbance lose the integral, which on the rig has to carry the hover voltage;
-- torque pushes on pitch alone (2.5-3 s) and on yaw alone (3.5-4 s), each as the voltage of the
+- torque pushes on pitch alone (1.9-2.4 s) and on yaw alone (2.7-3.2 s), each as the voltage of the
   axis' own motor that gives the torque (:data:`PUSH`), as a push on the rig acts: it reaches the
   other axis only through the loops' reaction;
-- N = 500 samples (5 s): long enough for the steps, the load step and both pushes to settle; a
+- N = 400 samples (4 s): long enough for the steps, the load step and both pushes to settle; a
   10 s scenario (the paper's window, events at 5, 6.5 and 8 s) rates the gains alike on the
-  ``paper`` scenario (docs/tuning.md) at twice the cost;
+  ``paper`` scenario (docs/tuning.md) at 2.5 times the cost;
 - the PID sees what the rig's sensors give, not the true angles (noise-aware tuning): the
   encoders' whole counts (4096 per revolution on pitch, 8192 on yaw) plus Gaussian measurement
   noise of 0.02 deg on each axis, one seeded sequence shared by every candidate;
@@ -99,9 +99,9 @@ PUSH = (2.0, 4.0)
 motor (V): about the 0.4 N m (pitch) and 0.3 N m (yaw) pushes of the rig's disturbance tests
 (0.4 / K_pp = 1.96 V, 0.3 / K_yy = 4.2 V with the nominal thrust constants)."""
 
-PUSH_TIMES = (2.5, 3.5)
+PUSH_TIMES = (1.9, 2.7)
 """Start times (s) of the pitch and the yaw push, after the load step, each settled before the
-next event (the steps are at 0 s, the load step at 1.5 s, the end at 5 s)."""
+next event (the steps are at 0 s, the load step at 1.2 s, the end at 4 s)."""
 
 PUSH_DURATION = 0.5
 """Length of each push (s), as on the rig."""
@@ -132,7 +132,7 @@ class ReferenceScenario:
     Parameters
     ----------
     n_steps : int
-        Samples simulated, N (500: 5 s at the paper's Ts).
+        Samples simulated, N (400: 4 s at the paper's Ts).
     ts : float
         Sample period (s); the PID's T of eq. 6-8.
     pitch_step, yaw_step : float
@@ -174,7 +174,7 @@ class ReferenceScenario:
         the ITAE of eq. 9 alone.
     """
 
-    n_steps: int = 500
+    n_steps: int = 400
     ts: float = 0.01
     pitch_step: float = math.radians(10.0)
     yaw_step: float = math.radians(30.0)
@@ -183,7 +183,7 @@ class ReferenceScenario:
     yaw_limits: tuple[float, float] = (-YAW_LIMIT_V, YAW_LIMIT_V)
     tf: tuple[float, float] = DERIVATIVE_FILTER
     disturbance: tuple[float, float] = (1.0, 1.0)
-    disturbance_time: float = 1.5
+    disturbance_time: float = 1.2
     push: tuple[float, float] = PUSH
     push_times: tuple[float, float] = PUSH_TIMES
     push_duration: float = PUSH_DURATION

@@ -709,7 +709,7 @@ def tuning_instance(model: LinearModel, rng: np.random.Generator) -> float:
     """Run one tuning instance at the paper's setting and return its wall time T_C (s).
 
     Table 1 (population 30, 20 generations, crossover 0.8, mutation 0.02), the reference
-    scenario (N = 500 samples), default bounds and fallback. For benchmarks: the validation and
+    scenario (N = 400 samples), default bounds and fallback. For benchmarks: the validation and
     the step metrics after the loop are not part of T_C.
     """
     return tune(model, rng=rng).T_C
