@@ -12,12 +12,17 @@ default) is what every candidate gain set is rated on:
 - from a settled hover at 0 (a running, primed PID with e(-1) = 0), simultaneous steps of the
   references at t = 0: pitch 0 -> 10 deg and yaw 0 -> 30 deg, so that the pitch step disturbs yaw
   through k21 and both loops work against the cross-coupling;
-- a load disturbance at t = 5 s: 1 V added to each motor voltage (V_p and V_y, beyond the
+- a load disturbance at t = 1.2 s: 1 V added to each motor voltage (V_p and V_y, beyond the
   PID's limits, as a torque would act), standing for the mismatch between the trim and what the
   rig really needs (gravity away from pitch 0, a re-identified thrust constant). The model needs
   no integral action for the steps alone (the plant integrates), and gains tuned without the
   disturbance lose the integral, which on the rig has to carry the hover voltage;
-- N = 1000 samples (10 s);
+- torque pushes on pitch alone (1.9-2.4 s) and on yaw alone (2.7-3.2 s), each as the voltage of the
+  axis' own motor that gives the torque (:data:`PUSH`), as a push on the rig acts: it reaches the
+  other axis only through the loops' reaction;
+- N = 400 samples (4 s): long enough for the steps, the load step and both pushes to settle; a
+  10 s scenario (the paper's window, events at 5, 6.5 and 8 s) rates the gains alike on the
+  ``paper`` scenario (docs/tuning.md) at 2.5 times the cost;
 - the PID sees what the rig's sensors give, not the true angles (noise-aware tuning): the
   encoders' whole counts (4096 per revolution on pitch, 8192 on yaw) plus Gaussian measurement
   noise of 0.02 deg on each axis, one seeded sequence shared by every candidate;
@@ -51,7 +56,13 @@ import numpy as np
 import numpy.typing as npt
 
 from evoctl.control import _closed_loop_kernels as _k
-from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains, PIDGains
+from evoctl.control.pid import (
+    DERIVATIVE_FILTER,
+    PITCH_LIMIT_V,
+    YAW_LIMIT_V,
+    DecoupledGains,
+    PIDGains,
+)
 from evoctl.errors import ConfigError
 from evoctl.metrics import StepMetrics, step_metrics
 from evoctl.models.discretize import check_sample_time, discretize
@@ -83,6 +94,18 @@ tenth of LQR+I's. The price is damping: the search drops most of the derivative 
 differences of encoder counts are the chatter, and the steps overshoot more (docs/tuning.md).
 """
 
+PUSH = (2.0, 4.0)
+"""Default torque pushes of the reference scenario on pitch and on yaw, in volts of the axis' own
+motor (V): about the 0.4 N m (pitch) and 0.3 N m (yaw) pushes of the rig's disturbance tests
+(0.4 / K_pp = 1.96 V, 0.3 / K_yy = 4.2 V with the nominal thrust constants)."""
+
+PUSH_TIMES = (1.9, 2.7)
+"""Start times (s) of the pitch and the yaw push, after the load step, each settled before the
+next event (the steps are at 0 s, the load step at 1.2 s, the end at 4 s)."""
+
+PUSH_DURATION = 0.5
+"""Length of each push (s), as on the rig."""
+
 _NOMINAL_TRIM = tuple(float(v) for v in hover_voltages(HeliParams()))
 
 
@@ -109,7 +132,7 @@ class ReferenceScenario:
     Parameters
     ----------
     n_steps : int
-        Samples simulated, N (1000: 10 s at the paper's Ts).
+        Samples simulated, N (400: 4 s at the paper's Ts).
     ts : float
         Sample period (s); the PID's T of eq. 6-8.
     pitch_step, yaw_step : float
@@ -127,6 +150,13 @@ class ReferenceScenario:
         ``disturbance_time`` on; (0, 0) for none.
     disturbance_time : float
         Time of the disturbance step (s), >= 0.
+    push : tuple of float
+        Torque pushes on pitch and on yaw (:data:`PUSH`), each as the voltage of that axis' own
+        motor that gives the torque (V); it acts on its axis only. (0, 0) for none.
+    push_times : tuple of float
+        Start times of the pitch and the yaw push (s), >= 0.
+    push_duration : float
+        Length of each push (s), >= 0.
     divergence_factor : float
         A candidate whose error exceeds this many step sizes is stopped as diverged, > 1.
     check_every : int
@@ -144,16 +174,19 @@ class ReferenceScenario:
         the ITAE of eq. 9 alone.
     """
 
-    n_steps: int = 1000
+    n_steps: int = 400
     ts: float = 0.01
     pitch_step: float = math.radians(10.0)
     yaw_step: float = math.radians(30.0)
     trim: tuple[float, float] = field(default=_NOMINAL_TRIM)  # type: ignore[assignment]
     pitch_limits: tuple[float, float] = (-PITCH_LIMIT_V, PITCH_LIMIT_V)
     yaw_limits: tuple[float, float] = (-YAW_LIMIT_V, YAW_LIMIT_V)
-    tf: tuple[float, float] = (0.0, 0.0)
+    tf: tuple[float, float] = DERIVATIVE_FILTER
     disturbance: tuple[float, float] = (1.0, 1.0)
-    disturbance_time: float = 5.0
+    disturbance_time: float = 1.2
+    push: tuple[float, float] = PUSH
+    push_times: tuple[float, float] = PUSH_TIMES
+    push_duration: float = PUSH_DURATION
     divergence_factor: float = 10.0
     check_every: int = 50
     quantization: tuple[float, float] = ENCODER_RESOLUTION
@@ -174,7 +207,8 @@ class ReferenceScenario:
                 raise ConfigError(f"scenario {name} must be a non-zero angle (rad), got 0")
             object.__setattr__(self, name, v)
         for name in (
-            "trim", "pitch_limits", "yaw_limits", "tf", "disturbance", "quantization", "noise_std"
+            "trim", "pitch_limits", "yaw_limits", "tf", "disturbance", "quantization", "noise_std",
+            "push", "push_times",
         ):  # fmt: skip
             object.__setattr__(self, name, _pair(getattr(self, name), f"scenario {name}"))
         for name in ("quantization", "noise_std"):
@@ -205,6 +239,12 @@ class ReferenceScenario:
         if dt < 0.0:
             raise ConfigError(f"scenario disturbance_time must be >= 0 s, got {dt!r}")
         object.__setattr__(self, "disturbance_time", dt)
+        if min(self.push_times) < 0.0:
+            raise ConfigError(f"scenario push_times must be >= 0 s, got {self.push_times!r}")
+        pd = _finite(self.push_duration, "scenario push_duration")
+        if pd < 0.0:
+            raise ConfigError(f"scenario push_duration must be >= 0 s, got {pd!r}")
+        object.__setattr__(self, "push_duration", pd)
         df = _finite(self.divergence_factor, "scenario divergence_factor")
         if df <= 1.0:
             raise ConfigError(f"scenario divergence_factor must be > 1, got {df!r}")
@@ -319,7 +359,7 @@ class _KernelArgs(NamedTuple):
 
 
 def scenario_array(scenario: ReferenceScenario) -> FloatArray:
-    """Pack a scenario into the float64 array (18,) that the kernels take.
+    """Pack a scenario into the float64 array (N_SCEN,) that the kernels take.
 
     Parameters
     ----------
@@ -327,7 +367,7 @@ def scenario_array(scenario: ReferenceScenario) -> FloatArray:
 
     Returns
     -------
-    ndarray, shape (21,)
+    ndarray, shape (N_SCEN,)
         Layout of the ``S_*`` indices of :mod:`evoctl.control._closed_loop_kernels`.
     """
     if not isinstance(scenario, ReferenceScenario):
@@ -349,6 +389,14 @@ def scenario_array(scenario: ReferenceScenario) -> FloatArray:
     sc[_k.S_D_Y] = scenario.disturbance[1]
     sc[_k.S_Q_P], sc[_k.S_Q_Y] = scenario.quantization
     sc[_k.S_W_DU] = scenario.du_weight
+    sc[_k.S_PUSH_P], sc[_k.S_PUSH_Y] = scenario.push
+    width = round(scenario.push_duration / scenario.ts)
+    for k0, t in (
+        (_k.S_K_PUSH_P0, scenario.push_times[0]),
+        (_k.S_K_PUSH_Y0, scenario.push_times[1]),
+    ):
+        sc[k0] = math.ceil(t / scenario.ts - 1e-9)
+        sc[k0 + 1] = sc[k0] + width
     return sc
 
 
@@ -481,7 +529,7 @@ class ModelRun:
         Mean ``|V[k] - V[k-1]|`` per sample of pitch and yaw (V), from the settled hover on.
     pitch : StepMetrics
         Step metrics of the pitch response to its reference step, from the samples before the
-        load disturbance.
+        first disturbance (load step or push).
     yaw : StepMetrics
         Step metrics of the yaw response, likewise.
     """
@@ -534,8 +582,12 @@ def simulate_closed_loop(
     # Step metrics before the load disturbance, so that its (small) excursion is not mistaken
     # for overshoot or a late settling.
     k = n
+    arr = scenario_array(scenario)
     if scenario.disturbance != (0.0, 0.0):
-        k = min(n, int(scenario_array(scenario)[_k.S_K_DIST]))
+        k = min(k, int(arr[_k.S_K_DIST]))
+    for axis, k0 in ((0, _k.S_K_PUSH_P0), (1, _k.S_K_PUSH_Y0)):
+        if scenario.push[axis] != 0.0 and arr[k0 + 1] > arr[k0]:
+            k = min(k, int(arr[k0]))
     return ModelRun(
         t=t,
         reference=ref,
@@ -568,6 +620,9 @@ __all__ = [
     "ENCODER_RESOLUTION",
     "GENE_NAMES",
     "NOISE_STD",
+    "PUSH",
+    "PUSH_DURATION",
+    "PUSH_TIMES",
     "REFERENCE_SCENARIO",
     "ModelRun",
     "ReferenceScenario",
