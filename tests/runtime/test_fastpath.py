@@ -105,7 +105,7 @@ def test_a_push_to_the_fallback_and_back_comes_out_the_same(tmp_path, monkeypatc
     _assert_same(ref, fast)
     kinds = {e["kind"] for e in _events(fast[0])}
     assert {"fallback_engaged", "fallback_released"} <= kinds
-    assert 0 < fast[2] < ref[2]
+    assert fast[2] < ref[2] / 10  # the LQR+I stretch advances in chunks as well
 
 
 def test_noisy_encoders_with_bridged_readings_come_out_the_same(tmp_path, monkeypatch):
