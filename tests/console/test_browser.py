@@ -21,6 +21,7 @@ CHROMIUM = shutil.which("chromium") or (
     "/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None
 )
 pytestmark = [
+    pytest.mark.slow,  # a real-time run in a subprocess and a browser, for the whole module
     pytest.mark.skipif(
         CHROMIUM is None, reason="Debian's chromium is not installed (apt-get install chromium)"
     ),

@@ -79,6 +79,7 @@ def test_the_client_needs_the_token(served):
         Client(proc.base_url, token="0" * 48).status()
 
 
+@pytest.mark.slow  # an evoctl console subprocess (view-only: also tests/console/test_server.py)
 def test_evoctl_console_serves_a_finished_run_view_only(tmp_path):
     out = tmp_path / "run"
     run_experiment(RunOptions(scenario=load_scenario("takeoff"), out=out, seed=2, duration=6.0))
@@ -107,6 +108,7 @@ def test_console_options_need_console_and_a_run_directory(tmp_path, capsys):
     assert "not a run directory" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # an evoctl run subprocess that starts a console process
 def test_a_fast_run_with_the_console_prints_its_url_and_completes(tmp_path):
     out = tmp_path / "fast"
     cmd = [sys.executable, "-m", "evoctl", "run", "--fast", "--scenario", "takeoff"]

@@ -39,6 +39,7 @@ def _events_without_wall_time(path: Path) -> list[dict]:
     return out
 
 
+@pytest.mark.slow  # two CPU hog processes beside a run (fast set: test_run.py's determinism)
 def test_fast_mode_is_deterministic_beside_a_cpu_hog(tmp_path):
     def run(name: str) -> Path:
         out = tmp_path / name
