@@ -41,7 +41,10 @@ def test_cut_short_run_warns_on_stderr(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(["report", str(run)]) == 0
     err = capsys.readouterr().err
     assert "warning" in err and "cut short" in err
-    assert (run / "report" / "report.html").is_file()
+    # what the cut-short run holds is reported (also tests/report/test_build.py, in the slow set)
+    assert {p.name for p in (run / "report").iterdir()} == {*FIGURE_FILES, "report.html"}
+    page = (run / "report" / "report.html").read_text(encoding="utf-8")
+    assert "cut short" in page and "summary.json is missing" in page
 
 
 def test_bad_run_dir_exits_2_naming_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -62,6 +62,9 @@ def test_timing_table_rows_match_the_instances(report) -> None:
         assert f"{e['details']['T']:.4g}" in page
 
 
+# A second full build (a few CPU-s of figures); the fast set checks the same through the command
+# line: tests/test_cli_report.py::test_cut_short_run_warns_on_stderr.
+@pytest.mark.slow
 def test_cut_short_run_reports_what_it_holds_with_a_warning(tmp_path: Path) -> None:
     run = make_run(tmp_path / "run", duration=12.0, cut_short=True)
     result = build_report(run, tmp_path / "out")
