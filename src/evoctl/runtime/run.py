@@ -971,28 +971,11 @@ class _Experiment:
                 k += 1
                 continue
             m = rows.shape[0]
-            released = chunks.release_times(m)
-            values = rows[:, [i_p, i_y, i_pr, i_yr]].tolist()
-            clock = loop.clock
-            decisions: list[Decision] = []
-            j = 0
-            while j < m:
-                # The clock stands at the row's release, as after its step: whatever the
-                # supervisor charges to it (an injected delay) makes the next sample late.
-                release = released[j]
-                clock.sleep_until(release)
-                pitch, yaw, pitch_ref, yaw_ref = values[j]
-                decisions = sup.on_sample(
-                    (k + j) * Ts,
-                    pitch_ref - pitch,
-                    yaw_ref - yaw,
-                    pitch,
-                    pitch_ref=pitch_ref,
-                    yaw_ref=yaw_ref,
-                )
-                j += 1
-                if decisions or clock.now() != release:
-                    break
+            # The supervisor takes the rows up to the first where it decides something.
+            times = np.arange(k, k + m, dtype=np.float64) * Ts  # k Ts as the per-sample path
+            j, decisions = sup.on_rows(
+                times, rows[:, i_p], rows[:, i_y], rows[:, i_pr], rows[:, i_yr]
+            )
             if j < m:  # the supervisor acted at row j - 1: the rows after it change
                 rows = chunks.compute(j)
                 assert rows.shape[0] == j

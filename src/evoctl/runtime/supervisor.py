@@ -41,6 +41,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import NDArray
+
 from evoctl.control.pid import DecoupledGains
 from evoctl.control.tune import TuneResult
 from evoctl.errors import ConfigError
@@ -48,6 +51,7 @@ from evoctl.ident.identify import IdentStep
 from evoctl.models.linear import LinearModel
 from evoctl.plants.heli2dof import PITCH_STOP_DEG
 from evoctl.runtime.events import EventKind
+from evoctl.runtime.supervision import batch as _batch
 from evoctl.runtime.supervision.config import SupervisorConfig
 from evoctl.runtime.supervision.decision import Decision, Trigger
 from evoctl.runtime.supervision.fallback import Fallback
@@ -217,6 +221,62 @@ class Supervisor:
         if decided and decided[0].kind is EventKind.HALT:
             self._models.anchor_here()
         return out + decided
+
+    def on_rows(
+        self,
+        t: NDArray[np.float64],
+        pitch: NDArray[np.float64],
+        yaw: NDArray[np.float64],
+        pitch_ref: NDArray[np.float64],
+        yaw_ref: NDArray[np.float64],
+    ) -> tuple[int, list[Decision]]:
+        """:meth:`on_sample` for a block of rows, up to the first row that decides something.
+
+        The same decisions at the same row, and the same state after, as calling
+        :meth:`on_sample` on each row in turn (with ``pitch_ref - pitch`` and
+        ``yaw_ref - yaw`` as the errors) until one returns decisions; the rows that decide
+        nothing run in one compiled call (:mod:`evoctl.runtime.supervision.batch`).
+
+        Parameters
+        ----------
+        t : numpy.ndarray, shape (m,)
+            Sample times (s), non-decreasing.
+        pitch, yaw, pitch_ref, yaw_ref : numpy.ndarray, shape (m,)
+            Measurements and set points (rad).
+
+        Returns
+        -------
+        n : int
+            Rows taken: up to and including the first that decided, else ``m``.
+        decisions : list of Decision
+            What that row decided (empty if none did).
+        """
+        m = t.shape[0]
+        i = 0
+        while i < m:
+            if not self._schedule.announced:  # the start's retune: on_sample words it
+                j = i
+            else:
+                tracking = self._tracking
+                rms = tracking.rms
+                rms.reserve(m - i)
+                st, k, ring = _batch.pack(
+                    tracking,
+                    self._fallback,
+                    outstanding=self._schedule.outstanding,
+                    confirmed=self._models.confirmed,
+                )
+                j = _batch.scan_rows(i, t, pitch, yaw, pitch_ref, yaw_ref, st, k, rms.buf, ring)
+                _batch.unpack(st, ring, tracking, self._fallback)
+                if j >= m:
+                    return m, []
+            p, pr = float(pitch[j]), float(pitch_ref[j])
+            y, yr = float(yaw[j]), float(yaw_ref[j])
+            decided = self.on_sample(float(t[j]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
+            i = j + 1
+            if decided:
+                return i, decided
+        return m, []
 
     def _after_release(self, t: float) -> None:
         """Restart the dwell (the hand-back counts as a swap) and the RMS window."""

@@ -38,6 +38,11 @@ class TuningSchedule:
         """Whether a retune is pending or in flight."""
         return self.pending is not None or self.in_flight is not None
 
+    @property
+    def announced(self) -> bool:
+        """Whether the start's ``retune`` was returned (:meth:`announce_start`)."""
+        return self._announced
+
     def announce_start(self) -> list[Decision]:
         """Return the start's ``retune`` the first time, then ``[]`` (pending from the start)."""
         if self._announced:

@@ -1,0 +1,134 @@
+"""``Supervisor.on_rows`` decides exactly as ``on_sample`` called row by row.
+
+Random row streams (small and large errors, set-point steps, non-finite readings, pitches near
+the stops), random block lengths, random thresholds short enough that every rule fires, and the
+schedule and model confirmation changed between blocks as the learner would: both ways must make
+the same decisions at the same rows and leave every state machine in the same state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evoctl.control.pid import DecoupledGains, PIDGains
+from evoctl.models import LinearModel
+from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
+
+_MODEL = LinearModel(1.0, 0.1, 0.2, 1.5, 1.0, 1.0)
+_GAINS = DecoupledGains(PIDGains(10.0, 2.0, 3.0), PIDGains(8.0, 1.0, 4.0))
+
+
+def _stream(rng: np.random.Generator, n: int, scale: float) -> np.ndarray:
+    """Rows ``t, pitch, yaw, pitch_ref, yaw_ref``: errors of ``scale`` rad with bursts."""
+    dt = rng.choice([0.0, 0.001, 0.01, 0.01, 0.01, 0.05], size=n)
+    t = np.cumsum(dt)
+    refs = np.zeros((n, 2))
+    level = np.zeros(2)
+    for i in range(n):
+        if rng.random() < 0.01:
+            level = rng.normal(0.0, 0.1, 2)
+        refs[i] = level
+    err = rng.normal(0.0, scale, (n, 2))
+    burst = rng.random(n) < rng.choice([0.0, 0.001, 0.02])
+    err[burst] *= rng.uniform(5, 200)
+    meas = refs - err
+    odd = rng.random(n)
+    meas[odd < 0.003, 0] = np.nan
+    meas[(odd > 0.003) & (odd < 0.005), 1] = np.inf
+    stops = rng.random(n) < 0.005
+    meas[stops, 0] = rng.choice([-1.0, 1.0], size=int(stops.sum())) * 0.69
+    return np.column_stack([t, meas, refs])
+
+
+def _config(data: st.DataObject) -> SupervisorConfig:
+    f = data.draw(st.floats(0.05, 2.0))
+    return SupervisorConfig(
+        metric_window_s=data.draw(st.sampled_from([0.05, 0.2, 2.0])),
+        hold_s=data.draw(st.sampled_from([0.0, 0.1, 1.0])) * f,
+        release_s=data.draw(st.sampled_from([0.0, 0.05, 0.5])),
+        min_evolve_s=data.draw(st.sampled_from([0.0, 0.3, 10.0])),
+        retune_interval_s=data.draw(st.sampled_from([0.0, 0.2, 5.0])),
+        reference_grace_s=data.draw(st.sampled_from([0.0, 0.1, 3.0])),
+        min_dwell_s=0.0,
+        release_fraction=data.draw(st.sampled_from([0.3, 1.0])),
+    )
+
+
+def _state(sup: Supervisor) -> dict:
+    tr = sup._tracking
+    rms = tr.rms
+    out = {
+        "tracking": {k: v for k, v in vars(tr).items() if k not in ("rms", "_schedule", "_c")},
+        "fallback": dict(vars(sup._fallback)),
+        "schedule": dict(vars(sup._schedule)),
+        "rms": (rms.samples(), rms.s0, rms.s1, rms.t_start),
+        "confirmed": sup._models.confirmed,
+    }
+    return repr(out)
+
+
+def _decisions(ds):
+    return [d.as_dict() for d in ds]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    scale=st.sampled_from([1e-4, 0.005, 0.02, 0.1, 0.5]),
+    data=st.data(),
+)
+def test_rows_decide_as_samples_one_by_one(seed, scale, data):
+    config = _config(data)
+    rng = np.random.default_rng(seed)
+    rows = _stream(rng, 1500, scale)
+    one = Supervisor(config, model=_MODEL, gains=_GAINS)
+    many = Supervisor(config, model=_MODEL, gains=_GAINS)
+    by_row: list[tuple[int, list]] = []
+    by_block: list[tuple[int, list]] = []
+    i = 0
+    while i < rows.shape[0]:
+        block = rows[i : i + int(rng.integers(1, 200))]
+        for j, (t, p, y, pr, yr) in enumerate(block.tolist()):
+            d = one.on_sample(t, pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
+            if d:
+                by_row.append((i + j, _decisions(d)))
+        j = 0
+        while j < block.shape[0]:
+            b = block[j:]
+            n, d = many.on_rows(b[:, 0], b[:, 1], b[:, 2], b[:, 3], b[:, 4])
+            assert 1 <= n <= b.shape[0]
+            assert bool(d) == (n < b.shape[0] or bool(d))
+            if d:
+                by_block.append((i + j + n - 1, _decisions(d)))
+            j += n
+        i += block.shape[0]
+        assert _state(one) == _state(many)
+        # the learner's side between blocks: instances start, models are rated
+        t = float(block[-1, 0])
+        if rng.random() < 0.3:
+            assert one.wants_instance(t) == many.wants_instance(t)
+        if rng.random() < 0.3:  # the instance's tuning was reviewed
+            assert one._schedule.tuning_done() == many._schedule.tuning_done()
+        if rng.random() < 0.2:
+            confirmed = bool(rng.random() < 0.8)
+            one._models.confirmed = many._models.confirmed = confirmed
+    assert by_row == by_block
+    assert _state(one) == _state(many)
+
+
+def test_a_quiet_stream_runs_in_one_call_and_a_breach_stops_at_its_row():
+    sup = Supervisor(SupervisorConfig(), model=_MODEL, gains=_GAINS)
+    n = 500
+    t = np.arange(n) * 0.01
+    zero = np.zeros(n)
+    pitch = np.full(n, 0.001)
+    first, d = sup.on_rows(t[:1], pitch[:1], zero[:1], zero[:1], zero[:1])
+    assert first == 1 and [x.kind.value for x in d] == ["retune"]
+    pitch[300] = math.radians(20.0)  # beyond the 15 deg envelope
+    taken, d = sup.on_rows(t[1:], pitch[1:], zero[1:], zero[1:], zero[1:])
+    assert taken == 300 and d[0].kind.value == "fallback_engaged"
+    assert sup.fallback_active
