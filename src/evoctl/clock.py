@@ -29,7 +29,7 @@ from typing import Protocol, runtime_checkable
 
 from evoctl.errors import ConfigError
 
-__all__ = ["Clock", "MonotonicClock", "SimClock", "missed_periods"]
+__all__ = ["Clock", "MonotonicClock", "PeriodicSchedule", "SimClock", "missed_periods"]
 
 
 def missed_periods(now: float, deadline: float, period: float) -> int:
@@ -58,6 +58,80 @@ def missed_periods(now: float, deadline: float, period: float) -> int:
         return 0
     # (a lateness of a whole number of periods, up to rounding, misses exactly that many)
     return max(math.ceil((now - deadline) / period - 1e-9), 0)
+
+
+class PeriodicSchedule:
+    """The releases of a periodic task on absolute deadlines, and the ones it missed.
+
+    Release ``k`` is due at ``t0 + k period`` (never accumulated, so that no rounding drifts).
+    A task that finds its next deadline already past skips the missed releases
+    (:func:`missed_periods`) and counts them, instead of catching up in a burst. The control
+    loop (:class:`evoctl.runtime.loop.ControlLoop`), its compiled fast mode
+    (:mod:`evoctl.runtime.fastpath`) and the plant server (:class:`evoctl.io.server.PlantServer`)
+    all keep their schedule in one of these.
+
+    Parameters
+    ----------
+    period : float
+        Period (s), finite and > 0.
+    t0 : float, optional
+        Time of release 0 (s).
+    k : int, optional
+        Index of the next release.
+
+    Notes
+    -----
+    One period of a task: :meth:`catch_up` before waiting (it skips what was missed), wait until
+    :meth:`next_release`, do the work, :meth:`advance`.
+    """
+
+    def __init__(self, period: float, t0: float = 0.0, k: int = 0) -> None:
+        if not (isinstance(period, int | float) and math.isfinite(period) and period > 0):
+            raise ConfigError(f"a period must be a finite time > 0 s, got {period!r}")
+        self.period = float(period)
+        """Period (s)."""
+        self.t0 = float(t0)
+        """Time of release 0 (s)."""
+        self.k = int(k)
+        """Index of the next release."""
+        self.overruns = 0
+        """Releases missed so far, ``sum ceil(lateness / period)``."""
+        self.consecutive = 0
+        """Releases in a row that found their deadline past (0 after one on time)."""
+
+    def start(self, t0: float, k: int = 0) -> None:
+        """Restart the schedule: release ``k`` is the next, release 0 due at ``t0`` (s)."""
+        self.t0 = float(t0)
+        self.k = int(k)
+
+    def next_release(self) -> float:
+        """Return when the next release is due (s)."""
+        return self.t0 + self.k * self.period
+
+    def catch_up(self, now: float) -> int:
+        """Skip the releases whose deadline ``now`` has passed; return how many.
+
+        The next release is then the first whose deadline is still ahead (or now). A release
+        that missed some counts one more in :attr:`consecutive`; one on time resets it.
+        """
+        missed = missed_periods(now, self.t0 + self.k * self.period, self.period)
+        if missed:
+            self.k += missed
+            self.overruns += missed
+            self.consecutive += 1
+        else:
+            self.consecutive = 0
+        return missed
+
+    def advance(self, n: int = 1) -> None:
+        """Count ``n`` releases done (the next one is ``n`` periods later)."""
+        self.k += n
+
+    def on_time(self, n: int) -> None:
+        """Count ``n`` releases done, each on time (what ``n`` periods without a miss leave)."""
+        if n > 0:
+            self.consecutive = 0
+            self.k += n
 
 
 @runtime_checkable

@@ -252,7 +252,8 @@ def _state(loop, io, pid):
     g = loop.guard
     return {
         "loop": (loop._u.tolist(), loop._last_good.tolist(), loop._prev_ref.tolist(),
-                 loop._ref.tolist(), list(loop._meas), loop._last_seq, loop._k, loop._steps,
+                 loop._ref.tolist(), list(loop._meas), loop._last_seq, vars(loop.schedule),
+                 loop._steps,
                  loop.row.tolist(), loop.stats().as_dict(), loop.clock.now()),
         "io": (io._k, io._u, tuple(io._sample)),
         "plant": (io.plant._w.tolist(), io.plant._s.tolist(), io.plant._y.tolist(),

@@ -43,7 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import TracebackType
 
-from evoctl.clock import Clock, MonotonicClock, missed_periods
+from evoctl.clock import Clock, MonotonicClock, PeriodicSchedule
 from evoctl.errors import ConfigError, PlantIOError
 from evoctl.io.auth import KEY_SIZE, ReplayGuard, derive_session_key, new_nonce
 from evoctl.io.base import validate_command
@@ -196,7 +196,7 @@ class PlantServer:
         self._rejections: Counter[str] = Counter()
         self._log: deque[tuple[float, str]] = deque(maxlen=1024)
         self._periods = 0
-        self._overruns = 0
+        self._schedule = PeriodicSchedule(self._ts)  # the sample instants of serve()
         # One step compiles the plant's kernels now, not at the first sample instant.
         plant.reset()
         plant.step((0.0, 0.0), self._ts)
@@ -313,7 +313,7 @@ class PlantServer:
     @property
     def overruns(self) -> int:
         """Sample instants missed by :meth:`serve` (:func:`evoctl.clock.missed_periods`)."""
-        return self._overruns
+        return self._schedule.overruns
 
     # --- one cycle ----------------------------------------------------------------------------
 
@@ -471,9 +471,10 @@ class PlantServer:
         clock = self._clock
         t0 = clock.now()
         end = math.inf if duration is None else t0 + float(duration)
-        k = 1
+        schedule = self._schedule
+        schedule.start(t0, k=1)
         while not self._stop.is_set():
-            next_step = t0 + k * self._ts
+            next_step = schedule.next_release()
             if next_step > end:
                 break
             wake = next_step
@@ -484,12 +485,10 @@ class PlantServer:
             now = clock.now()
             if now >= next_step:
                 self.step()
-                k += 1
+                schedule.advance()
                 # the control loop's rule: the deadlines this step already passed are missed,
                 # and skipped
-                missed = missed_periods(clock.now(), t0 + k * self._ts, self._ts)
-                self._overruns += missed
-                k += missed
+                schedule.catch_up(clock.now())
 
     def shutdown(self) -> None:
         """Ask :meth:`serve` (running in another thread) to return after the current cycle."""

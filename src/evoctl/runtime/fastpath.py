@@ -560,9 +560,10 @@ class ChunkRunner:
             return False
         if self.guard.latched is not None or self.io._plant is not self.plant:
             return False
-        if loop._k >= self.refs.shape[0]:
+        schedule = loop.schedule
+        if schedule.k >= self.refs.shape[0]:
             return False
-        return loop.clock.now() <= loop._t0 + loop._k * loop._Ts
+        return loop.clock.now() <= schedule.next_release()
 
     def compute(self, n: int) -> FloatArray:
         """Run up to ``n`` samples from the loop's current state; return their rows.
@@ -574,8 +575,9 @@ class ChunkRunner:
         loop = self.loop
         io = self.io
         plant = self.plant
-        Ts = loop._Ts
-        k0 = loop._k
+        schedule = loop.schedule
+        Ts = schedule.period
+        k0 = schedule.k
         n = min(n, self.refs.shape[0] - k0)
         if self._rows.shape[0] < n:
             size = max(n, 2 * self._rows.shape[0])
@@ -583,7 +585,7 @@ class ChunkRunner:
             self._times = np.zeros(size)
         n_noise = 0
         if n > 0:  # plant periods up to the last sample's read, as SimulatedIO._advance counts
-            t_last = loop._t0 + (k0 + n - 1) * Ts
+            t_last = schedule.t0 + (k0 + n - 1) * Ts
             n_noise = max(0, math.floor((t_last - io._t_open) / io._ts + 1e-9) - io._k)
         noise = plant.noise_ahead(n_noise)
         coef = plant._coef.get(io._ts)
@@ -602,7 +604,7 @@ class ChunkRunner:
             plant._tau_p,
             plant._tau_y,
             io._ts,
-            loop._t0,
+            schedule.t0,
             Ts,
             io._t_open,
             self._held,
@@ -717,7 +719,6 @@ class ChunkRunner:
         loop._meas[:] = self._y.tolist()
         loop._last_seq = int(ints[_I_SEQ])
         loop._stale_run = 0
-        loop._consec = 0
         t_sched = self._times[:m]
         i0 = loop._steps % loop._cap
         if i0 + m <= loop._cap:
@@ -730,7 +731,7 @@ class ChunkRunner:
         loop._t_comp[idx] = 0.0
         loop._t_write[idx] = 0.0
         loop._steps += m
-        loop._k += m
+        loop.schedule.on_time(m)
         loop.row[:] = self._rows[m - 1]
         loop.clock.sleep_until(float(t_sched[-1]))
         self._n = 0

@@ -44,7 +44,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from evoctl.clock import Clock, missed_periods
+from evoctl.clock import Clock, PeriodicSchedule
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
 from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_CODES, CONTROLLER_PID, SAMPLE_COLUMNS
@@ -320,7 +320,6 @@ class ControlLoop:
             )
         self._max_late = max_lateness
         self._max_consec = max_consecutive_overruns
-        self._consec = 0
         lim = np.asarray(limits, dtype=np.float64)
         if lim.shape != (2,) or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
             raise ConfigError(f"limits must be two finite voltages > 0 (V), got {limits!r}")
@@ -367,10 +366,9 @@ class ControlLoop:
         self._started = False
         self._opened = False
         self._stopped = False
-        self._t0 = 0.0
-        self._k = 0
+        self.schedule = PeriodicSchedule(Ts)
+        """Releases of the steps (:class:`evoctl.clock.PeriodicSchedule`): ``t0 + k Ts``."""
         self._steps = 0
-        self._overruns = 0
         self._command_faults = 0
         self._sensor_faults = 0
         self._stale_reads = 0
@@ -398,16 +396,16 @@ class ControlLoop:
     @property
     def overruns(self) -> int:
         """Missed cycles so far."""
-        return self._overruns
+        return self.schedule.overruns
 
     @property
     def t0(self) -> float:
         """Clock time of the first release (s)."""
-        return self._t0
+        return self.schedule.t0
 
     def next_release(self) -> float:
         """Scheduled clock time of the next step (s), before any overrun correction."""
-        return self._t0 + self._k * self._Ts
+        return self.schedule.next_release()
 
     def open(self) -> None:
         """Open (arm) the plant without starting the schedule; :meth:`start` does it if needed.
@@ -430,8 +428,7 @@ class ControlLoop:
         if self._started:
             return
         self.open()
-        self._t0 = self.clock.now() + min(0.25 * self._Ts, 1e-3)
-        self._k = 0
+        self.schedule.start(self.clock.now() + min(0.25 * self._Ts, 1e-3))
         self._started = True
 
     def stop(self) -> None:
@@ -476,31 +473,26 @@ class ControlLoop:
         if not self._started:
             self.start()
         clock = self.clock
-        Ts = self._Ts
         # Overrun handling before sleeping: skip the missed cycles, no catch-up burst.
-        t_sched = self._t0 + self._k * Ts
+        schedule = self.schedule
+        t_due = schedule.next_release()
         now = clock.now()
-        missed = missed_periods(now, t_sched, Ts)
+        missed = schedule.catch_up(now)
+        t_sched = schedule.next_release()
         if missed:
-            lateness = now - t_sched
-            self._k += missed
-            self._overruns += missed
-            t_sched = self._t0 + self._k * Ts
-            self._consec += 1
+            lateness = now - t_due
             if self._max_late is not None and lateness > self._max_late:
                 return self._fault(
                     f"overrun policy: step ended {lateness * 1e3:.1f} ms after its "
                     f"deadline (limit {self._max_late * 1e3:.1f} ms)",
                     "overrun",
                 )
-            if self._max_consec is not None and self._consec > self._max_consec:
+            if self._max_consec is not None and schedule.consecutive > self._max_consec:
                 return self._fault(
-                    f"overrun policy: {self._consec} overrunning steps in a row "
+                    f"overrun policy: {schedule.consecutive} overrunning steps in a row "
                     f"(limit {self._max_consec})",
                     "overrun",
                 )
-        else:
-            self._consec = 0
         clock.sleep_until(t_sched)
         t_rel = clock.now()
         i = self._steps % self._cap
@@ -529,7 +521,7 @@ class ControlLoop:
             self._sensor_faults += 1
 
         self.take_gains()
-        t_rel_s = t_sched - self._t0
+        t_rel_s = t_sched - schedule.t0
         ref = self._ref
         if self.reference is not None:
             r = self.reference(t_rel_s)
@@ -558,7 +550,7 @@ class ControlLoop:
         if math.isfinite(u0) and math.isfinite(u1) and abs(u0) <= lim[0] and abs(u1) <= lim[1]:
             excitation = self._exc
             if excitation is not None:
-                e = excitation[self._k % excitation.shape[0]]
+                e = excitation[schedule.k % excitation.shape[0]]
                 g = self.excitation_scale
                 u0 = min(max(u0 + g * e[0], -lim[0]), lim[0])
                 u1 = min(max(u1 + g * e[1], -lim[1]), lim[1])
@@ -595,7 +587,7 @@ class ControlLoop:
         row[_CT] = self.controller_code
         row[_OV] = missed
         self._steps += 1
-        self._k += 1
+        schedule.advance()
         if self.hook is not None:
             self.hook(row)
         return True
@@ -633,7 +625,7 @@ class ControlLoop:
             if not self._started and not self.faulted:
                 self.start()
             while n_steps is None or done < n_steps:
-                if until is not None and self._k * self._Ts >= until - 1e-12:
+                if until is not None and self.schedule.k * self._Ts >= until - 1e-12:
                     break
                 if not self.step():
                     break
@@ -655,7 +647,7 @@ class ControlLoop:
         period = np.diff(rel) if n > 1 else np.zeros(0)
         return LoopStats(
             steps=self._steps,
-            overruns=self._overruns,
+            overruns=self.schedule.overruns,
             period_p50=_pct(period, 50),
             jitter_p50=_pct(jit, 50),
             jitter_p99=_pct(jit, 99),
