@@ -283,17 +283,25 @@ def test_chunks_leave_every_object_as_the_steps_do(seed):
     runner = ChunkRunner(b, io_b, pid_b, refs)
     got = []
     per_sample = 0
-    while b.steps < n:
+    while len(got) < n:
         assert runner.ready()
         rows = runner.compute(int(rng.integers(1, 60)))
         if rows.shape[0] == 0:
+            runner.sync()
             assert b.step()
             got.append(b.row.copy())
             per_sample += 1
             continue
+        if rows.shape[0] > 1 and rng.random() < 0.3:  # computed again shorter (a decision)
+            j = int(rng.integers(1, rows.shape[0]))
+            rows = runner.compute(j)
+            assert rows.shape[0] == j
         got.extend(rows.copy())
-        runner.commit()
-        assert _state(b, io_b, pid_b)["loop"][7] == len(got)
+        runner.accept()
+        if rng.random() < 0.3:  # the objects follow only when asked
+            runner.sync()
+            assert _state(b, io_b, pid_b)["loop"][7] == len(got)
+    runner.sync()
     assert 0 < per_sample < n / 5  # bridged readings went per sample, the rest in chunks
     assert np.array_equal(np.array(got), np.array(expected))
     sa, sb = _state(a, io_a, pid_a), _state(b, io_b, pid_b)

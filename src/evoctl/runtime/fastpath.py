@@ -500,9 +500,14 @@ class ChunkRunner:
 
     Notes
     -----
-    :meth:`compute` runs a chunk on copies of the state; :meth:`commit` writes the state of
-    the samples computed last back to the objects. Between the two the objects are unchanged,
-    so a chunk can be computed again shorter (the supervisor decided at one of its rows).
+    The state of the objects is copied into arrays once (the first :meth:`compute` after a
+    :meth:`sync`) and stays there across chunks: :meth:`compute` runs a chunk from the state
+    after the last :meth:`accept`, as often as asked (a chunk can be computed again shorter when
+    the supervisor decided at one of its rows), :meth:`accept` makes the last one happen, and
+    :meth:`sync` writes the arrays back to the objects. Between a :meth:`compute` and the next
+    :meth:`sync` the objects are as they were: whoever reads or changes them (a per-sample
+    step, a scenario event, a decision, a progress report, the end of the run) calls
+    :meth:`sync` first. :meth:`commit` is :meth:`accept` then :meth:`sync`.
     """
 
     def __init__(
@@ -523,36 +528,48 @@ class ChunkRunner:
         self._gk = _guard_constants(self.guard)
         self._exc = loop._exc if loop._exc is not None else np.zeros((0, 2))
         self._rows = np.zeros((0, _NCOL))
-        # Working copies (reused), filled by _pack.
-        self._w = np.zeros(8)
-        self._s = np.zeros(8)
-        self._y = np.zeros(4)
-        self._held = np.zeros(2)
-        self._ptime = np.zeros(1)
+        # The working state: views into one buffer (one copy saves it, one restores it).
+        n_pid = pid.pitch._state.shape[0]
+        sizes = (8, 8, 4, 2, 1, _G_LEN, n_pid, n_pid, 2, 2, 2, 2, 2)
+        self._state = np.zeros(sum(sizes))
+        self._saved = np.zeros_like(self._state)
+        views = []
+        at = 0
+        for size in sizes:
+            views.append(self._state[at : at + size])
+            at += size
+        (self._w, self._s, self._y, self._held, self._ptime, self._g, self._pid_p,
+         self._pid_y, self._u, self._last_good, self._prev_ref, self._slew_last,
+         self._slew_largest) = views  # fmt: skip
         self._ints = np.zeros(5, dtype=np.int64)
-        self._g = np.zeros(_G_LEN)
-        self._pid_p = np.zeros(pid.pitch._state.shape[0])
-        self._pid_y = np.zeros(pid.yaw._state.shape[0])
-        self._u = np.zeros(2)
-        self._last_good = np.zeros(2)
-        self._prev_ref = np.zeros(2)
-        self._slew_last = np.zeros(2)
-        self._slew_largest = np.zeros(2)
+        self._saved_ints = np.zeros(5, dtype=np.int64)
         self._slew_max = np.array(self.slew.max_step, dtype=np.float64)
         self._pid_k = np.zeros(13)
         self._pid_gains: tuple[object, object] | None = None
         self._row_const = np.zeros(4)
+        self._noise = np.zeros((0, 2))
         self._times = np.zeros(0)
-        self._n = 0
+        self._coef = np.zeros(0)
+        self._live = False  # the arrays hold the newest state, the objects are behind
+        self._k = 0  # loop step of the next sample (while live)
+        self._k_synced = 0  # loop step the objects stand at
+        self._n = 0  # samples of the last compute, not yet accepted
+        self._last_row = np.zeros(_NCOL)
 
     def ready(self) -> bool:
-        """Whether the next sample may run in a chunk (else use ``loop.step()``).
+        """Whether the next sample may run in a chunk (else :meth:`sync`, then ``loop.step()``).
 
         The loop must be running the PID (gravity feed-forward off) with no gain change
         waiting, the guard unlatched, the plant the simulated one, the clock not past the
-        next release, the loop's reference the scenario's.
+        next release, the loop's reference the scenario's. While the state is in the arrays,
+        only the schedule can have changed (nothing else touches the objects before a
+        :meth:`sync`, and a chunk ends before anything that would latch).
         """
         loop = self.loop
+        schedule = loop.schedule
+        if self._live:
+            k = self._k
+            return k < self.refs.shape[0] and loop.clock.now() <= schedule.t0 + k * schedule.period
         pid = self.pid
         if loop.faulted or loop._stopped or not loop._started or loop.controller is not pid:
             return False
@@ -560,38 +577,41 @@ class ChunkRunner:
             return False
         if self.guard.latched is not None or self.io._plant is not self.plant:
             return False
-        schedule = loop.schedule
         if schedule.k >= self.refs.shape[0]:
             return False
         return loop.clock.now() <= schedule.next_release()
 
     def compute(self, n: int) -> FloatArray:
-        """Run up to ``n`` samples from the loop's current state; return their rows.
+        """Run up to ``n`` samples from the state after the last :meth:`accept`; return their rows.
 
         The rows (shape (m, len(SAMPLE_COLUMNS)), m <= n, a buffer reused by the next call)
         stop before the first sample that needs the per-sample path. Nothing is changed on
-        the objects until :meth:`commit`.
+        the objects.
         """
+        if not self._live:
+            self._pack()
+        elif self._n:  # computed but not accepted: start again from the state before it
+            self._state[:] = self._saved
+            self._ints[:] = self._saved_ints
         loop = self.loop
         io = self.io
         plant = self.plant
         schedule = loop.schedule
         Ts = schedule.period
-        k0 = schedule.k
+        k0 = self._k
         n = min(n, self.refs.shape[0] - k0)
         if self._rows.shape[0] < n:
             size = max(n, 2 * self._rows.shape[0])
             self._rows = np.zeros((size, _NCOL))
             self._times = np.zeros(size)
-        n_noise = 0
         if n > 0:  # plant periods up to the last sample's read, as SimulatedIO._advance counts
             t_last = schedule.t0 + (k0 + n - 1) * Ts
-            n_noise = max(0, math.floor((t_last - io._t_open) / io._ts + 1e-9) - io._k)
-        noise = plant.noise_ahead(n_noise)
-        coef = plant._coef.get(io._ts)
-        if coef is None:
-            coef = plant._filter_for(io._ts)
-        self._pack()
+            target = math.floor((t_last - io._t_open) / io._ts + 1e-9)
+            need = int(self._ints[_I_NOISE]) + max(0, target - int(self._ints[_I_IOK]))
+            if need > self._noise.shape[0]:  # looking further ahead never changes the noise
+                self._noise = plant.noise_ahead(max(need, self._noise.shape[0] + 256))
+        self._saved[:] = self._state
+        self._saved_ints[:] = self._ints
         m = advance_chunk(
             n,
             self._w,
@@ -599,8 +619,8 @@ class ChunkRunner:
             plant._cfg,
             self._s,
             self._y,
-            coef,
-            noise,
+            self._coef,
+            self._noise,
             plant._tau_p,
             plant._tau_y,
             io._ts,
@@ -633,9 +653,23 @@ class ChunkRunner:
         self._n = m
         return self._rows[:m]
 
-    def release_times(self, m: int) -> list[float]:
-        """Release times (clock time, s) of the first ``m`` rows of the last :meth:`compute`."""
-        return self._times[:m].tolist()
+    def accept(self) -> None:
+        """Let the samples of the last :meth:`compute` happen (the objects follow at :meth:`sync`).
+
+        The clock moves to the last one's release, as after its step.
+        """
+        m = self._n
+        if m == 0:
+            return
+        self._k += m
+        self._last_row[:] = self._rows[m - 1]
+        self.loop.clock.sleep_until(float(self._times[m - 1]))
+        self._n = 0
+
+    def commit(self) -> None:
+        """:meth:`accept`, then :meth:`sync`."""
+        self.accept()
+        self.sync()
 
     def _pack(self) -> None:
         loop = self.loop
@@ -677,10 +711,23 @@ class ChunkRunner:
         self._slew_last[1] = self.slew._last[1]
         self._slew_largest[0] = self.slew.largest_step[0]
         self._slew_largest[1] = self.slew.largest_step[1]
+        coef = plant._coef.get(io._ts)
+        self._coef = coef if coef is not None else plant._filter_for(io._ts)
+        self._noise = plant.noise_ahead(0)
+        self._k = self._k_synced = loop.schedule.k
+        self._n = 0
+        self._live = True
 
-    def commit(self) -> None:
-        """Write the state after the samples of the last :meth:`compute` back to the objects."""
-        m = self._n
+    def sync(self) -> None:
+        """Write the state after the accepted samples back to the objects; idempotent."""
+        if not self._live:
+            return
+        self._live = False
+        m = self._k - self._k_synced
+        if self._n:  # computed but not accepted: the accepted state is the saved one
+            self._state[:] = self._saved
+            self._ints[:] = self._saved_ints
+            self._n = 0
         if m == 0:
             return
         loop = self.loop
@@ -719,19 +766,24 @@ class ChunkRunner:
         loop._meas[:] = self._y.tolist()
         loop._last_seq = int(ints[_I_SEQ])
         loop._stale_run = 0
-        t_sched = self._times[:m]
-        i0 = loop._steps % loop._cap
-        if i0 + m <= loop._cap:
-            idx: slice | NDArray[np.intp] = slice(i0, i0 + m)
+        schedule = loop.schedule
+        cap = loop._cap
+        # the statistics ring keeps the last `cap` steps: only those are written
+        n_w = min(m, cap)
+        k_first = self._k - n_w
+        t_sched = schedule.t0 + np.arange(k_first, self._k, dtype=np.float64) * schedule.period
+        s_first = loop._steps + m - n_w
+        i0 = s_first % cap
+        if i0 + n_w <= cap:
+            idx: slice | NDArray[np.intp] = slice(i0, i0 + n_w)
         else:
-            idx = np.arange(loop._steps, loop._steps + m) % loop._cap
+            idx = np.arange(s_first, s_first + n_w) % cap
         loop._release[idx] = t_sched
         loop._jitter[idx] = 0.0
         loop._t_read[idx] = 0.0
         loop._t_comp[idx] = 0.0
         loop._t_write[idx] = 0.0
         loop._steps += m
-        loop.schedule.on_time(m)
-        loop.row[:] = self._rows[m - 1]
-        loop.clock.sleep_until(float(t_sched[-1]))
-        self._n = 0
+        schedule.on_time(m)
+        loop.row[:] = self._last_row
+        self._k_synced = self._k

@@ -399,6 +399,8 @@ class _Experiment:
         self.n_retunes = 0
         self.wall0 = time.perf_counter()
         self.next_status = 0.0
+        self._chunks: ChunkRunner | None = None  # fast mode in chunks (_chunk_runner)
+        self._gains_seen = 0  # the mailbox's last post a chunked run handed to the loop
         if console is not None:  # console hook: what the operator's commands act on
             from evoctl.runtime.operator import RunHandles
 
@@ -483,6 +485,8 @@ class _Experiment:
             self.tau = tau
 
     def _decide(self, t: float, decisions: list[Decision]) -> None:
+        if decisions and self._chunks is not None:
+            self._chunks.sync()  # a decision may act on the loop's objects
         for d in decisions:
             self._event(t, d.kind.value, d.reason, d.details)
             kind = d.kind
@@ -871,6 +875,8 @@ class _Experiment:
         changes = np.flatnonzero(np.any(tau[1:] != tau[:-1], axis=1)) + 1
         self._scenario_ks = sorted({k for k in due if k < self.n_steps} | set(changes.tolist()))
         self._learner_due = math.inf
+        self._chunks = runner
+        self._gains_seen = self.mailbox.posted
         return runner
 
     def _learn_may_act(self, t: float) -> bool:
@@ -938,10 +944,15 @@ class _Experiment:
             while next_s < len(scenario_ks) and scenario_ks[next_s] < k:
                 next_s += 1
             if next_s < len(scenario_ks) and scenario_ks[next_s] == k:
+                chunks.sync()
                 self._apply_scenario(t)
             if loop.faulted or loop._stopped:
                 break
-            loop.take_gains()  # as the step would: the chunk must see the gains it flies
+            if self.mailbox.posted != self._gains_seen:
+                # as the step would: the chunk must see the gains it flies
+                chunks.sync()
+                loop.take_gains()
+                self._gains_seen = self.mailbox.posted
             rows = None
             if chunks.ready():
                 # The chunk's last sample: before the next scenario sample, at the learner's
@@ -956,6 +967,7 @@ class _Experiment:
                 rows = chunks.compute(last + 1 - k)
             if rows is None or rows.shape[0] == 0:
                 # the per-sample path for this one sample (run's loop body)
+                chunks.sync()
                 if not loop.step():
                     break
                 row = loop.row
@@ -981,17 +993,20 @@ class _Experiment:
                 assert rows.shape[0] == j
             self.writer.append_rows(rows)
             self.window.push_sample_rows(rows)
-            chunks.commit()
+            chunks.accept()
             t = (k + j - 1) * Ts
             self._decide(t, decisions)
             self._after_sample(t)
             k += j
+        chunks.sync()
 
     def _after_sample(self, t: float) -> None:
         """Drive the learning layer and the progress report after the sample at ``t`` (fast)."""
         if self._learn_may_act(t):
             self._learn_tracked(t)
         if self.on_status is not None and t >= self.next_status:
+            if self._chunks is not None:
+                self._chunks.sync()  # the status reads the loop's last row
             self.on_status(self._status(t))
             self.next_status = t + 1.0
 
