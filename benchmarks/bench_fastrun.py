@@ -12,18 +12,32 @@ issue's goal: at most 0.2 s of compute per ``paper`` run. The two paths give the
 samples and events (``tests/runtime/test_fastpath.py``); the benchmark checks that the two
 runs' samples are equal.
 
+``--against SRC`` compares the chunked run of this tree with the one of another checkout of
+evoctl (its ``src`` folder, e.g. a ``git worktree`` of an older commit): one worker process per
+tree, each warmed up by one run, then the runs alternate between the trees, so that both see the
+same host load. It checks that both trees write the same samples and events (the measured
+compute times aside). ``--profile N`` prints the N largest entries (cumulative time) of a
+cProfile of one warm chunked run of this tree.
+
 Usage::
 
     python benchmarks/bench_fastrun.py                       # paper, 5 runs per path
     python benchmarks/bench_fastrun.py --scenario disturbances --repeat 9
     python benchmarks/bench_fastrun.py --json
+    python benchmarks/bench_fastrun.py --against ../old/src --repeat 9 --profile 30
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
+import hashlib
+import io
 import json
+import os
+import pstats
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -39,8 +53,23 @@ from evoctl.runtime import learner as learner_module  # noqa: E402
 from evoctl.runtime.run import RunOptions, run_experiment  # noqa: E402
 from evoctl.runtime.scenario import load_scenario  # noqa: E402
 
+_MEASURED = ("T_M", "T_C", "T")
 
-def _run(scenario: str, seed: int, chunked: bool, where: Path) -> tuple[float, float, float, Any]:
+
+def _digest(out: Path) -> str:
+    """Hash of a run's samples and events, the measured compute times left out."""
+    h = hashlib.sha256((out / "samples.arrows").read_bytes())
+    for line in (out / "events.jsonl").read_text().splitlines():
+        event = json.loads(line)
+        for key in _MEASURED:
+            event["details"].pop(key, None)
+        h.update(json.dumps(event, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _run(
+    scenario: str, seed: int, chunked: bool, where: Path, *, digest: list[str] | None = None
+) -> tuple[float, float, float, Any]:
     """One run; return its compute and CPU time (s), the genetic loops' time (s), its samples."""
     spent = [0.0]
     answer = learner_module.Learner.answer
@@ -63,10 +92,99 @@ def _run(scenario: str, seed: int, chunked: bool, where: Path) -> tuple[float, f
         )
         cpu = time.thread_time() - cpu
         samples = read_run(out).samples
+        if digest is not None:
+            digest.append(_digest(out))
     finally:
         learner_module.Learner.answer = answer  # type: ignore[method-assign]
         shutil.rmtree(out, ignore_errors=True)
     return float(summary["wall_time_s"]), cpu, spent[0], samples
+
+
+def _worker(scenario: str, seed: int) -> int:
+    """Run the chunked experiment once per line read; answer with one JSON line per run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in sys.stdin:
+            digest: list[str] = []
+            wall, cpu, ga, _ = _run(scenario, seed, True, Path(tmp), digest=digest)
+            print(json.dumps({"wall": wall, "cpu": cpu, "genetic": ga, "digest": digest[0]}))
+            sys.stdout.flush()
+    return 0
+
+
+def _against(args: argparse.Namespace) -> int:
+    """This tree's chunked run beside another tree's, alternating (module docstring)."""
+    here = Path(__file__).resolve()
+    trees = {"this tree": str(here.parents[1] / "src"), "other tree": str(Path(args.against))}
+    workers = {}
+    for label, src in trees.items():
+        env = {**os.environ, "PYTHONPATH": src}
+        cmd = [sys.executable, str(here), "--worker", "--scenario", args.scenario]
+        workers[label] = subprocess.Popen(
+            [*cmd, "--seed", str(args.seed)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=env,
+            text=True,
+        )
+
+    def one(label: str) -> dict[str, Any]:
+        w = workers[label]
+        assert w.stdin is not None and w.stdout is not None
+        w.stdin.write("run\n")
+        w.stdin.flush()
+        return dict(json.loads(w.stdout.readline()))
+
+    runs: dict[str, list[dict[str, Any]]] = {label: [] for label in trees}
+    try:
+        warm = {label: one(label) for label in trees}  # kernels loaded, caches filled
+        for _ in range(args.repeat):
+            for label in trees:
+                runs[label].append(one(label))
+    finally:
+        for w in workers.values():
+            assert w.stdin is not None
+            w.stdin.close()
+            w.wait(timeout=60)
+    same = len({r["digest"] for label in trees for r in [warm[label], *runs[label]]}) == 1
+    result: dict[str, Any] = {
+        "scenario": args.scenario, "seed": args.seed, "repeat": args.repeat,
+        "same_samples_and_events": same, "trees": trees,
+    }  # fmt: skip
+    rows = []
+    for label in trees:
+        t = summarize([r["wall"] for r in runs[label]])
+        c = summarize([r["cpu"] for r in runs[label]])
+        g = summarize([r["genetic"] for r in runs[label]])
+        result[label] = {**t.as_dict(), "cpu_median": c.median, "genetic_median": g.median}
+        rows.append(
+            [label, format_seconds(t.median), t.spread(), format_seconds(c.median),
+             format_seconds(g.median), format_seconds(t.median - g.median)]
+        )  # fmt: skip
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print_table(
+            f"chunked fast-mode run of {args.scenario!r} (seed {args.seed}), "
+            f"{args.repeat} runs per tree, alternating",
+            ["tree", "compute median", "p10-p90", "CPU median", "genetic loops", "the rest"],
+            rows,
+        )
+        print(f"same samples and events: {same}; goal: <= 0.2 s per paper run")
+    return 0
+
+
+def _profile(args: argparse.Namespace) -> None:
+    """Print the largest entries of a cProfile of one warm chunked run of this tree."""
+    with tempfile.TemporaryDirectory() as tmp:
+        _run(args.scenario, args.seed, True, Path(tmp))  # warm-up
+        profile = cProfile.Profile()
+        profile.enable()
+        _run(args.scenario, args.seed, True, Path(tmp))
+        profile.disable()
+    text = io.StringIO()
+    stats = pstats.Stats(profile, stream=text)
+    stats.sort_stats("cumulative").print_stats(args.profile)
+    print(text.getvalue())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +193,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeat", type=int, default=5, help="runs per path (after warm-up)")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--against", metavar="SRC", help="another checkout's src folder")
+    parser.add_argument("--profile", type=int, metavar="N", default=0)
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker:
+        return _worker(args.scenario, args.seed)
+    if args.against:
+        code = _against(args)
+        if args.profile:
+            _profile(args)
+        return code
+    if args.profile:
+        _profile(args)
+        return 0
     times: dict[bool, list[float]] = {False: [], True: []}
     genetic: dict[bool, list[float]] = {False: [], True: []}
     cpus: dict[bool, list[float]] = {False: [], True: []}

@@ -528,7 +528,10 @@ class _Experiment:
 
     def _window_ready(self) -> FloatArray | None:
         lc = self.learner_config
-        data = decimate_rows(self.window.snapshot(lc.window * lc.decimation).data, lc.decimation)
+        rows = lc.window * lc.decimation
+        if self.window.count < rows:  # fewer rows than one window so far: nothing to copy
+            return None
+        data = decimate_rows(self.window.snapshot(rows).data, lc.decimation)
         if data.shape[0] < self.learner_config.window:
             return None
         # The model is the linearisation at hover: a window that strays far from it (a set-point

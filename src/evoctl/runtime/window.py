@@ -198,7 +198,11 @@ class SharedWindow:
             first = max(c1 - cap, 0)
             if max_rows is not None:
                 first = max(first, c1 - max_rows)
-            data = ring[np.arange(first, c1) % cap]  # only the rows asked for
+            lo = first % cap  # only the rows asked for, in at most two slices
+            if lo + (c1 - first) <= cap:
+                data = ring[lo : lo + (c1 - first)].copy()
+            else:
+                data = np.concatenate((ring[lo:], ring[: lo + (c1 - first) - cap]))
             # Rows the writer announced meanwhile overwrote the slots of rows < s2 - cap.
             s2 = int(hdr[2])
             lo = max(first, s2 - cap)
