@@ -16,11 +16,12 @@ through the per-sample path, which knows what to do. The caller (:mod:`evoctl.ru
 ends chunks where the run's own logic may act (a scenario event, a disturbance change, the
 learner's next chance to act, a progress report) and feeds each row to the supervisor; where the
 supervisor decides something, the rows after that one are computed again from the state before
-the chunk (:class:`ChunkRunner` leaves the Python objects untouched until a chunk is
-committed), so every decision acts from the next sample on, as in the per-sample path.
+the chunk (:class:`ChunkRunner` keeps it), so every decision acts from the next sample on, as in
+the per-sample path.
 
-The state of the objects is copied into arrays before a chunk and written back after it
-(:meth:`ChunkRunner.commit`): this module reads and writes private attributes of the loop, the
+The state of the objects is copied into arrays once and stays there across chunks; it is
+written back (:meth:`ChunkRunner.sync`) only when something outside the kernel reads or changes
+the objects: this module reads and writes private attributes of the loop, the
 simulated I/O, the plant, the guard, the PID and the slew limiter, and has to change with them.
 ``tests/runtime/test_fastpath.py`` runs whole experiments both ways and compares every sample
 and event.

@@ -110,6 +110,7 @@ class Supervisor:
         self._schedule = TuningSchedule(config.instance_interval_s)
         self._tracking = Tracking(config, self._schedule)
         self._fallback = Fallback(config)
+        self._batch_constants = _batch.constants(self._tracking, self._fallback)  # on_rows
 
     # -- state -------------------------------------------------------------------------------
 
@@ -260,12 +261,13 @@ class Supervisor:
                 tracking = self._tracking
                 rms = tracking.rms
                 rms.reserve(m - i)
-                st, k, ring = _batch.pack(
+                st, ring = _batch.pack(
                     tracking,
                     self._fallback,
                     outstanding=self._schedule.outstanding,
                     confirmed=self._models.confirmed,
                 )
+                k = self._batch_constants
                 j = _batch.scan_rows(i, t, pitch, yaw, pitch_ref, yaw_ref, st, k, rms.buf, ring)
                 _batch.unpack(st, ring, tracking, self._fallback)
                 if j >= m:

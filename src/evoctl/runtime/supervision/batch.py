@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from evoctl.runtime.supervision.fallback import Fallback
     from evoctl.runtime.supervision.tracking import Tracking
 
-__all__ = ["pack", "scan_rows", "unpack"]
+__all__ = ["constants", "pack", "scan_rows", "unpack"]
 
 FloatArray = NDArray[np.float64]
 
@@ -247,12 +247,33 @@ def _opt(v: float | None) -> tuple[float, float]:
     return (0.0, 0.0) if v is None else (1.0, float(v))
 
 
+def constants(tracking: Tracking, fallback: Fallback) -> FloatArray:
+    """Return the constants of :func:`scan_rows` (they never change for a supervisor)."""
+    c = tracking._c
+    fb = fallback
+    return np.array(
+        [
+            c.reference_grace_s,
+            tracking.rms.span,
+            *c.retune_error_deg,
+            c.retune_factor,
+            *c.satisfied_error_deg,
+            c.hold_s,
+            c.min_evolve_s,
+            c.retune_interval_s,
+            *fb._env,
+            fb._stop,
+            fb._release_fraction,
+            fb._release_s,
+        ]
+    )
+
+
 def pack(
     tracking: Tracking, fallback: Fallback, *, outstanding: bool, confirmed: bool
-) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
-    """Return the state, constants and ring bookkeeping for :func:`scan_rows`."""
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Return the state and the ring bookkeeping for :func:`scan_rows`."""
     tr = tracking
-    c = tr._c
     fb = fallback
     rms = tr.rms
     refs = tr._refs
@@ -280,24 +301,8 @@ def pack(
             1.0 if confirmed else 0.0,
         ]
     )
-    k = np.array(
-        [
-            c.reference_grace_s,
-            rms.span,
-            *c.retune_error_deg,
-            c.retune_factor,
-            *c.satisfied_error_deg,
-            c.hold_s,
-            c.min_evolve_s,
-            c.retune_interval_s,
-            *fb._env,
-            fb._stop,
-            fb._release_fraction,
-            fb._release_s,
-        ]
-    )
     ring = np.array([rms.head, rms.n], dtype=np.int64)
-    return st, k, ring
+    return st, ring
 
 
 def unpack(st: FloatArray, ring: NDArray[np.int64], tracking: Tracking, fallback: Fallback) -> None:
