@@ -555,6 +555,7 @@ class ChunkRunner:
         self._k = 0  # loop step of the next sample (while live)
         self._k_synced = 0  # loop step the objects stand at
         self._n = 0  # samples of the last compute, not yet accepted
+        self._mark = 0  # of those, how many happened (mark)
         self._last_row = np.zeros(_NCOL)
 
     def ready(self) -> bool:
@@ -652,7 +653,21 @@ class ChunkRunner:
             self._rows,
         )
         self._n = m
+        self._mark = 0
         return self._rows[:m]
+
+    @property
+    def pending(self) -> bool:
+        """Whether samples were computed and not accepted (nor cut by :meth:`sync`)."""
+        return self._n > 0
+
+    def mark(self, m: int) -> None:
+        """Say that the first ``m`` samples of the last :meth:`compute` happened.
+
+        A :meth:`sync` before :meth:`accept` then keeps those ``m`` (it computes them again on
+        their own) and drops the rest: the chunk is cut after them.
+        """
+        self._mark = m
 
     def accept(self) -> None:
         """Let the samples of the last :meth:`compute` happen (the objects follow at :meth:`sync`).
@@ -723,12 +738,17 @@ class ChunkRunner:
         """Write the state after the accepted samples back to the objects; idempotent."""
         if not self._live:
             return
+        if self._n:  # computed but not accepted: keep the samples that happened (mark)
+            if self._mark:
+                cut = self._mark
+                assert self.compute(cut).shape[0] == cut
+                self.accept()
+            else:
+                self._state[:] = self._saved
+                self._ints[:] = self._saved_ints
+                self._n = 0
         self._live = False
         m = self._k - self._k_synced
-        if self._n:  # computed but not accepted: the accepted state is the saved one
-            self._state[:] = self._saved
-            self._ints[:] = self._saved_ints
-            self._n = 0
         if m == 0:
             return
         loop = self.loop

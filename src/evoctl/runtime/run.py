@@ -116,6 +116,9 @@ EXIT_RECORDER = 5
 
 FloatArray = NDArray[np.float64]
 
+_CHUNK = 128
+"""Most samples of a fast-mode chunk: what a decision inside it costs to compute again."""
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -925,11 +928,14 @@ class _Experiment:
     def _run_chunked(self, chunks: ChunkRunner) -> None:
         """Run the fast-mode main loop: :meth:`run`'s per-sample loop, in compiled chunks.
 
-        Each chunk ends at the next sample where something outside the loop may act: a scenario
-        event or disturbance change (applied before that sample), the learner's next chance to
-        act, a progress report (after that sample); the supervisor sees every row, and a row
-        where it decides ends the chunk there. Samples the chunk cannot run (the guard bridges a
-        glitch, the fallback flies, a gain change is pending) go through ``loop.step()``.
+        A chunk runs up to the next sample where something outside the loop acts on it: a
+        scenario event or disturbance change (applied before that sample), a progress report
+        (after that sample), at most :data:`_CHUNK` samples. Within it, the supervisor takes
+        the rows up to the learner's next chance to act, then the learner acts, and so on; the
+        first decision (the supervisor's or one from the learner's results) ends the chunk
+        there: its rows after that sample are computed again. Samples the chunk cannot run (the
+        guard bridges a glitch, the fallback flies, a gain change is pending) go through
+        ``loop.step()``.
         """
         Ts = self.o.Ts
         loop = self.loop
@@ -958,12 +964,12 @@ class _Experiment:
                 self._gains_seen = self.mailbox.posted
             rows = None
             if chunks.ready():
-                # The chunk's last sample: before the next scenario sample, at the learner's
-                # next chance to act or the next progress report.
+                # The chunk's last sample: before the next scenario sample or at the next
+                # progress report.
                 end = scenario_ks[next_s + 1] if next_s + 1 < len(scenario_ks) else n
                 if next_s < len(scenario_ks) and scenario_ks[next_s] > k:
                     end = scenario_ks[next_s]
-                last = self._first(k, end - 1, self._learn_may_act, self._learn_time())
+                last = min(end, k + _CHUNK) - 1
                 if self.on_status is not None:
                     status = self._first(k, last, lambda t: t >= self.next_status, self.next_status)
                     last = min(last, status)
@@ -986,21 +992,29 @@ class _Experiment:
                 k += 1
                 continue
             m = rows.shape[0]
-            # The supervisor takes the rows up to the first where it decides something.
-            times = np.arange(k, k + m, dtype=np.float64) * Ts  # k Ts as the per-sample path
-            j, decisions = sup.on_rows(
-                times, rows[:, i_p], rows[:, i_y], rows[:, i_pr], rows[:, i_yr]
-            )
-            if j < m:  # the supervisor acted at row j - 1: the rows after it change
-                rows = chunks.compute(j)
-                assert rows.shape[0] == j
-            self.writer.append_rows(rows)
-            self.window.push_sample_rows(rows)
-            chunks.accept()
-            t = (k + j - 1) * Ts
-            self._decide(t, decisions)
-            self._after_sample(t)
-            k += j
+            done = 0  # rows of the chunk that happened
+            while done < m:
+                # The supervisor takes the rows up to the learner's next chance to act, or up
+                # to the first where it decides something.
+                q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
+                times = np.arange(k + done, q + 1, dtype=np.float64) * Ts  # k Ts, exact
+                part = rows[done : q + 1 - k]
+                j, decisions = sup.on_rows(
+                    times, part[:, i_p], part[:, i_y], part[:, i_pr], part[:, i_yr]
+                )
+                self.writer.append_rows(part[:j])
+                self.window.push_sample_rows(part[:j])
+                done += j
+                if done == m:
+                    chunks.accept()
+                else:  # a decision from here on cuts the chunk after this sample
+                    chunks.mark(done)
+                t = (k + done - 1) * Ts
+                self._decide(t, decisions)
+                self._after_sample(t)
+                if not chunks.pending:  # all happened, or cut (the objects are in step)
+                    break
+            k += done
         chunks.sync()
 
     def _after_sample(self, t: float) -> None:

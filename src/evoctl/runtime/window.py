@@ -58,6 +58,13 @@ DEFAULT_CAPACITY = 1000
 
 _HEADER_BYTES = 32
 
+# The window's columns in a sample row: a slice when they lead it (no index array to apply).
+_FROM_SAMPLE: slice | NDArray[np.intp] = (
+    slice(0, len(WINDOW_FROM_SAMPLE))
+    if list(WINDOW_FROM_SAMPLE) == list(range(len(WINDOW_FROM_SAMPLE)))
+    else np.asarray(WINDOW_FROM_SAMPLE)
+)
+
 
 class WindowSnapshot(NamedTuple):
     """A consistent copy of the newest rows of a :class:`SharedWindow`."""
@@ -165,7 +172,7 @@ class SharedWindow:
         hdr = self._hdr
         c = int(hdr[0])
         hdr[2] = c + n
-        cols = rows[:, WINDOW_FROM_SAMPLE]
+        cols = rows[:, _FROM_SAMPLE]
         lo = c % cap
         first = min(n, cap - lo)
         self._ring[lo : lo + first] = cols[:first]
