@@ -296,6 +296,13 @@ def test_chunks_leave_every_object_as_the_steps_do(seed):
             j = int(rng.integers(1, rows.shape[0]))
             rows = runner.compute(j)
             assert rows.shape[0] == j
+        elif rows.shape[0] > 1 and rng.random() < 0.3:  # cut after j samples by a sync
+            j = int(rng.integers(1, rows.shape[0]))
+            got.extend(rows[:j].copy())
+            runner.mark(j)
+            runner.sync()
+            assert not runner.pending and b.steps == len(got)
+            continue
         got.extend(rows.copy())
         runner.accept()
         if rng.random() < 0.3:  # the objects follow only when asked
