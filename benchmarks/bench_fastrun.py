@@ -70,16 +70,22 @@ def _digest(out: Path) -> str:
 def _run(
     scenario: str, seed: int, chunked: bool, where: Path, *, digest: list[str] | None = None
 ) -> tuple[float, float, float, Any]:
-    """One run; return its compute and CPU time (s), the genetic loops' time (s), its samples."""
-    spent = [0.0]
+    """One run; return its compute and CPU time (s), the genetic loops' time (s), its samples.
+
+    ``digest``: append the hash of the run's samples and events, then the CPU time of the
+    genetic loops (s).
+    """
+    spent = [0.0, 0.0]
     answer = learner_module.Learner.answer
 
     def timed(self: Any, *args: Any, **kwargs: Any) -> Any:
         t = time.perf_counter()
+        c = time.thread_time()
         try:
             return answer(self, *args, **kwargs)
         finally:
             spent[0] += time.perf_counter() - t
+            spent[1] += time.thread_time() - c
 
     learner_module.Learner.answer = timed  # type: ignore[method-assign]
     out = where / f"run-{int(chunked)}"
@@ -93,7 +99,7 @@ def _run(
         cpu = time.thread_time() - cpu
         samples = read_run(out).samples
         if digest is not None:
-            digest.append(_digest(out))
+            digest += [_digest(out), spent[1]]
     finally:
         learner_module.Learner.answer = answer  # type: ignore[method-assign]
         shutil.rmtree(out, ignore_errors=True)
@@ -104,9 +110,10 @@ def _worker(scenario: str, seed: int) -> int:
     """Run the chunked experiment once per line read; answer with one JSON line per run."""
     with tempfile.TemporaryDirectory() as tmp:
         for _ in sys.stdin:
-            digest: list[str] = []
+            digest: list[Any] = []
             wall, cpu, ga, _ = _run(scenario, seed, True, Path(tmp), digest=digest)
-            print(json.dumps({"wall": wall, "cpu": cpu, "genetic": ga, "digest": digest[0]}))
+            answer = {"wall": wall, "cpu": cpu, "genetic": ga, "digest": digest[0]}
+            print(json.dumps({**answer, "cpu_outside_genetic": cpu - digest[1]}))
             sys.stdout.flush()
     return 0
 
@@ -155,10 +162,14 @@ def _against(args: argparse.Namespace) -> int:
         t = summarize([r["wall"] for r in runs[label]])
         c = summarize([r["cpu"] for r in runs[label]])
         g = summarize([r["genetic"] for r in runs[label]])
-        result[label] = {**t.as_dict(), "cpu_median": c.median, "genetic_median": g.median}
+        o = summarize([r["cpu_outside_genetic"] for r in runs[label]])
+        result[label] = {
+            **t.as_dict(), "cpu_median": c.median, "genetic_median": g.median,
+            "cpu_outside_genetic_median": o.median,
+        }  # fmt: skip
         rows.append(
             [label, format_seconds(t.median), t.spread(), format_seconds(c.median),
-             format_seconds(g.median), format_seconds(t.median - g.median)]
+             format_seconds(g.median), format_seconds(o.median)]
         )  # fmt: skip
     if args.json:
         print(json.dumps(result, indent=2))
@@ -166,7 +177,14 @@ def _against(args: argparse.Namespace) -> int:
         print_table(
             f"chunked fast-mode run of {args.scenario!r} (seed {args.seed}), "
             f"{args.repeat} runs per tree, alternating",
-            ["tree", "compute median", "p10-p90", "CPU median", "genetic loops", "the rest"],
+            [
+                "tree",
+                "compute median",
+                "p10-p90",
+                "CPU median",
+                "genetic loops",
+                "CPU outside them",
+            ],  # fmt: skip
             rows,
         )
         print(f"same samples and events: {same}; goal: <= 0.2 s per paper run")
