@@ -107,3 +107,18 @@ def test_decimate_rows_averages_blocks_and_keeps_their_start_time():
     np.testing.assert_allclose(out[:, 0], [0.005, 0.015])
     np.testing.assert_allclose(out[:, 1], [9.5, 19.5])
     assert decimate_rows(rows, 1) is rows
+
+
+def test_slots_hold_the_newest_rows_once_the_ring_is_full():
+    w = SharedWindow.create(50)
+    try:
+        rng = np.random.default_rng(5)
+        for _ in range(137):
+            w.push(rng.normal(size=7))
+        snap = w.snapshot(50).data
+        for col in range(7):
+            assert sorted(w.slots(col).tolist()) == sorted(snap[:, col].tolist())
+        assert not w.slots(3).flags.writeable
+    finally:
+        w.close()
+        w.unlink()

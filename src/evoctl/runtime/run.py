@@ -534,6 +534,11 @@ class _Experiment:
         rows = lc.window * lc.decimation
         if self.window.count < rows:  # fewer rows than one window so far: nothing to copy
             return None
+        i_pitch = WINDOW_INDEX["pitch"]
+        if lc.decimation == 1 and self.window.capacity == rows:
+            # the ring holds exactly the window's rows: the test below, without the copy
+            if np.any(np.abs(self.window.slots(i_pitch)) > self.pitch_range):
+                return None
         data = decimate_rows(self.window.snapshot(rows).data, lc.decimation)
         if data.shape[0] < self.learner_config.window:
             return None

@@ -180,6 +180,17 @@ class SharedWindow:
             self._ring[: n - first] = cols[first:]
         hdr[0] = c + n
 
+    def slots(self, column: int) -> NDArray[np.float64]:
+        """Return a read-only view of one column of every slot of the ring, in slot order.
+
+        Once :attr:`count` reached the capacity these are the newest ``capacity`` rows, in no
+        particular order: enough for a test that does not depend on the order (is any value
+        out of range?) without copying the window. The single writer's process only.
+        """
+        view = self._ring[:, column]
+        view.flags.writeable = False
+        return view
+
     def snapshot(self, max_rows: int | None = None, *, attempts: int = 16) -> WindowSnapshot:
         """Return a consistent copy of the newest rows, oldest first. Never blocks.
 
