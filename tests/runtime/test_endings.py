@@ -199,8 +199,14 @@ def test_realtime_smoke_records_what_the_os_granted(tmp_path):
 
 
 def _slow_supervisor(experiment, slow_from: int, n_slow: int) -> None:
-    """Make the supervisor take 1.5 periods of simulated time at some samples (injected)."""
-    orig = experiment.supervisor.on_sample
+    """Make the supervisor take 1.5 periods of simulated time at some samples (injected).
+
+    The chunked fast path hands the supervisor blocks of rows (``on_rows``): here they go one
+    row at a time through the slow ``on_sample``, with the clock at each row's release, as
+    after its step.
+    """
+    sup = experiment.supervisor
+    orig = sup.on_sample
     count = [0]
 
     def on_sample(*args, **kwargs):
@@ -209,7 +215,19 @@ def _slow_supervisor(experiment, slow_from: int, n_slow: int) -> None:
             experiment.clock.advance(1.5 * experiment.o.Ts)
         return orig(*args, **kwargs)
 
-    experiment.supervisor.on_sample = on_sample
+    def on_rows(t, pitch, yaw, pitch_ref, yaw_ref):
+        schedule = experiment.loop.schedule
+        for j in range(t.shape[0]):
+            release = schedule.t0 + round(float(t[j]) / experiment.o.Ts) * schedule.period
+            experiment.clock.sleep_until(release)
+            p, y, pr, yr = float(pitch[j]), float(yaw[j]), float(pitch_ref[j]), float(yaw_ref[j])
+            d = on_sample(float(t[j]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
+            if d or experiment.clock.now() != release:
+                return j + 1, d
+        return t.shape[0], []
+
+    sup.on_sample = on_sample
+    sup.on_rows = on_rows
 
 
 @pytest.mark.parametrize(("n_slow", "code"), [(12, 4), (5, 0)])

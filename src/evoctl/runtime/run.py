@@ -1010,10 +1010,15 @@ class _Experiment:
                 self.writer.append_rows(part[:j])
                 self.window.push_sample_rows(part[:j])
                 done += j
+                # Simulated time charged meanwhile (an injected delay) makes the next sample
+                # late: the per-sample path takes it.
+                late = loop.clock.now() > loop.schedule.t0 + (k + done - 1) * Ts
                 if done == m:
                     chunks.accept()
                 else:  # a decision from here on cuts the chunk after this sample
                     chunks.mark(done)
+                    if late:
+                        chunks.sync()
                 t = (k + done - 1) * Ts
                 self._decide(t, decisions)
                 self._after_sample(t)

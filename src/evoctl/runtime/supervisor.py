@@ -92,7 +92,8 @@ class Supervisor:
 
     Notes
     -----
-    The caller drives it: :meth:`on_sample` every sample (or every k-th), :meth:`wants_instance`
+    The caller drives it: :meth:`on_sample` every sample (or every k-th; :meth:`on_rows` takes
+    a block of samples as arrays, with the same decisions), :meth:`wants_instance`
     when the learner is idle (a True answer means the caller starts that instance), then
     :meth:`on_identification` and, if tuning ran, :meth:`on_tuning` with the instance's results
     and the model it tuned on. The first :meth:`on_sample` returns the ``retune`` decision of
