@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -266,6 +267,15 @@ def test_an_injected_failing_recorder_is_an_event_and_never_a_hang(tmp_path):
             pass
 
     writer._writer = FullDisk()
+    flush = writer.flush
+
+    def flush_and_wait():  # the failure is known when the batch was written: no thread timing
+        flush()
+        done = threading.Event()
+        writer._queue.put(("sync", done))
+        done.wait()
+
+    writer.flush = flush_and_wait
     summary = experiment.run()
     assert summary["end"]["exit_code"] == 5
     assert "No space left" in summary["end"]["reason"]

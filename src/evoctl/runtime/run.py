@@ -1017,8 +1017,8 @@ class _Experiment:
                     chunks.accept()
                 else:  # a decision from here on cuts the chunk after this sample
                     chunks.mark(done)
-                    if late:
-                        chunks.sync()
+                    if late or self.stop_signal is not None or self.writer.failure is not None:
+                        chunks.sync()  # (a signal or a failed write ends the run here)
                 t = (k + done - 1) * Ts
                 self._decide(t, decisions)
                 self._after_sample(t)
