@@ -253,7 +253,8 @@ def _state(loop, io, pid):
     g = loop.guard
     return {
         "loop": (loop._u.tolist(), loop._last_good.tolist(), loop._prev_ref.tolist(),
-                 loop._ref.tolist(), list(loop._meas), loop._last_seq, loop._k, loop._steps,
+                 loop._ref.tolist(), list(loop._meas), loop._last_seq, vars(loop.schedule),
+                 loop._steps,
                  loop.row.tolist(), loop.stats().as_dict(), loop.clock.now()),
         "io": (io._k, io._u, tuple(io._sample)),
         "plant": (io.plant._w.tolist(), io.plant._s.tolist(), io.plant._y.tolist(),
@@ -283,17 +284,32 @@ def test_chunks_leave_every_object_as_the_steps_do(seed):
     runner = ChunkRunner(b, io_b, pid_b, refs)
     got = []
     per_sample = 0
-    while b.steps < n:
+    while len(got) < n:
         assert runner.ready()
         rows = runner.compute(int(rng.integers(1, 60)))
         if rows.shape[0] == 0:
+            runner.sync()
             assert b.step()
             got.append(b.row.copy())
             per_sample += 1
             continue
+        if rows.shape[0] > 1 and rng.random() < 0.3:  # computed again shorter (a decision)
+            j = int(rng.integers(1, rows.shape[0]))
+            rows = runner.compute(j)
+            assert rows.shape[0] == j
+        elif rows.shape[0] > 1 and rng.random() < 0.3:  # cut after j samples by a sync
+            j = int(rng.integers(1, rows.shape[0]))
+            got.extend(rows[:j].copy())
+            runner.mark(j)
+            runner.sync()
+            assert not runner.pending and b.steps == len(got)
+            continue
         got.extend(rows.copy())
-        runner.commit()
-        assert _state(b, io_b, pid_b)["loop"][7] == len(got)
+        runner.accept()
+        if rng.random() < 0.3:  # the objects follow only when asked
+            runner.sync()
+            assert _state(b, io_b, pid_b)["loop"][7] == len(got)
+    runner.sync()
     assert 0 < per_sample < n / 5  # bridged readings went per sample, the rest in chunks
     assert np.array_equal(np.array(got), np.array(expected))
     sa, sb = _state(a, io_a, pid_a), _state(b, io_b, pid_b)

@@ -16,11 +16,12 @@ through the per-sample path, which knows what to do. The caller (:mod:`evoctl.ru
 ends chunks where the run's own logic may act (a scenario event, a disturbance change, the
 learner's next chance to act, a progress report) and feeds each row to the supervisor; where the
 supervisor decides something, the rows after that one are computed again from the state before
-the chunk (:class:`ChunkRunner` leaves the Python objects untouched until a chunk is
-committed), so every decision acts from the next sample on, as in the per-sample path.
+the chunk (:class:`ChunkRunner` keeps it), so every decision acts from the next sample on, as in
+the per-sample path.
 
-The state of the objects is copied into arrays before a chunk and written back after it
-(:meth:`ChunkRunner.commit`): this module reads and writes private attributes of the loop, the
+The state of the objects is copied into arrays once and stays there across chunks; it is
+written back (:meth:`ChunkRunner.sync`) only when something outside the kernel reads or changes
+the objects: this module reads and writes private attributes of the loop, the
 simulated I/O, the plant, the guard, the PID and the slew limiter, and has to change with them.
 ``tests/runtime/test_fastpath.py`` runs whole experiments both ways and compares every sample
 and event.
@@ -537,9 +538,14 @@ class ChunkRunner:
 
     Notes
     -----
-    :meth:`compute` runs a chunk on copies of the state; :meth:`commit` writes the state of
-    the samples computed last back to the objects. Between the two the objects are unchanged,
-    so a chunk can be computed again shorter (the supervisor decided at one of its rows).
+    The state of the objects is copied into arrays once (the first :meth:`compute` after a
+    :meth:`sync`) and stays there across chunks: :meth:`compute` runs a chunk from the state
+    after the last :meth:`accept`, as often as asked (a chunk can be computed again shorter when
+    the supervisor decided at one of its rows), :meth:`accept` makes the last one happen, and
+    :meth:`sync` writes the arrays back to the objects. Between a :meth:`compute` and the next
+    :meth:`sync` the objects are as they were: whoever reads or changes them (a per-sample
+    step, a scenario event, a decision, a progress report, the end of the run) calls
+    :meth:`sync` first. :meth:`commit` is :meth:`accept` then :meth:`sync`.
     """
 
     def __init__(
@@ -557,44 +563,57 @@ class ChunkRunner:
         self.pid = pid
         self.fallback = fallback
         self._lq_c = np.zeros(0) if fallback is None else fallback._c
-        self._lq_st = np.zeros(0) if fallback is None else fallback._st.copy()
         self.guard: SensorGuard = loop.guard  # type: ignore[assignment]
         self.slew: CommandSlewLimiter = loop.slew  # type: ignore[assignment]
         self.refs = np.ascontiguousarray(refs, dtype=np.float64)
         self._gk = _guard_constants(self.guard)
         self._exc = loop._exc if loop._exc is not None else np.zeros((0, 2))
         self._rows = np.zeros((0, _NCOL))
-        # Working copies (reused), filled by _pack.
-        self._w = np.zeros(8)
-        self._s = np.zeros(8)
-        self._y = np.zeros(4)
-        self._held = np.zeros(2)
-        self._ptime = np.zeros(1)
+        # The working state: views into one buffer (one copy saves it, one restores it).
+        n_pid = pid.pitch._state.shape[0]
+        n_lq = 0 if fallback is None else fallback._st.shape[0]
+        sizes = (8, 8, 4, 2, 1, _G_LEN, n_pid, n_pid, n_lq, 2, 2, 2, 2, 2)
+        self._state = np.zeros(sum(sizes))
+        self._saved = np.zeros_like(self._state)
+        views = []
+        at = 0
+        for size in sizes:
+            views.append(self._state[at : at + size])
+            at += size
+        (self._w, self._s, self._y, self._held, self._ptime, self._g, self._pid_p,
+         self._pid_y, self._lq_st, self._u, self._last_good, self._prev_ref, self._slew_last,
+         self._slew_largest) = views  # fmt: skip
         self._ints = np.zeros(5, dtype=np.int64)
-        self._g = np.zeros(_G_LEN)
-        self._pid_p = np.zeros(pid.pitch._state.shape[0])
-        self._pid_y = np.zeros(pid.yaw._state.shape[0])
-        self._u = np.zeros(2)
-        self._last_good = np.zeros(2)
-        self._prev_ref = np.zeros(2)
-        self._slew_last = np.zeros(2)
-        self._slew_largest = np.zeros(2)
+        self._saved_ints = np.zeros(5, dtype=np.int64)
         self._slew_max = np.array(self.slew.max_step, dtype=np.float64)
         self._pid_k = np.zeros(13)
         self._pid_gains: tuple[object, object] | None = None
         self._row_const = np.zeros(4)
+        self._noise = np.zeros((0, 2))
         self._times = np.zeros(0)
-        self._n = 0
-        self._ctl = CTL_PID
+        self._coef = np.zeros(0)
+        self._ctl = CTL_PID  # the controller the chunks run (fixed while the state is live)
+        self._live = False  # the arrays hold the newest state, the objects are behind
+        self._k = 0  # loop step of the next sample (while live)
+        self._k_synced = 0  # loop step the objects stand at
+        self._n = 0  # samples of the last compute, not yet accepted
+        self._mark = 0  # of those, how many happened (mark)
+        self._last_row = np.zeros(_NCOL)
 
     def ready(self) -> bool:
-        """Whether the next sample may run in a chunk (else use ``loop.step()``).
+        """Whether the next sample may run in a chunk (else :meth:`sync`, then ``loop.step()``).
 
-        The loop must be running the PID (gravity feed-forward off, no gain change waiting)
-        or the LQR+I fallback, the guard unlatched, the plant the simulated one, the clock not
-        past the next release, the loop's reference the scenario's.
+        The loop must be running the PID (gravity feed-forward off) with no gain change
+        waiting, or the LQR+I fallback, the guard unlatched, the plant the simulated one, the clock not past the
+        next release, the loop's reference the scenario's. While the state is in the arrays,
+        only the schedule can have changed (nothing else touches the objects before a
+        :meth:`sync`, and a chunk ends before anything that would latch).
         """
         loop = self.loop
+        schedule = loop.schedule
+        if self._live:
+            k = self._k
+            return k < self.refs.shape[0] and loop.clock.now() <= schedule.t0 + k * schedule.period
         pid = self.pid
         if loop.faulted or loop._stopped or not loop._started:
             return False
@@ -607,37 +626,41 @@ class ChunkRunner:
             return False
         if self.guard.latched is not None or self.io._plant is not self.plant:
             return False
-        if loop._k >= self.refs.shape[0]:
+        if schedule.k >= self.refs.shape[0]:
             return False
-        return loop.clock.now() <= loop._t0 + loop._k * loop._Ts
+        return loop.clock.now() <= schedule.next_release()
 
     def compute(self, n: int) -> FloatArray:
-        """Run up to ``n`` samples from the loop's current state; return their rows.
+        """Run up to ``n`` samples from the state after the last :meth:`accept`; return their rows.
 
         The rows (shape (m, len(SAMPLE_COLUMNS)), m <= n, a buffer reused by the next call)
         stop before the first sample that needs the per-sample path. Nothing is changed on
-        the objects until :meth:`commit`.
+        the objects.
         """
+        if not self._live:
+            self._pack()
+        elif self._n:  # computed but not accepted: start again from the state before it
+            self._state[:] = self._saved
+            self._ints[:] = self._saved_ints
         loop = self.loop
         io = self.io
         plant = self.plant
-        Ts = loop._Ts
-        k0 = loop._k
+        schedule = loop.schedule
+        Ts = schedule.period
+        k0 = self._k
         n = min(n, self.refs.shape[0] - k0)
         if self._rows.shape[0] < n:
             size = max(n, 2 * self._rows.shape[0])
             self._rows = np.zeros((size, _NCOL))
             self._times = np.zeros(size)
-        n_noise = 0
         if n > 0:  # plant periods up to the last sample's read, as SimulatedIO._advance counts
-            t_last = loop._t0 + (k0 + n - 1) * Ts
-            n_noise = max(0, math.floor((t_last - io._t_open) / io._ts + 1e-9) - io._k)
-        noise = plant.noise_ahead(n_noise)
-        coef = plant._coef.get(io._ts)
-        if coef is None:
-            coef = plant._filter_for(io._ts)
-        self._pack()
-        self._ctl = CTL_PID if loop.controller is self.pid else CTL_LQRI
+            t_last = schedule.t0 + (k0 + n - 1) * Ts
+            target = math.floor((t_last - io._t_open) / io._ts + 1e-9)
+            need = int(self._ints[_I_NOISE]) + max(0, target - int(self._ints[_I_IOK]))
+            if need > self._noise.shape[0]:  # looking further ahead never changes the noise
+                self._noise = plant.noise_ahead(max(need, self._noise.shape[0] + 256))
+        self._saved[:] = self._state
+        self._saved_ints[:] = self._ints
         m = advance_chunk(
             n,
             self._w,
@@ -645,12 +668,12 @@ class ChunkRunner:
             plant._cfg,
             self._s,
             self._y,
-            coef,
-            noise,
+            self._coef,
+            self._noise,
             plant._tau_p,
             plant._tau_y,
             io._ts,
-            loop._t0,
+            schedule.t0,
             Ts,
             io._t_open,
             self._held,
@@ -680,11 +703,39 @@ class ChunkRunner:
             self._rows,
         )
         self._n = m
+        self._mark = 0
         return self._rows[:m]
 
-    def release_times(self, m: int) -> list[float]:
-        """Release times (clock time, s) of the first ``m`` rows of the last :meth:`compute`."""
-        return self._times[:m].tolist()
+    @property
+    def pending(self) -> bool:
+        """Whether samples were computed and not accepted (nor cut by :meth:`sync`)."""
+        return self._n > 0
+
+    def mark(self, m: int) -> None:
+        """Say that the first ``m`` samples of the last :meth:`compute` happened.
+
+        A :meth:`sync` before :meth:`accept` then keeps those ``m`` (it computes them again on
+        their own) and drops the rest: the chunk is cut after them.
+        """
+        self._mark = m
+
+    def accept(self) -> None:
+        """Let the samples of the last :meth:`compute` happen (the objects follow at :meth:`sync`).
+
+        The clock moves to the last one's release, as after its step.
+        """
+        m = self._n
+        if m == 0:
+            return
+        self._k += m
+        self._last_row[:] = self._rows[m - 1]
+        self.loop.clock.sleep_until(float(self._times[m - 1]))
+        self._n = 0
+
+    def commit(self) -> None:
+        """:meth:`accept`, then :meth:`sync`."""
+        self.accept()
+        self.sync()
 
     def _pack(self) -> None:
         loop = self.loop
@@ -716,6 +767,7 @@ class ChunkRunner:
             self._pid_gains = gains
         if self.fallback is not None:
             self._lq_st[:] = self.fallback._st
+        self._ctl = CTL_PID if loop.controller is pid else CTL_LQRI
         rc = self._row_const
         rc[0] = loop.disturbance[0]
         rc[1] = loop.disturbance[1]
@@ -728,10 +780,28 @@ class ChunkRunner:
         self._slew_last[1] = self.slew._last[1]
         self._slew_largest[0] = self.slew.largest_step[0]
         self._slew_largest[1] = self.slew.largest_step[1]
+        coef = plant._coef.get(io._ts)
+        self._coef = coef if coef is not None else plant._filter_for(io._ts)
+        self._noise = plant.noise_ahead(0)
+        self._k = self._k_synced = loop.schedule.k
+        self._n = 0
+        self._live = True
 
-    def commit(self) -> None:
-        """Write the state after the samples of the last :meth:`compute` back to the objects."""
-        m = self._n
+    def sync(self) -> None:
+        """Write the state after the accepted samples back to the objects; idempotent."""
+        if not self._live:
+            return
+        if self._n:  # computed but not accepted: keep the samples that happened (mark)
+            if self._mark:
+                cut = self._mark
+                assert self.compute(cut).shape[0] == cut
+                self.accept()
+            else:
+                self._state[:] = self._saved
+                self._ints[:] = self._saved_ints
+                self._n = 0
+        self._live = False
+        m = self._k - self._k_synced
         if m == 0:
             return
         loop = self.loop
@@ -774,20 +844,24 @@ class ChunkRunner:
         loop._meas[:] = self._y.tolist()
         loop._last_seq = int(ints[_I_SEQ])
         loop._stale_run = 0
-        loop._consec = 0
-        t_sched = self._times[:m]
-        i0 = loop._steps % loop._cap
-        if i0 + m <= loop._cap:
-            idx: slice | NDArray[np.intp] = slice(i0, i0 + m)
+        schedule = loop.schedule
+        cap = loop._cap
+        # the statistics ring keeps the last `cap` steps: only those are written
+        n_w = min(m, cap)
+        k_first = self._k - n_w
+        t_sched = schedule.t0 + np.arange(k_first, self._k, dtype=np.float64) * schedule.period
+        s_first = loop._steps + m - n_w
+        i0 = s_first % cap
+        if i0 + n_w <= cap:
+            idx: slice | NDArray[np.intp] = slice(i0, i0 + n_w)
         else:
-            idx = np.arange(loop._steps, loop._steps + m) % loop._cap
+            idx = np.arange(s_first, s_first + n_w) % cap
         loop._release[idx] = t_sched
         loop._jitter[idx] = 0.0
         loop._t_read[idx] = 0.0
         loop._t_comp[idx] = 0.0
         loop._t_write[idx] = 0.0
         loop._steps += m
-        loop._k += m
-        loop.row[:] = self._rows[m - 1]
-        loop.clock.sleep_until(float(t_sched[-1]))
-        self._n = 0
+        schedule.on_time(m)
+        loop.row[:] = self._last_row
+        self._k_synced = self._k

@@ -117,6 +117,9 @@ EXIT_RECORDER = 5
 
 FloatArray = NDArray[np.float64]
 
+_CHUNK = 128
+"""Most samples of a fast-mode chunk: what a decision inside it costs to compute again."""
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -400,6 +403,8 @@ class _Experiment:
         self.n_retunes = 0
         self.wall0 = time.perf_counter()
         self.next_status = 0.0
+        self._chunks: ChunkRunner | None = None  # fast mode in chunks (_chunk_runner)
+        self._gains_seen = 0  # the mailbox's last post a chunked run handed to the loop
         if console is not None:  # console hook: what the operator's commands act on
             from evoctl.runtime.operator import RunHandles
 
@@ -485,6 +490,8 @@ class _Experiment:
             self.tau = tau
 
     def _decide(self, t: float, decisions: list[Decision]) -> None:
+        if decisions and self._chunks is not None:
+            self._chunks.sync()  # a decision may act on the loop's objects
         for d in decisions:
             self._event(t, d.kind.value, d.reason, d.details)
             kind = d.kind
@@ -526,7 +533,15 @@ class _Experiment:
 
     def _window_ready(self) -> FloatArray | None:
         lc = self.learner_config
-        data = decimate_rows(self.window.snapshot(lc.window * lc.decimation).data, lc.decimation)
+        rows = lc.window * lc.decimation
+        if self.window.count < rows:  # fewer rows than one window so far: nothing to copy
+            return None
+        i_pitch = WINDOW_INDEX["pitch"]
+        if lc.decimation == 1 and self.window.capacity == rows:
+            # the ring holds exactly the window's rows: the test below, without the copy
+            if np.any(np.abs(self.window.slots(i_pitch)) > self.pitch_range):
+                return None
+        data = decimate_rows(self.window.snapshot(rows).data, lc.decimation)
         if data.shape[0] < self.learner_config.window:
             return None
         # The model is the linearisation at hover: a window that strays far from it (a set-point
@@ -874,6 +889,8 @@ class _Experiment:
         changes = np.flatnonzero(np.any(tau[1:] != tau[:-1], axis=1)) + 1
         self._scenario_ks = sorted({k for k in due if k < self.n_steps} | set(changes.tolist()))
         self._learner_due = math.inf
+        self._chunks = runner
+        self._gains_seen = self.mailbox.posted
         return runner
 
     def _learn_may_act(self, t: float) -> bool:
@@ -919,11 +936,14 @@ class _Experiment:
     def _run_chunked(self, chunks: ChunkRunner) -> None:
         """Run the fast-mode main loop: :meth:`run`'s per-sample loop, in compiled chunks.
 
-        Each chunk ends at the next sample where something outside the loop may act: a scenario
-        event or disturbance change (applied before that sample), the learner's next chance to
-        act, a progress report (after that sample); the supervisor sees every row, and a row
-        where it decides ends the chunk there. Samples the chunk cannot run (the guard bridges a
-        glitch, the fallback flies, a gain change is pending) go through ``loop.step()``.
+        A chunk runs up to the next sample where something outside the loop acts on it: a
+        scenario event or disturbance change (applied before that sample), a progress report
+        (after that sample), at most :data:`_CHUNK` samples. Within it, the supervisor takes
+        the rows up to the learner's next chance to act, then the learner acts, and so on; the
+        first decision (the supervisor's or one from the learner's results) ends the chunk
+        there: its rows after that sample are computed again. Samples the chunk cannot run (the
+        guard bridges a glitch, a gain change is pending) go through
+        ``loop.step()``.
         """
         Ts = self.o.Ts
         loop = self.loop
@@ -941,24 +961,30 @@ class _Experiment:
             while next_s < len(scenario_ks) and scenario_ks[next_s] < k:
                 next_s += 1
             if next_s < len(scenario_ks) and scenario_ks[next_s] == k:
+                chunks.sync()
                 self._apply_scenario(t)
             if loop.faulted or loop._stopped:
                 break
-            loop.take_gains()  # as the step would: the chunk must see the gains it flies
+            if self.mailbox.posted != self._gains_seen:
+                # as the step would: the chunk must see the gains it flies
+                chunks.sync()
+                loop.take_gains()
+                self._gains_seen = self.mailbox.posted
             rows = None
             if chunks.ready():
-                # The chunk's last sample: before the next scenario sample, at the learner's
-                # next chance to act or the next progress report.
+                # The chunk's last sample: before the next scenario sample or at the next
+                # progress report.
                 end = scenario_ks[next_s + 1] if next_s + 1 < len(scenario_ks) else n
                 if next_s < len(scenario_ks) and scenario_ks[next_s] > k:
                     end = scenario_ks[next_s]
-                last = self._first(k, end - 1, self._learn_may_act, self._learn_time())
+                last = min(end, k + _CHUNK) - 1
                 if self.on_status is not None:
                     status = self._first(k, last, lambda t: t >= self.next_status, self.next_status)
                     last = min(last, status)
                 rows = chunks.compute(last + 1 - k)
             if rows is None or rows.shape[0] == 0:
                 # the per-sample path for this one sample (run's loop body)
+                chunks.sync()
                 if not loop.step():
                     break
                 row = loop.row
@@ -974,44 +1000,43 @@ class _Experiment:
                 k += 1
                 continue
             m = rows.shape[0]
-            released = chunks.release_times(m)
-            values = rows[:, [i_p, i_y, i_pr, i_yr]].tolist()
-            clock = loop.clock
-            decisions: list[Decision] = []
-            j = 0
-            while j < m:
-                # The clock stands at the row's release, as after its step: whatever the
-                # supervisor charges to it (an injected delay) makes the next sample late.
-                release = released[j]
-                clock.sleep_until(release)
-                pitch, yaw, pitch_ref, yaw_ref = values[j]
-                decisions = sup.on_sample(
-                    (k + j) * Ts,
-                    pitch_ref - pitch,
-                    yaw_ref - yaw,
-                    pitch,
-                    pitch_ref=pitch_ref,
-                    yaw_ref=yaw_ref,
+            done = 0  # rows of the chunk that happened
+            while done < m:
+                # The supervisor takes the rows up to the learner's next chance to act, or up
+                # to the first where it decides something.
+                q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
+                times = np.arange(k + done, q + 1, dtype=np.float64) * Ts  # k Ts, exact
+                part = rows[done : q + 1 - k]
+                j, decisions = sup.on_rows(
+                    times, part[:, i_p], part[:, i_y], part[:, i_pr], part[:, i_yr]
                 )
-                j += 1
-                if decisions or clock.now() != release:
+                self.writer.append_rows(part[:j])
+                self.window.push_sample_rows(part[:j])
+                done += j
+                # Simulated time charged meanwhile (an injected delay) makes the next sample
+                # late: the per-sample path takes it.
+                late = loop.clock.now() > loop.schedule.t0 + (k + done - 1) * Ts
+                if done == m:
+                    chunks.accept()
+                else:  # a decision from here on cuts the chunk after this sample
+                    chunks.mark(done)
+                    if late or self.stop_signal is not None or self.writer.failure is not None:
+                        chunks.sync()  # (a signal or a failed write ends the run here)
+                t = (k + done - 1) * Ts
+                self._decide(t, decisions)
+                self._after_sample(t)
+                if not chunks.pending:  # all happened, or cut (the objects are in step)
                     break
-            if j < m:  # the supervisor acted at row j - 1: the rows after it change
-                rows = chunks.compute(j)
-                assert rows.shape[0] == j
-            self.writer.append_rows(rows)
-            self.window.push_sample_rows(rows)
-            chunks.commit()
-            t = (k + j - 1) * Ts
-            self._decide(t, decisions)
-            self._after_sample(t)
-            k += j
+            k += done
+        chunks.sync()
 
     def _after_sample(self, t: float) -> None:
         """Drive the learning layer and the progress report after the sample at ``t`` (fast)."""
         if self._learn_may_act(t):
             self._learn_tracked(t)
         if self.on_status is not None and t >= self.next_status:
+            if self._chunks is not None:
+                self._chunks.sync()  # the status reads the loop's last row
             self.on_status(self._status(t))
             self.next_status = t + 1.0
 

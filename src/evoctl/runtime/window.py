@@ -58,6 +58,13 @@ DEFAULT_CAPACITY = 1000
 
 _HEADER_BYTES = 32
 
+# The window's columns in a sample row: a slice when they lead it (no index array to apply).
+_FROM_SAMPLE: slice | NDArray[np.intp] = (
+    slice(0, len(WINDOW_FROM_SAMPLE))
+    if list(WINDOW_FROM_SAMPLE) == list(range(len(WINDOW_FROM_SAMPLE)))
+    else np.asarray(WINDOW_FROM_SAMPLE)
+)
+
 
 class WindowSnapshot(NamedTuple):
     """A consistent copy of the newest rows of a :class:`SharedWindow`."""
@@ -165,13 +172,24 @@ class SharedWindow:
         hdr = self._hdr
         c = int(hdr[0])
         hdr[2] = c + n
-        cols = rows[:, WINDOW_FROM_SAMPLE]
+        cols = rows[:, _FROM_SAMPLE]
         lo = c % cap
         first = min(n, cap - lo)
         self._ring[lo : lo + first] = cols[:first]
         if first < n:
             self._ring[: n - first] = cols[first:]
         hdr[0] = c + n
+
+    def slots(self, column: int) -> NDArray[np.float64]:
+        """Return a read-only view of one column of every slot of the ring, in slot order.
+
+        Once :attr:`count` reached the capacity these are the newest ``capacity`` rows, in no
+        particular order: enough for a test that does not depend on the order (is any value
+        out of range?) without copying the window. The single writer's process only.
+        """
+        view = self._ring[:, column]
+        view.flags.writeable = False
+        return view
 
     def snapshot(self, max_rows: int | None = None, *, attempts: int = 16) -> WindowSnapshot:
         """Return a consistent copy of the newest rows, oldest first. Never blocks.
@@ -198,7 +216,11 @@ class SharedWindow:
             first = max(c1 - cap, 0)
             if max_rows is not None:
                 first = max(first, c1 - max_rows)
-            data = ring[np.arange(first, c1) % cap]  # only the rows asked for
+            lo = first % cap  # only the rows asked for, in at most two slices
+            if lo + (c1 - first) <= cap:
+                data = ring[lo : lo + (c1 - first)].copy()
+            else:
+                data = np.concatenate((ring[lo:], ring[: lo + (c1 - first) - cap]))
             # Rows the writer announced meanwhile overwrote the slots of rows < s2 - cap.
             s2 = int(hdr[2])
             lo = max(first, s2 - cap)
