@@ -363,6 +363,7 @@ def test_a_long_fallback_stretch_runs_in_chunks_as_the_steps_do(seed):
         stop = k_on if k < k_on else (k_off if k < k_off else n)
         rows = runner.compute(min(int(rng.integers(1, 400)), stop - k))
         if rows.shape[0] == 0:
+            runner.sync()
             assert b.step()
             got.append(b.row.copy())
             per_sample += 1

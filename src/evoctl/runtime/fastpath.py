@@ -604,10 +604,10 @@ class ChunkRunner:
         """Whether the next sample may run in a chunk (else :meth:`sync`, then ``loop.step()``).
 
         The loop must be running the PID (gravity feed-forward off) with no gain change
-        waiting, or the LQR+I fallback, the guard unlatched, the plant the simulated one, the clock not past the
-        next release, the loop's reference the scenario's. While the state is in the arrays,
-        only the schedule can have changed (nothing else touches the objects before a
-        :meth:`sync`, and a chunk ends before anything that would latch).
+        waiting, or the LQR+I fallback, the guard unlatched, the plant the simulated one, the
+        clock not past the next release, the loop's reference the scenario's. While the state
+        is in the arrays, only the schedule can have changed (nothing else touches the
+        objects before a :meth:`sync`, and a chunk ends before anything that would latch).
         """
         loop = self.loop
         schedule = loop.schedule
