@@ -295,9 +295,13 @@ def test_the_excitation_scale_multiplies_what_the_loop_adds():
 
 
 def _budget_run(tmp_path, name):
-    """A fast run whose operator cuts the genetic budget at t = 15 s, then asks for a retune."""
+    """A fast run whose operator cuts the genetic budget at t = 12 s, then asks for a retune.
+
+    (Before the tracking is good enough for the supervisor to halt the genetic loops, at about
+    15 s: a retune is refused while they are halted.)
+    """
     channel = ScriptedChannel(
-        {1500: {"action": "budget", "scale": 0.4}, 1600: {"action": "retune"}}
+        {1200: {"action": "budget", "scale": 0.4}, 1300: {"action": "retune"}}
     )
     out = tmp_path / name
     opts = RunOptions(scenario=load_scenario("takeoff"), out=out, seed=3, duration=30.0)
@@ -329,7 +333,7 @@ def test_a_budget_command_sets_the_generations_of_the_next_instances(tmp_path):
             assert len(d["tune_history"]["best"]) == tune + 1
     assert any(e["details"]["tune_history"] is not None for e in after)  # the retune
     replies = [m for m in channel.messages if m["op"] == "reply"][:1]
-    assert replies == [{"op": "reply", "id": 1500, "ok": True, "reason": "", "t": t_cmd,
+    assert replies == [{"op": "reply", "id": 1200, "ok": True, "reason": "", "t": t_cmd,
                         "applied": cmd["details"]["applied"]}]  # fmt: skip
     budgets = [m["budget"] for m in channel.messages if m["op"] == "status"]
     assert budgets[0]["ident_generations"] == 5 and budgets[-1]["ident_generations"] == 2
