@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 
 from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segments
 from evoctl.runtime.scenario import load_scenario, parse_scenario
@@ -58,6 +59,30 @@ def test_adaptation_latency_is_the_time_the_error_stays_raised():
     error[raised, 0] = math.radians(3.0)
     (latency,) = adaptation_latencies(t, error, _scenario())
     assert 4.0 <= latency <= 4.6  # 4 s raised, plus the 0.5 s causal smoothing
+
+
+def test_noise_at_the_pre_change_level_is_not_counted_as_adaptation():
+    """Stationary noise on both sides of the change: only the raised stretch counts.
+
+    Independent check on the same samples: the smoothed noise crosses 1.5 times its pre-change
+    mean until 17 s (a band on the mean, the earlier rule, reports that last crossing), while it
+    stays within 1.5 times its pre-change peak from 10.6 s on.
+    """
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 30.0, 0.01)
+    # a slow drift (correlation time 0.5 s) and white noise, read through a 0.088 deg encoder
+    drift = lfilter([0.02], [1.0, -0.98], rng.standard_normal(t.size)) * math.sqrt(99.0)
+    pitch = np.radians(0.088 * np.round(0.3 * drift / 0.088 + rng.standard_normal(t.size)))
+    pitch[(t >= 10.0) & (t < 10.5)] = math.radians(3.0)
+    error = np.column_stack([pitch, np.zeros(t.size)])
+    smooth = np.convolve(np.abs(pitch), np.ones(50) / 50)[: t.size]
+    before = (t >= 5.0) & (t < 10.0)
+    late = (t >= 11.0) & (t < 20.0)
+    crossing = t[late & (smooth > 1.5 * smooth[before].mean())]
+    assert crossing.size and crossing[-1] > 17.0
+    assert smooth[late].max() < 1.5 * smooth[before].max()
+    (latency,) = adaptation_latencies(t, error, _scenario())
+    assert 0.5 <= latency <= 1.1  # 0.5 s raised, plus the 0.5 s causal smoothing
 
 
 def test_no_latency_when_the_change_does_not_show():

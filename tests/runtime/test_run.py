@@ -77,9 +77,8 @@ def test_plant_change_is_reidentified_and_retuned(plant_change):
     t_new = after[0]["t"]
     tuned = [e for e in _events(run, "instance") if t_new <= e["t"] and e["details"]["T_C"] > 0]
     assert tuned and tuned[0]["t"] < 45.0
-    # The tracking error is back at its pre-change level within 15 s (seeds 0-5 measured
-    # 0.8-18 s: 15.2 and 18 s for seeds 0 and 1, whose pre-change level is low, with peaks of
-    # 2.1-2.3 deg), and the loop holds the helicopter through the change meanwhile.
+    # The tracking error is back in its pre-change band within 15 s (0.7-0.8 s on seeds 0-9),
+    # and the loop holds the helicopter through the change meanwhile.
     # Seed 4: one of the seeds whose retune beats the start gains by the 5 % hysteresis, so
     # that a swap happens (seeds 3 and 4 of 0-5).
     (latency,) = summary["adaptation_latency_s"]
@@ -89,6 +88,30 @@ def test_plant_change_is_reidentified_and_retuned(plant_change):
     # (docs/tuning.md): the peak after the 30 % thrust loss is about 3.8 deg, against 11.9 deg
     # for Quanser's LQR+I on the same scenario.
     assert plant_segment["max_abs_error_pitch_deg"] < 6.0
+
+
+def test_plant_change_adapts_within_15_s_with_the_start_gains(tmp_path):
+    """Seed 0 keeps its start gains (every retune fails the hysteresis) and still adapts.
+
+    Its error is back at the pre-change level 0.7 s after the change; the band on 1.5 times
+    the pre-change mean reported 15.2 s, the last of the noise excursions before 48 s.
+    """
+    out = tmp_path / "pc0"
+    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=0))
+    (latency,) = summary["adaptation_latency_s"]
+    assert 0.0 < latency < 15.0
+    run = read_run(out)
+    assert not _events(run, "gains_applied")
+    # the independent reading: the mean |error| over each second after 31 s stays within
+    # 1.5 times its mean over the 5 s before the change
+    t = run.samples["t"]
+    err = np.abs(run.samples["pitch_ref"] - run.samples["pitch"]) + np.abs(
+        run.samples["yaw_ref"] - run.samples["yaw"]
+    )
+    level = err[(t >= 25.0) & (t < 30.0)].mean()
+    for a in np.arange(31.0, 48.0):
+        assert err[(t >= a) & (t < a + 1.0)].mean() < 1.5 * level
+    assert latency < 2.0
 
 
 def test_only_validated_gains_go_live_and_swaps_are_bumpless(plant_change):

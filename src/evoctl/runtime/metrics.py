@@ -4,7 +4,7 @@ These are computed after the run from the sample log (time-major arrays), so the
 nothing. A segment starts at a scenario event and ends at the next one; its numbers come from
 :func:`evoctl.metrics.segment_metrics` (the summary and the report use the same segments and the
 same function). The adaptation latency of a plant change is how long the tracking error stays
-above its level before the change.
+outside the band it kept in the seconds before the change.
 """
 
 from __future__ import annotations
@@ -92,12 +92,24 @@ def adaptation_latencies(
     factor: float = 1.5,
     floor_deg: float = 0.2,
 ) -> list[float]:
-    """Time after each plant change until the tracking error is back at its earlier level.
+    """Time after each plant change until the tracking error is back in its earlier band.
 
-    The error is ``|e_pitch| + |e_yaw|`` smoothed by a causal moving average over ``smooth_s``;
-    its level before a change is its mean over the ``before_s`` seconds before it; the latency is
-    the last time before the next scenario event (or the end) at which the smoothed error exceeds
-    ``max(factor x level, floor_deg)``, minus the time of the change (0 if it never does).
+    The error is ``|e_pitch| + |e_yaw|`` smoothed by a causal moving average over ``smooth_s``.
+    Its band before a change is ``max(factor x peak, floor_deg)``, where ``peak`` is the largest
+    smoothed error over the ``before_s`` seconds before the change; the latency is the last time
+    before the next scenario event (or the end) at which the smoothed error is outside the band,
+    minus the time of the change (0 if it never is).
+
+    This is the settling time of control textbooks (the time after which a response stays
+    within a tolerance band, Astrom and Murray, *Feedback Systems*, 2008, sec. 5.3) with the band
+    set by the error the loop kept before the change. The band has to contain the error's own
+    fluctuation: at hover that error is mostly encoder quantisation (0.088 deg per count on
+    pitch), sensor noise and the excitation dither, and the peak of its 0.5 s average over 5 s
+    is 1.3-1.55 times its mean (``plant-change`` seeds 0-9). A band of 1.5 times the mean (the
+    earlier rule) is crossed by that noise now and then, so the "last exit" became the last
+    noise excursion before the next event: 15.2 and 18 s on seeds 0 and 1, whose error was
+    back at its pre-change level 0.7 s after the change. ``floor_deg`` (about two pitch encoder
+    counts) keeps the band open on a noise-free simulation.
 
     Parameters
     ----------
@@ -126,8 +138,8 @@ def adaptation_latencies(
         later = [x for x in times if x > event.t]
         t_end = later[0] if later else float(t[-1]) + ts
         before = (t >= event.t - before_s) & (t < event.t)
-        level = float(s[before].mean()) if before.any() else 0.0
-        threshold = max(factor * level, math.radians(floor_deg))
+        peak = float(s[before].max()) if before.any() else 0.0
+        threshold = max(factor * peak, math.radians(floor_deg))
         after = np.flatnonzero((t >= event.t) & (t < t_end) & (s > threshold))
         out.append(float(t[after[-1]] - event.t + ts) if after.size else 0.0)
     return out
