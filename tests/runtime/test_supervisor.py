@@ -231,6 +231,23 @@ def test_stale_model_is_rejected() -> None:
     assert _kinds(ds) == ["gains_rejected"] and "stale" in ds[0].reason
 
 
+@pytest.mark.parametrize("axis", [0, 1])
+def test_a_candidate_without_integral_action_is_rejected(axis: int) -> None:
+    # Valid and 60 % better on the model, but ki = 0 on one axis: the integral voltage that
+    # holds the hover could not be handed over (PID.set_gains), so the axis would keep an offset.
+    pid = [GOOD.pitch, GOOD.yaw]
+    pid[axis] = PIDGains(pid[axis].kp, 0.0, pid[axis].kd)
+    sup = _sup()
+    ds = sup.on_tuning(1.0, _result(DecoupledGains(*pid)), model=MODEL)
+    assert _kinds(ds) == ["gains_rejected"]
+    assert ds[0].details["reasons"] == [
+        f"no integral action on {('pitch', 'yaw')[axis]} (kp ki = 0): the integral voltage "
+        "that holds the hover cannot be handed over"
+    ]
+    assert sup.gains == FALLBACK_GAINS and sup.gains_version == 0
+    assert _kinds(sup.on_tuning(1.0, _result(), model=MODEL)) == ["gains_applied"]
+
+
 def test_dwell_between_swaps_and_retry() -> None:
     sup = _sup(min_dwell_s=2.0)
     sup.on_sample(0.0, 0.0, 0.0, 0.0)

@@ -3,9 +3,17 @@
 A candidate goes live only if its validation passed (finite, within bounds, closed-loop poles
 within the margin on the model, not diverged), it was tuned on the supervisor's current model
 (a candidate tuned on a model replaced since is stale), it beats the live gains' ITAE on the
-same model by ``min_improvement`` (hysteresis, Morse-Mayne-Goodwin), it differs from the live
-set, and at least ``min_dwell`` passed since the last swap or fallback hand-back (dwell).
-Everything else is ``gains_rejected`` with every reason.
+same model by ``min_improvement`` (hysteresis, Morse-Mayne-Goodwin), it has integral action on
+both axes, it differs from the live set, and at least ``min_dwell`` passed since the last swap or
+fallback hand-back (dwell). Everything else is ``gains_rejected`` with every reason.
+
+Integral action: without gravity feed-forward the integral voltage carries the hover (pitch:
+gravity; yaw: the pitch rotor's reaction torque), and a swap to gains with ``kp ki = 0`` cannot
+hand it over (:meth:`evoctl.control.pid.PID.set_gains`): the axis then holds that voltage by a
+steady error. The tuning model works in deviations from hover and does not see it, so eq. 9 may
+rate ``ki = 0`` best. Measured on a unit of the 200-unit campaign (every constant within
++-30 %, ``paper``): after a swap to yaw ``ki = 0`` at 77 s the yaw error sat at 3.4 deg (the
+-9.4 V the yaw motor needs, through kp = 158 V/rad) until the end of the run.
 """
 
 from __future__ import annotations
@@ -81,6 +89,12 @@ class GainGate:
             why = _hysteresis(float(result.itae), float(result.live_itae), self._min_improvement)
             if why is not None:
                 reasons.append(why)
+        for axis, g in zip(("pitch", "yaw"), result.gains, strict=True):
+            if not float(g.kp) * float(g.ki) > 0.0:
+                reasons.append(
+                    f"no integral action on {axis} (kp ki = 0): the integral voltage that holds "
+                    "the hover cannot be handed over"
+                )
         if tuple(result.gains) == tuple(self.gains):
             reasons.append("the same gains as the live set")
         return reasons
