@@ -57,7 +57,9 @@ def test_campaign_with_a_failing_cell_resumes_and_reports(write_spec, tmp_path):
         true = from_params(p0._replace(K_pp=p0.K_pp * 1.25 * 0.8))
         for k in FIELDS:
             assert np.isclose(r[f"true_{k}"], getattr(true, k))
-        err = max(abs(r[f"final_{k}"] - getattr(true, k)) / abs(getattr(true, k)) for k in FIELDS)
+        # over the parameters the default structure ``paper`` evolves (a_p, a_y stay nominal)
+        evolved = ("k11", "k12", "k21", "k22")
+        err = max(abs(r[f"final_{k}"] - getattr(true, k)) / abs(getattr(true, k)) for k in evolved)
         assert np.isclose(r["model_error"], err)
         assert r["itae_pitch"] == pytest.approx(r["seg0_itae_pitch"] + r["seg1_itae_pitch"])
         lqri = r["lqri_itae_pitch"] + r["lqri_itae_yaw"]

@@ -24,6 +24,7 @@ import numpy as np
 from evoctl import __version__
 from evoctl.campaign.spec import Cell, unit_scenario
 from evoctl.models import LinearModel, from_params
+from evoctl.models.structures import get_structure
 from evoctl.record.rundir import read_run
 from evoctl.runtime.scenario import PlantEvent, Scenario
 
@@ -72,10 +73,17 @@ def _baseline_du(segs: list[dict[str, Any]], Ts: float) -> tuple[float, float]:
     return float(out[0]), float(out[1])
 
 
-def _model_error(final: LinearModel, true: LinearModel) -> float:
-    """Largest relative error over the six model parameters."""
-    f = np.asarray(final, dtype=np.float64)
-    t = np.asarray(true, dtype=np.float64)
+def _model_error(final: LinearModel, true: LinearModel, structure: str) -> float:
+    """Largest relative error over the parameters the on-line identification evolves.
+
+    Parameters the structure holds fixed (a_p and a_y in ``paper``) keep the nominal plant's
+    values, so on a unit whose inertias and frictions are moved their error is the unit's
+    spread, not something the identification got wrong; they stay in the ``final_*`` and
+    ``true_*`` columns.
+    """
+    cols = list(get_structure(structure).columns)
+    f = np.asarray(final, dtype=np.float64)[cols]
+    t = np.asarray(true, dtype=np.float64)[cols]
     return float(np.max(np.abs(f - t) / np.abs(t)))
 
 
@@ -144,7 +152,7 @@ def _metrics(
     for k in MODEL_FIELDS:
         row[f"final_{k}"] = float(getattr(final, k))
         row[f"true_{k}"] = float(getattr(true, k))
-    row["model_error"] = _model_error(final, true)
+    row["model_error"] = _model_error(final, true, cell.learner().structure)
     return row
 
 
