@@ -152,3 +152,42 @@ def test_every_save_and_load_of_a_kernels_cache_holds_the_lock(tmp_path, monkeyp
     finally:
         sys.modules.pop("kern_locked", None)
     assert seen == ["load locked", "save locked", "load locked"]
+
+
+def test_kernels_count_as_cached_only_for_the_checkout_that_compiled_them(
+    tmp_path: Path, monkeypatch
+) -> None:
+    # Two copies of the same sources share the cache folder (same digest), but numba keys its
+    # entries on the absolute path of the modules: the second copy still compiles everything.
+    import json
+    import os
+    import subprocess
+    import sys
+
+    copies = [tmp_path / name / "pkg" for name in ("first", "second")]
+    for copy in copies:
+        (copy / "sub").mkdir(parents=True)
+        (copy / "__init__.py").write_text("")
+        (copy / "sub" / "__init__.py").write_text("")
+        (copy / "sub" / "kern.py").write_text(_KERNEL_MODULE)
+        (copy / "plain.py").write_text("x = 1\n")  # no kernels: not looked for in the cache
+    assert _jit.kernel_dirs(copies[0]) == [copies[0] / "sub"]
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    assert not any(_jit.kernels_cached(copy) for copy in copies)
+
+    code = (
+        "import json, numpy as np; from pkg.sub import kern; "
+        "from numba.core.caching import UserProvidedCacheLocator as L; "
+        "kern.scaled_sum(np.arange(3.0), 1.0); "
+        "print(json.dumps(L.get_suitable_cache_subpath(kern.__file__)))"
+    )
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join([str(copies[0].parent), str(Path(evoctl.__file__).parents[1])]),
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert json.loads(out.stdout) == _jit.numba_subpath(copies[0] / "sub")  # numba's own key
+    assert _jit.kernels_cached(copies[0])
+    assert not _jit.kernels_cached(copies[1])  # same sources, another path: compiles anew

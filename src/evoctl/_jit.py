@@ -28,6 +28,7 @@ up the signatures of one kernel.
 import contextlib
 import hashlib
 import os
+import re
 import shutil
 import time
 from collections.abc import Callable, Iterator
@@ -47,10 +48,16 @@ _LOCK_FILE = "evoctl-cache.lock"
 def source_digest(root: Path = _PACKAGE) -> str:
     """Hash of numba's version and every Python module below ``root``, 16 hex digits."""
     h = hashlib.sha256(_numba_version().encode())
-    for path in sorted(root.rglob("*.py")):
+    for path, text in _sources(root):
         h.update(str(path.relative_to(root)).encode())
-        h.update(path.read_bytes())
+        h.update(text)
     return h.hexdigest()[:16]
+
+
+def _sources(root: Path) -> Iterator[tuple[Path, bytes]]:
+    """Every Python module below ``root`` with its text, in the order of their paths."""
+    for path in sorted(root.rglob("*.py")):
+        yield path, path.read_bytes()
 
 
 def _numba_version() -> str:
@@ -177,15 +184,56 @@ def njit(fn: _F) -> _F:
     return cast(_F, dispatcher)
 
 
-def kernels_cached() -> bool:
-    """Whether compiled kernels from an earlier run are on disk (so start-up will be quick).
+_KERNEL_IMPORT = re.compile(rb"^from evoctl\._jit import njit$", re.MULTILINE)
+"""The line by which a module of evoctl declares kernels (the modules numba caches)."""
 
-    Looks for numba's cache index files (``*.nbi``) in :func:`cache_dir`. A cheap look (no
-    import of the kernel modules), for telling the user before the first run's compilation that
-    it takes a while.
+
+def kernel_dirs(root: Path = _PACKAGE) -> list[Path]:
+    """Return the folders below ``root`` that hold modules with kernels (absolute, sorted)."""
+    found = {
+        Path(os.path.abspath(path)).parent
+        for path, text in _sources(root)
+        if _KERNEL_IMPORT.search(text)
+    }
+    return sorted(found)
+
+
+def numba_subpath(folder: Path) -> str:
+    """Return the subfolder of the cache where numba keeps the kernels of ``folder``'s modules.
+
+    numba keys it on the absolute path of the modules' folder (its
+    ``_CacheLocator.get_suitable_cache_subpath``: the folder's name and the SHA-1 of its path),
+    so two checkouts with the same sources share :func:`cache_dir` but not their kernels.
+    Written out here so as not to import numba; tests compare it with numba's own.
     """
-    root = cache_dir()
-    return root.is_dir() and next(root.rglob("*.nbi"), None) is not None
+    path = os.path.abspath(folder)
+    return f"{os.path.basename(path)}_{hashlib.sha1(path.encode()).hexdigest()}"
 
 
-__all__ = ["cache_dir", "kernels_cached", "njit", "source_digest"]
+def kernels_cached(root: Path = _PACKAGE) -> bool:
+    """Whether this installation's kernels were compiled by an earlier run (a quick start).
+
+    True when, for every folder of this installation that holds kernel modules
+    (:func:`kernel_dirs`), numba's part of :func:`cache_dir` for that folder
+    (:func:`numba_subpath`) holds a cache index (``*.nbi``). A cheap look (no import of numba
+    or of the kernel modules), for telling the user before the first run's compilation that it
+    takes a while. Another checkout or install of the same sources (same :func:`cache_dir`)
+    does not count: numba compiles anew for each absolute path of the sources.
+    """
+    cache = cache_dir()
+    if not cache.is_dir():
+        return False
+    return all(
+        next((cache / numba_subpath(folder)).glob("*.nbi"), None) is not None
+        for folder in kernel_dirs(root)
+    )
+
+
+__all__ = [
+    "cache_dir",
+    "kernel_dirs",
+    "kernels_cached",
+    "njit",
+    "numba_subpath",
+    "source_digest",
+]

@@ -11,7 +11,9 @@ One module per command (or pair of related commands); each registers itself on
 
 from __future__ import annotations
 
+import functools
 import importlib
+from typing import Any
 
 import typer
 
@@ -25,7 +27,7 @@ __all__ = ["app", "main"]
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code (0 success, 2 user error)."""
     try:
-        app(args=argv, prog_name="evoctl")
+        _command()(args=argv, prog_name="evoctl")
     except SystemExit as exc:  # typer's standalone mode ends every command this way
         return exc.code if isinstance(exc.code, int) else 0
     except EvoctlError as exc:
@@ -33,6 +35,16 @@ def main(argv: list[str] | None = None) -> int:
         err_console.print(f"error: {exc}", style="bold red", markup=False, soft_wrap=True)
         return 2
     return 0
+
+
+@functools.cache
+def _command() -> Any:
+    """Return the click command of :data:`app`, built once a process (typer builds it per call).
+
+    What ``app(...)`` does besides, typer's exception hook, only matters with
+    ``pretty_exceptions_enable``, which :data:`app` turns off.
+    """
+    return typer.main.get_command(app)
 
 
 def _print_version(value: bool) -> None:
