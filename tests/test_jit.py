@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
 import numba
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import evoctl
 from evoctl import _jit
@@ -50,6 +53,8 @@ def test_asking_for_the_cache_does_not_import_numba() -> None:
 
 _KERNEL_MODULE = """
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from evoctl._jit import njit
 
 
@@ -64,8 +69,12 @@ def scaled_sum(x, k):
 _LOAD_AND_CALL = """
 import json, sys
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numba
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import kern
 
 out = {"f64": kern.scaled_sum(np.arange(5.0), 0.5)}
@@ -191,3 +200,21 @@ def test_kernels_count_as_cached_only_for_the_checkout_that_compiled_them(
     assert json.loads(out.stdout) == _jit.numba_subpath(copies[0] / "sub")  # numba's own key
     assert _jit.kernels_cached(copies[0])
     assert not _jit.kernels_cached(copies[1])  # same sources, another path: compiles anew
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.floats(min_value=-1e300, max_value=1e300) | st.sampled_from([0.0, 1.0, math.nan]),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_the_kernels_median_is_numpys(values: list[float]) -> None:
+    # ident's chunk ratios use their own median (no numba.np.arraymath to import at a load)
+    from evoctl.ident._kernels import _median
+
+    x = np.array(values)
+    expected = np.median(x)
+    got = _median(x.copy())
+    assert (math.isnan(got) and math.isnan(expected)) or got == expected

@@ -947,6 +947,31 @@ def _decode(
 
 
 @njit
+def _median(x: np.ndarray) -> float:
+    """Median of ``x`` (n,), n >= 1, as ``np.median``; NaN if any value is NaN. Sorts ``x``.
+
+    Written out (an insertion sort: a few dozen chunks) rather than ``np.median``: loading a
+    kernel that calls numba's ``np.median`` imports ``numba.np.arraymath`` (about 0.2 s of every
+    cached run's start-up), as the environment of its machine code lives there.
+    """
+    n = x.shape[0]
+    for i in range(n):
+        if math.isnan(x[i]):
+            return math.nan
+    for i in range(1, n):
+        v = x[i]
+        j = i - 1
+        while j >= 0 and x[j] > v:
+            x[j + 1] = x[j]
+            j -= 1
+        x[j + 1] = v
+    half = n // 2
+    if n % 2 == 0:
+        return (x[half - 1] + x[half]) / 2
+    return float(x[half])
+
+
+@njit
 def _chunk_ratios(e: np.ndarray, size: int, free: np.ndarray) -> np.ndarray:
     """Largest ratio over the outputs of each chunk's mean-square error to the median chunk's.
 
@@ -979,7 +1004,7 @@ def _chunk_ratios(e: np.ndarray, size: int, free: np.ndarray) -> np.ndarray:
             if free[j]:
                 vals[c] = ms[j, i]
                 c += 1
-        med = np.median(vals)
+        med = _median(vals)
         if not med > 0.0:
             return np.zeros(n_chunks)
         for j in range(n_chunks):
