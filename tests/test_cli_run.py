@@ -82,15 +82,21 @@ def test_bad_options_exit_2_and_write_nothing(tmp_path, capsys):
 
 
 def test_kernel_cache_is_found_where_numba_writes_it(tmp_path, monkeypatch) -> None:
-    """The first-run notice keys on numba's index files, in NUMBA_CACHE_DIR when that is set."""
-    from evoctl._jit import kernels_cached
+    """The first-run notice keys on numba's index files of this installation's kernel folders."""
+    from evoctl._jit import kernel_dirs, kernels_cached, numba_subpath
 
     cache = tmp_path / "cache"
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
     assert not kernels_cached()
-    (cache / "evoctl" / "plants").mkdir(parents=True)
+    (cache / "evoctl" / "plants").mkdir(parents=True)  # where no numba writes for this tree
     (cache / "evoctl" / "plants" / "_kernels.rk4-10.py311.nbi").write_bytes(b"")
-    assert kernels_cached()
+    assert not kernels_cached()
+    folders = kernel_dirs()
+    assert len(folders) > 1
+    for folder in folders:
+        (cache / numba_subpath(folder)).mkdir(parents=True)
+        (cache / numba_subpath(folder) / "_kernels.k-10.py311.nbi").write_bytes(b"")
+        assert kernels_cached() == (folder == folders[-1])  # every folder's kernels, or none
 
 
 class _Helper:

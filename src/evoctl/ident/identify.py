@@ -219,6 +219,8 @@ def _coding(
 
 def _models(coding: _Coding, genes: FloatArray) -> FloatArray:
     """Decode a population of genes (P, G) into models (P, 6)."""
+    if not genes.flags.writeable:  # one signature of the kernel (each costs a compile and a load)
+        genes = genes.copy()
     return _kernels._decode(genes, coding.columns, coding.log, coding.fixed)
 
 
