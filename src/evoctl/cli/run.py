@@ -145,7 +145,7 @@ def run_command(
     first_run = not kernels_cached()
     if first_run:  # said before the imports and the compilation it announces
         err_console.print(
-            "compiling kernels (first run only, about 20 s; cached afterwards) ...",
+            "compiling kernels (first run only, about 30 s; cached afterwards) ...",
             highlight=False,
             markup=False,
         )
