@@ -26,6 +26,7 @@ up the signatures of one kernel.
 """
 
 import contextlib
+import functools
 import hashlib
 import os
 import re
@@ -75,7 +76,13 @@ def cache_dir() -> Path:
     if user:
         return Path(user)
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "evoctl" / "numba" / source_digest()
+    return base / "evoctl" / "numba" / _installed_digest()
+
+
+@functools.cache
+def _installed_digest() -> str:
+    """:func:`source_digest` of this installation, computed once a process (the CLI asks early)."""
+    return source_digest()
 
 
 def _use_cache_dir(numba: Any) -> None:
