@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
 import numba
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import evoctl
 from evoctl import _jit
@@ -50,6 +53,8 @@ def test_asking_for_the_cache_does_not_import_numba() -> None:
 
 _KERNEL_MODULE = """
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from evoctl._jit import njit
 
 
@@ -64,8 +69,12 @@ def scaled_sum(x, k):
 _LOAD_AND_CALL = """
 import json, sys
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numba
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import kern
 
 out = {"f64": kern.scaled_sum(np.arange(5.0), 0.5)}
@@ -152,3 +161,60 @@ def test_every_save_and_load_of_a_kernels_cache_holds_the_lock(tmp_path, monkeyp
     finally:
         sys.modules.pop("kern_locked", None)
     assert seen == ["load locked", "save locked", "load locked"]
+
+
+def test_kernels_count_as_cached_only_for_the_checkout_that_compiled_them(
+    tmp_path: Path, monkeypatch
+) -> None:
+    # Two copies of the same sources share the cache folder (same digest), but numba keys its
+    # entries on the absolute path of the modules: the second copy still compiles everything.
+    import json
+    import os
+    import subprocess
+    import sys
+
+    copies = [tmp_path / name / "pkg" for name in ("first", "second")]
+    for copy in copies:
+        (copy / "sub").mkdir(parents=True)
+        (copy / "__init__.py").write_text("")
+        (copy / "sub" / "__init__.py").write_text("")
+        (copy / "sub" / "kern.py").write_text(_KERNEL_MODULE)
+        (copy / "plain.py").write_text("x = 1\n")  # no kernels: not looked for in the cache
+    assert _jit.kernel_dirs(copies[0]) == [copies[0] / "sub"]
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    assert not any(_jit.kernels_cached(copy) for copy in copies)
+
+    code = (
+        "import json, numpy as np; from pkg.sub import kern; "
+        "from numba.core.caching import UserProvidedCacheLocator as L; "
+        "kern.scaled_sum(np.arange(3.0), 1.0); "
+        "print(json.dumps(L.get_suitable_cache_subpath(kern.__file__)))"
+    )
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join([str(copies[0].parent), str(Path(evoctl.__file__).parents[1])]),
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert json.loads(out.stdout) == _jit.numba_subpath(copies[0] / "sub")  # numba's own key
+    assert _jit.kernels_cached(copies[0])
+    assert not _jit.kernels_cached(copies[1])  # same sources, another path: compiles anew
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.floats(min_value=-1e300, max_value=1e300) | st.sampled_from([0.0, 1.0, math.nan]),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_the_kernels_median_is_numpys(values: list[float]) -> None:
+    # ident's chunk ratios use their own median (no numba.np.arraymath to import at a load)
+    from evoctl.ident._kernels import _median
+
+    x = np.array(values)
+    expected = np.median(x)
+    got = _median(x.copy())
+    assert (math.isnan(got) and math.isnan(expected)) or got == expected
