@@ -29,12 +29,15 @@ def _rows(n: int, rng: np.random.Generator) -> np.ndarray:
     return r
 
 
-@pytest.mark.parametrize("process", [False, True], ids=["thread", "process"])
-def test_round_trip(tmp_path, rng, process):
+BACKENDS = {"thread": {}, "process": {"process": True}, "inline": {"inline": True}}
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_round_trip(tmp_path, rng, backend):
     rows = _rows(537, rng)
     d = tmp_path / "run"
     config = {"scenario": "paper", "Ts": 0.01}
-    with RunWriter(d, config=config, Ts=0.01, seed=5, process=process) as w:
+    with RunWriter(d, config=config, Ts=0.01, seed=5, **BACKENDS[backend]) as w:
         for r in rows:
             w.append(r)
         w.event(1.5, "gain_swap", "better ITAE", {"version": 2})
@@ -46,7 +49,7 @@ def test_round_trip(tmp_path, rng, process):
         run = read_run(d)
     assert run.summary is None and run.n_samples == 537 and len(run.events) == 2
     d2 = tmp_path / "run2"
-    w2 = RunWriter(d2, config={}, Ts=0.01, process=process)
+    w2 = RunWriter(d2, config={}, Ts=0.01, **BACKENDS[backend])
     for r in rows:
         w2.append(r)
     w2.event(0.5, "model_replacement", "det improved", {"k11": 1.0})
@@ -71,6 +74,56 @@ def test_round_trip(tmp_path, rng, process):
     assert run.meta["seed"] is None
     with pytest.warns(UserWarning):
         assert read_run(d).meta["seed"] == 5
+
+
+def _write_the_same(path, rows, **backend):
+    """Rows in pieces of every size (append, append_rows, syncs) and events between them."""
+    config = {"scenario": "paper", "Ts": 0.01, "plant": {"K_pp": 0.2}}
+    with RunWriter(path, config=config, Ts=0.01, seed=3, flush_s=0.37, **backend) as w:
+        i = 0
+        for k, size in enumerate([1, 5, 36, 1, 100, 250, 3, 77, 1000]):
+            if k % 2:
+                w.append_rows(rows[i : i + size])
+            else:
+                for r in rows[i : i + size]:
+                    w.append(r)
+            i += size
+            w.event(rows[i - 1, 0], "tick", f"piece {k}", {"size": size, "v": [1.5, np.nan]})
+            if k % 3 == 2:
+                w.sync()
+        w.set_meta("rt", {"policy": "none"})
+        w.close({"loop": {"steps": i}, "x": np.float64(1.25)})
+    return i
+
+
+def test_inline_writer_writes_the_threaded_writers_files_byte_for_byte(tmp_path, rng):
+    rows = _rows(1473, rng)
+    n = _write_the_same(tmp_path / "thread", rows)
+    assert _write_the_same(tmp_path / "inline", rows, inline=True) == n
+    for name in ("samples.arrows", "events.jsonl", "summary.json"):
+        assert (tmp_path / "inline" / name).read_bytes() == (
+            tmp_path / "thread" / name
+        ).read_bytes(), name
+    metas = [json.loads((tmp_path / b / "meta.json").read_text()) for b in ("thread", "inline")]
+    for meta in metas:
+        del meta["created"]  # the wall-clock time of the writer's start
+    assert metas[0] == metas[1]
+    run = read_run(tmp_path / "inline")
+    assert run.complete and run.n_samples == n
+    np.testing.assert_array_equal(run.samples["v_pitch"], rows[:n, COLUMN_INDEX["v_pitch"]])
+
+
+def test_inline_writer_has_no_thread_and_refuses_a_process_too(tmp_path):
+    w = RunWriter(tmp_path / "a", config={}, Ts=0.01, inline=True)
+    assert w.thread_id is None and w.recorder_pid is None
+    w.append(np.zeros(len(SAMPLE_COLUMNS)))
+    w.sync()
+    assert w.rows_on_disk == 1  # written when sync returns
+    w.close()
+    w.event(1.0, "late")  # after close: dropped, as with a thread
+    assert (tmp_path / "a" / "events.jsonl").read_text() == ""
+    with pytest.raises(ConfigError, match="not both"):
+        RunWriter(tmp_path / "b", config={}, Ts=0.01, inline=True, process=True)
 
 
 def test_refuses_existing_run_and_bad_args(tmp_path):
@@ -118,7 +171,8 @@ WRITER = textwrap.dedent(
     """
     import sys, numpy as np
     from evoctl.record.rundir import RunWriter, SAMPLE_COLUMNS
-    w = RunWriter(sys.argv[1], config={}, Ts=0.01, process=sys.argv[2] == "process")
+    backend = {"process": {"process": True}, "inline": {"inline": True}}.get(sys.argv[2], {})
+    w = RunWriter(sys.argv[1], config={}, Ts=0.01, **backend)
     row = np.zeros(len(SAMPLE_COLUMNS))
     k = 0
     while True:
@@ -137,7 +191,7 @@ WRITER = textwrap.dedent(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", ["thread", "process"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_sigkilled_writer_leaves_a_readable_log(tmp_path, backend):
     d = tmp_path / "killed"
     proc = subprocess.Popen(
@@ -240,6 +294,41 @@ FULL_DISK = textwrap.dedent(
     print(w.failure)
     """
 )
+
+
+FULL_DISK_HERE = textwrap.dedent(
+    """
+    import resource, signal, sys, numpy as np
+    from evoctl.record.rundir import RunWriter, SAMPLE_COLUMNS
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    backend = {"inline": {"inline": True}}.get(sys.argv[2], {})
+    w = RunWriter(sys.argv[1], config={}, Ts=0.01, **backend)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))  # a disk that fills up
+    row = np.zeros(len(SAMPLE_COLUMNS))
+    for k in range(2000):
+        w.append(row)
+        if k % 100 == 0:
+            w.event(k * 0.01, "tick")
+    w.sync()
+    w.close()
+    print(w.failure)
+    print(w.rows_on_disk)
+    """
+)
+
+
+@pytest.mark.parametrize("backend", ["thread", "inline"])
+def test_a_full_disk_in_this_process_is_a_failure_not_an_exception(tmp_path, backend):
+    out = subprocess.run(
+        [sys.executable, "-c", FULL_DISK_HERE, str(tmp_path / "full"), backend],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    failure, on_disk = out.stdout.splitlines()
+    assert failure.startswith("writing samples:"), failure
+    assert 0 < int(on_disk) < 2000  # the rows after the failure are dropped
 
 
 def test_a_full_disk_in_the_recorder_process_is_reported(tmp_path):

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 import warnings
 from pathlib import Path
@@ -267,16 +266,7 @@ def test_an_injected_failing_recorder_is_an_event_and_never_a_hang(tmp_path):
         def close(self):
             pass
 
-    writer._writer = FullDisk()
-    flush = writer.flush
-
-    def flush_and_wait():  # the failure is known when the batch was written: no thread timing
-        flush()
-        done = threading.Event()
-        writer._queue.put(("sync", done))
-        done.wait()
-
-    writer.flush = flush_and_wait
+    writer._writer = FullDisk()  # fast mode writes inline: the failure is known at the flush
     summary = experiment.run()
     assert summary["end"]["exit_code"] == 5
     assert "No space left" in summary["end"]["reason"]

@@ -183,6 +183,11 @@ class RunWriter:
         the thread in this process only hands each batch's bytes and each event line to it
         through a pipe, so the Arrow conversion and the writes never hold this process's
         interpreter lock. By default a thread of this process writes (no start-up cost).
+    inline : bool, optional
+        Write in the calling thread, no recorder thread (for fast-mode runs, which wait on no
+        clock): the same files, byte for byte, and the same :attr:`failure`, without handing
+        each batch to a thread that competes for the interpreter lock with the run.
+        Not together with ``process``.
 
     Notes
     -----
@@ -201,7 +206,10 @@ class RunWriter:
         seed: int | None = None,
         flush_s: float = 1.0,
         process: bool = False,
+        inline: bool = False,
     ) -> None:
+        if process and inline:
+            raise ConfigError("a RunWriter writes inline or in a process, not both")
         if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
             raise ConfigError(f"Ts must be a period > 0 s, got {Ts!r}")
         if not (isinstance(flush_s, int | float) and 0 < flush_s <= 1.0):
@@ -236,17 +244,20 @@ class RunWriter:
             self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
             self._sink.flush()
             self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
-        # File writes can stall for tens of milliseconds: a thread does them, in order, so that
-        # the control loop only copies rows into a queue (pyarrow releases the interpreter lock
-        # while it writes).
+        # File writes can stall for tens of milliseconds: unless inline, a thread does them, in
+        # order, so that the control loop only copies rows into a queue (pyarrow releases the
+        # interpreter lock while it writes).
         self._queue: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
         self._on_disk = 0
         self.failure: str | None = None
         """Why writing failed (disk full, file-size limit, ...), or None. Set by the recorder
-        thread; the run checks it and ends. Rows and events after a failure are dropped."""
-        drain = self._drain if self._proc is None else self._hand_over
-        self._thread = threading.Thread(target=drain, name="evoctl-recorder", daemon=True)
-        self._thread.start()
+        (thread); the run checks it and ends. Rows and events after a failure are dropped."""
+        self._inline = inline
+        self._thread: threading.Thread | None = None
+        if not inline:
+            drain = self._drain if self._proc is None else self._hand_over
+            self._thread = threading.Thread(target=drain, name="evoctl-recorder", daemon=True)
+            self._thread.start()
         # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
         # first flush inside a running control loop.
         _record_batch(self._buf[:1])
@@ -276,8 +287,8 @@ class RunWriter:
 
     @property
     def thread_id(self) -> int | None:
-        """Native id of the recorder thread (for its scheduling class)."""
-        return self._thread.native_id
+        """Native id of the recorder thread (for its scheduling class), or None when inline."""
+        return None if self._thread is None else self._thread.native_id
 
     def set_meta(self, key: str, value: Any) -> None:
         """Add or replace a top-level key of ``meta.json`` (rewritten atomically)."""
@@ -325,14 +336,17 @@ class RunWriter:
         n = self._n
         if n == 0 or self._closed:
             return
-        self._queue.put(("samples", self._buf[:n].copy()))
+        if self._inline:  # written before the buffer is reused: no copy
+            self._write("samples", self._buf[:n])
+        else:
+            self._queue.put(("samples", self._buf[:n].copy()))
         self._total += n
         self._n = 0
 
     def sync(self) -> None:
         """Flush, then wait until every row and event so far is written to the files."""
         self.flush()
-        if self._closed:
+        if self._closed or self._inline:  # inline: every write is done when its call returns
             return
         done = threading.Event()
         self._queue.put(("sync", done))
@@ -345,19 +359,23 @@ class RunWriter:
             kind, payload = task
             if kind == "sync":
                 payload.set()
-                continue
-            if self.failure is not None:
-                continue
-            try:
-                if kind == "samples":
-                    self._writer.write_batch(_record_batch(payload))
-                    self._sink.flush()
-                    self._on_disk += payload.shape[0]
-                else:
-                    self._events.write(payload)
-                    self._events.flush()
-            except (OSError, pa.ArrowException) as exc:
-                self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
+            else:
+                self._write(kind, payload)
+
+    def _write(self, kind: str, payload: Any) -> None:
+        """Write one batch of rows (``"samples"``) or one event line; record a failure."""
+        if self.failure is not None:
+            return
+        try:
+            if kind == "samples":
+                self._writer.write_batch(_record_batch(payload))
+                self._sink.flush()
+                self._on_disk += payload.shape[0]
+            else:
+                self._events.write(payload)
+                self._events.flush()
+        except (OSError, pa.ArrowException) as exc:
+            self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
 
     def _hand_over(self) -> None:
         # The process backend's thread: the bytes go through the pipe (the interpreter lock is
@@ -426,7 +444,12 @@ class RunWriter:
             JSON-serialisable extra data.
         """
         obj = {"t": float(t), "kind": str(kind), "reason": str(reason), "details": details or {}}
-        self._queue.put(("event", json.dumps(obj, default=_json_default) + "\n"))
+        line = json.dumps(obj, default=_json_default) + "\n"
+        if self._inline:
+            if not self._closed:  # as with a thread: nothing is written after close
+                self._write("event", line)
+        else:
+            self._queue.put(("event", line))
 
     def close(self, summary: dict[str, Any] | None = None) -> None:
         """Flush the samples, end the stream and write ``summary.json`` (when given). Idempotent."""
@@ -434,8 +457,9 @@ class RunWriter:
             return
         self.flush()
         self._closed = True
-        self._queue.put(None)
-        self._thread.join()
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
         if self._proc is not None:
             self._proc.join(timeout=60)
             if self._proc.is_alive():

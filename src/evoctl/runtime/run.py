@@ -347,13 +347,15 @@ class _Experiment:
             slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
             exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
         self.out_existed = Path(options.out).exists()
-        # real time: the Arrow writes in a process of their own, off the loop's interpreter lock
+        # real time: the Arrow writes in a process of their own, off the loop's interpreter lock;
+        # fast mode: in this thread (a recorder thread would only compete for that lock)
         self.writer = RunWriter(
             options.out,
             config=self._config(params),
             Ts=Ts,
             seed=options.seed,
             process=options.mode == "realtime",
+            inline=options.mode == "fast",
         )
         self.loop = ControlLoop(
             self.io,
