@@ -15,7 +15,6 @@ import socket
 import tempfile
 import time
 import traceback
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +23,7 @@ import numpy as np
 from evoctl import __version__
 from evoctl.campaign.spec import Cell, unit_scenario
 from evoctl.models import LinearModel, from_params
-from evoctl.record.rundir import read_run
+from evoctl.record.rundir import read_events, read_samples
 from evoctl.runtime.scenario import PlantEvent, Scenario
 
 __all__ = ["MODEL_FIELDS", "ROW_STATUSES", "run_cell", "worker_info"]
@@ -38,6 +37,16 @@ ROW_STATUSES = ("ok", "fault", "error", "crashed")
 
 _MAX_ERROR_CHARS = 2000
 _MAX_TRACEBACK_CHARS = 8000
+
+
+def _scratch() -> str | None:
+    """Where a cell's run directory goes when it is not kept: memory (tmpfs) if the host has it.
+
+    The run syncs its JSON files to disk (fsync) for a crash of the machine; for a directory
+    removed when the cell ends that buys nothing, and on tmpfs it costs nothing.
+    """
+    shm = "/dev/shm"
+    return shm if os.path.isdir(shm) and os.access(shm, os.W_OK | os.X_OK) else None
 
 
 def worker_info() -> dict[str, Any]:
@@ -82,14 +91,14 @@ def _model_error(final: LinearModel, true: LinearModel) -> float:
 def _metrics(
     cell: Cell, scenario: Scenario, summary: dict[str, Any], run_dir: Path
 ) -> dict[str, Any]:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        run = read_run(run_dir)
-    s = run.samples
+    # Only what the row needs: the full read (read_run) parses every event, the identification
+    # instances' included, and builds every column (about 10 ms a cell).
+    s = read_samples(run_dir, ("t", "controller", "v_pitch", "v_yaw"))
+    events = read_events(run_dir, ("fault", "fallback_engaged"))
     row: dict[str, Any] = {}
     Ts = cell.run_settings()["Ts"]
     n = int(s["t"].shape[0])
-    fault = [e for e in run.events if e.get("kind") == "fault"]
+    fault = [e for e in events if e.get("kind") == "fault"]
     row["status"] = "fault" if fault else "ok"
     row["fault"] = str(fault[0].get("reason", "")) if fault else None
     row["samples"] = n
@@ -99,7 +108,7 @@ def _metrics(
     row["overruns"] = int(summary.get("loop", {}).get("overruns", 0))
     row["run_wall_time_s"] = float(summary.get("wall_time_s", math.nan))
     row["fallback_time_s"] = float(np.count_nonzero(s["controller"] == "fallback")) * Ts
-    row["fallback_engagements"] = sum(1 for e in run.events if e.get("kind") == "fallback_engaged")
+    row["fallback_engagements"] = sum(1 for e in events if e.get("kind") == "fallback_engaged")
     # Voltage activity: mean |u[k] - u[k-1]| per sample (V).
     for axis in ("pitch", "yaw"):
         v = s[f"v_{axis}"]
@@ -185,7 +194,7 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
                 f"this worker runs evoctl {__version__}, the campaign {cell.config.get('evoctl')}"
             )
         if runs_dir is None:
-            tmp = tempfile.mkdtemp(prefix="evoctl-cell-")
+            tmp = tempfile.mkdtemp(prefix="evoctl-cell-", dir=_scratch())
             out = Path(tmp) / "run"
         else:
             out = Path(runs_dir) / cell.cell_id

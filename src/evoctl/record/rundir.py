@@ -70,7 +70,9 @@ __all__ = [
     "SAMPLES_FILE",
     "SAMPLE_COLUMNS",
     "SUMMARY_FILE",
+    "read_events",
     "read_run",
+    "read_samples",
 ]
 
 META_FILE = "meta.json"
@@ -571,7 +573,9 @@ class Run:
         return int(self.samples["t"].shape[0])
 
 
-def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
+def _read_samples(
+    path: Path, columns: tuple[str, ...] = SAMPLE_COLUMNS
+) -> tuple[dict[str, NDArray[Any]], bool]:
     batches: list[pa.RecordBatch] = []
     intact = True
     try:
@@ -597,13 +601,73 @@ def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
     else:
         table = _SCHEMA.empty_table()
     out: dict[str, NDArray[Any]] = {}
-    for name in SAMPLE_COLUMNS:
+    for name in columns:
         col = table.column(name)
         if name == "controller":
             out[name] = np.array(col.to_pylist(), dtype=object)
         else:
             out[name] = _column_numpy(col)
     return out, intact
+
+
+def read_samples(
+    path: str | os.PathLike[str], columns: tuple[str, ...] = SAMPLE_COLUMNS
+) -> dict[str, NDArray[Any]]:
+    """Read some sample columns of a finished run directory: what :func:`read_run` reads.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory.
+    columns : tuple of str, optional
+        Names from :data:`SAMPLE_COLUMNS`; all by default.
+
+    Returns
+    -------
+    dict
+        Column name -> array of shape (n_samples,), as :attr:`Run.samples`. A truncated log
+        gives its complete batches, without a warning (:func:`read_run` says what is missing).
+    """
+    unknown = set(columns) - set(SAMPLE_COLUMNS)
+    if unknown:
+        raise ConfigError(f"no sample columns {sorted(unknown)}")
+    return _read_samples(Path(path) / SAMPLES_FILE, tuple(columns))[0]
+
+
+def read_events(path: str | os.PathLike[str], kinds: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Read the events of some kinds from a run directory, in file order.
+
+    Only the lines that hold one of the kinds' JSON strings are parsed: a run's events carry
+    the identification instances (hundreds of kilobytes) that most readers do not need.
+    Incomplete lines are skipped, as by :func:`read_run`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory.
+    kinds : tuple of str
+        Event kinds to return, e.g. ``("fault",)``.
+
+    Returns
+    -------
+    list of dict
+        The events ``{"t", "kind", "reason", "details"}`` whose kind is in ``kinds``.
+    """
+    ev_path = Path(path) / EVENTS_FILE
+    if not ev_path.is_file():
+        return []
+    marks = [json.dumps(k) for k in kinds]
+    out: list[dict[str, Any]] = []
+    for line in ev_path.read_text(encoding="utf-8", errors="replace").splitlines():
+        if not any(m in line for m in marks):  # a line of kind k holds json.dumps(k)
+            continue
+        try:
+            event = json.loads(line)
+        except (ValueError, RecursionError):
+            continue
+        if isinstance(event, dict) and event.get("kind") in kinds:
+            out.append(event)
+    return out
 
 
 def _column_numpy(col: pa.ChunkedArray) -> NDArray[Any]:
