@@ -63,7 +63,7 @@ from evoctl.record.rundir import (
     CONTROLLER_FALLBACK,
     CONTROLLER_PID,
     RunWriter,
-    read_run,
+    read_samples,
 )
 from evoctl.runtime.baseline import with_baseline
 from evoctl.runtime.fastpath import ChunkRunner, disturbance_table, reference_table
@@ -1047,7 +1047,7 @@ class _Experiment:
         with warnings.catch_warnings():  # the run is complete; summary.json comes next
             warnings.simplefilter("ignore")
             try:
-                samples = read_run(self.o.out).samples
+                samples = read_samples(self.o.out)  # not the events: hundreds of kB of JSON
             except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
                 samples = {c: np.zeros(0) for c in COLUMN_INDEX}
         t = samples["t"]
