@@ -70,7 +70,9 @@ __all__ = [
     "SAMPLES_FILE",
     "SAMPLE_COLUMNS",
     "SUMMARY_FILE",
+    "read_events",
     "read_run",
+    "read_samples",
 ]
 
 META_FILE = "meta.json"
@@ -183,6 +185,11 @@ class RunWriter:
         the thread in this process only hands each batch's bytes and each event line to it
         through a pipe, so the Arrow conversion and the writes never hold this process's
         interpreter lock. By default a thread of this process writes (no start-up cost).
+    inline : bool, optional
+        Write in the calling thread, no recorder thread (for fast-mode runs, which wait on no
+        clock): the same files, byte for byte, and the same :attr:`failure`, without handing
+        each batch to a thread that competes for the interpreter lock with the run.
+        Not together with ``process``.
 
     Notes
     -----
@@ -201,7 +208,10 @@ class RunWriter:
         seed: int | None = None,
         flush_s: float = 1.0,
         process: bool = False,
+        inline: bool = False,
     ) -> None:
+        if process and inline:
+            raise ConfigError("a RunWriter writes inline or in a process, not both")
         if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
             raise ConfigError(f"Ts must be a period > 0 s, got {Ts!r}")
         if not (isinstance(flush_s, int | float) and 0 < flush_s <= 1.0):
@@ -236,17 +246,20 @@ class RunWriter:
             self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
             self._sink.flush()
             self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
-        # File writes can stall for tens of milliseconds: a thread does them, in order, so that
-        # the control loop only copies rows into a queue (pyarrow releases the interpreter lock
-        # while it writes).
+        # File writes can stall for tens of milliseconds: unless inline, a thread does them, in
+        # order, so that the control loop only copies rows into a queue (pyarrow releases the
+        # interpreter lock while it writes).
         self._queue: queue.SimpleQueue[tuple[str, Any] | None] = queue.SimpleQueue()
         self._on_disk = 0
         self.failure: str | None = None
         """Why writing failed (disk full, file-size limit, ...), or None. Set by the recorder
-        thread; the run checks it and ends. Rows and events after a failure are dropped."""
-        drain = self._drain if self._proc is None else self._hand_over
-        self._thread = threading.Thread(target=drain, name="evoctl-recorder", daemon=True)
-        self._thread.start()
+        (thread); the run checks it and ends. Rows and events after a failure are dropped."""
+        self._inline = inline
+        self._thread: threading.Thread | None = None
+        if not inline:
+            drain = self._drain if self._proc is None else self._hand_over
+            self._thread = threading.Thread(target=drain, name="evoctl-recorder", daemon=True)
+            self._thread.start()
         # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
         # first flush inside a running control loop.
         _record_batch(self._buf[:1])
@@ -276,8 +289,8 @@ class RunWriter:
 
     @property
     def thread_id(self) -> int | None:
-        """Native id of the recorder thread (for its scheduling class)."""
-        return self._thread.native_id
+        """Native id of the recorder thread (for its scheduling class), or None when inline."""
+        return None if self._thread is None else self._thread.native_id
 
     def set_meta(self, key: str, value: Any) -> None:
         """Add or replace a top-level key of ``meta.json`` (rewritten atomically)."""
@@ -325,14 +338,17 @@ class RunWriter:
         n = self._n
         if n == 0 or self._closed:
             return
-        self._queue.put(("samples", self._buf[:n].copy()))
+        if self._inline:  # written before the buffer is reused: no copy
+            self._write("samples", self._buf[:n])
+        else:
+            self._queue.put(("samples", self._buf[:n].copy()))
         self._total += n
         self._n = 0
 
     def sync(self) -> None:
         """Flush, then wait until every row and event so far is written to the files."""
         self.flush()
-        if self._closed:
+        if self._closed or self._inline:  # inline: every write is done when its call returns
             return
         done = threading.Event()
         self._queue.put(("sync", done))
@@ -345,19 +361,23 @@ class RunWriter:
             kind, payload = task
             if kind == "sync":
                 payload.set()
-                continue
-            if self.failure is not None:
-                continue
-            try:
-                if kind == "samples":
-                    self._writer.write_batch(_record_batch(payload))
-                    self._sink.flush()
-                    self._on_disk += payload.shape[0]
-                else:
-                    self._events.write(payload)
-                    self._events.flush()
-            except (OSError, pa.ArrowException) as exc:
-                self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
+            else:
+                self._write(kind, payload)
+
+    def _write(self, kind: str, payload: Any) -> None:
+        """Write one batch of rows (``"samples"``) or one event line; record a failure."""
+        if self.failure is not None:
+            return
+        try:
+            if kind == "samples":
+                self._writer.write_batch(_record_batch(payload))
+                self._sink.flush()
+                self._on_disk += payload.shape[0]
+            else:
+                self._events.write(payload)
+                self._events.flush()
+        except (OSError, pa.ArrowException) as exc:
+            self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
 
     def _hand_over(self) -> None:
         # The process backend's thread: the bytes go through the pipe (the interpreter lock is
@@ -426,7 +446,12 @@ class RunWriter:
             JSON-serialisable extra data.
         """
         obj = {"t": float(t), "kind": str(kind), "reason": str(reason), "details": details or {}}
-        self._queue.put(("event", json.dumps(obj, default=_json_default) + "\n"))
+        line = json.dumps(obj, default=_json_default) + "\n"
+        if self._inline:
+            if not self._closed:  # as with a thread: nothing is written after close
+                self._write("event", line)
+        else:
+            self._queue.put(("event", line))
 
     def close(self, summary: dict[str, Any] | None = None) -> None:
         """Flush the samples, end the stream and write ``summary.json`` (when given). Idempotent."""
@@ -434,8 +459,9 @@ class RunWriter:
             return
         self.flush()
         self._closed = True
-        self._queue.put(None)
-        self._thread.join()
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
         if self._proc is not None:
             self._proc.join(timeout=60)
             if self._proc.is_alive():
@@ -547,7 +573,9 @@ class Run:
         return int(self.samples["t"].shape[0])
 
 
-def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
+def _read_samples(
+    path: Path, columns: tuple[str, ...] = SAMPLE_COLUMNS
+) -> tuple[dict[str, NDArray[Any]], bool]:
     batches: list[pa.RecordBatch] = []
     intact = True
     try:
@@ -573,13 +601,73 @@ def _read_samples(path: Path) -> tuple[dict[str, NDArray[Any]], bool]:
     else:
         table = _SCHEMA.empty_table()
     out: dict[str, NDArray[Any]] = {}
-    for name in SAMPLE_COLUMNS:
+    for name in columns:
         col = table.column(name)
         if name == "controller":
             out[name] = np.array(col.to_pylist(), dtype=object)
         else:
             out[name] = _column_numpy(col)
     return out, intact
+
+
+def read_samples(
+    path: str | os.PathLike[str], columns: tuple[str, ...] = SAMPLE_COLUMNS
+) -> dict[str, NDArray[Any]]:
+    """Read some sample columns of a finished run directory: what :func:`read_run` reads.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory.
+    columns : tuple of str, optional
+        Names from :data:`SAMPLE_COLUMNS`; all by default.
+
+    Returns
+    -------
+    dict
+        Column name -> array of shape (n_samples,), as :attr:`Run.samples`. A truncated log
+        gives its complete batches, without a warning (:func:`read_run` says what is missing).
+    """
+    unknown = set(columns) - set(SAMPLE_COLUMNS)
+    if unknown:
+        raise ConfigError(f"no sample columns {sorted(unknown)}")
+    return _read_samples(Path(path) / SAMPLES_FILE, tuple(columns))[0]
+
+
+def read_events(path: str | os.PathLike[str], kinds: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Read the events of some kinds from a run directory, in file order.
+
+    Only the lines that hold one of the kinds' JSON strings are parsed: a run's events carry
+    the identification instances (hundreds of kilobytes) that most readers do not need.
+    Incomplete lines are skipped, as by :func:`read_run`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run directory.
+    kinds : tuple of str
+        Event kinds to return, e.g. ``("fault",)``.
+
+    Returns
+    -------
+    list of dict
+        The events ``{"t", "kind", "reason", "details"}`` whose kind is in ``kinds``.
+    """
+    ev_path = Path(path) / EVENTS_FILE
+    if not ev_path.is_file():
+        return []
+    marks = [json.dumps(k) for k in kinds]
+    out: list[dict[str, Any]] = []
+    for line in ev_path.read_text(encoding="utf-8", errors="replace").splitlines():
+        if not any(m in line for m in marks):  # a line of kind k holds json.dumps(k)
+            continue
+        try:
+            event = json.loads(line)
+        except (ValueError, RecursionError):
+            continue
+        if isinstance(event, dict) and event.get("kind") in kinds:
+            out.append(event)
+    return out
 
 
 def _column_numpy(col: pa.ChunkedArray) -> NDArray[Any]:

@@ -63,7 +63,7 @@ from evoctl.record.rundir import (
     CONTROLLER_FALLBACK,
     CONTROLLER_PID,
     RunWriter,
-    read_run,
+    read_samples,
 )
 from evoctl.runtime.baseline import with_baseline
 from evoctl.runtime.fastpath import ChunkRunner, disturbance_table, reference_table
@@ -347,13 +347,15 @@ class _Experiment:
             slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
             exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
         self.out_existed = Path(options.out).exists()
-        # real time: the Arrow writes in a process of their own, off the loop's interpreter lock
+        # real time: the Arrow writes in a process of their own, off the loop's interpreter lock;
+        # fast mode: in this thread (a recorder thread would only compete for that lock)
         self.writer = RunWriter(
             options.out,
             config=self._config(params),
             Ts=Ts,
             seed=options.seed,
             process=options.mode == "realtime",
+            inline=options.mode == "fast",
         )
         self.loop = ControlLoop(
             self.io,
@@ -1045,7 +1047,7 @@ class _Experiment:
         with warnings.catch_warnings():  # the run is complete; summary.json comes next
             warnings.simplefilter("ignore")
             try:
-                samples = read_run(self.o.out).samples
+                samples = read_samples(self.o.out)  # not the events: hundreds of kB of JSON
             except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
                 samples = {c: np.zeros(0) for c in COLUMN_INDEX}
         t = samples["t"]
