@@ -38,9 +38,10 @@ def _project_oracle(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("n", [1, 3, 4, 7, 1000, 1001])
-def test_dots_by3_are_the_plain_dots(rng, n):
+def test_dots3_with_the_shared_vector_last_are_the_plain_dots(rng, n):
+    # the window factor's use: one basis row a against three residual columns
     a, x, y, z = rng.standard_normal((4, n))
-    assert _kernels._dots_by3(a, x, y, z) == (
+    assert _kernels._dots3(x, y, z, a) == (
         _kernels._dot(a, x),
         _kernels._dot(a, y),
         _kernels._dot(a, z),

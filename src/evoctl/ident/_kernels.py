@@ -422,40 +422,6 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
 
 
 @njit
-def _dots_by3(
-    a: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray
-) -> tuple[float, float, float]:
-    """``(_dot(a, x), _dot(a, y), _dot(a, z))``: the same sums, ``a`` read once."""
-    n = a.shape[0]
-    m = n - n % 4
-    x0 = x1 = x2 = x3 = 0.0
-    y0 = y1 = y2 = y3 = 0.0
-    z0 = z1 = z2 = z3 = 0.0
-    for k in range(0, m, 4):
-        a0 = a[k]
-        a1 = a[k + 1]
-        a2 = a[k + 2]
-        a3 = a[k + 3]
-        x0 += a0 * x[k]
-        x1 += a1 * x[k + 1]
-        x2 += a2 * x[k + 2]
-        x3 += a3 * x[k + 3]
-        y0 += a0 * y[k]
-        y1 += a1 * y[k + 1]
-        y2 += a2 * y[k + 2]
-        y3 += a3 * y[k + 3]
-        z0 += a0 * z[k]
-        z1 += a1 * z[k + 1]
-        z2 += a2 * z[k + 2]
-        z3 += a3 * z[k + 3]
-    for k in range(m, n):
-        x0 += a[k] * x[k]
-        y0 += a[k] * y[k]
-        z0 += a[k] * z[k]
-    return (x0 + x1) + (x2 + x3), (y0 + y1) + (y2 + y3), (z0 + z1) + (z2 + z3)
-
-
-@njit
 def _project_out3(
     q0: np.ndarray, q3: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray
 ) -> None:
@@ -478,7 +444,8 @@ def _project_out3(
         if active[0] and active[1] and active[2]:
             for i in range(m):
                 a = q0[i] if i < m0 else q3[i - m0]
-                d[0, i], d[1, i], d[2, i] = _dots_by3(a, x, y, z)
+                # a * x == x * a exactly: these are the dots of a with x, y and z
+                d[0, i], d[1, i], d[2, i] = _dots3(x, y, z, a)
         else:
             for j in range(3):
                 if active[j]:
