@@ -52,12 +52,12 @@ __all__ = ["CompiledGA", "CompiledRun", "static_loop"]
 
 def decode(genes: np.ndarray, args: Any, out: np.ndarray) -> None:  # pragma: no cover
     """Stand in for the fitness's kernel, which :func:`static_loop` binds (template only)."""
-    raise NotImplementedError
+    raise TypeError("the loop template's decode: use static_loop(decode, rate)")
 
 
 def rate(phenotypes: np.ndarray, args: Any, out: np.ndarray) -> None:  # pragma: no cover
     """Stand in for the fitness's kernel, which :func:`static_loop` binds (template only)."""
-    raise NotImplementedError
+    raise TypeError("the loop template's rate: use static_loop(decode, rate)")
 
 
 def _rate_offspring(
