@@ -5,6 +5,8 @@ Each oracle follows the documented equations line by line, with no vectorisation
 
 from __future__ import annotations
 
+import math
+
 # --- evoctl.models._kernels -------------------------------------------------------------------
 
 
@@ -572,3 +574,168 @@ def closed_loop_itae_oracle(
             if not (ep <= bounds[0] and ey <= bounds[1]) or math.isnan(ep + ey):
                 return 1e9 * (2.0 - done / n_steps)
     return acc * ts + du_weight * variation * ts
+
+
+# --- evoctl.runtime.supervision.rules ---------------------------------------------------------
+
+
+class SupervisorRulesOracle:
+    """The supervisor's per-sample rules, one sample at a time, in plain Python objects.
+
+    ``apply`` returns the :class:`~evoctl.runtime.supervision.rules.Outcome` flags as an int and
+    the numbers a decision is worded with, as the compiled ``apply_row`` does; ``outstanding``
+    and ``confirmed`` are set by the caller as the other machines would. The rules
+    (docs/architecture.md):
+    the RMS window over ``metric_window_s`` (a list of samples and running sums of their squares,
+    added to and taken from in time order, restarted from the one sample left), a set-point change
+    restarting it with a grace time that widens the envelope by the step, the fallback armed inside
+    the envelope, engaged beyond it or near the stops (resuming halted loops), released inside a
+    fraction of it for ``release_s``; while the PID drives, degraded tracking retunes at a bounded
+    rate or resumes, satisfactory tracking halts.
+    """
+
+    def __init__(self, config):
+        d2r = math.pi / 180.0
+        self.c = config
+        self.env = (config.envelope_deg[0] * d2r, config.envelope_deg[1] * d2r)
+        self.stop = (40.5 - config.stop_margin_deg) * d2r
+        self.window = []  # (t, a**2, b**2)
+        self.sums = (0.0, 0.0)
+        self.t_start = None
+        self.refs = None
+        self.grace_until = -math.inf
+        self.allowance = (0.0, 0.0)
+        self.satisfied_since = None
+        self.evolving = True
+        self.baseline = (0.0, 0.0)
+        self.resumed_at = 0.0
+        self.last_degraded = None
+        self.armed = False
+        self.active = False
+        self.held = False
+        self.inside_since = None
+        self.outstanding = False
+        self.confirmed = False
+
+    def rms_deg(self):
+        if not self.window:
+            return (0.0, 0.0)
+        n = len(self.window)
+        s0, s1 = self.sums
+        return (
+            math.degrees(math.sqrt(max(s0, 0.0) / n)),
+            math.degrees(math.sqrt(max(s1, 0.0) / n)),
+        )
+
+    def reset_window(self):
+        self.window = []
+        self.sums = (0.0, 0.0)
+        self.t_start = None
+
+    def halt(self):
+        self.baseline = self.rms_deg()
+        self.evolving = False
+        self.satisfied_since = None
+
+    def resume(self, t):
+        self.evolving = True
+        self.resumed_at = t
+
+    def engage(self, held):
+        self.active, self.held, self.inside_since, self.satisfied_since = True, held, None, None
+
+    def release(self):
+        self.active, self.held, self.inside_since = False, False, None
+        self.reset_window()
+
+    def apply(self, t, ep, ey, pitch, refs):
+        from evoctl.runtime.supervision.rules import Outcome as O
+
+        if not (math.isfinite(ep) and math.isfinite(ey)):
+            ep = ey = math.inf
+        nums = {"ep": ep, "ey": ey, "pitch": pitch}
+        if refs is not None:
+            last = self.refs
+            if last is not None and (
+                abs(refs[0] - last[0]) > 1e-6 or abs(refs[1] - last[1]) > 1e-6
+            ):
+                self.reset_window()
+                self.satisfied_since = None
+                self.grace_until = t + self.c.reference_grace_s
+                self.allowance = (abs(refs[0] - last[0]), abs(refs[1] - last[1]))
+            self.refs = refs
+        if math.isfinite(ep):
+            if self.t_start is None:
+                self.t_start = t
+            a2, b2 = ep * ep, ey * ey
+            self.window.append((t, a2, b2))
+            s0, s1 = self.sums[0] + a2, self.sums[1] + b2
+            while self.window and self.window[0][0] <= t - self.c.metric_window_s:
+                old = self.window.pop(0)
+                s0, s1 = s0 - old[1], s1 - old[2]
+            self.sums = (a2, b2) if len(self.window) == 1 else (s0, s1)
+        abs_p, abs_y = abs(ep), abs(ey)
+        if not self.armed and abs_p <= self.env[0] and abs_y <= self.env[1]:
+            self.armed = True
+        if self.active:
+            f = self.c.release_fraction
+            inside = (
+                abs_p <= f * self.env[0] and abs_y <= f * self.env[1] and abs(pitch) <= self.stop
+            )
+            if not inside:
+                self.inside_since = None
+            elif self.inside_since is None:
+                self.inside_since = t
+            if self.held or self.inside_since is None or t - self.inside_since < self.c.release_s:
+                return 0, nums
+            self.release()
+            return int(O.RELEASED), nums
+        if not self.armed:
+            return 0, nums
+        allow = self.allowance if t < self.grace_until else (0.0, 0.0)
+        lim = (self.env[0] + allow[0], self.env[1] + allow[1])
+        nums.update(lim_p=lim[0], lim_y=lim[1])
+        why = (O.PITCH_ERROR if abs_p > lim[0] else 0) | (O.YAW_ERROR if abs_y > lim[1] else 0)
+        why |= O.NEAR_STOP if abs(pitch) > self.stop else 0
+        if why:
+            self.engage(False)
+            why |= O.ENGAGED | O.RETUNE
+            if not self.evolving:
+                self.resume(t)
+                why |= O.RESUMED
+            return int(why), nums
+        span = self.c.metric_window_s
+        full = self.t_start is not None and t - self.t_start >= span * (1.0 - 1e-9)
+        if not full or t < self.grace_until:
+            self.satisfied_since = None
+            return 0, nums
+        rms = self.rms_deg()
+        c = self.c
+        thr = tuple(
+            max(c.retune_error_deg[a], c.retune_factor * self.baseline[a]) for a in range(2)
+        )
+        nums.update(rms=rms, thr=thr)
+        if rms[0] > thr[0] or rms[1] > thr[1]:
+            self.satisfied_since = None
+            if not self.evolving:
+                self.resume(t)
+                self.last_degraded = t
+                return int(O.RESUMED | O.RETUNE), nums
+            last = self.last_degraded
+            if self.outstanding or (last is not None and t - last < c.retune_interval_s):
+                return 0, nums
+            self.last_degraded = t
+            return int(O.RETUNE), nums
+        sat = c.satisfied_error_deg
+        if not (
+            self.evolving and rms[0] < sat[0] and rms[1] < sat[1] and self.confirmed
+            and not self.outstanding and t - self.resumed_at >= c.min_evolve_s
+        ):  # fmt: skip
+            self.satisfied_since = None
+            return 0, nums
+        if self.satisfied_since is None:
+            self.satisfied_since = t
+        if t - self.satisfied_since < c.hold_s:
+            return 0, nums
+        self.halt()
+        return int(O.HALTED), nums

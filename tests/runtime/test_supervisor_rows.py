@@ -1,9 +1,12 @@
-"""``Supervisor.on_rows`` decides exactly as ``on_sample`` called row by row.
+"""The supervisor's per-sample rules: the compiled rules against their oracle, and
+``Supervisor.on_rows`` deciding exactly as ``on_sample`` called row by row.
 
 Random row streams (small and large errors, set-point steps, non-finite readings, pitches near
 the stops), random block lengths, random thresholds short enough that every rule fires, and the
-schedule and model confirmation changed between blocks as the learner would: both ways must make
-the same decisions at the same rows and leave every state machine in the same state.
+schedule and model confirmation changed between blocks as the learner would (the operator's
+commands too, for the rules). The compiled rules must decide as the plain-Python oracle
+(``tests/oracles.py``) with the same numbers; both supervisor calls must make the same decisions
+at the same rows and leave every state machine in the same state.
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ from hypothesis import strategies as st
 
 from evoctl.control.pid import DecoupledGains, PIDGains
 from evoctl.models import LinearModel
+from evoctl.runtime.supervision import rules
 from evoctl.runtime.supervisor import Supervisor, SupervisorConfig
+from tests.oracles import SupervisorRulesOracle
 
 _MODEL = LinearModel(1.0, 0.1, 0.2, 1.5, 1.0, 1.0)
 _GAINS = DecoupledGains(PIDGains(10.0, 2.0, 3.0), PIDGains(8.0, 1.0, 4.0))
@@ -58,14 +63,14 @@ def _config(data: st.DataObject) -> SupervisorConfig:
     )
 
 
-def _state(sup: Supervisor) -> dict:
-    tr = sup._tracking
-    rms = tr.rms
+def _state(sup: Supervisor) -> str:
+    r = sup._rules
+    state = r.state.tolist()
+    state[rules.HEAD] = None  # where the ring starts in its storage; the samples follow
     out = {
-        "tracking": {k: v for k, v in vars(tr).items() if k not in ("rms", "_schedule", "_c")},
-        "fallback": dict(vars(sup._fallback)),
+        "rules": state,
+        "window": r.window(),
         "schedule": dict(vars(sup._schedule)),
-        "rms": (rms.samples(), rms.s0, rms.s1, rms.t_start),
         "confirmed": sup._models.confirmed,
     }
     return repr(out)
@@ -132,3 +137,68 @@ def test_a_quiet_stream_runs_in_one_call_and_a_breach_stops_at_its_row():
     taken, d = sup.on_rows(t[1:], pitch[1:], zero[1:], zero[1:], zero[1:])
     assert taken == 300 and d[0].kind.value == "fallback_engaged"
     assert sup.fallback_active
+
+
+def _numbers(r: rules.RowRules, outcome: int, nums: dict) -> tuple[dict, dict]:
+    """The numbers the outcome is worded with, from the compiled rules and from the oracle."""
+    v = r.out.tolist()
+    got = {"ep": v[rules.OUT_EP], "ey": v[rules.OUT_EY], "pitch": v[rules.OUT_PITCH]}
+    want = {k: nums[k] for k in got}
+    if outcome & rules.Outcome.ENGAGED:
+        got.update(lim_p=v[rules.OUT_LIM_P], lim_y=v[rules.OUT_LIM_Y])
+        want.update(lim_p=nums["lim_p"], lim_y=nums["lim_y"])
+    if outcome & (rules.Outcome.HALTED | rules.Outcome.RETUNE) and not (
+        outcome & rules.Outcome.ENGAGED
+    ):
+        got.update(rms=(v[rules.OUT_RMS0], v[rules.OUT_RMS1]))
+        got.update(thr=(v[rules.OUT_THR0], v[rules.OUT_THR1]))
+        want.update(rms=nums["rms"], thr=nums["thr"])
+    return got, want
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    scale=st.sampled_from([1e-4, 0.005, 0.02, 0.1, 0.5]),
+    data=st.data(),
+)
+def test_compiled_rules_decide_as_the_oracle(seed, scale, data):
+    config = _config(data)
+    rng = np.random.default_rng(seed)
+    rows = _stream(rng, 1500, scale).tolist()
+    r = rules.RowRules(config, capacity=4)  # small: the ring grows on the way
+    oracle = SupervisorRulesOracle(config)
+    i = 0
+    while i < len(rows):
+        block = rows[i : i + int(rng.integers(1, 200))]
+        with_refs = bool(rng.random() < 0.8)
+        outstanding, confirmed = bool(rng.random() < 0.3), bool(rng.random() < 0.7)
+        r.state[rules.OUTSTANDING] = float(outstanding)
+        r.state[rules.CONFIRMED] = float(confirmed)
+        oracle.outstanding, oracle.confirmed = outstanding, confirmed
+        for t, p, y, pr, yr in block:
+            refs = (pr, yr) if with_refs else None
+            got = r.apply(t, pr - p, yr - y, p, refs)
+            want, nums = oracle.apply(t, pr - p, yr - y, p, refs)
+            assert got == want, (i, t)
+            numbers = _numbers(r, got, nums)
+            assert repr(numbers[0]) == repr(numbers[1])  # NaN pitches too
+        assert rules.rms_deg(r.state) == oracle.rms_deg()
+        assert r.window() == oracle.window
+        i += len(block)
+        # the operator, now and then
+        u = rng.random()
+        st_ = r.state
+        if u < 0.05 and not oracle.active:
+            rules.engage(st_, True)
+            oracle.engage(True)
+        elif u < 0.1 and oracle.active:
+            rules.release(st_)
+            oracle.release()
+        elif u < 0.15 and oracle.evolving and not oracle.active:
+            rules.halt(st_)
+            oracle.halt()
+        elif u < 0.2 and not oracle.evolving:
+            rules.resume(st_, block[-1][0])
+            oracle.resume(block[-1][0])
+        assert (r.flag(rules.EVOLVING), r.flag(rules.ACTIVE)) == (oracle.evolving, oracle.active)

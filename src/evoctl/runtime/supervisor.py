@@ -28,8 +28,12 @@ each owning one kind of decision and its rules:
 - **Instances** (:class:`~evoctl.runtime.supervision.schedule.TuningSchedule`): one at most every
   ``instance_interval_s``, tuning when a retune is pending.
 
-This module carries each decision's effects on the other machines, in one place
-(:meth:`Supervisor.on_sample` and the ``_after_*`` helpers).
+The per-sample rules of the tracking monitor and the fallback (the errors, the set-point grace,
+engage and release, degradation and halt) are written once, compiled
+(:mod:`~evoctl.runtime.supervision.rules`): :meth:`Supervisor.on_sample` applies them to one row,
+:meth:`Supervisor.on_rows` to a block of rows up to the first that decides, and both word the
+decision the same way. This module carries each decision's effects on the other machines, in one
+place (``Supervisor._decided`` and :meth:`Supervisor.operator_command`).
 
 References
 ----------
@@ -51,7 +55,7 @@ from evoctl.ident.identify import IdentStep
 from evoctl.models.linear import LinearModel
 from evoctl.plants.heli2dof import PITCH_STOP_DEG
 from evoctl.runtime.events import EventKind
-from evoctl.runtime.supervision import batch as _batch
+from evoctl.runtime.supervision import rules as _r
 from evoctl.runtime.supervision.config import SupervisorConfig
 from evoctl.runtime.supervision.decision import Decision, Trigger
 from evoctl.runtime.supervision.fallback import Fallback
@@ -63,6 +67,7 @@ from evoctl.runtime.supervision.models import (
     should_replace,
     tune_model_for,
 )
+from evoctl.runtime.supervision.rules import Outcome, RowRules
 from evoctl.runtime.supervision.schedule import TuningSchedule
 from evoctl.runtime.supervision.tracking import Tracking
 
@@ -109,9 +114,9 @@ class Supervisor:
         self._models = ModelKeeper(model, config.replace_improvement, config.monitor_threshold)
         self._gate = GainGate(gains, config.min_improvement, config.min_dwell_s)
         self._schedule = TuningSchedule(config.instance_interval_s)
-        self._tracking = Tracking(config, self._schedule)
-        self._fallback = Fallback(config)
-        self._batch_constants = _batch.constants(self._tracking, self._fallback)  # on_rows
+        self._rules = RowRules(config)
+        self._tracking = Tracking(config, self._schedule, self._rules)
+        self._fallback = Fallback(config, self._rules)
 
     # -- state -------------------------------------------------------------------------------
 
@@ -199,30 +204,15 @@ class Supervisor:
             ``fallback_released``, ``resume`` + ``retune`` or ``retune`` or ``halt``.
         """
         out = self._schedule.announce_start()
-        ep = float(pitch_error)
-        ey = float(yaw_error)
-        if not (math.isfinite(ep) and math.isfinite(ey)):
-            ep = ey = math.inf  # a non-finite error is a breach, never "satisfactory"
         refs = None
         if pitch_ref is not None and yaw_ref is not None:
             refs = (float(pitch_ref), float(yaw_ref))
-        tracking = self._tracking
-        tracking.observe(t, ep, ey, refs)
-        details = {"error_pitch_deg": math.degrees(ep), "error_yaw_deg": math.degrees(ey)}
-        d = self._fallback.on_sample(t, (abs(ep), abs(ey)), pitch, tracking.allowance(t), details)
-        if d is not None:
-            out.append(d)
-            if d.kind is EventKind.FALLBACK_ENGAGED:
-                out += tracking.fallback_engaged(t, details)
-            else:
-                self._after_release(t)
-            return out
-        if self._fallback.active:
-            return out
-        decided = tracking.on_sample(t, model_confirmed=self._models.confirmed)
-        if decided and decided[0].kind is EventKind.HALT:
-            self._models.anchor_here()
-        return out + decided
+        self._inputs()
+        t = float(t)
+        outcome = self._rules.apply(t, float(pitch_error), float(yaw_error), float(pitch), refs)
+        if outcome:
+            out += self._decided(t, outcome)
+        return out
 
     def on_rows(
         self,
@@ -237,7 +227,7 @@ class Supervisor:
         The same decisions at the same row, and the same state after, as calling
         :meth:`on_sample` on each row in turn (with ``pitch_ref - pitch`` and
         ``yaw_ref - yaw`` as the errors) until one returns decisions; the rows that decide
-        nothing run in one compiled call (:mod:`evoctl.runtime.supervision.batch`).
+        nothing run in one compiled call (:func:`~evoctl.runtime.supervision.rules.scan_rows`).
 
         Parameters
         ----------
@@ -254,37 +244,46 @@ class Supervisor:
             What that row decided (empty if none did).
         """
         m = t.shape[0]
-        i = 0
-        while i < m:
-            if not self._schedule.announced:  # the start's retune: on_sample words it
-                j = i
-            else:
-                tracking = self._tracking
-                rms = tracking.rms
-                rms.reserve(m - i)
-                st, ring = _batch.pack(
-                    tracking,
-                    self._fallback,
-                    outstanding=self._schedule.outstanding,
-                    confirmed=self._models.confirmed,
-                )
-                k = self._batch_constants
-                j = _batch.scan_rows(i, t, pitch, yaw, pitch_ref, yaw_ref, st, k, rms.buf, ring)
-                _batch.unpack(st, ring, tracking, self._fallback)
-                if j >= m:
-                    return m, []
-            p, pr = float(pitch[j]), float(pitch_ref[j])
-            y, yr = float(yaw[j]), float(yaw_ref[j])
-            decided = self.on_sample(float(t[j]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
-            i = j + 1
-            if decided:
-                return i, decided
-        return m, []
+        if m and not self._schedule.announced:  # the start's retune: on_sample words it
+            p, pr = float(pitch[0]), float(pitch_ref[0])
+            y, yr = float(yaw[0]), float(yaw_ref[0])
+            decided = self.on_sample(float(t[0]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
+            return 1, decided
+        self._inputs()
+        j, outcome = self._rules.scan(0, t, pitch, yaw, pitch_ref, yaw_ref)
+        if j >= m:
+            return m, []
+        return j + 1, self._decided(float(t[j]), outcome)
 
-    def _after_release(self, t: float) -> None:
-        """Restart the dwell (the hand-back counts as a swap) and the RMS window."""
-        self._gate.restart_dwell(t)
-        self._tracking.restart_window()
+    def _inputs(self) -> None:
+        """Give the per-sample rules what the other machines know.
+
+        A retune outstanding (the schedule), the model confirmed (the model keeper).
+        """
+        st = self._rules.state
+        st[_r.OUTSTANDING] = 1.0 if self._schedule.outstanding else 0.0
+        st[_r.CONFIRMED] = 1.0 if self._models.confirmed else 0.0
+
+    def _decided(self, t: float, outcome: int) -> list[Decision]:
+        """Word the rules' decision on the sample at ``t``; carry its effects on the others.
+
+        The effects: the retune request, the dwell after a release, the anchor at a halt.
+        """
+        if outcome & (Outcome.ENGAGED | Outcome.RELEASED):
+            v = self._rules.out
+            details = {
+                "error_pitch_deg": math.degrees(v[_r.OUT_EP]),
+                "error_yaw_deg": math.degrees(v[_r.OUT_EY]),
+            }
+            out = [self._fallback.decided(outcome, details)]
+            if outcome & Outcome.ENGAGED:
+                out += self._tracking.fallback_engaged(outcome, details)
+            else:
+                self._gate.restart_dwell(t)
+            return out
+        if outcome & Outcome.HALTED:
+            self._models.anchor_here()
+        return self._tracking.decided(outcome)
 
     def operator_command(self, t: float, action: str) -> list[Decision]:
         """Apply an operator's ``halt``, ``resume``, ``retune``, ``fallback`` or ``pid``.
@@ -313,10 +312,9 @@ class Supervisor:
             d = Decision(r.kind, r.reason, {**r.details, **why})
         elif action == "fallback":
             d = self._fallback.engage_by_operator(why)
-            self._tracking.suspend()
         elif action == "pid":
             d = self._fallback.release_by_operator(why)
-            self._after_release(t)
+            self._gate.restart_dwell(t)  # the hand-back counts as a swap
         else:
             raise ConfigError(f"not a supervisor action: {action!r}")
         return [d]
