@@ -9,6 +9,10 @@
   ``fallback_released``).
 - :mod:`~evoctl.runtime.supervision.schedule` -- when an instance runs and tunes (the retunes).
 
+The per-sample rules of the tracking monitor and the fallback are compiled, in one place,
+:mod:`~evoctl.runtime.supervision.rules`, which keeps both machines' state; the two classes word
+its outcomes and take the operator's commands.
+
 :class:`evoctl.runtime.supervisor.Supervisor` composes them and carries each decision's effects
 on the other machines.
 """
