@@ -21,10 +21,10 @@ from evoctl.plants.heli2dof import get_params
 from evoctl.runtime.events import DECISION_KINDS, EventKind
 from evoctl.runtime.supervisor import (
     Decision,
+    ModelChoice,
     Supervisor,
     SupervisorConfig,
     should_replace,
-    tune_model_for,
 )
 
 MODEL = from_params(get_params())
@@ -136,7 +136,8 @@ def test_marginal_model_does_not_replace() -> None:
 def test_replacement_rule_is_the_margin(crit: float, cur: float, margin: float) -> None:
     step = _step(crit, cur)
     assert should_replace(step, margin) == (crit < cur - margin)
-    assert tune_model_for(step, MODEL, margin) == (OTHER if crit < cur - margin else MODEL)
+    kept = ModelChoice(MODEL, MODEL, margin).kept(step)
+    assert kept == (OTHER if crit < cur - margin else MODEL)
 
 
 def test_replacement_within_a_tuning_instance_is_that_instance_s_retune() -> None:

@@ -4,8 +4,10 @@
 identification loop (:class:`evoctl.ident.IdentificationLoop`, eq. 5, seeded with the model in
 use) on the last N samples, then, when asked, the control-tuning loop
 (:class:`evoctl.control.TuningLoop`, eq. 9, seeded with the live gains and the fallback) on the
-model the supervisor keeps after seeing the identification (:func:`tune_model_for`, the same
-rule as :meth:`evoctl.runtime.supervisor.Supervisor.on_identification`). It is deterministic
+model the supervisor keeps after seeing the identification (the request's
+:class:`~evoctl.runtime.supervision.models.ModelChoice`, the rule
+:meth:`evoctl.runtime.supervisor.Supervisor.on_identification` decides with, bound to the
+supervisor's model, anchor and margin). It is deterministic
 for a seed, and its state (both populations, both random streams) survives :meth:`get_state` /
 :meth:`Learner.from_state`, so that a restarted worker continues where the last one stopped.
 
@@ -67,7 +69,7 @@ from evoctl.ident.criterion import criterion_batch, prepare_window
 from evoctl.ident.identify import IdentificationLoop, IdentStep
 from evoctl.models.linear import LinearModel, check_model, from_params
 from evoctl.plants.heli2dof import get_params
-from evoctl.runtime.supervisor import DEFAULT_REPLACE_IMPROVEMENT, tune_model_for
+from evoctl.runtime.supervision.models import ModelChoice
 from evoctl.schema import (
     ANGLES,
     TIME,
@@ -93,7 +95,6 @@ __all__ = [
     "Rating",
     "RatingRequest",
     "RestartPolicy",
-    "tune_model_for",
 ]
 
 _STATE_FORMAT = "evoctl-learner/1"
@@ -276,8 +277,10 @@ class InstanceRequest:
     model: LinearModel
     live_gains: DecoupledGains | None
     tune: bool
-    replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT
-    anchor: LinearModel | None = None
+    choice: ModelChoice | None = None
+    """The supervisor's model-replacement rule (:attr:`~evoctl.runtime.supervisor.Supervisor.
+    model_choice`, its ``model`` is ``model``): the instance tunes on the model it keeps. None:
+    the rule's default margin, counted from ``model``."""
     generations: tuple[int, int] | None = None
     """Generations of this instance's identification and tuning loops (the operator's budget,
     docs/console.md); None: the config's."""
@@ -470,8 +473,7 @@ class Learner:
         model: LinearModel,
         live_gains: DecoupledGains | None,
         tune: bool,
-        replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
-        anchor: LinearModel | None = None,
+        choice: ModelChoice | None = None,
         generations: tuple[int, int] | None = None,
     ) -> InstanceResult:
         """Run one optimisation instance: identification, then tuning when asked.
@@ -486,12 +488,11 @@ class Learner:
             The gains running now (injected into the tuning population; hysteresis reference).
         tune : bool
             Whether to run the tuning loop after the identification.
-        replace_improvement : float
-            The supervisor's replacement margin (nat): the gains are tuned on the evolved model
-            when it beats ``model`` by this much on the window (it is then the supervisor's new
-            model), else on ``model`` (:func:`tune_model_for`).
-        anchor : LinearModel, optional
-            The supervisor's anchor model, from which the replacement's step limit counts.
+        choice : ModelChoice, optional
+            The supervisor's model-replacement rule on ``model``: the gains are tuned on the
+            model it keeps after the identification (the evolved one when it replaces
+            ``model``: it is then the supervisor's new model). None: the default margin, the
+            step limit counted from ``model``.
         generations : (int, int), optional
             Generations of the identification and the tuning loop for this instance (each
             >= 1); the config's when None. The populations and their sizes carry over.
@@ -502,12 +503,16 @@ class Learner:
         """
         w = _check_window(window)
         model = check_model(model)
+        if choice is None:
+            choice = ModelChoice(model, model)
+        elif choice.model != model:
+            raise ConfigError("the model-replacement rule must be bound to the model in use")
         self._use_generations(generations)
         step, ident_hist = self._identify(w, model)
         tune_res = None
         tuned_model = None
         if tune:
-            tuned_model = tune_model_for(step, model, replace_improvement, anchor)
+            tuned_model = choice.kept(step)
             trim = (
                 float(np.mean(w[:, WINDOW_INDEX["v_pitch"]])),
                 float(np.mean(w[:, WINDOW_INDEX["v_yaw"]])),
@@ -557,8 +562,7 @@ class Learner:
                 model=request.model,
                 live_gains=request.live_gains,
                 tune=request.tune,
-                replace_improvement=request.replace_improvement,
-                anchor=request.anchor,
+                choice=request.choice,
                 generations=request.generations,
             )
         finally:
@@ -1147,13 +1151,7 @@ class LearnerProcess:
         if self._pending is not None:
             raise ConfigError("a learner request is still pending: poll() for its result first")
         if isinstance(request, InstanceRequest):
-            request = replace(
-                request,
-                model=check_model(request.model),
-                anchor=None if request.anchor is None else check_model(request.anchor),
-                tune=bool(request.tune),
-                replace_improvement=float(request.replace_improvement),
-            )
+            request = replace(request, model=check_model(request.model), tune=bool(request.tune))
         msg = ("request", self._next_id, request)
         self._next_id += 1
         self._pending = msg
@@ -1166,11 +1164,10 @@ class LearnerProcess:
         model: LinearModel,
         live_gains: DecoupledGains | None,
         tune: bool,
-        replace_improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
-        anchor: LinearModel | None = None,
+        choice: ModelChoice | None = None,
     ) -> None:
         """Ask for one instance (:meth:`submit` of an :class:`InstanceRequest`)."""
-        req = InstanceRequest(model, live_gains, tune, replace_improvement, anchor)
+        req = InstanceRequest(model, live_gains, tune, choice)
         self.submit(req, np.zeros((0, WINDOW_WIDTH)), 0.0)
 
     def poll(self, now: float = 0.0) -> Any:

@@ -628,8 +628,7 @@ class _Experiment:
             model=sup.model,
             live_gains=sup.gains,
             tune=with_tuning,
-            replace_improvement=sup.config.replace_improvement,
-            anchor=sup.anchor,
+            choice=sup.model_choice,
             generations=self.budget.generations,
         )
         learner.submit(request, window, now)

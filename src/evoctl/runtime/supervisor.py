@@ -63,9 +63,9 @@ from evoctl.runtime.supervision.gains import GainGate
 from evoctl.runtime.supervision.models import (
     DEFAULT_REPLACE_IMPROVEMENT,
     MAX_MODEL_STEP,
+    ModelChoice,
     ModelKeeper,
     should_replace,
-    tune_model_for,
 )
 from evoctl.runtime.supervision.rules import Outcome, RowRules
 from evoctl.runtime.supervision.schedule import TuningSchedule
@@ -77,10 +77,10 @@ __all__ = [
     "PITCH_STOP_DEG",
     "Decision",
     "EventKind",
+    "ModelChoice",
     "Supervisor",
     "SupervisorConfig",
     "should_replace",
-    "tune_model_for",
 ]
 
 
@@ -134,6 +134,15 @@ class Supervisor:
     def anchor(self) -> LinearModel:
         """The model at the start or the last halt: replacements stay within a factor of it."""
         return self._models.anchor
+
+    @property
+    def model_choice(self) -> ModelChoice:
+        """The model-replacement rule as it stands: what an instance that tunes tunes on.
+
+        The learner tunes on ``model_choice.kept(step)`` of its identification step; the same
+        rule decides :meth:`on_identification`.
+        """
+        return self._models.choice()
 
     @property
     def model_confirmed(self) -> bool:
@@ -358,7 +367,7 @@ class Supervisor:
 
         Returns ``[model_replaced, retune]`` or ``[]``. When the instance also tunes (as
         :meth:`wants_instance` said), the learner tunes on the model kept here
-        (:func:`tune_model_for`), so the retune is that instance's tuning; otherwise the next
+        (:attr:`model_choice`), so the retune is that instance's tuning; otherwise the next
         instance tunes.
         """
         d = self._models.on_identification(step)

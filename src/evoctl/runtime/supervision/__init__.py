@@ -24,9 +24,9 @@ from evoctl.runtime.supervision.gains import GainGate
 from evoctl.runtime.supervision.models import (
     DEFAULT_REPLACE_IMPROVEMENT,
     MAX_MODEL_STEP,
+    ModelChoice,
     ModelKeeper,
     should_replace,
-    tune_model_for,
 )
 from evoctl.runtime.supervision.schedule import TuningSchedule
 from evoctl.runtime.supervision.tracking import Tracking
@@ -37,11 +37,11 @@ __all__ = [
     "Decision",
     "Fallback",
     "GainGate",
+    "ModelChoice",
     "ModelKeeper",
     "SupervisorConfig",
     "Tracking",
     "Trigger",
     "TuningSchedule",
     "should_replace",
-    "tune_model_for",
 ]

@@ -4,12 +4,15 @@ The evolved model replaces the current one when its eq. 5 criterion on the *same
 by at least ``replace_improvement`` nat (:func:`should_replace`), it has no warnings and it stays
 within :data:`MAX_MODEL_STEP` of the anchor model (the model at the start and at each halt).
 :class:`ModelKeeper` holds the model, the anchor and whether the model is confirmed (rated and
-fitting about as well as it ever did), which a halt needs.
+fitting about as well as it ever did), which a halt needs. :class:`ModelChoice` is the rule
+bound to the keeper's model, anchor and margin: the learner tunes, in the instance that
+identified, on the model it keeps, and the keeper decides with the same rule.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from evoctl.ident.identify import IdentStep
 from evoctl.models.linear import LinearModel, check_model
@@ -19,9 +22,9 @@ from evoctl.runtime.supervision.decision import Decision
 __all__ = [
     "DEFAULT_REPLACE_IMPROVEMENT",
     "MAX_MODEL_STEP",
+    "ModelChoice",
     "ModelKeeper",
     "should_replace",
-    "tune_model_for",
 ]
 
 DEFAULT_REPLACE_IMPROVEMENT = 0.5
@@ -72,19 +75,36 @@ def should_replace(
     return c < cur - improvement
 
 
-def tune_model_for(
-    step: IdentStep,
-    model: LinearModel,
-    improvement: float = DEFAULT_REPLACE_IMPROVEMENT,
-    anchor: LinearModel | None = None,
-) -> LinearModel:
-    """Return the model kept after ``step``: the evolved one if it replaces ``model``.
+@dataclass(frozen=True)
+class ModelChoice:
+    """The model-replacement rule bound to a model in use, its anchor and the margin.
 
-    ``anchor`` is the model the step limit counts from
-    (:attr:`~evoctl.runtime.supervisor.Supervisor.anchor`; ``model`` when not given).
+    Attributes
+    ----------
+    model : LinearModel
+        The model in use.
+    anchor : LinearModel
+        The model the step limit counts from (:attr:`ModelKeeper.anchor`).
+    improvement : float
+        The replacement margin on eq. 5 (nat).
     """
-    limit_from = model if anchor is None else anchor
-    return step.model if should_replace(step, improvement, limit_from) else model
+
+    model: LinearModel
+    anchor: LinearModel
+    improvement: float = DEFAULT_REPLACE_IMPROVEMENT
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model", check_model(self.model))
+        object.__setattr__(self, "anchor", check_model(self.anchor))
+        object.__setattr__(self, "improvement", float(self.improvement))
+
+    def replaces(self, step: IdentStep) -> bool:
+        """Whether ``step``'s model replaces the model in use (:func:`should_replace`)."""
+        return should_replace(step, self.improvement, self.anchor)
+
+    def kept(self, step: IdentStep) -> LinearModel:
+        """Return the model in use after ``step``: the evolved one if it replaces ``model``."""
+        return step.model if self.replaces(step) else self.model
 
 
 def model_dict(model: LinearModel) -> dict[str, float]:
@@ -115,6 +135,10 @@ class ModelKeeper:
         self._improvement = replace_improvement
         self._margin = confirm_margin
 
+    def choice(self) -> ModelChoice:
+        """Return the replacement rule as it stands (the model in use, the anchor, the margin)."""
+        return ModelChoice(self.model, self.anchor, self._improvement)
+
     def anchor_here(self) -> None:
         """Count the step limit from the model in use from now on (at a halt)."""
         self.anchor = self.model
@@ -127,7 +151,7 @@ class ModelKeeper:
         one to halt with).
         """
         prev = float(step.current_criterion)
-        if not should_replace(step, self._improvement, self.anchor):
+        if not self.choice().replaces(step):
             best = self.best
             self.confirmed = math.isfinite(prev) and (best is None or prev <= best + self._margin)
             if math.isfinite(prev):
