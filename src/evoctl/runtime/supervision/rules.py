@@ -1,6 +1,6 @@
 """The supervisor's per-sample rules, compiled: written once, for one row or many.
 
-Every sample goes through the same rules (docs/architecture.md, "The supervisor"): the tracking
+Every sample goes through the same rules (the table in docs/architecture.md): the tracking
 monitor takes the errors (a set-point change restarts its RMS window and opens a grace time), the
 fallback is armed, engaged on an envelope breach or near the stops and released after a while
 inside a fraction of the envelope, and, while the PID drives, the degradation and halt tests run.
@@ -116,50 +116,18 @@ def reset_window(st: FloatArray) -> None:
 
 
 @njit
-def _push(st: FloatArray, span: float, buf: FloatArray, t: float, a: float, b: float) -> None:
-    # Add (a, b) at t to the window (there is room: apply_row checked) and drop the samples older
-    # than the span; the running sums are updated in this order, and restart from the one sample
-    # left (no rounding residue).
-    cap = buf.shape[0]
-    if st[TSTART_KNOWN] == 0.0:
-        st[TSTART_KNOWN] = 1.0
-        st[TSTART] = t
-    a2 = a * a
-    b2 = b * b
-    head = int(st[HEAD])
-    n = int(st[COUNT])
-    i = (head + n) % cap
-    buf[i, 0] = t
-    buf[i, 1] = a2
-    buf[i, 2] = b2
-    n += 1
-    s0 = st[S0] + a2
-    s1 = st[S1] + b2
-    lim = t - span
-    while n > 0 and buf[head, 0] <= lim:
-        s0 -= buf[head, 1]
-        s1 -= buf[head, 2]
-        head = (head + 1) % cap
-        n -= 1
-    if n == 1:
-        s0 = a2
-        s1 = b2
-    st[HEAD] = head
-    st[COUNT] = n
-    st[S0] = s0
-    st[S1] = s1
+def _rms(s0: float, s1: float, n: float) -> tuple[float, float]:
+    # The RMS from the running sums of squares and the count (scalars: a call that passes
+    # arrays costs reference counting, per row).
+    if n == 0.0:
+        return (0.0, 0.0)
+    return (_RAD2DEG * math.sqrt(_pymax(s0, 0.0) / n), _RAD2DEG * math.sqrt(_pymax(s1, 0.0) / n))
 
 
 @njit
 def rms_deg(st: FloatArray) -> tuple[float, float]:
     """RMS of the pitch and yaw errors over the window (deg; 0 when empty)."""
-    n = st[COUNT]
-    if n == 0.0:
-        return (0.0, 0.0)
-    return (
-        _RAD2DEG * math.sqrt(_pymax(st[S0], 0.0) / n),
-        _RAD2DEG * math.sqrt(_pymax(st[S1], 0.0) / n),
-    )
+    return _rms(st[S0], st[S1], st[COUNT])
 
 
 @njit
@@ -265,7 +233,37 @@ def apply_row(
         st[REF0] = pr
         st[REF1] = yr
     if math.isfinite(ep):
-        _push(st, k[_K_SPAN], buf, t, ep, ey)
+        # Add (ep, ey) to the RMS window (there is room) and drop the samples older than the
+        # span; the running sums are updated in this order, and restart from the one sample left
+        # (no rounding residue).
+        cap = buf.shape[0]
+        if st[TSTART_KNOWN] == 0.0:
+            st[TSTART_KNOWN] = 1.0
+            st[TSTART] = t
+        a2 = ep * ep
+        b2 = ey * ey
+        head = int(st[HEAD])
+        n = int(st[COUNT])
+        i = (head + n) % cap
+        buf[i, 0] = t
+        buf[i, 1] = a2
+        buf[i, 2] = b2
+        n += 1
+        s0 = st[S0] + a2
+        s1 = st[S1] + b2
+        lim = t - k[_K_SPAN]
+        while n > 0 and buf[head, 0] <= lim:
+            s0 -= buf[head, 1]
+            s1 -= buf[head, 2]
+            head = (head + 1) % cap
+            n -= 1
+        if n == 1:
+            s0 = a2
+            s1 = b2
+        st[HEAD] = head
+        st[COUNT] = n
+        st[S0] = s0
+        st[S1] = s1
     # -- the fallback: armed once inside the envelope (the take-off from the stop does not trip it)
     abs_p = abs(ep)
     abs_y = abs(ey)
@@ -315,7 +313,7 @@ def apply_row(
     if not full or t < st[GRACE_UNTIL]:
         st[SAT_KNOWN] = 0.0
         return 0
-    r0, r1 = rms_deg(st)
+    r0, r1 = _rms(st[S0], st[S1], st[COUNT])
     thr0 = _pymax(k[_K_RE0], k[_K_RFACTOR] * st[BASE0])
     thr1 = _pymax(k[_K_RE1], k[_K_RFACTOR] * st[BASE1])
     out[OUT_RMS0] = r0
