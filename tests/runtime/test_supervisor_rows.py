@@ -141,7 +141,7 @@ def test_a_quiet_stream_runs_in_one_call_and_a_breach_stops_at_its_row():
 
 def _numbers(r: rules.RowRules, outcome: int, nums: dict) -> tuple[dict, dict]:
     """The numbers the outcome is worded with, from the compiled rules and from the oracle."""
-    v = r.out.tolist()
+    v = r.state.tolist()
     got = {"ep": v[rules.OUT_EP], "ey": v[rules.OUT_EY], "pitch": v[rules.OUT_PITCH]}
     want = {k: nums[k] for k in got}
     if outcome & rules.Outcome.ENGAGED:

@@ -279,7 +279,7 @@ class Supervisor:
         The effects: the retune request, the dwell after a release, the anchor at a halt.
         """
         if outcome & (Outcome.ENGAGED | Outcome.RELEASED):
-            v = self._rules.out
+            v = self._rules.state
             details = {
                 "error_pitch_deg": math.degrees(v[_r.OUT_EP]),
                 "error_yaw_deg": math.degrees(v[_r.OUT_EY]),

@@ -64,7 +64,7 @@ class Fallback:
                 f"errors within {c.release_fraction:g} x the envelope for {c.release_s:g} s",
                 details,
             )
-        v = self._rules.out
+        v = self._rules.state
         breach = []
         if outcome & Outcome.PITCH_ERROR:
             breach.append(

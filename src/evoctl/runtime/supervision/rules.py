@@ -86,15 +86,20 @@ _NEED_ROOM = Outcome.NEED_ROOM.value
     OUTSTANDING, CONFIRMED,
 ) = range(29)  # fmt: skip
 N_STATE = 29
-# Constants, in the units the rules compare in (rad for the envelope and the stops, deg for RMS).
+# Then the constants, in the units the rules compare in (rad for the envelope and the stops, deg
+# for RMS).
 (
     _K_GRACE, _K_SPAN, _K_RE0, _K_RE1, _K_RFACTOR, _K_SAT0, _K_SAT1, _K_HOLD, _K_EVOLVE,
     _K_RINTERVAL, _K_ENV0, _K_ENV1, _K_STOP, _K_RFRAC, _K_RELEASE,
-) = range(15)  # fmt: skip
-# The numbers a decision is worded with: the errors (rad; inf for a non-finite one), the pitch
+) = range(N_STATE, N_STATE + 15)  # fmt: skip
+# Then the numbers a decision is worded with: the errors (rad; inf for a non-finite one), the pitch
 # (rad), the envelope's limits (rad), the RMS errors and their degradation thresholds (deg).
-OUT_EP, OUT_EY, OUT_PITCH, OUT_LIM_P, OUT_LIM_Y, OUT_RMS0, OUT_RMS1, OUT_THR0, OUT_THR1 = range(9)
-N_OUT = 9
+(
+    OUT_EP, OUT_EY, OUT_PITCH, OUT_LIM_P, OUT_LIM_Y, OUT_RMS0, OUT_RMS1, OUT_THR0, OUT_THR1,
+) = range(N_STATE + 15, N_STATE + 24)  # fmt: skip
+N_SLOTS = N_STATE + 24
+# (One array for the three: every array a compiled call takes costs about 12 ns a row in
+# scan_rows, which calls apply_row.)
 
 _RAD2DEG = 180.0 / math.pi  # math.degrees multiplies by this constant
 
@@ -179,9 +184,7 @@ def apply_row(
     pr: float,
     yr: float,
     st: FloatArray,
-    k: FloatArray,
     buf: FloatArray,
-    out: FloatArray,
 ) -> int:
     """Apply the per-sample rules to one row; return the :class:`Outcome` (0: nothing decided).
 
@@ -198,14 +201,11 @@ def apply_row(
         Whether ``pr``, ``yr`` are given.
     pr, yr : float
         Set points (rad); a change restarts the RMS window and opens the grace time.
-    st : numpy.ndarray, shape (N_STATE,)
-        The state, updated in place (with the decision's effects on it).
-    k : numpy.ndarray, shape (15,)
-        Constants (:meth:`RowRules.__init__`).
+    st : numpy.ndarray, shape (N_SLOTS,)
+        The state, updated in place (with the decision's effects on it), the constants, and
+        the numbers a decision is worded with, set here (:class:`RowRules`).
     buf : numpy.ndarray, shape (capacity, 3)
         The RMS window's ring.
-    out : numpy.ndarray, shape (N_OUT,)
-        Receives the numbers a decision is worded with (``OUT_*``).
 
     Returns
     -------
@@ -217,15 +217,15 @@ def apply_row(
     if not (math.isfinite(ep) and math.isfinite(ey)):
         ep = math.inf
         ey = math.inf
-    out[OUT_EP] = ep
-    out[OUT_EY] = ey
-    out[OUT_PITCH] = p
+    st[OUT_EP] = ep
+    st[OUT_EY] = ey
+    st[OUT_PITCH] = p
     # -- the tracking monitor takes the sample
     if has_refs:
         if st[REFS_KNOWN] != 0.0 and (abs(pr - st[REF0]) > 1e-6 or abs(yr - st[REF1]) > 1e-6):
             reset_window(st)
             st[SAT_KNOWN] = 0.0
-            st[GRACE_UNTIL] = t + k[_K_GRACE]
+            st[GRACE_UNTIL] = t + st[_K_GRACE]
             # The step itself is not a breach: the envelope widens by its size for the grace time.
             st[ALLOW0] = abs(pr - st[REF0])
             st[ALLOW1] = abs(yr - st[REF1])
@@ -251,7 +251,7 @@ def apply_row(
         n += 1
         s0 = st[S0] + a2
         s1 = st[S1] + b2
-        lim = t - k[_K_SPAN]
+        lim = t - st[_K_SPAN]
         while n > 0 and buf[head, 0] <= lim:
             s0 -= buf[head, 1]
             s1 -= buf[head, 2]
@@ -267,19 +267,19 @@ def apply_row(
     # -- the fallback: armed once inside the envelope (the take-off from the stop does not trip it)
     abs_p = abs(ep)
     abs_y = abs(ey)
-    env0 = k[_K_ENV0]
-    env1 = k[_K_ENV1]
+    env0 = st[_K_ENV0]
+    env1 = st[_K_ENV1]
     if st[ARMED] == 0.0 and abs_p <= env0 and abs_y <= env1:
         st[ARMED] = 1.0
     if st[ACTIVE] != 0.0:
-        f = k[_K_RFRAC]
-        inside = abs_p <= f * env0 and abs_y <= f * env1 and abs(p) <= k[_K_STOP]
+        f = st[_K_RFRAC]
+        inside = abs_p <= f * env0 and abs_y <= f * env1 and abs(p) <= st[_K_STOP]
         if not inside:
             st[INSIDE_KNOWN] = 0.0
         elif st[INSIDE_KNOWN] == 0.0:
             st[INSIDE_KNOWN] = 1.0
             st[INSIDE_SINCE] = t
-        if st[HELD] != 0.0 or st[INSIDE_KNOWN] == 0.0 or t - st[INSIDE_SINCE] < k[_K_RELEASE]:
+        if st[HELD] != 0.0 or st[INSIDE_KNOWN] == 0.0 or t - st[INSIDE_SINCE] < st[_K_RELEASE]:
             return 0
         release(st)
         return _RELEASED
@@ -291,14 +291,14 @@ def apply_row(
     else:
         lim_p = env0 + 0.0
         lim_y = env1 + 0.0
-    out[OUT_LIM_P] = lim_p
-    out[OUT_LIM_Y] = lim_y
+    st[OUT_LIM_P] = lim_p
+    st[OUT_LIM_Y] = lim_y
     why = 0
     if abs_p > lim_p:
         why |= _PITCH_ERROR
     if abs_y > lim_y:
         why |= _YAW_ERROR
-    if abs(p) > k[_K_STOP]:
+    if abs(p) > st[_K_STOP]:
         why |= _NEAR_STOP
     if why != 0:
         engage(st, False)
@@ -309,23 +309,23 @@ def apply_row(
         return why
     # -- the PID drives: the degradation and halt tests, once the window covers its span and
     # outside the grace time
-    full = st[TSTART_KNOWN] != 0.0 and t - st[TSTART] >= k[_K_SPAN] * (1.0 - 1e-9)
+    full = st[TSTART_KNOWN] != 0.0 and t - st[TSTART] >= st[_K_SPAN] * (1.0 - 1e-9)
     if not full or t < st[GRACE_UNTIL]:
         st[SAT_KNOWN] = 0.0
         return 0
     r0, r1 = _rms(st[S0], st[S1], st[COUNT])
-    thr0 = _pymax(k[_K_RE0], k[_K_RFACTOR] * st[BASE0])
-    thr1 = _pymax(k[_K_RE1], k[_K_RFACTOR] * st[BASE1])
-    out[OUT_RMS0] = r0
-    out[OUT_RMS1] = r1
-    out[OUT_THR0] = thr0
-    out[OUT_THR1] = thr1
+    thr0 = _pymax(st[_K_RE0], st[_K_RFACTOR] * st[BASE0])
+    thr1 = _pymax(st[_K_RE1], st[_K_RFACTOR] * st[BASE1])
+    st[OUT_RMS0] = r0
+    st[OUT_RMS1] = r1
+    st[OUT_THR0] = thr0
+    st[OUT_THR1] = thr1
     evolving = st[EVOLVING] != 0.0
     outstanding = st[OUTSTANDING] != 0.0
     if r0 > thr0 or r1 > thr1:
         st[SAT_KNOWN] = 0.0
         if evolving and (
-            outstanding or (st[DEG_KNOWN] != 0.0 and t - st[DEG_LAST] < k[_K_RINTERVAL])
+            outstanding or (st[DEG_KNOWN] != 0.0 and t - st[DEG_LAST] < st[_K_RINTERVAL])
         ):
             return 0  # at most one retune per interval, none while one is outstanding
         st[DEG_KNOWN] = 1.0
@@ -336,11 +336,11 @@ def apply_row(
         return _RESUMED | _RETUNE
     may_halt = (
         evolving
-        and r0 < k[_K_SAT0]
-        and r1 < k[_K_SAT1]
+        and r0 < st[_K_SAT0]
+        and r1 < st[_K_SAT1]
         and st[CONFIRMED] != 0.0
         and not outstanding
-        and t - st[RESUMED_AT] >= k[_K_EVOLVE]
+        and t - st[RESUMED_AT] >= st[_K_EVOLVE]
     )
     if not may_halt:
         st[SAT_KNOWN] = 0.0
@@ -348,7 +348,7 @@ def apply_row(
     if st[SAT_KNOWN] == 0.0:
         st[SAT_KNOWN] = 1.0
         st[SAT_SINCE] = t
-    if t - st[SAT_SINCE] < k[_K_HOLD]:
+    if t - st[SAT_SINCE] < st[_K_HOLD]:
         return 0
     halt(st)
     return _HALTED
@@ -363,9 +363,7 @@ def scan_rows(
     pitch_ref: FloatArray,
     yaw_ref: FloatArray,
     st: FloatArray,
-    k: FloatArray,
     buf: FloatArray,
-    out: FloatArray,
 ) -> tuple[int, int]:
     """Apply :func:`apply_row` to rows ``i0, i0 + 1, ...`` up to the first that decides.
 
@@ -377,7 +375,7 @@ def scan_rows(
         First row.
     t, pitch, yaw, pitch_ref, yaw_ref : numpy.ndarray, shape (m,)
         Sample times (s), measurements and set points (rad).
-    st, k, buf, out : numpy.ndarray
+    st, buf : numpy.ndarray
         As for :func:`apply_row`.
 
     Returns
@@ -392,7 +390,7 @@ def scan_rows(
         p = pitch[j]
         pr = pitch_ref[j]
         yr = yaw_ref[j]
-        code = apply_row(t[j], pr - p, yr - yaw[j], p, True, pr, yr, st, k, buf, out)
+        code = apply_row(t[j], pr - p, yr - yaw[j], p, True, pr, yr, st, buf)
         if code != 0:
             return j, code
     return m, 0
@@ -409,16 +407,18 @@ class RowRules:
 
     Attributes
     ----------
-    state : numpy.ndarray, shape (N_STATE,)
-        The slots named in this module (tracking, the RMS window, the fallback).
-    out : numpy.ndarray, shape (N_OUT,)
-        The numbers of the last decision (``OUT_*``).
+    state : numpy.ndarray, shape (N_SLOTS,)
+        The slots named in this module: the state (tracking, the RMS window, the fallback),
+        the constants, and the numbers of the last decision (``OUT_*``).
+    buf : numpy.ndarray, shape (capacity, 3)
+        The RMS window's ring.
     """
 
     def __init__(self, config: SupervisorConfig, capacity: int = 256) -> None:
         d2r = math.pi / 180.0
         c = config
-        self.constants = np.array(
+        st = np.zeros(N_SLOTS)
+        st[_K_GRACE : _K_RELEASE + 1] = np.array(
             [
                 c.reference_grace_s,
                 c.metric_window_s,
@@ -435,12 +435,10 @@ class RowRules:
                 c.release_s,
             ]
         )
-        st = np.zeros(N_STATE)
         st[GRACE_UNTIL] = -math.inf
         st[EVOLVING] = 1.0
         self.state = st
         self.buf = np.zeros((max(int(capacity), 1), 3))
-        self.out = np.zeros(N_OUT)
 
     def flag(self, slot: int) -> bool:
         """Whether the flag ``slot`` is set."""
@@ -469,9 +467,7 @@ class RowRules:
         has = refs is not None
         pr, yr = refs if refs is not None else (0.0, 0.0)
         while True:
-            code = apply_row(
-                t, ep, ey, pitch, has, pr, yr, self.state, self.constants, self.buf, self.out
-            )
+            code = apply_row(t, ep, ey, pitch, has, pr, yr, self.state, self.buf)
             if code != _NEED_ROOM:
                 return int(code)
             self.grow()
@@ -487,10 +483,7 @@ class RowRules:
     ) -> tuple[int, int]:
         """:func:`scan_rows` from row ``i0`` (growing the ring when it is full)."""
         while True:
-            j, code = scan_rows(
-                i0, t, pitch, yaw, pitch_ref, yaw_ref, self.state, self.constants, self.buf,
-                self.out,
-            )  # fmt: skip
+            j, code = scan_rows(i0, t, pitch, yaw, pitch_ref, yaw_ref, self.state, self.buf)
             if code != _NEED_ROOM:
                 return int(j), int(code)
             self.grow()

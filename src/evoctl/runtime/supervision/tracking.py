@@ -63,7 +63,7 @@ class Tracking:
 
         Returns ``[resume, retune]``, ``[retune]`` or ``[halt]``.
         """
-        v = self._rules.out
+        v = self._rules.state
         rms = (float(v[_r.OUT_RMS0]), float(v[_r.OUT_RMS1]))
         c = self._c
         if outcome & Outcome.HALTED:
