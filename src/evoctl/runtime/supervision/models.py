@@ -129,6 +129,7 @@ class ModelKeeper:
     def __init__(self, model: LinearModel, replace_improvement: float, confirm_margin: float):
         self.model = check_model(model)
         self.anchor = self.model
+        self._choice = ModelChoice(self.model, self.anchor, replace_improvement)
         self.confirmed = False
         self.best: float | None = None
         """The lowest criterion of the model in use so far (nat; None before a rating)."""
@@ -137,11 +138,12 @@ class ModelKeeper:
 
     def choice(self) -> ModelChoice:
         """Return the replacement rule as it stands (the model in use, the anchor, the margin)."""
-        return ModelChoice(self.model, self.anchor, self._improvement)
+        return self._choice
 
     def anchor_here(self) -> None:
         """Count the step limit from the model in use from now on (at a halt)."""
         self.anchor = self.model
+        self._choice = ModelChoice(self.model, self.anchor, self._improvement)
 
     def on_identification(self, step: IdentStep) -> Decision | None:
         """Replace the model if ``step``'s is substantially better; return ``model_replaced``.
@@ -151,13 +153,14 @@ class ModelKeeper:
         one to halt with).
         """
         prev = float(step.current_criterion)
-        if not self.choice().replaces(step):
+        if not self._choice.replaces(step):
             best = self.best
             self.confirmed = math.isfinite(prev) and (best is None or prev <= best + self._margin)
             if math.isfinite(prev):
                 self.best = prev if best is None else min(best, prev)
             return None
         self.model = check_model(step.model)
+        self._choice = ModelChoice(self.model, self.anchor, self._improvement)
         self.confirmed = False
         self.best = float(step.criterion) if math.isfinite(step.criterion) else None
         reason = (
