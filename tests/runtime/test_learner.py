@@ -70,6 +70,23 @@ def test_instance_reports_eq10_times(data: np.ndarray) -> None:
         learner.instance(data[:100, :5], model=MODEL0, live_gains=None, tune=False)
 
 
+def test_the_instance_tunes_on_the_model_the_supervisor_keeps(data: np.ndarray) -> None:
+    sup = Supervisor(SupervisorConfig(replace_improvement=0.0), model=MODEL0, gains=FALLBACK_GAINS)
+    learner = Learner(LearnerConfig(), rng=np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="bound to the model in use"):
+        other = MODEL0._replace(k11=0.9 * MODEL0.k11)
+        learner.instance(data[:1000], model=other, live_gains=None, tune=True,
+                         choice=sup.model_choice)  # fmt: skip
+    res = learner.instance(
+        data[:1000], model=sup.model, live_gains=FALLBACK_GAINS, tune=True,
+        choice=sup.model_choice,
+    )  # fmt: skip
+    sup.on_identification(res.t, res.ident)
+    assert res.tuned_model == sup.model  # one rule, the supervisor's: both keep the same model
+    # replaced by 0.12 nat: the default margin (0.5 nat) would have kept MODEL0
+    assert sup.model != MODEL0 and res.ident.criterion > res.ident.current_criterion - 0.5
+
+
 def test_the_loops_beat_once_per_generation_and_the_state_stays_small(data: np.ndarray) -> None:
     beat = np.zeros(1, dtype=np.int64)
     cfg = LearnerConfig()
