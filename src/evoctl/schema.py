@@ -2,7 +2,8 @@
 
 One row per control sample is filled by the control loop, written to ``samples.arrows`` by the
 run-directory writer and, reduced to :data:`WINDOW_COLUMNS`, pushed into the learner's shared
-window. Every module that reads a column by position takes the position from here.
+window. Every module that reads a column by position takes the position from here
+(:data:`COLUMN_INDEX` by name, or the constants ``COL_*`` and :data:`N_COLUMNS`).
 
 Sample columns (:data:`SAMPLE_COLUMNS`): ``t`` (s, from the first release), ``v_pitch``,
 ``v_yaw`` (V, the voltages written), ``pitch``, ``yaw`` (rad, measured), ``pitch_ref``,
@@ -25,10 +26,23 @@ from numpy.typing import NDArray
 __all__ = [
     "ANGLES",
     "COLUMN_INDEX",
+    "COL_CONTROLLER",
+    "COL_GAINS_VERSION",
+    "COL_OVERRUN",
+    "COL_PITCH",
+    "COL_PITCH_REF",
+    "COL_T",
+    "COL_TAU_P",
+    "COL_TAU_Y",
+    "COL_V_PITCH",
+    "COL_V_YAW",
+    "COL_YAW",
+    "COL_YAW_REF",
     "CONTROLLER_CODES",
     "CONTROLLER_FALLBACK",
     "CONTROLLER_PID",
     "FLOAT_COLUMNS",
+    "N_COLUMNS",
     "REFERENCES",
     "SAMPLE_COLUMNS",
     "TIME",
@@ -61,6 +75,23 @@ SAMPLE_COLUMNS = (
 
 COLUMN_INDEX = {name: i for i, name in enumerate(SAMPLE_COLUMNS)}
 """Position of each column in a sample row."""
+
+# The positions as constants, for code that fills or reads a row in its hot path (numba
+# kernels among it, which take module-level integers as compile-time constants).
+COL_T = COLUMN_INDEX["t"]
+COL_V_PITCH = COLUMN_INDEX["v_pitch"]
+COL_V_YAW = COLUMN_INDEX["v_yaw"]
+COL_PITCH = COLUMN_INDEX["pitch"]
+COL_YAW = COLUMN_INDEX["yaw"]
+COL_PITCH_REF = COLUMN_INDEX["pitch_ref"]
+COL_YAW_REF = COLUMN_INDEX["yaw_ref"]
+COL_TAU_P = COLUMN_INDEX["tau_p"]
+COL_TAU_Y = COLUMN_INDEX["tau_y"]
+COL_GAINS_VERSION = COLUMN_INDEX["gains_version"]
+COL_CONTROLLER = COLUMN_INDEX["controller"]
+COL_OVERRUN = COLUMN_INDEX["overrun"]
+N_COLUMNS = len(SAMPLE_COLUMNS)
+"""Length of a sample row (12)."""
 
 FLOAT_COLUMNS = SAMPLE_COLUMNS[: COLUMN_INDEX["gains_version"]]
 """The columns stored as float64 in the sample log (the rest are integers and a name)."""

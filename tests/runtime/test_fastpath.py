@@ -259,8 +259,7 @@ def _state(loop, io, pid):
         "io": (io._k, io._u, tuple(io._sample)),
         "plant": (io.plant._w.tolist(), io.plant._s.tolist(), io.plant._y.tolist(),
                   io.plant.time, io.plant.nonfinite_inputs, io.plant.noise_ahead(3).tolist()),
-        "guard": (g.stats(), g._sat_run, g._sat_err, g._top_run, g._low_run,
-                  [[getattr(ch, a) for a in ch.__slots__] for ch in g._ch]),
+        "guard": (g.stats(), g.state.tolist()),
         "pid": (pid.pitch._state.tolist(), pid.yaw._state.tolist(), pid.pitch._started),
         "slew": loop.slew.stats(),
     }  # fmt: skip

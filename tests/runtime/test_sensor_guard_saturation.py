@@ -199,4 +199,4 @@ def test_chunks_apply_the_rule_as_the_steps_do(scale, chunk):
     assert np.array_equal(np.array(got), per_sample)
     assert loop.fault_reason == loop_a.fault_reason
     assert repr(loop.guard.stats()) == repr(loop_a.guard.stats())
-    assert repr(loop.guard._sat_err) == repr(loop_a.guard._sat_err)
+    assert repr(loop.guard.state.tolist()) == repr(loop_a.guard.state.tolist())

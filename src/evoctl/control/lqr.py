@@ -310,7 +310,7 @@ class LQRI:
         return (vp - self._ff * math.cos(pitch_ref), vy)
 
     def step(
-        self, reference: Sequence[float] | FloatArray, measurement: Sequence[float]
+        self, reference: Sequence[float] | FloatArray, measurement: Sequence[float] | FloatArray
     ) -> FloatArray:
         """Run one sample.
 

@@ -40,8 +40,31 @@ from evoctl.control._kernels import pid_step
 from evoctl.control._lqr_kernels import lqri_step
 from evoctl.io.base import Sample
 from evoctl.plants._kernels import step_and_sample
-from evoctl.record.rundir import COLUMN_INDEX, SAMPLE_COLUMNS
-from evoctl.runtime import sensor_guard as _sg
+from evoctl.runtime._guard_kernels import (
+    G_LEN,
+    I_LEN,
+    PLAUSIBLE,
+    S_LEN,
+    guard_check,
+    py_max,
+    py_min,
+    slew_apply,
+)
+from evoctl.schema import (
+    COL_CONTROLLER,
+    COL_GAINS_VERSION,
+    COL_OVERRUN,
+    COL_PITCH,
+    COL_PITCH_REF,
+    COL_T,
+    COL_TAU_P,
+    COL_TAU_Y,
+    COL_V_PITCH,
+    COL_V_YAW,
+    COL_YAW,
+    COL_YAW_REF,
+    N_COLUMNS,
+)
 
 if TYPE_CHECKING:
     from evoctl.control.lqr import LQRI
@@ -60,47 +83,12 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-_T = COLUMN_INDEX["t"]
-_VP = COLUMN_INDEX["v_pitch"]
-_VY = COLUMN_INDEX["v_yaw"]
-_P = COLUMN_INDEX["pitch"]
-_Y = COLUMN_INDEX["yaw"]
-_PR = COLUMN_INDEX["pitch_ref"]
-_YR = COLUMN_INDEX["yaw_ref"]
-_TP = COLUMN_INDEX["tau_p"]
-_TY = COLUMN_INDEX["tau_y"]
-_GV = COLUMN_INDEX["gains_version"]
-_CT = COLUMN_INDEX["controller"]
-_OV = COLUMN_INDEX["overrun"]
-_NCOL = len(SAMPLE_COLUMNS)
 
-# Guard state array: shared part, then one block per channel (pitch, yaw).
-_G_SAMPLES, _G_SAT0, _G_SAT1, _G_TOP, _G_LOW, _G_SERR0, _G_SERR1 = range(7)
-_G_CH = 7
-_G_CH_LEN = 11
-(_C_KNOWN, _C_GOOD, _C_RATE, _C_HELD, _C_BAD, _C_DENS, _C_RAW, _C_SAME, _C_UMIN, _C_UMAX,
- _C_MOVED) = range(_G_CH_LEN)  # fmt: skip
-_G_LEN = _G_CH + 2 * _G_CH_LEN
-# Guard constants.
-(_K_BAND, _K_SAT_N, _K_LIM0, _K_LIM1, _K_STEP, _K_TOL, _K_MAXRATE, _K_SPAN, _K_STUCK_N,
- _K_STOP_N, _K_STOP_LO, _K_STOP_HI, _K_LO0, _K_HI0, _K_LO1, _K_HI1,
- _K_PROGRESS) = range(17)  # fmt: skip
-# Integer bookkeeping: plant periods done, noise rows used, non-finite inputs, slew hits,
-# last sequence number seen (-1: none).
-_I_IOK, _I_NOISE, _I_BAD, _I_SLEW, _I_SEQ = range(5)
+# Integer bookkeeping: plant periods done, noise rows used, non-finite inputs, last sequence
+# number seen (-1: none).
+_I_IOK, _I_NOISE, _I_BAD, _I_SEQ = range(4)
 # The controller a chunk runs: the PID, or the LQR+I fallback.
 CTL_PID, CTL_LQRI = 0, 1
-
-
-@njit
-def _pymax(a: float, b: float) -> float:
-    # Python's max(a, b): the first argument unless the second is larger.
-    return b if b > a else a
-
-
-@njit
-def _pymin(a: float, b: float) -> float:
-    return b if b < a else a
 
 
 @njit
@@ -138,9 +126,8 @@ def advance_chunk(
     exc: np.ndarray,
     exc_scale: float,
     k0: int,
-    slew_last: np.ndarray,
+    slew: np.ndarray,
     slew_max: np.ndarray,
-    slew_largest: np.ndarray,
     row_const: np.ndarray,
     times: np.ndarray,
     rows: np.ndarray,
@@ -172,11 +159,11 @@ def advance_chunk(
         The voltages held on the plant (V).
     plant_time : numpy.ndarray, shape (1,)
         Plant time (s).
-    ints : numpy.ndarray of int64, shape (5,)
-        Plant periods done, noise rows used, non-finite plant inputs, slew-limited samples,
-        last sequence number read (-1: none).
+    ints : numpy.ndarray of int64, shape (4,)
+        Plant periods done, noise rows used, non-finite plant inputs, last sequence number
+        read (-1: none).
     g, gk : numpy.ndarray
-        Sensor-guard state and constants (layout in this module).
+        Sensor-guard state and constants (:mod:`evoctl.runtime._guard_kernels`).
     pid_p, pid_y : numpy.ndarray, shape (N_STATE,)
         PID states of pitch and yaw.
     pid_k : numpy.ndarray, shape (13,)
@@ -199,8 +186,8 @@ def advance_chunk(
         Factor on the excitation.
     k0 : int
         Loop step index of the first sample.
-    slew_last, slew_max, slew_largest : numpy.ndarray, shape (2,)
-        The slew limiter's last output, limits and largest non-exempt step (V).
+    slew, slew_max : numpy.ndarray
+        The slew limiter's state (S_LEN,) and limits (2,) (V) (:mod:`._guard_kernels`).
     row_const : numpy.ndarray, shape (4,)
         ``tau_p, tau_y, gains_version, controller`` recorded in every row.
     times : numpy.ndarray, shape (>= n,)
@@ -217,7 +204,7 @@ def advance_chunk(
     blq = np.empty(lq_st.shape[0])
     meas = np.empty(4)
     u = np.empty(2)
-    band = gk[_K_BAND]
+    info = np.empty(I_LEN)
     n_exc = exc.shape[0]
     T = pid_k[12]
     for j in range(n):
@@ -253,83 +240,10 @@ def advance_chunk(
             ok = False  # a stale reading: the per-sample path counts it
         for i in range(4):
             meas[i] = y[i]
-        if not (math.isfinite(meas[0]) and math.isfinite(meas[1])):
+        # -- sensor guard (SensorGuard.check): a reading it would bridge, or a rule that
+        # would latch, is left to the per-sample path
+        if ok and guard_check(g, gk, meas, loop_u, refs[j], True, info) != PLAUSIBLE:
             ok = False
-        # -- sensor guard, the path of a plausible reading (SensorGuard.check)
-        if ok:
-            g[_G_SAMPLES] += 1.0
-            for i in range(2):
-                if abs(loop_u[i]) >= gk[_K_LIM0 + i] - band:
-                    g[_G_SAT0 + i] += 1.0
-                    c = _G_CH + i * _G_CH_LEN
-                    err = math.nan
-                    if g[c + _C_KNOWN] != 0.0:
-                        err = abs(refs[j, i] - g[c + _C_GOOD])
-                    if g[_G_SAT0 + i] == 1.0:
-                        g[_G_SERR0 + i] = err
-                    elif g[_G_SAT0 + i] >= gk[_K_SAT_N]:
-                        m = gk[_K_PROGRESS]
-                        if g[_G_SERR0 + i] - err >= m or err <= m:
-                            g[_G_SAT0 + i] = 1.0  # recovering or holding: a new window
-                            g[_G_SERR0 + i] = err
-                        else:
-                            ok = False
-                else:
-                    g[_G_SAT0 + i] = 0.0
-        if ok:
-            for i in range(2):
-                c = _G_CH + i * _G_CH_LEN
-                x = meas[i]
-                r = meas[i + 2]
-                if x == g[c + _C_RAW]:
-                    g[c + _C_SAME] += 1.0
-                    ui = loop_u[i]
-                    g[c + _C_UMIN] = _pymin(g[c + _C_UMIN], ui)
-                    g[c + _C_UMAX] = _pymax(g[c + _C_UMAX], ui)
-                    if g[c + _C_UMAX] - g[c + _C_UMIN] >= gk[_K_SPAN]:
-                        g[c + _C_MOVED] += 1.0
-                else:
-                    g[c + _C_SAME] = 0.0
-                    g[c + _C_MOVED] = 0.0
-                    g[c + _C_UMIN] = math.inf
-                    g[c + _C_UMAX] = -math.inf
-                g[c + _C_RAW] = x
-                if not (math.isfinite(x) and math.isfinite(r)):
-                    ok = False
-                elif not gk[_K_LO0 + 2 * i] <= x <= gk[_K_HI0 + 2 * i]:
-                    ok = False
-                elif g[c + _C_KNOWN] != 0.0 and (
-                    abs(x - g[c + _C_GOOD]) > gk[_K_STEP] * (g[c + _C_HELD] + 1.0) + gk[_K_TOL]
-                    or abs(r) > gk[_K_MAXRATE]
-                ):
-                    ok = False
-                elif g[c + _C_MOVED] >= gk[_K_STUCK_N] and not (
-                    i == 0 and not gk[_K_STOP_LO] < x < gk[_K_STOP_HI]
-                ):
-                    ok = False
-                if not ok:
-                    break
-                g[c + _C_KNOWN] = 1.0
-                g[c + _C_GOOD] = x
-                g[c + _C_RATE] = r
-                g[c + _C_HELD] = 0.0
-                g[c + _C_BAD] = 0.0
-                if g[c + _C_DENS] > 0.0:
-                    g[c + _C_DENS] -= 1.0
-        if ok:
-            if meas[0] >= gk[_K_STOP_HI]:
-                g[_G_TOP] += 1.0
-                if g[_G_TOP] >= gk[_K_STOP_N]:
-                    ok = False
-            else:
-                g[_G_TOP] = 0.0
-        if ok:
-            if meas[0] <= gk[_K_STOP_LO] and loop_u[0] >= gk[_K_LIM0] - band:
-                g[_G_LOW] += 1.0
-                if g[_G_LOW] >= gk[_K_STOP_N]:
-                    ok = False
-            else:
-                g[_G_LOW] = 0.0
         # -- controller (DecoupledPID.step without feed-forward, or LQRI.step) and the loop's
         # command guard
         if ok:
@@ -369,8 +283,8 @@ def advance_chunk(
         # -- excitation, clipped to the limits
         if n_exc > 0:
             e = (k0 + j) % n_exc
-            u0 = _pymin(_pymax(u0 + exc_scale * exc[e, 0], -lim[0]), lim[0])
-            u1 = _pymin(_pymax(u1 + exc_scale * exc[e, 1], -lim[1]), lim[1])
+            u0 = py_min(py_max(u0 + exc_scale * exc[e, 0], -lim[0]), lim[0])
+            u1 = py_min(py_max(u1 + exc_scale * exc[e, 1], -lim[1]), lim[1])
         u[0] = u0
         u[1] = u1
         last_good[0] = u0
@@ -379,25 +293,7 @@ def advance_chunk(
         exempt = r0 != prev_ref[0] or r1 != prev_ref[1]
         prev_ref[0] = r0
         prev_ref[1] = r1
-        hit = False
-        for i in range(2):
-            du = u[i] - slew_last[i]
-            if not exempt:
-                a = abs(du)
-                if a > slew_largest[i]:
-                    slew_largest[i] = a
-                m = slew_max[i]
-                hi = _pymax(slew_last[i] + m, 0.0)
-                lo = _pymin(slew_last[i] - m, 0.0)
-                if u[i] > hi:
-                    u[i] = hi
-                    hit = True
-                elif u[i] < lo:
-                    u[i] = lo
-                    hit = True
-            slew_last[i] = u[i]
-        if hit:
-            ints[_I_SLEW] += 1
+        slew_apply(slew, slew_max, u, exempt)
         # -- write: within the limits, so the seam passes the command unchanged
         loop_u[0] = u[0]
         loop_u[1] = u[1]
@@ -405,18 +301,18 @@ def advance_chunk(
         held[1] = u[1]
         times[j] = t_sched
         row = rows[j]
-        row[_T] = t_sched - t0
-        row[_VP] = u[0]
-        row[_VY] = u[1]
-        row[_P] = pitch
-        row[_Y] = yaw
-        row[_PR] = r0
-        row[_YR] = r1
-        row[_TP] = row_const[0]
-        row[_TY] = row_const[1]
-        row[_GV] = row_const[2]
-        row[_CT] = row_const[3]
-        row[_OV] = 0.0
+        row[COL_T] = t_sched - t0
+        row[COL_V_PITCH] = u[0]
+        row[COL_V_YAW] = u[1]
+        row[COL_PITCH] = pitch
+        row[COL_YAW] = yaw
+        row[COL_PITCH_REF] = r0
+        row[COL_YAW_REF] = r1
+        row[COL_TAU_P] = row_const[0]
+        row[COL_TAU_Y] = row_const[1]
+        row[COL_GAINS_VERSION] = row_const[2]
+        row[COL_CONTROLLER] = row_const[3]
+        row[COL_OVERRUN] = 0.0
     return n
 
 
@@ -445,78 +341,6 @@ def disturbance_table(scenario: Scenario, t: FloatArray) -> FloatArray:
             on = (t >= e.t) & (t < e.t + e.duration)
             out[on, 0 if e.axis == "pitch" else 1] += e.torque
     return out
-
-
-def _guard_constants(guard: SensorGuard) -> FloatArray:
-    c = guard.config
-    ch = guard._ch
-    return np.array(
-        [
-            c.saturation_band,
-            guard.saturation_n,
-            _sg._LIMITS[0],
-            _sg._LIMITS[1],
-            guard._step,
-            c.tolerance,
-            c.max_rate,
-            c.stuck_span,
-            guard.stuck_n,
-            guard.stop_n,
-            _sg._STOP_LO,
-            _sg._STOP_HI,
-            ch[0].lo,
-            ch[0].hi,
-            ch[1].lo,
-            ch[1].hi,
-            c.progress_min,
-        ]
-    )
-
-
-def _guard_pack(guard: SensorGuard, g: FloatArray) -> None:
-    g[_G_SAMPLES] = guard.samples
-    g[_G_SAT0] = guard._sat_run[0]
-    g[_G_SAT1] = guard._sat_run[1]
-    g[_G_TOP] = guard._top_run
-    g[_G_LOW] = guard._low_run
-    g[_G_SERR0] = guard._sat_err[0]
-    g[_G_SERR1] = guard._sat_err[1]
-    for i, ch in enumerate(guard._ch):
-        c = _G_CH + i * _G_CH_LEN
-        g[c + _C_KNOWN] = 0.0 if ch.good is None else 1.0
-        g[c + _C_GOOD] = 0.0 if ch.good is None else ch.good
-        g[c + _C_RATE] = ch.good_rate
-        g[c + _C_HELD] = ch.held
-        g[c + _C_BAD] = ch.bad_run
-        g[c + _C_DENS] = ch.density
-        g[c + _C_RAW] = ch.raw
-        g[c + _C_SAME] = ch.same_run
-        g[c + _C_UMIN] = ch.u_min
-        g[c + _C_UMAX] = ch.u_max
-        g[c + _C_MOVED] = ch.moved_run
-
-
-def _guard_unpack(g: FloatArray, guard: SensorGuard) -> None:
-    v = g.tolist()
-    guard.samples = int(v[_G_SAMPLES])
-    guard._sat_run[0] = int(v[_G_SAT0])
-    guard._sat_run[1] = int(v[_G_SAT1])
-    guard._top_run = int(v[_G_TOP])
-    guard._low_run = int(v[_G_LOW])
-    guard._sat_err[0] = v[_G_SERR0]
-    guard._sat_err[1] = v[_G_SERR1]
-    for i, ch in enumerate(guard._ch):
-        c = _G_CH + i * _G_CH_LEN
-        ch.good = v[c + _C_GOOD] if v[c + _C_KNOWN] != 0.0 else None
-        ch.good_rate = v[c + _C_RATE]
-        ch.held = int(v[c + _C_HELD])
-        ch.bad_run = int(v[c + _C_BAD])
-        ch.density = int(v[c + _C_DENS])
-        ch.raw = v[c + _C_RAW]
-        ch.same_run = int(v[c + _C_SAME])
-        ch.u_min = v[c + _C_UMIN]
-        ch.u_max = v[c + _C_UMAX]
-        ch.moved_run = int(v[c + _C_MOVED])
 
 
 class ChunkRunner:
@@ -566,13 +390,12 @@ class ChunkRunner:
         self.guard: SensorGuard = loop.guard  # type: ignore[assignment]
         self.slew: CommandSlewLimiter = loop.slew  # type: ignore[assignment]
         self.refs = np.ascontiguousarray(refs, dtype=np.float64)
-        self._gk = _guard_constants(self.guard)
         self._exc = loop._exc if loop._exc is not None else np.zeros((0, 2))
-        self._rows = np.zeros((0, _NCOL))
+        self._rows = np.zeros((0, N_COLUMNS))
         # The working state: views into one buffer (one copy saves it, one restores it).
         n_pid = pid.pitch._state.shape[0]
         n_lq = 0 if fallback is None else fallback._st.shape[0]
-        sizes = (8, 8, 4, 2, 1, _G_LEN, n_pid, n_pid, n_lq, 2, 2, 2, 2, 2)
+        sizes = (8, 8, 4, 2, 1, G_LEN, n_pid, n_pid, n_lq, 2, 2, 2, S_LEN)
         self._state = np.zeros(sum(sizes))
         self._saved = np.zeros_like(self._state)
         views = []
@@ -581,11 +404,10 @@ class ChunkRunner:
             views.append(self._state[at : at + size])
             at += size
         (self._w, self._s, self._y, self._held, self._ptime, self._g, self._pid_p,
-         self._pid_y, self._lq_st, self._u, self._last_good, self._prev_ref, self._slew_last,
-         self._slew_largest) = views  # fmt: skip
-        self._ints = np.zeros(5, dtype=np.int64)
-        self._saved_ints = np.zeros(5, dtype=np.int64)
-        self._slew_max = np.array(self.slew.max_step, dtype=np.float64)
+         self._pid_y, self._lq_st, self._u, self._last_good, self._prev_ref,
+         self._slew) = views  # fmt: skip
+        self._ints = np.zeros(4, dtype=np.int64)
+        self._saved_ints = np.zeros(4, dtype=np.int64)
         self._pid_k = np.zeros(13)
         self._pid_gains: tuple[object, object] | None = None
         self._row_const = np.zeros(4)
@@ -598,7 +420,7 @@ class ChunkRunner:
         self._k_synced = 0  # loop step the objects stand at
         self._n = 0  # samples of the last compute, not yet accepted
         self._mark = 0  # of those, how many happened (mark)
-        self._last_row = np.zeros(_NCOL)
+        self._last_row = np.zeros(N_COLUMNS)
 
     def ready(self) -> bool:
         """Whether the next sample may run in a chunk (else :meth:`sync`, then ``loop.step()``).
@@ -651,7 +473,7 @@ class ChunkRunner:
         n = min(n, self.refs.shape[0] - k0)
         if self._rows.shape[0] < n:
             size = max(n, 2 * self._rows.shape[0])
-            self._rows = np.zeros((size, _NCOL))
+            self._rows = np.zeros((size, N_COLUMNS))
             self._times = np.zeros(size)
         if n > 0:  # plant periods up to the last sample's read, as SimulatedIO._advance counts
             t_last = schedule.t0 + (k0 + n - 1) * Ts
@@ -680,7 +502,7 @@ class ChunkRunner:
             self._ptime,
             self._ints,
             self._g,
-            self._gk,
+            self.guard.constants,
             self._pid_p,
             self._pid_y,
             self._pid_k,
@@ -695,9 +517,8 @@ class ChunkRunner:
             self._exc,
             float(loop.excitation_scale),
             k0,
-            self._slew_last,
-            self._slew_max,
-            self._slew_largest,
+            self._slew,
+            self.slew.limits,
             self._row_const,
             self._times,
             self._rows,
@@ -751,9 +572,8 @@ class ChunkRunner:
         ints[_I_IOK] = io._k
         ints[_I_NOISE] = 0
         ints[_I_BAD] = plant._nonfinite
-        ints[_I_SLEW] = self.slew.limited
         ints[_I_SEQ] = -1 if loop._last_seq is None else loop._last_seq
-        _guard_pack(self.guard, self._g)
+        self._g[:] = self.guard.state
         pid = self.pid
         self._pid_p[:] = pid.pitch._state
         self._pid_y[:] = pid.yaw._state
@@ -776,10 +596,7 @@ class ChunkRunner:
         self._u[:] = loop._u
         self._last_good[:] = loop._last_good
         self._prev_ref[:] = loop._prev_ref
-        self._slew_last[0] = self.slew._last[0]
-        self._slew_last[1] = self.slew._last[1]
-        self._slew_largest[0] = self.slew.largest_step[0]
-        self._slew_largest[1] = self.slew.largest_step[1]
+        self._slew[:] = self.slew.state
         coef = plant._coef.get(io._ts)
         self._coef = coef if coef is not None else plant._filter_for(io._ts)
         self._noise = plant.noise_ahead(0)
@@ -822,7 +639,7 @@ class ChunkRunner:
         u = self._u.tolist()
         io._u = (u[0], u[1])
         # guard, PID, slew
-        _guard_unpack(self._g, self.guard)
+        self.guard.state[:] = self._g
         if self._ctl == CTL_PID:
             pid = self.pid
             pid.pitch._state[:] = self._pid_p
@@ -832,16 +649,13 @@ class ChunkRunner:
         else:
             assert self.fallback is not None
             self.fallback._st[:] = self._lq_st
-        slew = self.slew
-        slew._last[0], slew._last[1] = self._slew_last.tolist()
-        slew.largest_step[0], slew.largest_step[1] = self._slew_largest.tolist()
-        slew.limited = int(ints[_I_SLEW])
+        self.slew.state[:] = self._slew
         # the loop: commands, reference, measurement, counters, statistics, the last row
         loop._u[:] = self._u
         loop._last_good[:] = self._last_good
         loop._prev_ref[:] = self._prev_ref
         loop._ref[:] = self._prev_ref
-        loop._meas[:] = self._y.tolist()
+        loop._meas[:] = self._y
         loop._last_seq = int(ints[_I_SEQ])
         loop._stale_run = 0
         schedule = loop.schedule

@@ -47,8 +47,24 @@ from numpy.typing import NDArray
 from evoctl.clock import Clock, PeriodicSchedule
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
-from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_CODES, CONTROLLER_PID, SAMPLE_COLUMNS
 from evoctl.runtime.mailbox import GainSet
+from evoctl.schema import (
+    COL_CONTROLLER,
+    COL_GAINS_VERSION,
+    COL_OVERRUN,
+    COL_PITCH,
+    COL_PITCH_REF,
+    COL_T,
+    COL_TAU_P,
+    COL_TAU_Y,
+    COL_V_PITCH,
+    COL_V_YAW,
+    COL_YAW,
+    COL_YAW_REF,
+    CONTROLLER_CODES,
+    CONTROLLER_PID,
+    N_COLUMNS,
+)
 
 __all__ = [
     "CommandLimiter",
@@ -63,19 +79,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-_T = COLUMN_INDEX["t"]
-_VP = COLUMN_INDEX["v_pitch"]
-_VY = COLUMN_INDEX["v_yaw"]
-_P = COLUMN_INDEX["pitch"]
-_Y = COLUMN_INDEX["yaw"]
-_PR = COLUMN_INDEX["pitch_ref"]
-_YR = COLUMN_INDEX["yaw_ref"]
-_TP = COLUMN_INDEX["tau_p"]
-_TY = COLUMN_INDEX["tau_y"]
-_GV = COLUMN_INDEX["gains_version"]
-_CT = COLUMN_INDEX["controller"]
-_OV = COLUMN_INDEX["overrun"]
 
 
 class SampleLike(Protocol):
@@ -130,7 +133,9 @@ class PlantIOLike(Protocol):
 class Controller(Protocol):
     """A two-axis controller (:class:`evoctl.control.pid.DecoupledPID`, the LQR+I fallback)."""
 
-    def step(self, reference: Sequence[float] | FloatArray, measurement: Sequence[float]) -> Any:
+    def step(
+        self, reference: Sequence[float] | FloatArray, measurement: Sequence[float] | FloatArray
+    ) -> Any:
         """Return ``[V_p, V_y]`` (V) for one sample."""
         ...
 
@@ -146,7 +151,7 @@ class GainsSettable(Protocol):
 class MeasurementGuard(Protocol):
     """Sensor plausibility (:class:`evoctl.runtime.sensor_guard.SensorGuard`)."""
 
-    def check(self, meas: list[float], u: FloatArray, ref: FloatArray) -> str | None:
+    def check(self, meas: FloatArray, u: FloatArray, ref: FloatArray) -> str | None:
         """Bridge ``meas`` in place; return a fault reason once a fault latched.
 
         ``u``: the last written voltages (V); ``ref``: this sample's set points (rad).
@@ -349,7 +354,7 @@ class ControlLoop:
         self._lim = lim
         self._stale_limit = stale_periods
         self._cap = stats_capacity
-        self.row = np.zeros(len(SAMPLE_COLUMNS))
+        self.row = np.zeros(N_COLUMNS)
         self.disturbance = np.zeros(2)
         self.controller_code = CONTROLLER_PID
         self.gains_version = int(gains_version)
@@ -357,7 +362,7 @@ class ControlLoop:
         self._zero = np.zeros(2)
         self._u = np.zeros(2)
         # [pitch, yaw, pitch_rate, yaw_rate]: a PID reads the angles, the LQR+I fallback all four.
-        self._meas = [0.0, 0.0, 0.0, 0.0]
+        self._meas = np.zeros(4)
         self._ref = np.zeros(2)
         self._prev_ref = np.zeros(2)
         # Preallocated statistics (ring buffers over the last `stats_capacity` steps).
@@ -577,18 +582,18 @@ class ControlLoop:
         self._t_write[i] = t_c - t_b
 
         row = self.row
-        row[_T] = t_rel_s
-        row[_VP] = u[0]
-        row[_VY] = u[1]
-        row[_P] = pitch
-        row[_Y] = yaw
-        row[_PR] = ref[0]
-        row[_YR] = ref[1]
-        row[_TP] = self.disturbance[0]
-        row[_TY] = self.disturbance[1]
-        row[_GV] = self.gains_version
-        row[_CT] = self.controller_code
-        row[_OV] = missed
+        row[COL_T] = t_rel_s
+        row[COL_V_PITCH] = u[0]
+        row[COL_V_YAW] = u[1]
+        row[COL_PITCH] = pitch
+        row[COL_YAW] = yaw
+        row[COL_PITCH_REF] = ref[0]
+        row[COL_YAW_REF] = ref[1]
+        row[COL_TAU_P] = self.disturbance[0]
+        row[COL_TAU_Y] = self.disturbance[1]
+        row[COL_GAINS_VERSION] = self.gains_version
+        row[COL_CONTROLLER] = self.controller_code
+        row[COL_OVERRUN] = missed
         self._steps += 1
         schedule.advance()
         if self.hook is not None:

@@ -40,8 +40,8 @@ from numpy.typing import NDArray
 from evoctl.control.gainsfile import gains_to_dict
 from evoctl.control.pid import DecoupledGains
 from evoctl.errors import ConfigError
-from evoctl.record.rundir import COLUMN_INDEX
 from evoctl.runtime.supervisor import PITCH_STOP_DEG, Decision, Supervisor
+from evoctl.schema import COL_PITCH_REF, COL_T, COL_YAW_REF
 
 __all__ = [
     "ACTIONS",
@@ -53,8 +53,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-_T = COLUMN_INDEX["t"]
 
 ACTIONS = (
     "setpoint",
@@ -477,8 +475,8 @@ class ConsoleLink:
         row = h.loop.row
         return _State(
             t=t,
-            pitch_ref=float(row[COLUMN_INDEX["pitch_ref"]]),
-            yaw_ref=float(row[COLUMN_INDEX["yaw_ref"]]),
+            pitch_ref=float(row[COL_PITCH_REF]),
+            yaw_ref=float(row[COL_YAW_REF]),
             evolving=h.supervisor.evolving,
             fallback=h.supervisor.fallback_active,
             estop=self.stopped,
@@ -508,7 +506,7 @@ class ConsoleLink:
         assert self._h is not None
         # On the samples' time scale (the loop's scheduled time, which skips overrun cycles):
         # the command acts on every sample after the row just taken.
-        t = float(self._h.loop.row[_T])
+        t = float(self._h.loop.row[COL_T])
         out: list[Decision] = []
         for cmd in cmds:
             out.extend(self._one(t, cmd))

@@ -96,6 +96,7 @@ from numpy.typing import NDArray
 
 from evoctl.errors import ConfigError
 from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, V_P_MAX, V_Y_MAX
+from evoctl.runtime import _guard_kernels as _gk
 
 __all__ = [
     "DEFAULT_SLEW",
@@ -188,45 +189,11 @@ class GuardConfig:
                 raise ConfigError(f"{name} must be an int >= 1, got {v!r}")
 
 
-class _Channel:
-    """State of one guarded encoder."""
-
-    __slots__ = (
-        "axis",
-        "lo",
-        "hi",
-        "good",
-        "good_rate",
-        "held",
-        "bad_run",
-        "density",
-        "raw",
-        "same_run",
-        "u_min",
-        "u_max",
-        "moved_run",
-        "counts",
-    )
-
-    def __init__(self, axis: int, lo: float, hi: float) -> None:
-        self.axis = axis
-        self.lo = lo
-        self.hi = hi
-        self.good: float | None = None
-        self.good_rate = 0.0
-        self.held = 0
-        self.bad_run = 0
-        self.density = 0
-        self.raw = math.nan
-        self.same_run = 0
-        self.u_min = math.inf
-        self.u_max = -math.inf
-        self.moved_run = 0
-        self.counts = dict.fromkeys(RULES[:4], 0)  # the sensor rules
-
-
 class SensorGuard:
     """Check, bridge and latch the loop's measurements (module doc: the rules).
+
+    The rules are compiled (:func:`evoctl.runtime._guard_kernels.guard_check`, also run by the
+    fast mode's chunks); this object owns their state and words the outcome.
 
     Parameters
     ----------
@@ -238,7 +205,12 @@ class SensorGuard:
     Attributes
     ----------
     latched : dict or None
-        ``{"sensor", "rule", "samples", "value"}`` once a fault latched, else None.
+        ``{"sensor", "rule", "detail", "value", "sample"}`` once a fault latched, else None.
+    state : numpy.ndarray, shape (G_LEN,)
+        The rules' state (layout in :mod:`evoctl.runtime._guard_kernels`); whoever advances the
+        guard by other means (the fast mode's chunks) reads and writes it here.
+    constants : numpy.ndarray, shape (K_LEN,)
+        The thresholds as the compiled rules read them.
     """
 
     def __init__(self, Ts: float, config: GuardConfig | None = None) -> None:
@@ -247,38 +219,49 @@ class SensorGuard:
         self.persist = max(2, round(c.persist_time / self.Ts))
         self.stuck_n = max(2, round(c.stuck_time / self.Ts))
         self.saturation_n = max(2, round(c.saturation_time / self.Ts))
-        self._sat_run = [0, 0]
-        # |set point - angle| of each axis at the start of its saturated window (rad; NaN when
-        # unknown, which never counts as progress)
-        self._sat_err = [math.nan, math.nan]
         self.stop_n = max(2, round(c.stop_time / self.Ts))
-        self._top_run = 0
-        self._low_run = 0
-        self._step = c.max_rate * self.Ts
-        self._ch = (
-            _Channel(0, THETA_MIN - c.range_margin, THETA_MAX + c.range_margin),
-            _Channel(1, -c.yaw_limit, c.yaw_limit),
-        )
-        self.samples = 0
+        k = np.zeros(_gk.K_LEN)
+        k[_gk.K_BAND] = c.saturation_band
+        k[_gk.K_SAT_N] = self.saturation_n
+        k[_gk.K_LIM0], k[_gk.K_LIM1] = _LIMITS
+        k[_gk.K_STEP] = c.max_rate * self.Ts
+        k[_gk.K_TOL] = c.tolerance
+        k[_gk.K_MAXRATE] = c.max_rate
+        k[_gk.K_SPAN] = c.stuck_span
+        k[_gk.K_STUCK_N] = self.stuck_n
+        k[_gk.K_STOP_N] = self.stop_n
+        k[_gk.K_STOP_LO] = _STOP_LO
+        k[_gk.K_STOP_HI] = _STOP_HI
+        k[_gk.K_LO0] = THETA_MIN - c.range_margin
+        k[_gk.K_HI0] = THETA_MAX + c.range_margin
+        k[_gk.K_LO1] = -c.yaw_limit
+        k[_gk.K_HI1] = c.yaw_limit
+        k[_gk.K_PROGRESS] = c.progress_min
+        k[_gk.K_PERSIST] = self.persist
+        k[_gk.K_DENS_GAIN] = c.density_gain
+        k[_gk.K_DENS_LIMIT] = c.density_limit
+        self.constants = k
+        g = np.zeros(_gk.G_LEN)
+        g[_gk.G_SERR0] = g[_gk.G_SERR1] = math.nan  # unknown: never counts as progress
+        for i in (0, 1):
+            ch = _gk.G_CH + i * _gk.C_LEN
+            g[ch + _gk.C_RAW] = math.nan
+            g[ch + _gk.C_UMIN] = math.inf
+            g[ch + _gk.C_UMAX] = -math.inf
+        self.state = g
+        self._meas = np.zeros(4)
+        self._ref = np.zeros(2)
+        self._info = np.zeros(_gk.I_LEN)
         self.latched: dict[str, Any] | None = None
 
-    def _bad(self, ch: _Channel, rule: str) -> str | None:
-        """Return the rule that latches, or None if the sample is bridged."""
-        ch.counts[rule] += 1
-        ch.bad_run += 1
-        ch.density += self.config.density_gain
-        ch.held += 1
-        if ch.good is None:
-            return f"{rule} (before any good sample)"
-        if ch.bad_run >= self.persist:
-            return f"{rule} ({ch.bad_run} consecutive samples)"
-        if ch.density >= self.config.density_limit:
-            return f"{rule} (error density {ch.density} >= {self.config.density_limit})"
-        return None
+    @property
+    def samples(self) -> int:
+        """Samples checked so far."""
+        return int(self.state[_gk.G_SAMPLES])
 
     def check(
         self,
-        meas: list[float],
+        meas: list[float] | NDArray[np.float64],
         u: NDArray[np.float64],
         ref: NDArray[np.float64] | None = None,
     ) -> str | None:
@@ -286,7 +269,7 @@ class SensorGuard:
 
         Parameters
         ----------
-        meas : list of float, length 4
+        meas : list of float or numpy.ndarray, length 4
             ``[pitch, yaw, pitch_rate, yaw_rate]`` (rad, rad/s) as read; a bad channel is
             replaced by its last good angle and rate.
         u : numpy.ndarray, shape (2,)
@@ -305,94 +288,57 @@ class SensorGuard:
         """
         if self.latched is not None:
             return self._reason()
-        self.samples += 1
-        # saturated: the last commands sat at an amplifier limit (the plant does not follow)
-        # and the axis neither approached its set point by progress_min over that window nor
-        # ended it within progress_min of the set point
-        sat = self._sat_run
-        for i in (0, 1):
-            if abs(float(u[i])) >= _LIMITS[i] - self.config.saturation_band:
-                sat[i] += 1
-                good = self._ch[i].good  # the last good angle, before this reading's checks
-                err = math.nan if ref is None or good is None else abs(float(ref[i]) - good)
-                if sat[i] == 1:
-                    self._sat_err[i] = err
-                elif sat[i] >= self.saturation_n:
-                    m = self.config.progress_min
-                    if self._sat_err[i] - err >= m or err <= m:
-                        sat[i] = 1  # recovering, or holding the set point: a new window
-                        self._sat_err[i] = err
-                    else:
-                        e0, e1 = math.degrees(self._sat_err[i]), math.degrees(err)
-                        why = (
-                            f"saturated (at {float(u[i]):+.1f} V for {sat[i]} samples, "
-                            f"error {e0:.1f} -> {e1:.1f} deg)"
-                        )
-                        return self._latch(ACTUATORS[i], why, float(u[i]))
-            else:
-                sat[i] = 0
-        for ch in self._ch:
-            i = ch.axis
-            x = meas[i]
-            r = meas[i + 2]
-            # stuck: bit-identical readings while the axis voltage moves
-            if x == ch.raw:
-                ch.same_run += 1
-                ui = float(u[i])
-                ch.u_min = min(ch.u_min, ui)
-                ch.u_max = max(ch.u_max, ui)
-                if ch.u_max - ch.u_min >= self.config.stuck_span:
-                    ch.moved_run += 1
-            else:
-                ch.same_run = 0
-                ch.moved_run = 0
-                ch.u_min = math.inf
-                ch.u_max = -math.inf
-            ch.raw = x
-            rule: str | None = None
-            if not (math.isfinite(x) and math.isfinite(r)):
-                rule = "finite"
-            elif not ch.lo <= x <= ch.hi:
-                rule = "range"
-            elif ch.good is not None and (
-                abs(x - ch.good) > self._step * (ch.held + 1) + self.config.tolerance
-                or abs(r) > self.config.max_rate
-            ):
-                rule = "rate"
-            elif ch.moved_run >= self.stuck_n and not (i == 0 and not _STOP_LO < x < _STOP_HI):
-                ch.counts["stuck"] += 1
-                span = ch.u_max - ch.u_min
-                why = f"stuck (unchanged for {ch.same_run + 1} samples, voltage span {span:.2f} V)"
-                return self._latch(SENSORS[i], why, x)
-            if rule is None:
-                ch.good = x
-                ch.good_rate = r
-                ch.held = 0
-                ch.bad_run = 0
-                if ch.density > 0:
-                    ch.density -= 1
-                continue
-            latch = self._bad(ch, rule)
-            if latch is not None:
-                return self._latch(SENSORS[i], latch, x)
-            meas[i] = ch.good if ch.good is not None else 0.0
-            meas[i + 2] = ch.good_rate
-        if meas[0] >= _STOP_HI:
-            self._top_run += 1
-            if self._top_run >= self.stop_n:
-                why = f"upper_stop (pitch on the upper stop for {self._top_run} samples)"
-                return self._latch(ACTUATORS[0], why, meas[0])
+        # The loop hands its own float64 arrays (checked in place); anything else is copied.
+        own = isinstance(meas, np.ndarray) and meas.dtype == np.float64
+        m = meas if isinstance(meas, np.ndarray) and own else self._meas
+        if not own:
+            m[:] = meas
+        if type(u) is not np.ndarray or u.dtype != np.float64:
+            u = np.asarray(u, dtype=np.float64)
+        has_ref = ref is not None
+        if ref is None:
+            r = self._ref
+        elif type(ref) is not np.ndarray or ref.dtype != np.float64:
+            r = np.asarray(ref, dtype=np.float64)
         else:
-            self._top_run = 0
-        if meas[0] <= _STOP_LO and float(u[0]) >= _LIMITS[0] - self.config.saturation_band:
-            self._low_run += 1
-            if self._low_run >= self.stop_n:
-                n = self._low_run
-                why = f"lower_stop (pitch on the lower stop at full thrust for {n} samples)"
-                return self._latch(ACTUATORS[0], why, meas[0])
+            r = ref
+        code = _gk.guard_check(self.state, self.constants, m, u, r, has_ref, self._info)
+        if code == _gk.PLAUSIBLE:
+            return None
+        if code == _gk.BRIDGED:
+            if not own:
+                meas[:] = m.tolist()
+            return None
+        return self._word(code)
+
+    def _word(self, code: int) -> str:
+        """Latch the fault the compiled rules found (``code``, their ``info``) and word it."""
+        axis, value, n, a, b = self._info.tolist()
+        i = int(axis)
+        if code == _gk.LATCH_SATURATED:
+            why = (
+                f"saturated (at {value:+.1f} V for {int(n)} samples, "
+                f"error {math.degrees(a):.1f} -> {math.degrees(b):.1f} deg)"
+            )
+            return self._latch(ACTUATORS[i], why, value)
+        if code == _gk.LATCH_STUCK:
+            why = f"stuck (unchanged for {int(n)} samples, voltage span {a:.2f} V)"
+            return self._latch(SENSORS[i], why, value)
+        if code == _gk.LATCH_BAD:
+            rule = RULES[int(a)]
+            if int(b) == _gk.BAD_FIRST:
+                why = f"{rule} (before any good sample)"
+            elif int(b) == _gk.BAD_PERSIST:
+                why = f"{rule} ({int(n)} consecutive samples)"
+            else:
+                why = f"{rule} (error density {int(n)} >= {self.config.density_limit})"
+            return self._latch(SENSORS[i], why, value)
+        if code == _gk.LATCH_UPPER_STOP:
+            why = f"upper_stop (pitch on the upper stop for {int(n)} samples)"
         else:
-            self._low_run = 0
-        return None
+            assert code == _gk.LATCH_LOWER_STOP
+            why = f"lower_stop (pitch on the lower stop at full thrust for {int(n)} samples)"
+        return self._latch(ACTUATORS[0], why, value)
 
     def _latch(self, sensor: str, why: str, value: float) -> str:
         rule = why.split(" ", 1)[0]
@@ -410,17 +356,23 @@ class SensorGuard:
         info = self.latched
         return f"sensor guard: {info['sensor']} failed rule {info['detail']}; 0 V"
 
+    def _counts(self, i: int) -> dict[str, int]:
+        """Return the samples of channel ``i`` that broke each sensor rule."""
+        c = _gk.G_CH + i * _gk.C_LEN + _gk.C_COUNT
+        counts = self.state[c : c + 4].tolist()
+        return {rule: int(n) for rule, n in zip(RULES[:4], counts, strict=True)}
+
     @property
     def bridged(self) -> int:
         """Samples bridged so far, both channels."""
-        return sum(sum(ch.counts[r] for r in ("finite", "range", "rate")) for ch in self._ch)
+        return sum(sum(self._counts(i)[r] for r in ("finite", "range", "rate")) for i in (0, 1))
 
     def stats(self) -> dict[str, Any]:
         """Return the counts per sensor and rule, the latch and the thresholds (summary.json)."""
         return {
             "samples": self.samples,
             "bridged": self.bridged,
-            "counts": {SENSORS[ch.axis]: dict(ch.counts) for ch in self._ch},
+            "counts": {SENSORS[i]: self._counts(i) for i in (0, 1)},
             "latched": self.latched,
             "persist_samples": self.persist,
             "stuck_samples": self.stuck_n,
@@ -456,47 +408,36 @@ class CommandSlewLimiter:
             _positive("slew limit on pitch (V/sample)", max_step[0]),
             _positive("slew limit on yaw (V/sample)", max_step[1]),
         )
-        self._last = [0.0, 0.0]  # the plant is armed at 0 V
-        self.limited = 0
+        self.limits = np.array(self.max_step)
+        """:attr:`max_step` as the compiled rule reads it (V)."""
+        self.state = np.zeros(_gk.S_LEN)  # the plant is armed at 0 V
+        """The limiter's state (layout in :mod:`evoctl.runtime._guard_kernels`)."""
+
+    @property
+    def limited(self) -> int:
         """Samples on which the limit changed a command."""
-        self.largest_step = [0.0, 0.0]
+        return int(self.state[_gk.S_LIMITED])
+
+    @property
+    def largest_step(self) -> list[float]:
         """Largest |dV| asked for outside the exempt samples (V), per axis [pitch, yaw]."""
+        return self.state[_gk.S_LARGEST : _gk.S_LARGEST + 2].tolist()
 
     def apply(self, u: NDArray[np.float64], exempt: bool = False) -> None:
-        """Limit ``u = [V_p, V_y]`` (V) in place against the last output.
+        """Limit ``u = [V_p, V_y]`` (V, float64) in place against the last output.
 
         Each voltage may move by at most its limit per sample, except towards 0 V, which is always
-        allowed: a reversal from +24 V to -24 V goes through 0 V at once, then on at the limit.
+        allowed: a reversal from +24 V to -24 V goes through 0 V at once, then on at the limit
+        (:func:`evoctl.runtime._guard_kernels.slew_apply`).
 
         ``exempt``: a set-point change on this sample; the command passes unchanged.
         """
-        last = self._last
-        hit = False
-        for i in (0, 1):
-            du = float(u[i]) - last[i]
-            if not exempt:
-                a = abs(du)
-                if a > self.largest_step[i]:
-                    self.largest_step[i] = a
-                # Towards 0 V is always allowed (an emergency stop, a fault, a hand-over to a
-                # quieter controller must cut the power at once); beyond it, m per sample.
-                m = self.max_step[i]
-                hi = max(last[i] + m, 0.0)
-                lo = min(last[i] - m, 0.0)
-                if u[i] > hi:
-                    u[i] = hi
-                    hit = True
-                elif u[i] < lo:
-                    u[i] = lo
-                    hit = True
-            last[i] = float(u[i])
-        if hit:
-            self.limited += 1
+        _gk.slew_apply(self.state, self.limits, u, bool(exempt))
 
     def stats(self) -> dict[str, Any]:
         """Return the limits, the samples limited and the largest non-exempt step seen."""
         return {
             "max_step_v": list(self.max_step),
             "limited": self.limited,
-            "largest_step_v": list(self.largest_step),
+            "largest_step_v": self.largest_step,
         }
