@@ -572,3 +572,177 @@ def closed_loop_itae_oracle(
             if not (ep <= bounds[0] and ey <= bounds[1]) or math.isnan(ep + ey):
                 return 1e9 * (2.0 - done / n_steps)
     return acc * ts + du_weight * variation * ts
+
+
+# --- evoctl.runtime._sample_kernels ----------------------------------------------------------
+
+
+class SensorGuardOracle:
+    """The sensor guard's rules (evoctl.runtime.sensor_guard, module doc) on named fields.
+
+    ``check(meas, u, ref)`` bridges the list ``meas`` in place and returns None or the wording
+    of the latched fault, like :meth:`SensorGuard.check`; :meth:`state` lays the fields out as
+    the kernel's state array (``_sample_kernels`` module doc) for a comparison.
+    """
+
+    def __init__(self, Ts, config):
+        import math
+
+        from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, V_P_MAX, V_Y_MAX
+
+        c = self.config = config
+        self.limits = (V_P_MAX, V_Y_MAX)
+        self.stop_lo = THETA_MIN + math.radians(1.0)
+        self.stop_hi = THETA_MAX - math.radians(1.0)
+        self.persist = max(2, round(c.persist_time / Ts))
+        self.stuck_n = max(2, round(c.stuck_time / Ts))
+        self.saturation_n = max(2, round(c.saturation_time / Ts))
+        self.stop_n = max(2, round(c.stop_time / Ts))
+        self.step = c.max_rate * Ts
+        self.sat_run = [0, 0]
+        self.sat_err = [math.nan, math.nan]
+        self.top_run = self.low_run = self.samples = 0
+        bounds = ((THETA_MIN - c.range_margin, THETA_MAX + c.range_margin),
+                  (-c.yaw_limit, c.yaw_limit))  # fmt: skip
+        self.ch = [
+            {"lo": lo, "hi": hi, "good": None, "rate": 0.0, "held": 0, "bad": 0, "dens": 0,
+             "raw": math.nan, "same": 0, "u_min": math.inf, "u_max": -math.inf, "moved": 0,
+             "counts": [0, 0, 0, 0]}
+            for lo, hi in bounds
+        ]  # fmt: skip
+        self.latched = None
+
+    def check(self, meas, u, ref=None):
+        import math
+
+        if self.latched is not None:
+            return self.latched
+        c = self.config
+        sensors, motors = ("pitch_sensor", "yaw_sensor"), ("pitch_motor", "yaw_motor")
+        self.samples += 1
+        for i in (0, 1):
+            if abs(u[i]) >= self.limits[i] - c.saturation_band:
+                self.sat_run[i] += 1
+                good = self.ch[i]["good"]
+                err = math.nan if ref is None or good is None else abs(ref[i] - good)
+                if self.sat_run[i] == 1:
+                    self.sat_err[i] = err
+                elif self.sat_run[i] >= self.saturation_n:
+                    if self.sat_err[i] - err >= c.progress_min or err <= c.progress_min:
+                        self.sat_run[i] = 1
+                        self.sat_err[i] = err
+                    else:
+                        e0, e1 = math.degrees(self.sat_err[i]), math.degrees(err)
+                        why = (f"saturated (at {u[i]:+.1f} V for {self.sat_run[i]} samples, "
+                               f"error {e0:.1f} -> {e1:.1f} deg)")  # fmt: skip
+                        return self._latch(motors[i], why)
+            else:
+                self.sat_run[i] = 0
+        for i, ch in enumerate(self.ch):
+            x, r = meas[i], meas[i + 2]
+            if x == ch["raw"]:
+                ch["same"] += 1
+                ch["u_min"] = min(ch["u_min"], u[i])
+                ch["u_max"] = max(ch["u_max"], u[i])
+                if ch["u_max"] - ch["u_min"] >= c.stuck_span:
+                    ch["moved"] += 1
+            else:
+                ch["same"] = ch["moved"] = 0
+                ch["u_min"], ch["u_max"] = math.inf, -math.inf
+            ch["raw"] = x
+            rule = None
+            if not (math.isfinite(x) and math.isfinite(r)):
+                rule = 0
+            elif not ch["lo"] <= x <= ch["hi"]:
+                rule = 1
+            elif ch["good"] is not None and (
+                abs(x - ch["good"]) > self.step * (ch["held"] + 1) + c.tolerance
+                or abs(r) > c.max_rate
+            ):
+                rule = 2
+            elif ch["moved"] >= self.stuck_n and not (
+                i == 0 and not self.stop_lo < x < self.stop_hi
+            ):
+                ch["counts"][3] += 1
+                span = ch["u_max"] - ch["u_min"]
+                why = f"stuck (unchanged for {ch['same'] + 1} samples, voltage span {span:.2f} V)"
+                return self._latch(sensors[i], why)
+            if rule is None:
+                ch.update(good=x, rate=r, held=0, bad=0)
+                ch["dens"] = max(ch["dens"] - 1, 0)
+                continue
+            name = ("finite", "range", "rate")[rule]
+            ch["counts"][rule] += 1
+            ch["bad"] += 1
+            ch["dens"] += c.density_gain
+            ch["held"] += 1
+            if ch["good"] is None:
+                return self._latch(sensors[i], f"{name} (before any good sample)")
+            if ch["bad"] >= self.persist:
+                return self._latch(sensors[i], f"{name} ({ch['bad']} consecutive samples)")
+            if ch["dens"] >= c.density_limit:
+                why = f"{name} (error density {ch['dens']} >= {c.density_limit})"
+                return self._latch(sensors[i], why)
+            meas[i], meas[i + 2] = ch["good"], ch["rate"]
+        if meas[0] >= self.stop_hi:
+            self.top_run += 1
+            if self.top_run >= self.stop_n:
+                why = f"upper_stop (pitch on the upper stop for {self.top_run} samples)"
+                return self._latch(motors[0], why)
+        else:
+            self.top_run = 0
+        if meas[0] <= self.stop_lo and u[0] >= self.limits[0] - c.saturation_band:
+            self.low_run += 1
+            if self.low_run >= self.stop_n:
+                n = self.low_run
+                why = f"lower_stop (pitch on the lower stop at full thrust for {n} samples)"
+                return self._latch(motors[0], why)
+        else:
+            self.low_run = 0
+        return None
+
+    def _latch(self, sensor, why):
+        self.latched = f"sensor guard: {sensor} failed rule {why}; 0 V"
+        return self.latched
+
+    def state(self):
+        """The fields as the kernel's state array (a list of floats)."""
+        g = [float(self.samples), *map(float, self.sat_run), float(self.top_run),
+             float(self.low_run), *self.sat_err]  # fmt: skip
+        for ch in self.ch:
+            g += [0.0 if ch["good"] is None else 1.0, 0.0 if ch["good"] is None else ch["good"],
+                  ch["rate"], ch["held"], ch["bad"], ch["dens"], ch["raw"], ch["same"],
+                  ch["u_min"], ch["u_max"], ch["moved"], *ch["counts"]]  # fmt: skip
+        return [float(v) for v in g]
+
+
+def slew_apply_oracle(last, max_step, u, exempt):
+    """One sample of the slew limit on plain lists; return (u, hit, the largest |du| seen).
+
+    Each voltage moves by at most ``max_step`` per sample beyond the way to 0 V (always
+    allowed); an exempt sample passes unchanged.
+    """
+    out = list(u)
+    hit = False
+    steps = []
+    for i in (0, 1):
+        if not exempt:
+            steps.append(abs(u[i] - last[i]))
+            hi = max(last[i] + max_step[i], 0.0)
+            lo = min(last[i] - max_step[i], 0.0)
+            if u[i] > hi or u[i] < lo:
+                out[i] = min(max(u[i], lo), hi)
+                hit = True
+    return out, hit, steps
+
+
+def command_oracle(out, lim, last_good, exc_row, exc_scale):
+    """The loop's command guard and excitation: (u, accepted)."""
+    import math
+
+    if not all(math.isfinite(v) and abs(v) <= m for v, m in zip(out, lim, strict=True)):
+        return list(last_good), False
+    u = list(out)
+    if exc_row is not None:
+        u = [min(max(u[i] + exc_scale * exc_row[i], -lim[i]), lim[i]) for i in (0, 1)]
+    return u, True

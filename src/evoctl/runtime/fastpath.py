@@ -7,8 +7,16 @@ recorded. :func:`advance_chunk` runs that sequence for many samples in one compi
 exactly as :meth:`evoctl.runtime.loop.ControlLoop.step` does it one sample at a time over
 :class:`~evoctl.io.simulated.SimulatedIO`, :class:`~evoctl.plants.heli2dof.Heli2DOF`,
 :class:`~evoctl.runtime.sensor_guard.SensorGuard`, :class:`~evoctl.control.pid.DecoupledPID` and
-:class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter`: the same floating-point operations in
-the same order (numba without ``fastmath``), the same sensor-noise rows in the same order.
+:class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter`. The rules are not written here a
+second time: the chunk calls the compiled functions the per-sample path calls (the plant's
+:func:`~evoctl.plants._kernels.step_and_sample`, the sensor guard's
+:func:`~evoctl.runtime._sample_kernels.guard_check`, the loop's
+:func:`~evoctl.runtime._sample_kernels.command`, the PID's
+:func:`~evoctl.control._kernels.pid_step` or the LQR+I's
+:func:`~evoctl.control._lqr_kernels.lqri_step`, the limiter's
+:func:`~evoctl.runtime._sample_kernels.slew_apply`), on the same state arrays, in the same order,
+with the same sensor-noise rows (numba without ``fastmath``). What this module adds is the
+sequence itself: the simulated I/O's period counting, the stale-reading check and the row.
 
 A chunk stops before any sample that is not ordinary: a reading the guard would bridge or a
 rule that would latch, a stale reading, a command the loop would refuse. That sample then goes
@@ -19,10 +27,11 @@ supervisor decides something, the rows after that one are computed again from th
 the chunk (:class:`ChunkRunner` keeps it), so every decision acts from the next sample on, as in
 the per-sample path.
 
-The state of the objects is copied into arrays once and stays there across chunks; it is
-written back (:meth:`ChunkRunner.sync`) only when something outside the kernel reads or changes
-the objects: this module reads and writes private attributes of the loop, the
-simulated I/O, the plant, the guard, the PID and the slew limiter, and has to change with them.
+The state is copied into one working buffer once and stays there across chunks; it is written
+back (:meth:`ChunkRunner.sync`) only when something outside the kernel reads or changes the
+objects. The guard and the slew limiter hand over their state arrays whole
+(``SensorGuard.state``, ``CommandSlewLimiter.state``); the loop, the simulated I/O, the plant
+and the PID are read and written through private attributes, so this module changes with them.
 ``tests/runtime/test_fastpath.py`` runs whole experiments both ways and compares every sample
 and event.
 """
@@ -40,14 +49,13 @@ from evoctl.control._kernels import pid_step
 from evoctl.control._lqr_kernels import lqri_step
 from evoctl.io.base import Sample
 from evoctl.plants._kernels import step_and_sample
-from evoctl.runtime._guard_kernels import (
+from evoctl.runtime._sample_kernels import (
     G_LEN,
     I_LEN,
     PLAUSIBLE,
     S_LEN,
+    command,
     guard_check,
-    py_max,
-    py_min,
     slew_apply,
 )
 from evoctl.schema import (
@@ -163,7 +171,7 @@ def advance_chunk(
         Plant periods done, noise rows used, non-finite plant inputs, last sequence number
         read (-1: none).
     g, gk : numpy.ndarray
-        Sensor-guard state and constants (:mod:`evoctl.runtime._guard_kernels`).
+        Sensor-guard state and constants (:mod:`evoctl.runtime._sample_kernels`).
     pid_p, pid_y : numpy.ndarray, shape (N_STATE,)
         PID states of pitch and yaw.
     pid_k : numpy.ndarray, shape (13,)
@@ -187,7 +195,7 @@ def advance_chunk(
     k0 : int
         Loop step index of the first sample.
     slew, slew_max : numpy.ndarray
-        The slew limiter's state (S_LEN,) and limits (2,) (V) (:mod:`._guard_kernels`).
+        The slew limiter's state (S_LEN,) and limits (2,) (V) (:mod:`._sample_kernels`).
     row_const : numpy.ndarray, shape (4,)
         ``tau_p, tau_y, gains_version, controller`` recorded in every row.
     times : numpy.ndarray, shape (>= n,)
@@ -205,7 +213,6 @@ def advance_chunk(
     meas = np.empty(4)
     u = np.empty(2)
     info = np.empty(I_LEN)
-    n_exc = exc.shape[0]
     T = pid_k[12]
     for j in range(n):
         # Keep the state before this sample: an extraordinary sample is undone and left to
@@ -262,9 +269,8 @@ def advance_chunk(
                 )  # fmt: skip
             else:
                 u0, u1 = lqri_step(lq_st, lq_c, r0, r1, pitch, yaw, meas[2], meas[3])
-            if not (
-                math.isfinite(u0) and math.isfinite(u1) and abs(u0) <= lim[0] and abs(u1) <= lim[1]
-            ):
+            # the command guard and the excitation (a refused command: per sample)
+            if not command(u, u0, u1, lim, last_good, exc, k0 + j, exc_scale):
                 ok = False
         if not ok:
             w[:] = bw
@@ -280,15 +286,6 @@ def advance_chunk(
             ints[_I_BAD] = b_bad
             return j
         ints[_I_SEQ] = seq
-        # -- excitation, clipped to the limits
-        if n_exc > 0:
-            e = (k0 + j) % n_exc
-            u0 = py_min(py_max(u0 + exc_scale * exc[e, 0], -lim[0]), lim[0])
-            u1 = py_min(py_max(u1 + exc_scale * exc[e, 1], -lim[1]), lim[1])
-        u[0] = u0
-        u[1] = u1
-        last_good[0] = u0
-        last_good[1] = u1
         # -- slew limit (CommandSlewLimiter.apply); a set-point change is exempt
         exempt = r0 != prev_ref[0] or r1 != prev_ref[1]
         prev_ref[0] = r0
@@ -390,7 +387,7 @@ class ChunkRunner:
         self.guard: SensorGuard = loop.guard  # type: ignore[assignment]
         self.slew: CommandSlewLimiter = loop.slew  # type: ignore[assignment]
         self.refs = np.ascontiguousarray(refs, dtype=np.float64)
-        self._exc = loop._exc if loop._exc is not None else np.zeros((0, 2))
+        self._exc = loop._exc
         self._rows = np.zeros((0, N_COLUMNS))
         # The working state: views into one buffer (one copy saves it, one restores it).
         n_pid = pid.pitch._state.shape[0]

@@ -47,6 +47,8 @@ from numpy.typing import NDArray
 from evoctl.clock import Clock, PeriodicSchedule
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
+from evoctl.runtime import _sample_kernels
+from evoctl.runtime._sample_kernels import command
 from evoctl.runtime.mailbox import GainSet
 from evoctl.schema import (
     COL_CONTROLLER,
@@ -331,7 +333,9 @@ class ControlLoop:
         lim = np.asarray(limits, dtype=np.float64)
         if lim.shape != (2,) or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
             raise ConfigError(f"limits must be two finite voltages > 0 (V), got {limits!r}")
-        if excitation is not None:
+        if excitation is None:
+            excitation = np.zeros((0, 2))  # no rows: nothing added
+        else:
             excitation = np.ascontiguousarray(excitation, dtype=np.float64)
             if excitation.ndim != 2 or excitation.shape[1] != 2 or excitation.shape[0] < 1:
                 raise ConfigError(f"excitation must have shape (n, 2), got {np.shape(excitation)}")
@@ -390,6 +394,9 @@ class ControlLoop:
         """Why the loop faulted."""
         self.fault_kind: str | None = None
         """``"plant"`` (read or write failed, stale data) or ``"overrun"`` (overrun policy)."""
+        # The compiled rules a step calls (command guard, sensor guard, slew limit): loaded now,
+        # not inside the first period.
+        _sample_kernels.warm_up()
 
     @property
     def Ts(self) -> float:
@@ -552,23 +559,17 @@ class ControlLoop:
             yaw = meas[1]
         out = self.controller.step(ref, meas)
         u = self._u
-        u0 = float(out[0])
-        u1 = float(out[1])
-        lim = self._lim
-        if math.isfinite(u0) and math.isfinite(u1) and abs(u0) <= lim[0] and abs(u1) <= lim[1]:
-            excitation = self._exc
-            if excitation is not None:
-                e = excitation[schedule.k % excitation.shape[0]]
-                g = self.excitation_scale
-                u0 = min(max(u0 + g * e[0], -lim[0]), lim[0])
-                u1 = min(max(u1 + g * e[1], -lim[1]), lim[1])
-            u[0] = u0
-            u[1] = u1
-            self._last_good[0] = u0
-            self._last_good[1] = u1
-        else:
+        if not command(
+            u,
+            float(out[0]),
+            float(out[1]),
+            self._lim,
+            self._last_good,
+            self._exc,
+            schedule.k,
+            float(self.excitation_scale),
+        ):
             self._command_faults += 1
-            u[:] = self._last_good
         if self.slew is not None:
             self.slew.apply(u, ref_changed)
         t_b = clock.now()

@@ -96,7 +96,7 @@ from numpy.typing import NDArray
 
 from evoctl.errors import ConfigError
 from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, V_P_MAX, V_Y_MAX
-from evoctl.runtime import _guard_kernels as _gk
+from evoctl.runtime import _sample_kernels as _gk
 
 __all__ = [
     "DEFAULT_SLEW",
@@ -192,7 +192,7 @@ class GuardConfig:
 class SensorGuard:
     """Check, bridge and latch the loop's measurements (module doc: the rules).
 
-    The rules are compiled (:func:`evoctl.runtime._guard_kernels.guard_check`, also run by the
+    The rules are compiled (:func:`evoctl.runtime._sample_kernels.guard_check`, also run by the
     fast mode's chunks); this object owns their state and words the outcome.
 
     Parameters
@@ -207,7 +207,7 @@ class SensorGuard:
     latched : dict or None
         ``{"sensor", "rule", "detail", "value", "sample"}`` once a fault latched, else None.
     state : numpy.ndarray, shape (G_LEN,)
-        The rules' state (layout in :mod:`evoctl.runtime._guard_kernels`); whoever advances the
+        The rules' state (layout in :mod:`evoctl.runtime._sample_kernels`); whoever advances the
         guard by other means (the fast mode's chunks) reads and writes it here.
     constants : numpy.ndarray, shape (K_LEN,)
         The thresholds as the compiled rules read them.
@@ -411,7 +411,7 @@ class CommandSlewLimiter:
         self.limits = np.array(self.max_step)
         """:attr:`max_step` as the compiled rule reads it (V)."""
         self.state = np.zeros(_gk.S_LEN)  # the plant is armed at 0 V
-        """The limiter's state (layout in :mod:`evoctl.runtime._guard_kernels`)."""
+        """The limiter's state (layout in :mod:`evoctl.runtime._sample_kernels`)."""
 
     @property
     def limited(self) -> int:
@@ -428,7 +428,7 @@ class CommandSlewLimiter:
 
         Each voltage may move by at most its limit per sample, except towards 0 V, which is always
         allowed: a reversal from +24 V to -24 V goes through 0 V at once, then on at the limit
-        (:func:`evoctl.runtime._guard_kernels.slew_apply`).
+        (:func:`evoctl.runtime._sample_kernels.slew_apply`).
 
         ``exempt``: a set-point change on this sample; the command passes unchanged.
         """

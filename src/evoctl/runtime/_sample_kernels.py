@@ -1,8 +1,10 @@
-"""Compiled rules of one control sample: the sensor guard's check and the command slew limit.
+"""Compiled rules of one control sample: the sensor guard, the command guard, the slew limit.
 
 These kernels are the only statement of the rules of :mod:`evoctl.runtime.sensor_guard` (its
-module doc explains each rule). :class:`~evoctl.runtime.sensor_guard.SensorGuard` and
-:class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter` call them once per sample and own the
+module doc explains each rule) and of the loop's command guard (steps 5-6 of
+:mod:`evoctl.runtime.loop`). :class:`~evoctl.runtime.sensor_guard.SensorGuard`,
+:class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter` and
+:meth:`~evoctl.runtime.loop.ControlLoop.step` call them once per sample, the objects owning the
 state arrays they update; the fast mode's chunk kernel
 (:func:`evoctl.runtime.fastpath.advance_chunk`) calls the same functions for many samples in a
 row. The state is float64 throughout (counters are whole numbers, exact far beyond any run).
@@ -47,6 +49,7 @@ __all__ = [
     "LATCH_UPPER_STOP",
     "PLAUSIBLE",
     "S_LEN",
+    "command",
     "guard_check",
     "slew_apply",
 ]
@@ -292,3 +295,55 @@ def slew_apply(st: np.ndarray, max_step: np.ndarray, u: np.ndarray, exempt: bool
     if hit:
         st[S_LIMITED] += 1.0
     return hit
+
+
+@njit
+def command(
+    u: np.ndarray,
+    out0: float,
+    out1: float,
+    lim: np.ndarray,
+    last_good: np.ndarray,
+    exc: np.ndarray,
+    k: int,
+    exc_scale: float,
+) -> bool:
+    """Set ``u`` to the voltages to write (V): the loop's command guard and excitation.
+
+    A controller output ``out0, out1`` that is finite and within the amplifier limits ``lim``
+    (shape (2,)) gets the excitation row ``k mod len(exc)`` times ``exc_scale`` added (none when
+    ``exc`` has no rows), the sum clipped to the limits; it becomes ``u`` and ``last_good``
+    (shape (2,)). Any other output is refused: ``u`` becomes ``last_good`` and False is
+    returned (a command fault, counted by the caller).
+    """
+    if not (
+        math.isfinite(out0) and math.isfinite(out1) and abs(out0) <= lim[0] and abs(out1) <= lim[1]
+    ):
+        u[0] = last_good[0]
+        u[1] = last_good[1]
+        return False
+    n_exc = exc.shape[0]
+    if n_exc > 0:
+        e = k % n_exc
+        out0 = py_min(py_max(out0 + exc_scale * exc[e, 0], -lim[0]), lim[0])
+        out1 = py_min(py_max(out1 + exc_scale * exc[e, 1], -lim[1]), lim[1])
+    u[0] = out0
+    u[1] = out1
+    last_good[0] = out0
+    last_good[1] = out1
+    return True
+
+
+def warm_up() -> None:
+    """Call each kernel once on scratch arrays, with the argument types of the per-sample path.
+
+    The first call of a kernel in a process loads its machine code from the cache (or compiles
+    it): milliseconds that must not fall into a real-time period. :class:`ControlLoop
+    <evoctl.runtime.loop.ControlLoop>` calls this when it is built.
+    """
+    g = np.zeros(G_LEN)
+    meas = np.zeros(4)
+    two = np.zeros(2)
+    guard_check(g, np.zeros(K_LEN), meas, two, two, True, np.zeros(I_LEN))
+    slew_apply(np.zeros(S_LEN), np.ones(2), two, False)
+    command(two, 0.0, 0.0, np.ones(2), np.zeros(2), np.zeros((0, 2)), 0, 1.0)
