@@ -1,8 +1,9 @@
-"""Compiled rules of one control sample: the sensor guard, the command guard, the slew limit.
+"""Compiled rules of one control sample: sensor guard, command guard, slew limit, sample row.
 
 These kernels are the only statement of the rules of :mod:`evoctl.runtime.sensor_guard` (its
-module doc explains each rule) and of the loop's command guard (steps 5-6 of
-:mod:`evoctl.runtime.loop`). :class:`~evoctl.runtime.sensor_guard.SensorGuard`,
+module doc explains each rule), of the loop's command guard (steps 5-6 of
+:mod:`evoctl.runtime.loop`) and of the filling of a sample row (step 7).
+:class:`~evoctl.runtime.sensor_guard.SensorGuard`,
 :class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter` and
 :meth:`~evoctl.runtime.loop.ControlLoop.step` call them once per sample, the objects owning the
 state arrays they update; the fast mode's chunk kernel
@@ -36,6 +37,21 @@ import math
 import numpy as np
 
 from evoctl._jit import njit
+from evoctl.schema import (
+    COL_CONTROLLER,
+    COL_GAINS_VERSION,
+    COL_OVERRUN,
+    COL_PITCH,
+    COL_PITCH_REF,
+    COL_T,
+    COL_TAU_P,
+    COL_TAU_Y,
+    COL_V_PITCH,
+    COL_V_YAW,
+    COL_YAW,
+    COL_YAW_REF,
+    N_COLUMNS,
+)
 
 __all__ = [
     "BRIDGED",
@@ -50,6 +66,7 @@ __all__ = [
     "PLAUSIBLE",
     "S_LEN",
     "command",
+    "fill_row",
     "guard_check",
     "slew_apply",
 ]
@@ -334,6 +351,39 @@ def command(
     return True
 
 
+@njit
+def fill_row(
+    row: np.ndarray,
+    t: float,
+    u: np.ndarray,
+    pitch: float,
+    yaw: float,
+    ref: np.ndarray,
+    tau: np.ndarray,
+    gains_version: float,
+    controller: float,
+    overrun: float,
+) -> None:
+    """Fill the sample row ``row`` (shape (N_COLUMNS,), :mod:`evoctl.schema`) of one sample.
+
+    ``t`` (s from the first release), the voltages written ``u`` (V), the controlled ``pitch``
+    and ``yaw`` (rad), the set points ``ref`` (rad), the disturbance torques ``tau`` (N m),
+    the gain set's identifier, the controller code and the cycles missed before the sample.
+    """
+    row[COL_T] = t
+    row[COL_V_PITCH] = u[0]
+    row[COL_V_YAW] = u[1]
+    row[COL_PITCH] = pitch
+    row[COL_YAW] = yaw
+    row[COL_PITCH_REF] = ref[0]
+    row[COL_YAW_REF] = ref[1]
+    row[COL_TAU_P] = tau[0]
+    row[COL_TAU_Y] = tau[1]
+    row[COL_GAINS_VERSION] = gains_version
+    row[COL_CONTROLLER] = controller
+    row[COL_OVERRUN] = overrun
+
+
 def warm_up() -> None:
     """Call each kernel once on scratch arrays, with the argument types of the per-sample path.
 
@@ -347,3 +397,4 @@ def warm_up() -> None:
     guard_check(g, np.zeros(K_LEN), meas, two, two, True, np.zeros(I_LEN))
     slew_apply(np.zeros(S_LEN), np.ones(2), two, False)
     command(two, 0.0, 0.0, np.ones(2), np.zeros(2), np.zeros((0, 2)), 0, 1.0)
+    fill_row(np.zeros(N_COLUMNS), 0.0, two, 0.0, 0.0, two, two, 0.0, 0.0, 0.0)

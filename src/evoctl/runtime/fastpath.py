@@ -55,24 +55,11 @@ from evoctl.runtime._sample_kernels import (
     PLAUSIBLE,
     S_LEN,
     command,
+    fill_row,
     guard_check,
     slew_apply,
 )
-from evoctl.schema import (
-    COL_CONTROLLER,
-    COL_GAINS_VERSION,
-    COL_OVERRUN,
-    COL_PITCH,
-    COL_PITCH_REF,
-    COL_T,
-    COL_TAU_P,
-    COL_TAU_Y,
-    COL_V_PITCH,
-    COL_V_YAW,
-    COL_YAW,
-    COL_YAW_REF,
-    N_COLUMNS,
-)
+from evoctl.schema import N_COLUMNS
 
 if TYPE_CHECKING:
     from evoctl.control.lqr import LQRI
@@ -214,6 +201,7 @@ def advance_chunk(
     u = np.empty(2)
     info = np.empty(I_LEN)
     T = pid_k[12]
+    tau_row = row_const[0:2]
     for j in range(n):
         # Keep the state before this sample: an extraordinary sample is undone and left to
         # the per-sample path.
@@ -297,19 +285,10 @@ def advance_chunk(
         held[0] = u[0]
         held[1] = u[1]
         times[j] = t_sched
-        row = rows[j]
-        row[COL_T] = t_sched - t0
-        row[COL_V_PITCH] = u[0]
-        row[COL_V_YAW] = u[1]
-        row[COL_PITCH] = pitch
-        row[COL_YAW] = yaw
-        row[COL_PITCH_REF] = r0
-        row[COL_YAW_REF] = r1
-        row[COL_TAU_P] = row_const[0]
-        row[COL_TAU_Y] = row_const[1]
-        row[COL_GAINS_VERSION] = row_const[2]
-        row[COL_CONTROLLER] = row_const[3]
-        row[COL_OVERRUN] = 0.0
+        fill_row(
+            rows[j], t_sched - t0, u, pitch, yaw, refs[j], tau_row, row_const[2], row_const[3],
+            0.0,
+        )  # fmt: skip
     return n
 
 

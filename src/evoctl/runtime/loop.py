@@ -48,25 +48,9 @@ from evoctl.clock import Clock, PeriodicSchedule
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
 from evoctl.runtime import _sample_kernels
-from evoctl.runtime._sample_kernels import command
+from evoctl.runtime._sample_kernels import command, fill_row
 from evoctl.runtime.mailbox import GainSet
-from evoctl.schema import (
-    COL_CONTROLLER,
-    COL_GAINS_VERSION,
-    COL_OVERRUN,
-    COL_PITCH,
-    COL_PITCH_REF,
-    COL_T,
-    COL_TAU_P,
-    COL_TAU_Y,
-    COL_V_PITCH,
-    COL_V_YAW,
-    COL_YAW,
-    COL_YAW_REF,
-    CONTROLLER_CODES,
-    CONTROLLER_PID,
-    N_COLUMNS,
-)
+from evoctl.schema import CONTROLLER_CODES, CONTROLLER_PID, N_COLUMNS
 
 __all__ = [
     "CommandLimiter",
@@ -583,18 +567,18 @@ class ControlLoop:
         self._t_write[i] = t_c - t_b
 
         row = self.row
-        row[COL_T] = t_rel_s
-        row[COL_V_PITCH] = u[0]
-        row[COL_V_YAW] = u[1]
-        row[COL_PITCH] = pitch
-        row[COL_YAW] = yaw
-        row[COL_PITCH_REF] = ref[0]
-        row[COL_YAW_REF] = ref[1]
-        row[COL_TAU_P] = self.disturbance[0]
-        row[COL_TAU_Y] = self.disturbance[1]
-        row[COL_GAINS_VERSION] = self.gains_version
-        row[COL_CONTROLLER] = self.controller_code
-        row[COL_OVERRUN] = missed
+        fill_row(
+            row,
+            t_rel_s,
+            u,
+            float(pitch),
+            float(yaw),
+            ref,
+            self.disturbance,
+            float(self.gains_version),
+            float(self.controller_code),
+            float(missed),
+        )
         self._steps += 1
         schedule.advance()
         if self.hook is not None:
