@@ -125,6 +125,21 @@ def py_min(a: float, b: float) -> float:
 
 
 @njit
+def _on_stop(g: np.ndarray, at: int, on: bool, n: float, pitch: float, info: np.ndarray) -> bool:
+    # Count the run g[at] of samples `on` a stop; True (info filled) when it reaches n.
+    if not on:
+        g[at] = 0.0
+        return False
+    g[at] += 1.0
+    if g[at] < n:
+        return False
+    info[I_AXIS] = 0
+    info[I_VALUE] = pitch
+    info[I_N] = g[at]
+    return True
+
+
+@njit
 def guard_check(
     g: np.ndarray,
     gk: np.ndarray,
@@ -261,24 +276,12 @@ def guard_check(
         meas[i] = g[c + C_GOOD]
         meas[i + 2] = g[c + C_RATE]
         bridged = True
-    if meas[0] >= gk[K_STOP_HI]:
-        g[G_TOP] += 1.0
-        if g[G_TOP] >= gk[K_STOP_N]:
-            info[I_AXIS] = 0
-            info[I_VALUE] = meas[0]
-            info[I_N] = g[G_TOP]
-            return LATCH_UPPER_STOP
-    else:
-        g[G_TOP] = 0.0
-    if meas[0] <= gk[K_STOP_LO] and u[0] >= gk[K_LIM0] - band:
-        g[G_LOW] += 1.0
-        if g[G_LOW] >= gk[K_STOP_N]:
-            info[I_AXIS] = 0
-            info[I_VALUE] = meas[0]
-            info[I_N] = g[G_LOW]
-            return LATCH_LOWER_STOP
-    else:
-        g[G_LOW] = 0.0
+    # upper_stop: pitch on the upper stop; lower_stop: on the lower one at full thrust
+    if _on_stop(g, G_TOP, meas[0] >= gk[K_STOP_HI], gk[K_STOP_N], meas[0], info):
+        return LATCH_UPPER_STOP
+    low = meas[0] <= gk[K_STOP_LO] and u[0] >= gk[K_LIM0] - band
+    if _on_stop(g, G_LOW, low, gk[K_STOP_N], meas[0], info):
+        return LATCH_LOWER_STOP
     return BRIDGED if bridged else PLAUSIBLE
 
 
