@@ -10,13 +10,14 @@ exactly as :meth:`evoctl.runtime.loop.ControlLoop.step` does it one sample at a 
 :class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter`. The rules are not written here a
 second time: the chunk calls the compiled functions the per-sample path calls (the plant's
 :func:`~evoctl.plants._kernels.step_and_sample`, the sensor guard's
-:func:`~evoctl.runtime._sample_kernels.guard_check`, the loop's
-:func:`~evoctl.runtime._sample_kernels.command`, the PID's
+:func:`~evoctl.runtime._sample_kernels.guard_check`, the PID's
 :func:`~evoctl.control._kernels.pid_step` or the LQR+I's
-:func:`~evoctl.control._lqr_kernels.lqri_step`, the limiter's
-:func:`~evoctl.runtime._sample_kernels.slew_apply`), on the same state arrays, in the same order,
+:func:`~evoctl.control._lqr_kernels.lqri_step`, the loop's
+:func:`~evoctl.runtime._sample_kernels.command`, the limiter's
+:func:`~evoctl.runtime._sample_kernels.slew_apply`, the row's
+:func:`~evoctl.runtime._sample_kernels.fill_row`), on the same state arrays, in the same order,
 with the same sensor-noise rows (numba without ``fastmath``). What this module adds is the
-sequence itself: the simulated I/O's period counting, the stale-reading check and the row.
+sequence itself, the simulated I/O's period counting and the stale-reading check.
 
 A chunk stops before any sample that is not ordinary: a reading the guard would bridge or a
 rule that would latch, a stale reading, a command the loop would refuse. That sample then goes

@@ -24,6 +24,12 @@ One :meth:`ControlLoop.step` is one sample k, released at ``t_k = t0 + k Ts`` on
 7. ``io.write(u)``; the sample row (:data:`~evoctl.record.rundir.SAMPLE_COLUMNS`) is filled
    and the per-step ``hook`` gets it.
 
+The rules of steps 5-7 (the sensor guard, the command guard and excitation, the slew limit, the
+row) are compiled functions (:mod:`evoctl.runtime._sample_kernels`, the PID's
+:func:`~evoctl.control._kernels.pid_step`), the same ones the fast mode's chunks call
+(:mod:`evoctl.runtime.fastpath`); a loop loads them when it is built, so that no first call
+falls into a period.
+
 Statistics (:class:`LoopStats`) come from preallocated arrays (the last ``stats_capacity``
 steps): the hot path allocates only the controller's small output array.
 

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError
-from evoctl.schema import WINDOW_COLUMNS, WINDOW_FROM_SAMPLE, WINDOW_WIDTH
+from evoctl.schema import TIME, WINDOW_COLUMNS, WINDOW_FROM_SAMPLE, WINDOW_WIDTH
 
 __all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot", "decimate_rows"]
 
@@ -264,5 +264,5 @@ def decimate_rows(rows: NDArray[np.float64], factor: int) -> NDArray[np.float64]
     n = (rows.shape[0] // factor) * factor
     blocks = rows[rows.shape[0] - n :].reshape(-1, factor, rows.shape[1])
     out = blocks.mean(axis=1)
-    out[:, 0] = blocks[:, 0, 0]
+    out[:, TIME] = blocks[:, 0, TIME]
     return out
