@@ -3,9 +3,11 @@
 Times :meth:`evoctl.runtime.loop.ControlLoop.step` on the simulated helicopter with the sensor
 guard, the slew limiter and the PID (the loop of ``evoctl run --realtime``, on a simulated clock
 so that nothing sleeps: the time measured is the step's own work, plant simulation included),
-and the guard's :meth:`~evoctl.runtime.sensor_guard.SensorGuard.check` and the limiter's
-:meth:`~evoctl.runtime.sensor_guard.CommandSlewLimiter.apply` alone. Each figure is the median
-over ``--repeat`` blocks of the mean time per call in a block of ``--steps`` calls.
+the guard's :meth:`~evoctl.runtime.sensor_guard.SensorGuard.check` and the limiter's
+:meth:`~evoctl.runtime.sensor_guard.CommandSlewLimiter.apply` alone, and, per sample, the same
+loop's samples in the fast mode's compiled chunks (:class:`evoctl.runtime.fastpath.ChunkRunner`,
+2000 samples computed again from one state). Each figure is the median over ``--repeat``
+blocks of the mean time per call in a block of ``--steps`` calls.
 
 With ``--against SRC`` the same is measured for another checkout's sources (its ``src``
 folder), alternating the trees block by block in separate processes, so that both see the
@@ -43,9 +45,10 @@ def _measure(steps: int) -> dict[str, float]:
     gains = DecoupledGains(PIDGains(20.0, 0.8, 0.3), PIDGains(6.0, 0.2, 0.5))
     clock = SimClock()
     io = SimulatedIO(Heli2DOF(rng=np.random.default_rng(0)), clock, ts=0.01)
+    pid = DecoupledPID(gains, 0.01)
     loop = ControlLoop(
         io,
-        DecoupledPID(gains, 0.01),
+        pid,
         clock,
         guard=SensorGuard(0.01),
         slew=CommandSlewLimiter(),
@@ -73,7 +76,20 @@ def _measure(steps: int) -> dict[str, float]:
         v[0] = 3.0 * (k & 3)
         slew.apply(v, False)
     per_apply = (time.perf_counter() - t) / steps
-    return {"step": per_step, "check": per_check, "apply": per_apply}
+    # the same samples in the fast mode's chunk kernel: 2000 samples from one state, computed
+    # again and again (nothing accepted), per sample
+    from evoctl.runtime.fastpath import ChunkRunner
+
+    refs = np.tile([0.1, 0.2], (loop.steps + 4000, 1))
+    runner = ChunkRunner(loop, io, pid, refs)
+    n = 2000
+    got = runner.compute(n).shape[0]  # warm
+    t = time.perf_counter()
+    blocks = max(1, steps // n)
+    for _ in range(blocks):
+        got = runner.compute(n).shape[0]
+    per_chunk_sample = (time.perf_counter() - t) / (blocks * max(got, 1))
+    return {"step": per_step, "check": per_check, "apply": per_apply, "chunk": per_chunk_sample}
 
 
 def _worker(src: str, steps: int) -> dict[str, float]:
@@ -121,12 +137,13 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result, indent=2))
         return 0
     print(f"median over {args.repeat} blocks of {args.steps} calls, mean time per call (us)")
-    print(f"{'tree':8} {'loop step':>10} {'guard check':>12} {'slew apply':>11}  src")
+    head = f"{'tree':8} {'loop step':>10} {'guard check':>12} {'slew apply':>11}"
+    print(f"{head} {'chunk sample':>13}  src")
     for label, src in trees.items():
         r = result[label]
         print(
             f"{label:8} {r['step'] * 1e6:10.2f} {r['check'] * 1e6:12.2f} "
-            f"{r['apply'] * 1e6:11.2f}  {src}"
+            f"{r['apply'] * 1e6:11.2f} {r['chunk'] * 1e6:13.3f}  {src}"
         )
     return 0
 
