@@ -24,6 +24,12 @@ One :meth:`ControlLoop.step` is one sample k, released at ``t_k = t0 + k Ts`` on
 7. ``io.write(u)``; the sample row (:data:`~evoctl.record.rundir.SAMPLE_COLUMNS`) is filled
    and the per-step ``hook`` gets it.
 
+The rules of steps 5-7 (the sensor guard, the command guard and excitation, the slew limit, the
+row) are compiled functions (:mod:`evoctl.runtime._sample_kernels`, the PID's
+:func:`~evoctl.control._kernels.pid_step`), the same ones the fast mode's chunks call
+(:mod:`evoctl.runtime.fastpath`); a loop loads them when it is built, so that no first call
+falls into a period.
+
 Statistics (:class:`LoopStats`) come from preallocated arrays (the last ``stats_capacity``
 steps): the hot path allocates only the controller's small output array.
 
@@ -47,8 +53,10 @@ from numpy.typing import NDArray
 from evoctl.clock import Clock, PeriodicSchedule
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
-from evoctl.record.rundir import COLUMN_INDEX, CONTROLLER_CODES, CONTROLLER_PID, SAMPLE_COLUMNS
+from evoctl.runtime import _sample_kernels
+from evoctl.runtime._sample_kernels import command, fill_row
 from evoctl.runtime.mailbox import GainSet
+from evoctl.schema import CONTROLLER_CODES, CONTROLLER_PID, N_COLUMNS
 
 __all__ = [
     "CommandLimiter",
@@ -63,19 +71,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-_T = COLUMN_INDEX["t"]
-_VP = COLUMN_INDEX["v_pitch"]
-_VY = COLUMN_INDEX["v_yaw"]
-_P = COLUMN_INDEX["pitch"]
-_Y = COLUMN_INDEX["yaw"]
-_PR = COLUMN_INDEX["pitch_ref"]
-_YR = COLUMN_INDEX["yaw_ref"]
-_TP = COLUMN_INDEX["tau_p"]
-_TY = COLUMN_INDEX["tau_y"]
-_GV = COLUMN_INDEX["gains_version"]
-_CT = COLUMN_INDEX["controller"]
-_OV = COLUMN_INDEX["overrun"]
 
 
 class SampleLike(Protocol):
@@ -130,7 +125,9 @@ class PlantIOLike(Protocol):
 class Controller(Protocol):
     """A two-axis controller (:class:`evoctl.control.pid.DecoupledPID`, the LQR+I fallback)."""
 
-    def step(self, reference: Sequence[float] | FloatArray, measurement: Sequence[float]) -> Any:
+    def step(
+        self, reference: Sequence[float] | FloatArray, measurement: Sequence[float] | FloatArray
+    ) -> Any:
         """Return ``[V_p, V_y]`` (V) for one sample."""
         ...
 
@@ -146,7 +143,7 @@ class GainsSettable(Protocol):
 class MeasurementGuard(Protocol):
     """Sensor plausibility (:class:`evoctl.runtime.sensor_guard.SensorGuard`)."""
 
-    def check(self, meas: list[float], u: FloatArray, ref: FloatArray) -> str | None:
+    def check(self, meas: FloatArray, u: FloatArray, ref: FloatArray) -> str | None:
         """Bridge ``meas`` in place; return a fault reason once a fault latched.
 
         ``u``: the last written voltages (V); ``ref``: this sample's set points (rad).
@@ -326,7 +323,9 @@ class ControlLoop:
         lim = np.asarray(limits, dtype=np.float64)
         if lim.shape != (2,) or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
             raise ConfigError(f"limits must be two finite voltages > 0 (V), got {limits!r}")
-        if excitation is not None:
+        if excitation is None:
+            excitation = np.zeros((0, 2))  # no rows: nothing added
+        else:
             excitation = np.ascontiguousarray(excitation, dtype=np.float64)
             if excitation.ndim != 2 or excitation.shape[1] != 2 or excitation.shape[0] < 1:
                 raise ConfigError(f"excitation must have shape (n, 2), got {np.shape(excitation)}")
@@ -349,7 +348,7 @@ class ControlLoop:
         self._lim = lim
         self._stale_limit = stale_periods
         self._cap = stats_capacity
-        self.row = np.zeros(len(SAMPLE_COLUMNS))
+        self.row = np.zeros(N_COLUMNS)
         self.disturbance = np.zeros(2)
         self.controller_code = CONTROLLER_PID
         self.gains_version = int(gains_version)
@@ -357,7 +356,7 @@ class ControlLoop:
         self._zero = np.zeros(2)
         self._u = np.zeros(2)
         # [pitch, yaw, pitch_rate, yaw_rate]: a PID reads the angles, the LQR+I fallback all four.
-        self._meas = [0.0, 0.0, 0.0, 0.0]
+        self._meas = np.zeros(4)
         self._ref = np.zeros(2)
         self._prev_ref = np.zeros(2)
         # Preallocated statistics (ring buffers over the last `stats_capacity` steps).
@@ -385,6 +384,9 @@ class ControlLoop:
         """Why the loop faulted."""
         self.fault_kind: str | None = None
         """``"plant"`` (read or write failed, stale data) or ``"overrun"`` (overrun policy)."""
+        # The compiled rules a step calls (command guard, sensor guard, slew limit): loaded now,
+        # not inside the first period.
+        _sample_kernels.warm_up()
 
     @property
     def Ts(self) -> float:
@@ -547,23 +549,17 @@ class ControlLoop:
             yaw = meas[1]
         out = self.controller.step(ref, meas)
         u = self._u
-        u0 = float(out[0])
-        u1 = float(out[1])
-        lim = self._lim
-        if math.isfinite(u0) and math.isfinite(u1) and abs(u0) <= lim[0] and abs(u1) <= lim[1]:
-            excitation = self._exc
-            if excitation is not None:
-                e = excitation[schedule.k % excitation.shape[0]]
-                g = self.excitation_scale
-                u0 = min(max(u0 + g * e[0], -lim[0]), lim[0])
-                u1 = min(max(u1 + g * e[1], -lim[1]), lim[1])
-            u[0] = u0
-            u[1] = u1
-            self._last_good[0] = u0
-            self._last_good[1] = u1
-        else:
+        if not command(
+            u,
+            float(out[0]),
+            float(out[1]),
+            self._lim,
+            self._last_good,
+            self._exc,
+            schedule.k,
+            float(self.excitation_scale),
+        ):
             self._command_faults += 1
-            u[:] = self._last_good
         if self.slew is not None:
             self.slew.apply(u, ref_changed)
         t_b = clock.now()
@@ -577,18 +573,18 @@ class ControlLoop:
         self._t_write[i] = t_c - t_b
 
         row = self.row
-        row[_T] = t_rel_s
-        row[_VP] = u[0]
-        row[_VY] = u[1]
-        row[_P] = pitch
-        row[_Y] = yaw
-        row[_PR] = ref[0]
-        row[_YR] = ref[1]
-        row[_TP] = self.disturbance[0]
-        row[_TY] = self.disturbance[1]
-        row[_GV] = self.gains_version
-        row[_CT] = self.controller_code
-        row[_OV] = missed
+        fill_row(
+            row,
+            t_rel_s,
+            u,
+            float(pitch),
+            float(yaw),
+            ref,
+            self.disturbance,
+            float(self.gains_version),
+            float(self.controller_code),
+            float(missed),
+        )
         self._steps += 1
         schedule.advance()
         if self.hook is not None:
