@@ -739,6 +739,8 @@ class SupervisorRulesOracle:
             return 0, nums
         self.halt()
         return int(O.HALTED), nums
+
+
 # --- evoctl.runtime._sample_kernels ----------------------------------------------------------
 
 

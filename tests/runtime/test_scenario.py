@@ -250,7 +250,7 @@ fault_tables = st.one_of(
         {"target": st.sampled_from(["pitch_sensor", "yaw_sensor"]), "kind": st.just("jump")},
         optional={"duration": st.floats(0.001, 10), "offset_deg": st.floats(-3600, 3600)},
     )
-    .filter(lambda d: d.get("offset_deg", 1.0) != 0.0)
+    .filter(lambda d: math.radians(d.get("offset_deg", 1.0)) != 0.0)
     .map(lambda d: {"duration": 1.0, **d}),
     st.fixed_dictionaries(
         {
@@ -345,6 +345,7 @@ fault = { target = "pitch_sensor", kind = "intermittent", duration = 1.0 }
         ('{ target = "pitch_motor", kind = "stuck", duration = 1.0, voltage = 30 }', "voltage"),
         ('{ target = "pitch_sensor", kind = "intermittent", duration = 1, every = 1 }', "every"),
         ('{ target = "pitch_sensor", kind = "jump", duration = 1.0, offset_deg = 0 }', "offset"),
+        ('{ target = "pitch_sensor", kind = "jump", duration = 1, offset_deg = 5e-324 }', "offset"),
         ('{ target = ["x"], kind = "nan", duration = 1.0 }', "target"),
     ],
 )

@@ -522,9 +522,9 @@ def _parse_fault(obj: Any, t: float, path: str) -> FaultEvent:
         else:
             value = _number(sub, key, path, lo, hi) if key in sub else float(default)
             if key == "offset_deg":
-                if value == 0.0:
-                    raise ConfigError(f"scenario key '{path}.offset_deg' must not be 0")
                 value = math.radians(value)
+                if value == 0.0:  # 0, or so small that it is 0 rad (a subnormal's radians)
+                    raise ConfigError(f"scenario key '{path}.offset_deg' must not be 0")
     return FaultEvent(t, target, kind, dur, value)
 
 
