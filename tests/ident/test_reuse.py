@@ -89,6 +89,16 @@ def test_kernels_from_kept_rates_are_the_kernels(window, segments):
     got_e = _kernels._residuals_given(c, TS, b.q0, qp, qy, TRUE)
     ref_e = _kernels._residuals_one(fw.uf, fw.yf, TS, b.q0, b.h, b.starts, TRUE)
     assert got_e.tobytes() == ref_e.tobytes()
+    # The residual of a model from the projected regressors (linear in the gains): the
+    # simulated and projected residual up to rounding, for models near and far from the fit.
+    w = _kernels._projected_given(c, TS, b.q0, qp, qy, TRUE[4], TRUE[5])
+    assert _kernels._factor_of(w).tobytes() == ref.tobytes()
+    for scale in (1.0, 0.7, 1.3):
+        model = np.array(TRUE, dtype=np.float64)
+        model[:4] *= scale
+        sim = _kernels._residuals_given(c, TS, b.q0, qp, qy, model)
+        lin = _kernels._residuals_of(w, model)
+        np.testing.assert_allclose(lin, sim, rtol=0, atol=1e-12 * np.abs(fw.yf).max())
     # And the rows are what _rate_basis writes.
     ep, ey = np.empty_like(qp), np.empty_like(qy)
     _kernels._rate_basis(TRUE[4], TRUE[5], TS, b.q0, b.h, b.starts, ep, ey)

@@ -47,7 +47,7 @@ from evoctl.ga.result import History
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ["CompiledGA", "CompiledRun", "static_loop"]
+__all__ = ["CompiledGA", "CompiledRun", "dynamic_loop", "static_loop"]
 
 
 def decode(genes: np.ndarray, args: Any, out: np.ndarray) -> None:  # pragma: no cover
@@ -164,6 +164,56 @@ def _static_loop(
     return best, nfev
 
 
+def _dynamic_loop(
+    cur_pop: np.ndarray,
+    nxt_pop: np.ndarray,
+    cur_fit: np.ndarray,
+    nxt_fit: np.ndarray,
+    bounds: np.ndarray,
+    width: int,
+    n_elite: int,
+    crossover_rate: float,
+    mutation_rate: float,
+    alpha: float,
+    uniforms: np.ndarray,
+    pending: np.ndarray,
+    args: Any,
+    hist_best: np.ndarray,
+    hist_mean: np.ndarray,
+    heartbeat: np.ndarray,
+) -> int:
+    # The engine's cycle X = ask(); tell(f(X)) of an evaluated engine with a dynamic fitness
+    # (every individual rated again each generation): the kernels of GeneticAlgorithm.ask/tell
+    # in their order. `cur_pop`/`cur_fit` are the engine's current buffers, `nxt_*` its other
+    # ones; generation g breeds from one into the other, so after the loop the result is in
+    # `cur_*` for an even number of generations and in `nxt_*` for an odd one. `pending` (k, G)
+    # takes the last k rows of the first generation bred (ask's injection). Returns the index of
+    # the best in the last generation (0 when no generation runs).
+    n = cur_pop.shape[0]
+    phen = np.empty((n, width))
+    vals = np.empty(n)
+    elite = np.empty(n_elite, dtype=np.int64)
+    k = pending.shape[0]
+    best = 0
+    for gen in range(uniforms.shape[0]):
+        generation_step_kernel(
+            cur_pop, cur_fit, bounds, crossover_rate, mutation_rate, alpha, uniforms[gen],
+            nxt_pop, nxt_fit, elite,
+        )  # fmt: skip
+        if gen == 0 and k > 0:
+            nxt_pop[n - k :] = pending
+            nxt_fit[n - k :] = np.nan
+        decode(nxt_pop, args, phen)
+        rate(phen, args, vals)
+        best, fun, mean = store_fitness_kernel(nxt_fit, 0, vals)
+        hist_best[gen] = fun
+        hist_mean[gen] = mean
+        heartbeat[0] += 1
+        cur_pop, nxt_pop = nxt_pop, cur_pop
+        cur_fit, nxt_fit = nxt_fit, cur_fit
+    return best
+
+
 def _bind(template: Callable[..., Any], name: str, kernels: dict[str, Any]) -> Any:
     # A copy of `template` whose globals name the given kernels, under a qualified name of its
     # own (numba's cache index is keyed on it).
@@ -197,6 +247,30 @@ def static_loop(decode: Any, rate: Any) -> Any:
     kernels = {"decode": decode, "rate": rate}
     offspring = njit(_bind(_rate_offspring, name, kernels))
     return njit(_bind(_static_loop, name, {**kernels, "_rate_offspring": offspring}))
+
+
+def dynamic_loop(decode: Any, rate: Any) -> Any:
+    """Compile the dynamic-fitness generation loop for the kernels ``decode`` and ``rate``.
+
+    The loop that :meth:`evoctl.ga.GeneticAlgorithm.run_compiled` runs: generations of an
+    engine made with ``dynamic_fitness=True`` (every individual rated again each generation, on
+    data that moved since the last), in one compiled call with the engine's draws. Call it once
+    per fitness, at import time of the fitness's module (see the module docstring for the
+    kernels' signatures).
+
+    Parameters
+    ----------
+    decode, rate : numba dispatcher
+        Compiled kernels (:func:`evoctl._jit.njit`).
+
+    Returns
+    -------
+    numba dispatcher
+    """
+    name = "__".join(
+        f"{k.py_func.__module__}.{k.py_func.__qualname__}".replace(".", "_") for k in (decode, rate)
+    )
+    return njit(_bind(_dynamic_loop, name, {"decode": decode, "rate": rate}))
 
 
 class CompiledRun(NamedTuple):

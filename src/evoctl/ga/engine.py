@@ -288,6 +288,73 @@ class GeneticAlgorithm:
             )
         self._pending = np.concatenate([self._pending, inj])
 
+    def run_compiled(
+        self,
+        loop: Any,
+        args: tuple[Any, ...],
+        generations: int,
+        *,
+        width: int,
+        heartbeat: npt.NDArray[np.int64] | None = None,
+    ) -> History:
+        """Breed and rate ``generations`` generations in one compiled call.
+
+        ``generations`` cycles of :meth:`ask` and :meth:`tell` with the fitness that ``loop``
+        was made for (:func:`evoctl.ga.compiled.dynamic_loop`), with the same random draws and
+        the same state afterwards to the last bit: a run may go on either way, and
+        :meth:`get_state` resumes it exactly. Only for an engine with ``dynamic_fitness`` that
+        has rated its initial population and awaits no :meth:`tell`; queued individuals
+        (:meth:`inject`) take their places in the first generation bred.
+
+        Parameters
+        ----------
+        loop : numba dispatcher
+            From :func:`evoctl.ga.compiled.dynamic_loop`.
+        args : tuple
+            Passed to the fitness kernels.
+        generations : int
+            Generations to breed and rate (>= 0).
+        width : int
+            Columns of a phenotype (the decode kernel's output).
+        heartbeat : ndarray of int64, optional
+            Element 0 is incremented after every evaluated generation.
+
+        Returns
+        -------
+        History
+            Best and mean fitness per generation, the one the run started from first.
+        """
+        if not (self._dynamic and self._evaluated and not self._awaiting):
+            raise AskTellError(
+                "run_compiled needs a dynamic-fitness engine that has rated its initial "
+                "population and awaits no tell()"
+            )
+        beat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
+        gens = int(generations)
+        # One draw of all generations' uniforms: the stream ask() reads in pieces.
+        uniforms = self._rng.random((gens, self._u.shape[0]))
+        pending = self._pending if gens else self._pending[:0]
+        hist_best = np.empty(gens + 1)
+        hist_mean = np.empty(gens + 1)
+        hist_best[0] = self._hist_best[-1] if self._hist_best else np.nan
+        hist_mean[0] = self._hist_mean[-1] if self._hist_mean else np.nan
+        cur = self._cur
+        best = loop(
+            self._pops[cur], self._pops[1 - cur], self._fits[cur], self._fits[1 - cur],
+            self._bounds, int(width), self._n_elite, self._pc, self._pm, self._alpha, uniforms,
+            pending, args, hist_best[1:], hist_mean[1:], beat,
+        )  # fmt: skip
+        if gens:
+            self._pending = self._pending[:0]
+            self._cur = cur ^ (gens & 1)
+            self._start = 0
+            self._best_index = int(best)
+            self._nit += gens
+            self._nfev += gens * self._size
+            self._hist_best.extend(hist_best[1:].tolist())
+            self._hist_mean.extend(hist_mean[1:].tolist())
+        return History(hist_best, hist_mean)
+
     def run(
         self,
         fitness: FitnessFunction,

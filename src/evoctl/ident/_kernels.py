@@ -815,6 +815,18 @@ def _factor_given(
     c: np.ndarray, ts: float, q0: np.ndarray, qp: np.ndarray, qy: np.ndarray, a_p: float, a_y: float
 ) -> np.ndarray:
     """:func:`_window_factor` from the columns ``c`` (:func:`_columns`) and :func:`_rates`."""
+    return _factor_of(_projected_given(c, ts, q0, qp, qy, a_p, a_y))
+
+
+@njit
+def _projected_given(
+    c: np.ndarray, ts: float, q0: np.ndarray, qp: np.ndarray, qy: np.ndarray, a_p: float, a_y: float
+) -> np.ndarray:
+    """Return the projected regressors ``W`` (6, n) of :func:`_window_factor` (as rows).
+
+    Rows ``P_p S_p1, P_p S_p2, P_p yf_p, P_y S_y1, P_y S_y2, P_y yf_y``; from the columns ``c``
+    (:func:`_columns`) and the rate-dependent rows :func:`_rates` of ``a_p``, ``a_y``.
+    """
     n = c.shape[1]
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
@@ -822,6 +834,32 @@ def _factor_given(
     w[5, :] = c[3]
     _project_out3(q0, qp, w[0], w[1], w[2])
     _project_out3(q0, qy, w[3], w[4], w[5])
+    return w
+
+
+@njit
+def _residuals_of(w: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """Projected prediction error (n, 2) of ``params`` (6,) from :func:`_projected_given`.
+
+    The error is linear in the gains: ``e_p = W_2 - k11 W_0 - k12 W_1`` and
+    ``e_y = W_5 - k21 W_3 - k22 W_4``, for a model with the damping rates ``W`` was made with
+    (the same error as :func:`_residuals_given` up to rounding, without simulating and
+    projecting again).
+    """
+    n = w.shape[1]
+    k11, k12, k21, k22 = params[0], params[1], params[2], params[3]
+    e = np.empty((n, 2))
+    for k in range(n):
+        e[k, 0] = w[2, k] - k11 * w[0, k] - k12 * w[1, k]
+        e[k, 1] = w[5, k] - k21 * w[3, k] - k22 * w[4, k]
+    return e
+
+
+@njit
+def _factor_of(projected: np.ndarray) -> np.ndarray:
+    """Return the triangular factor (6, 6) of :func:`_window_factor` from ``W``."""
+    w = projected.copy()
+    n = w.shape[1]
     # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass
     # cancelled more than half of the norm (as in _project_out): the data column of each
     # output is mostly explained by its regressors.
@@ -911,6 +949,18 @@ def _decode(
             v = genes[i, g]
             out[i, columns[g]] = math.exp(v) if log[g] else v
     return out
+
+
+@njit
+def _loop_decode(genes: np.ndarray, args: tuple, out: np.ndarray) -> None:
+    """:func:`_decode` for the GA's compiled loop: ``args`` = (columns, log, fixed, factor)."""
+    out[:, :] = _decode(genes, args[0], args[1], args[2])
+
+
+@njit
+def _loop_rate(models: np.ndarray, args: tuple, out: np.ndarray) -> None:
+    """:func:`_criterion_batch_factor` for the GA's compiled loop (``args`` as above)."""
+    out[:] = _criterion_batch_factor(args[3], models)
 
 
 @njit

@@ -48,6 +48,7 @@ import numpy as np
 import numpy.typing as npt
 
 from evoctl.errors import ConfigError, DataFileError
+from evoctl.ga.compiled import dynamic_loop
 from evoctl.ga.engine import GeneticAlgorithm
 from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
@@ -98,6 +99,10 @@ MAX_ROUNDS = 6
 """Most transients :func:`identify` leaves out, one per new fit."""
 
 _FIELDS = LinearModel._fields
+
+_FACTOR_LOOP = dynamic_loop(_kernels._loop_decode, _kernels._loop_rate)
+"""The on-line instance's generations in one compiled call (fixed damping rates: the O(1)
+criterion from the window factor)."""
 
 
 class IdentResult(NamedTuple):
@@ -813,17 +818,29 @@ class IdentificationLoop:
         self._basis = window.basis
         columns = _kernels._columns(window.uf, window.yf)
         errors, excitation_notes = robust.excitation_problems(window)
+        fast = _fast(self._coding)
+        ap, ay = float(self._coding.fixed[4]), float(self._coding.fixed[5])
+        # The fixed-rate structure: the window's projected regressors give the factor and the
+        # residual of every model with the fixed rates (the error is linear in the gains).
+        projected = None
+        if fast:
+            qp, qy = reuse.rates(window, (), ap, ay)
+            q0 = window.basis.q0
+            projected = _kernels._projected_given(columns, window.ts, q0, qp, qy, ap, ay)
         segments: list[tuple[int, int]] = []
         if current is not None and not errors:
             cur = np.array(check_model(current), dtype=np.float64)
-            e0 = self._residual(reuse, window, columns, (), cur)
+            e0 = self._residual(reuse, window, columns, (), cur, projected)
             segments = robust.find_transients(window, current, e=e0)
         fit_window = reuse.exclude(window, segments)
         factor = None
-        if _fast(self._coding):
-            ap, ay = float(self._coding.fixed[4]), float(self._coding.fixed[5])
-            qp, qy = reuse.rates(fit_window, segments, ap, ay)
-            factor = _kernels._factor_given(columns, window.ts, fit_window.basis.q0, qp, qy, ap, ay)
+        if projected is not None:
+            if segments:
+                qp, qy = reuse.rates(fit_window, segments, ap, ay)
+                projected = _kernels._projected_given(
+                    columns, window.ts, fit_window.basis.q0, qp, qy, ap, ay
+                )
+            factor = _kernels._factor_of(projected)
         fitness = _fitness(self._coding, fit_window, factor)
         ga = self._ga
         cur_fit = math.nan
@@ -840,10 +857,12 @@ class IdentificationLoop:
             newcomers.append(np.clip(ga.best.x + step * z, b[:, 0], b[:, 1]))
         if newcomers:
             ga.inject(np.concatenate(newcomers) if len(newcomers) > 1 else newcomers[0])
-        history = self._generations_on(fitness, beat)
+        history = self._generations_on(fitness, beat, factor=factor)
         best = ga.best
         model = _model_of(self._coding, best.x)
-        e = self._residual(reuse, fit_window, columns, segments, np.array(model, dtype=np.float64))
+        e = self._residual(
+            reuse, fit_window, columns, segments, np.array(model, dtype=np.float64), projected
+        )
         if not errors:
             # The evolved model may see a transient the running one hid in a larger misfit.
             found = robust.find_transients(fit_window, model, excluded=segments, e=e)
@@ -868,19 +887,25 @@ class IdentificationLoop:
             history=history,
         )
 
-    @staticmethod
     def _residual(
+        self,
         reuse: BasisReuse,
         window: Window,
         columns: FloatArray,
         segments: Sequence[tuple[int, int]],
         model: FloatArray,
+        projected: FloatArray | None = None,
     ) -> FloatArray:
         """:func:`robust.residual` of ``model`` (6,) on ``window`` (``segments`` excluded).
 
         ``columns`` are the window's data as :func:`_kernels._columns` gives them; the
-        rate-dependent rows come from ``reuse``.
+        rate-dependent rows come from ``reuse``. ``projected``: the window's projected
+        regressors (:func:`_kernels._projected_given`) at the loop's fixed damping rates; a
+        model with those rates takes its residual from them.
         """
+        fixed = self._coding.fixed
+        if projected is not None and model[4] == fixed[4] and model[5] == fixed[5]:
+            return _kernels._residuals_of(projected, model)
         qp, qy = reuse.rates(window, segments, model[4], model[5])
         return _kernels._residuals_given(columns, window.ts, window.basis.q0, qp, qy, model)
 
@@ -889,20 +914,31 @@ class IdentificationLoop:
         fitness: Callable[[FloatArray], FloatArray],
         heartbeat: npt.NDArray[np.int64],
         callback: Callable[[int, float], Any] | None = None,
+        factor: FloatArray | None = None,
     ) -> History:
         """Run one instance's generations on ``fitness``; return their best and mean criterion.
 
         The generation loop of the on-line and the offline identification alike. A fresh
-        engine first rates its initial population; later instances breed at once. It is the
-        engine's ask/tell cycle: its ``run`` would add a few microseconds per generation, a
-        tenth of a paper-sized instance. ``heartbeat[0]`` is incremented and ``callback``
-        (generation, best criterion) called after every evaluated generation.
+        engine first rates its initial population; later instances breed at once.
+        ``heartbeat[0]`` is incremented and ``callback`` (generation, best criterion) called
+        after every evaluated generation. With ``factor``, the window factor that ``fitness``
+        rates with (fixed damping rates, on line), the generations bred run in one compiled
+        call (:meth:`GeneticAlgorithm.run_compiled`, the same draws and results as the
+        engine's ask/tell cycle, which the Python loop here runs otherwise).
         """
         ga = self._ga
         n_gen = self._generations + (0 if ga.nfev else 1)
         best = np.empty(n_gen)
         mean = np.empty(n_gen)
+        compiled = factor is not None and callback is None and ga.dynamic_fitness
         for k in range(n_gen):
+            if compiled and ga.nfev:
+                c = self._coding
+                args = (c.columns, c.log, c.fixed, factor)
+                h = ga.run_compiled(_FACTOR_LOOP, args, n_gen - k, width=6, heartbeat=heartbeat)
+                best[k:] = h.best[1:]
+                mean[k:] = h.mean[1:]
+                break
             x = ga.ask()
             best[k], mean[k] = ga.tell(fitness(np.asarray(x)))
             heartbeat[0] += 1
