@@ -21,9 +21,11 @@ import numpy as np
 import pytest
 
 from evoctl.errors import ConfigError, DataFileError
+from evoctl.ga import GeneticAlgorithm
 from evoctl.ident import (
     DEFAULT_BOUNDS,
     IdentificationLoop,
+    _kernels,
     closed_loop_data,
     criterion_batch,
     identify,
@@ -151,6 +153,49 @@ def test_a_step_beats_per_generation_and_reports_its_own_history(records):
     assert beat[0] == 11 and second.history is not None
     assert second.history.best.shape == (5,) and second.history.best[-1] == second.criterion
     assert loop.ga.history.best.shape == (6,)  # the engine keeps one instance's generations
+
+
+def _ask_tell_generations(ga, loop, args, generations, *, width, heartbeat=None):
+    # The reference of GeneticAlgorithm.run_compiled: the engine's ask/tell cycle with the
+    # criterion of the loop's kernels called from Python.
+    columns, log, fixed, factor = args
+    for _ in range(generations):
+        x = np.array(ga.ask())
+        ga.tell(_kernels._criterion_batch_factor(factor, _kernels._decode(x, columns, log, fixed)))
+        if heartbeat is not None:
+            heartbeat[0] += 1
+    return ga.history
+
+
+def test_the_compiled_instance_is_the_ask_tell_instance(monkeypatch):
+    # Instances on sliding windows with the running model injected (and, in a window with a
+    # push, segments left out): one compiled call per instance gives what the engine's
+    # ask/tell cycle gives, models, criteria, engine state and heartbeat alike.
+    d = closed_loop_data(rng=np.random.default_rng(6), noise_std=NOISE, duration=20.0)
+    u = d.u.copy()
+    u[1200:1250, 0] += 3.0  # a burst the running model does not explain
+    beat = np.zeros(2, dtype=np.int64)
+    loops = [IdentificationLoop(d.ts, rng=np.random.default_rng(5)) for _ in range(2)]
+    current = [from_params(get_params())] * 2
+    excluded = 0
+    for k in range(8):
+        w = slice(100 * k, 100 * k + 1000)
+        steps = []
+        for i, loop in enumerate(loops):
+            if i == 1:
+                monkeypatch.setattr(GeneticAlgorithm, "run_compiled", _ask_tell_generations)
+            steps.append(loop.step(u[w], d.y[w], current=current[i], heartbeat=beat[i : i + 1]))
+            monkeypatch.undo()
+            current[i] = steps[-1].model
+        assert steps[0]._replace(T_M=0.0, history=None) == steps[1]._replace(T_M=0.0, history=None)
+        excluded += bool(steps[0].excluded)
+        np.testing.assert_array_equal(steps[0].history.best, steps[1].history.best)
+        sa, sb = (loop.ga.get_state() for loop in loops)
+        for key in ("population", "fitness", "history_best", "history_mean"):
+            np.testing.assert_array_equal(sa[key], sb[key])
+        assert sa["rng"] == sb["rng"] and sa["nfev"] == sb["nfev"] and sa["nit"] == sb["nit"]
+    assert beat[0] == beat[1] == 6 + 7 * 5
+    assert excluded > 0  # the path with segments left out was taken
 
 
 def test_identify_reports_every_generation_of_its_first_round(records):

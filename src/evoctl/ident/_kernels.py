@@ -34,6 +34,15 @@ from evoctl._jit import njit
 _SERIES_X = 1.0e-2
 """Below this ``a ts`` the ZOH coefficients use their Taylor series (avoids cancellation)."""
 
+_REPROJECT_RATIO = 1.0e-4
+"""A projection (:func:`_project_out`) passes a second time when the first left less than this
+fraction of the squared norm. One pass leaves an error of about ``sqrt(n) eps |x|`` (rounding of
+the inner products and updates, n samples), which relative to the result's norm is
+``sqrt(n) eps / sqrt(ratio)``: below 1e-12 for n = 1000 at this ratio, far below what the
+criterion resolves. (Kahan and Parlett's 0.5, which keeps a basis orthogonal to working
+precision, made every projection of a window with excluded segments pass twice: their
+segments take 94-99.8 % of the norm.)"""
+
 _RANK_TOL = 1.0e-12
 """A column whose residual norm after orthogonalisation is below this fraction of its norm is
 treated as dependent (dropped), so that rank-deficient data give a finite criterion."""
@@ -381,10 +390,10 @@ def _rate_basis(
 def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
     """Remove from ``x`` (n,) its components along the rows of ``q0`` and ``q3``, in place.
 
-    Classical Gram-Schmidt with one reorthogonalisation when the first pass cancelled more than
-    half of the norm (Kahan and Parlett's criterion, "twice is enough"): data that start in
-    motion are mostly nuisance, and then the second pass restores orthogonality. The rows of
-    ``q0`` and ``q3`` together are orthonormal (or zero).
+    Classical Gram-Schmidt with one reorthogonalisation when the first pass left less than
+    :data:`_REPROJECT_RATIO` of the squared norm (data that start in motion are mostly
+    nuisance, and then the second pass restores the digits the first one cancelled). The rows
+    of ``q0`` and ``q3`` together are orthonormal (or zero).
     """
     n = x.shape[0]
     m0 = q0.shape[0]
@@ -416,7 +425,7 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
             for i in range(m3):
                 _axpy(-d[m0 + i], q3[i], x)
         after = _dot(x, x)
-        if after >= 0.5 * before:
+        if after >= _REPROJECT_RATIO * before:
             break
         before = after
 
@@ -491,7 +500,7 @@ def _project_out3(
             if active[j]:
                 v = vs[j]
                 after = _dot(v, v)
-                if after >= 0.5 * before[j]:
+                if after >= _REPROJECT_RATIO * before[j]:
                     active[j] = False
                 else:
                     before[j] = after
@@ -594,11 +603,32 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
         for k in range(s, n):
             row[k] = proto[k - s]
         norm0 = math.sqrt(_dot(row, row))
-        for _ in range(2):
-            for j in range(m0 + i):
-                _axpy(-_dot(q[j], row), q[j], row)
+        _orthogonalise_twice(q, m0 + i, row)
         _normalise_or_zero(row, norm0)
     return q
+
+
+@njit
+def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray) -> None:
+    """Remove from ``x`` (n,) its components along the rows ``q[:p]`` (orthonormal or zero).
+
+    Classical Gram-Schmidt, always twice ("twice is enough": the result is orthogonal to the
+    rows to working precision, as for the modified algorithm run twice). All inner products of
+    a pass are taken from the same ``x``, three rows at a time, so that they overlap in the
+    processor's pipeline where the modified algorithm's chain of inner product and update
+    cannot.
+    """
+    d = np.empty(p)
+    for _ in range(2):
+        j = 0
+        while j + 3 <= p:
+            d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
+            j += 3
+        while j < p:
+            d[j] = _dot(q[j], x)
+            j += 1
+        for j in range(p):
+            _axpy(-d[j], q[j], x)
 
 
 @njit
