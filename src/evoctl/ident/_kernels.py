@@ -20,7 +20,8 @@ References
 Tan, Cheong, Peng, eq. 3-5 (prediction error and det criterion); Quanser ``HELI_2D_ABCD_eqns.m``
 (structure of A and B); Giraud, Langou, Rozloznik, "The loss of orthogonality in the Gram-Schmidt
 orthogonalization process", Comput. Math. Appl. 50, 2005 (reorthogonalisation, "twice is
-enough").
+enough"); A. Bjorck, "Solving linear least squares problems by Gram-Schmidt orthogonalization",
+BIT 7, 1967 (the R of modified Gram-Schmidt is backward stable).
 """
 
 from __future__ import annotations
@@ -890,9 +891,11 @@ def _factor_of(projected: np.ndarray) -> np.ndarray:
     """Return the triangular factor (6, 6) of :func:`_window_factor` from ``W``."""
     w = projected.copy()
     n = w.shape[1]
-    # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass
-    # cancelled more than half of the norm (as in _project_out): the data column of each
-    # output is mostly explained by its regressors.
+    # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass left
+    # less than _REPROJECT_RATIO of the squared norm (as in _project_out). Only R is used, and
+    # the R of modified Gram-Schmidt is that of a matrix within a few eps of W (Bjorck, 1967),
+    # orthogonal Q or not; the data column of each output, mostly explained by its regressors,
+    # keeps 0.1-6 % of its squared norm.
     r = np.zeros((6, 6))
     for j in range(6):
         before = _dot(w[j], w[j])
@@ -903,7 +906,7 @@ def _factor_of(projected: np.ndarray) -> np.ndarray:
                 r[i, j] += d
                 _axpy(-d, w[i], w[j])
             after = _dot(w[j], w[j])
-            if after >= 0.5 * before:
+            if after >= _REPROJECT_RATIO * before:
                 break
             before = after
         # A dependent column (e.g. a silent input) gets a zero Q row and R diagonal: W = Q R

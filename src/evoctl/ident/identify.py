@@ -1,7 +1,8 @@
 """Genetic identification of the helicopter's linear model (paper section 3.2).
 
 Two entry points over the same criterion (:mod:`evoctl.ident.criterion`, eq. 5) and the same
-generation loop (:class:`IdentificationLoop`'s, the engine's ask/tell cycle):
+generation loop (:class:`IdentificationLoop`'s: the engine's ask/tell cycle, or on line with
+fixed damping rates the same cycle in one compiled call, :meth:`GeneticAlgorithm.run_compiled`):
 
 - :func:`identify`: offline, from a whole record: preprocess, run the loop's generations on the
   record (a static fitness: the data do not move), then what only offline needs: a polish by a
