@@ -20,7 +20,8 @@ References
 Tan, Cheong, Peng, eq. 3-5 (prediction error and det criterion); Quanser ``HELI_2D_ABCD_eqns.m``
 (structure of A and B); Giraud, Langou, Rozloznik, "The loss of orthogonality in the Gram-Schmidt
 orthogonalization process", Comput. Math. Appl. 50, 2005 (reorthogonalisation, "twice is
-enough").
+enough"); A. Bjorck, "Solving linear least squares problems by Gram-Schmidt orthogonalization",
+BIT 7, 1967 (the R of modified Gram-Schmidt is backward stable).
 """
 
 from __future__ import annotations
@@ -33,6 +34,15 @@ from evoctl._jit import njit
 
 _SERIES_X = 1.0e-2
 """Below this ``a ts`` the ZOH coefficients use their Taylor series (avoids cancellation)."""
+
+_REPROJECT_RATIO = 1.0e-4
+"""A projection (:func:`_project_out`) passes a second time when the first left less than this
+fraction of the squared norm. One pass leaves an error of about ``sqrt(n) eps |x|`` (rounding of
+the inner products and updates, n samples), which relative to the result's norm is
+``sqrt(n) eps / sqrt(ratio)``: below 1e-12 for n = 1000 at this ratio, far below what the
+criterion resolves. (Kahan and Parlett's 0.5, which keeps a basis orthogonal to working
+precision, made every projection of a window with excluded segments pass twice: their
+segments take 94-99.8 % of the norm.)"""
 
 _RANK_TOL = 1.0e-12
 """A column whose residual norm after orthogonalisation is below this fraction of its norm is
@@ -381,10 +391,10 @@ def _rate_basis(
 def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
     """Remove from ``x`` (n,) its components along the rows of ``q0`` and ``q3``, in place.
 
-    Classical Gram-Schmidt with one reorthogonalisation when the first pass cancelled more than
-    half of the norm (Kahan and Parlett's criterion, "twice is enough"): data that start in
-    motion are mostly nuisance, and then the second pass restores orthogonality. The rows of
-    ``q0`` and ``q3`` together are orthonormal (or zero).
+    Classical Gram-Schmidt with one reorthogonalisation when the first pass left less than
+    :data:`_REPROJECT_RATIO` of the squared norm (data that start in motion are mostly
+    nuisance, and then the second pass restores the digits the first one cancelled). The rows
+    of ``q0`` and ``q3`` together are orthonormal (or zero).
     """
     n = x.shape[0]
     m0 = q0.shape[0]
@@ -416,7 +426,7 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
             for i in range(m3):
                 _axpy(-d[m0 + i], q3[i], x)
         after = _dot(x, x)
-        if after >= 0.5 * before:
+        if after >= _REPROJECT_RATIO * before:
             break
         before = after
 
@@ -491,7 +501,7 @@ def _project_out3(
             if active[j]:
                 v = vs[j]
                 after = _dot(v, v)
-                if after >= 0.5 * before[j]:
+                if after >= _REPROJECT_RATIO * before[j]:
                     active[j] = False
                 else:
                     before[j] = after
@@ -594,11 +604,32 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
         for k in range(s, n):
             row[k] = proto[k - s]
         norm0 = math.sqrt(_dot(row, row))
-        for _ in range(2):
-            for j in range(m0 + i):
-                _axpy(-_dot(q[j], row), q[j], row)
+        _orthogonalise_twice(q, m0 + i, row)
         _normalise_or_zero(row, norm0)
     return q
+
+
+@njit
+def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray) -> None:
+    """Remove from ``x`` (n,) its components along the rows ``q[:p]`` (orthonormal or zero).
+
+    Classical Gram-Schmidt, always twice ("twice is enough": the result is orthogonal to the
+    rows to working precision, as for the modified algorithm run twice). All inner products of
+    a pass are taken from the same ``x``, three rows at a time, so that they overlap in the
+    processor's pipeline where the modified algorithm's chain of inner product and update
+    cannot.
+    """
+    d = np.empty(p)
+    for _ in range(2):
+        j = 0
+        while j + 3 <= p:
+            d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
+            j += 3
+        while j < p:
+            d[j] = _dot(q[j], x)
+            j += 1
+        for j in range(p):
+            _axpy(-d[j], q[j], x)
 
 
 @njit
@@ -815,6 +846,18 @@ def _factor_given(
     c: np.ndarray, ts: float, q0: np.ndarray, qp: np.ndarray, qy: np.ndarray, a_p: float, a_y: float
 ) -> np.ndarray:
     """:func:`_window_factor` from the columns ``c`` (:func:`_columns`) and :func:`_rates`."""
+    return _factor_of(_projected_given(c, ts, q0, qp, qy, a_p, a_y))
+
+
+@njit
+def _projected_given(
+    c: np.ndarray, ts: float, q0: np.ndarray, qp: np.ndarray, qy: np.ndarray, a_p: float, a_y: float
+) -> np.ndarray:
+    """Return the projected regressors ``W`` (6, n) of :func:`_window_factor` (as rows).
+
+    Rows ``P_p S_p1, P_p S_p2, P_p yf_p, P_y S_y1, P_y S_y2, P_y yf_y``; from the columns ``c``
+    (:func:`_columns`) and the rate-dependent rows :func:`_rates` of ``a_p``, ``a_y``.
+    """
     n = c.shape[1]
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
@@ -822,9 +865,37 @@ def _factor_given(
     w[5, :] = c[3]
     _project_out3(q0, qp, w[0], w[1], w[2])
     _project_out3(q0, qy, w[3], w[4], w[5])
-    # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass
-    # cancelled more than half of the norm (as in _project_out): the data column of each
-    # output is mostly explained by its regressors.
+    return w
+
+
+@njit
+def _residuals_of(w: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """Projected prediction error (n, 2) of ``params`` (6,) from :func:`_projected_given`.
+
+    The error is linear in the gains: ``e_p = W_2 - k11 W_0 - k12 W_1`` and
+    ``e_y = W_5 - k21 W_3 - k22 W_4``, for a model with the damping rates ``W`` was made with
+    (the same error as :func:`_residuals_given` up to rounding, without simulating and
+    projecting again).
+    """
+    n = w.shape[1]
+    k11, k12, k21, k22 = params[0], params[1], params[2], params[3]
+    e = np.empty((n, 2))
+    for k in range(n):
+        e[k, 0] = w[2, k] - k11 * w[0, k] - k12 * w[1, k]
+        e[k, 1] = w[5, k] - k21 * w[3, k] - k22 * w[4, k]
+    return e
+
+
+@njit
+def _factor_of(projected: np.ndarray) -> np.ndarray:
+    """Return the triangular factor (6, 6) of :func:`_window_factor` from ``W``."""
+    w = projected.copy()
+    n = w.shape[1]
+    # Modified Gram-Schmidt, keeping R, with a reorthogonalisation where the first pass left
+    # less than _REPROJECT_RATIO of the squared norm (as in _project_out). Only R is used, and
+    # the R of modified Gram-Schmidt is that of a matrix within a few eps of W (Bjorck, 1967),
+    # orthogonal Q or not; the data column of each output, mostly explained by its regressors,
+    # keeps 0.1-6 % of its squared norm.
     r = np.zeros((6, 6))
     for j in range(6):
         before = _dot(w[j], w[j])
@@ -835,7 +906,7 @@ def _factor_given(
                 r[i, j] += d
                 _axpy(-d, w[i], w[j])
             after = _dot(w[j], w[j])
-            if after >= 0.5 * before:
+            if after >= _REPROJECT_RATIO * before:
                 break
             before = after
         # A dependent column (e.g. a silent input) gets a zero Q row and R diagonal: W = Q R
@@ -911,6 +982,18 @@ def _decode(
             v = genes[i, g]
             out[i, columns[g]] = math.exp(v) if log[g] else v
     return out
+
+
+@njit
+def _loop_decode(genes: np.ndarray, args: tuple, out: np.ndarray) -> None:
+    """:func:`_decode` for the GA's compiled loop: ``args`` = (columns, log, fixed, factor)."""
+    out[:, :] = _decode(genes, args[0], args[1], args[2])
+
+
+@njit
+def _loop_rate(models: np.ndarray, args: tuple, out: np.ndarray) -> None:
+    """:func:`_criterion_batch_factor` for the GA's compiled loop (``args`` as above)."""
+    out[:] = _criterion_batch_factor(args[3], models)
 
 
 @njit
