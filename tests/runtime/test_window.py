@@ -2,10 +2,12 @@ import multiprocessing as mp
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
 from evoctl.record.rundir import COLUMN_INDEX, SAMPLE_COLUMNS
-from evoctl.runtime.window import WINDOW_COLUMNS, SharedWindow
+from evoctl.runtime.window import WINDOW_COLUMNS, OutOfRangeCount, SharedWindow
 
 
 def _row(i: int) -> np.ndarray:
@@ -109,16 +111,41 @@ def test_decimate_rows_averages_blocks_and_keeps_their_start_time():
     assert decimate_rows(rows, 1) is rows
 
 
-def test_slots_hold_the_newest_rows_once_the_ring_is_full():
-    w = SharedWindow.create(50)
+@settings(max_examples=200, deadline=None)
+@given(
+    capacity=st.integers(1, 40),
+    bound=st.floats(0.0, 2.0),
+    pushes=st.lists(
+        st.tuples(
+            st.integers(1, 90),  # rows in this push
+            st.booleans(),  # one row at a time (push) or as a block (push_sample_rows)
+            st.booleans(),  # count after this push
+        ),
+        max_size=25,
+    ),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_out_of_range_count_equals_the_plain_test_on_a_copy(capacity, bound, pushes, seed):
+    """The running count of rows out of range against the test on a snapshot of the ring."""
+    rng = np.random.default_rng(seed)
+    w = SharedWindow.create(capacity)
+    col = WINDOW_COLUMNS.index("pitch")
+    watch = OutOfRangeCount(w, col, bound)
     try:
-        rng = np.random.default_rng(5)
-        for _ in range(137):
-            w.push(rng.normal(size=7))
-        snap = w.snapshot(50).data
-        for col in range(7):
-            assert sorted(w.slots(col).tolist()) == sorted(snap[:, col].tolist())
-        assert not w.slots(3).flags.writeable
+        for n, one_by_one, look in pushes:
+            rows = rng.normal(scale=bound + 0.5, size=(n, len(SAMPLE_COLUMNS)))
+            rows[rng.random(n) < 0.1, COLUMN_INDEX["pitch"]] = bound  # on the bound: within
+            rows[rng.random(n) < 0.05, COLUMN_INDEX["pitch"]] = np.nan  # as the plain test
+            if one_by_one:
+                for row in rows:
+                    w.push_sample_row(row)
+            else:
+                w.push_sample_rows(rows)
+            if look:
+                data = w.snapshot(capacity).data
+                assert watch.count() == np.count_nonzero(np.abs(data[:, col]) > bound)
+        data = w.snapshot(capacity).data
+        assert watch.count() == np.count_nonzero(np.abs(data[:, col]) > bound)
     finally:
         w.close()
         w.unlink()

@@ -49,6 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from evoctl._atomic import write_text_atomic
 from evoctl.errors import ConfigError, DataFileError
+from evoctl.record._eventjson import event_line
 from evoctl.schema import (
     COLUMN_INDEX,
     CONTROLLER_CODES,
@@ -446,7 +447,7 @@ class RunWriter:
             JSON-serialisable extra data.
         """
         obj = {"t": float(t), "kind": str(kind), "reason": str(reason), "details": details or {}}
-        line = json.dumps(obj, default=_json_default) + "\n"
+        line = event_line(obj, _json_default)  # json.dumps's text, float vectors faster
         if self._inline:
             if not self._closed:  # as with a thread: nothing is written after close
                 self._write("event", line)

@@ -90,7 +90,7 @@ from evoctl.runtime.scenario import (
 )
 from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, default_slew
 from evoctl.runtime.supervisor import Decision, EventKind, Supervisor, SupervisorConfig
-from evoctl.runtime.window import SharedWindow, decimate_rows
+from evoctl.runtime.window import OutOfRangeCount, SharedWindow, decimate_rows
 from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX
 
 if TYPE_CHECKING:
@@ -116,6 +116,9 @@ EXIT_RECORDER = 5
 """Writing the run directory failed (disk full, file-size limit)."""
 
 FloatArray = NDArray[np.float64]
+
+_SUMMARY_COLUMNS = ("t", "pitch", "yaw", "pitch_ref", "yaw_ref", "v_pitch", "v_yaw")
+"""The sample columns summary.json's metrics are computed from."""
 
 _CHUNK = 128
 """Most samples of a fast-mode chunk: what a decision inside it costs to compute again."""
@@ -226,10 +229,14 @@ def _model_dict(model: LinearModel) -> dict[str, float]:
     return {k: float(v) for k, v in model._asdict().items()}
 
 
-def _history(h: Any) -> dict[str, list[float]] | None:
+def _history(h: Any) -> dict[str, FloatArray] | None:
+    # float64 vectors: the run directory's writer encodes them faster than lists (same text)
     if h is None:
         return None
-    return {"best": [float(x) for x in h.best], "mean": [float(x) for x in h.mean]}
+    return {
+        "best": np.asarray(h.best, dtype=np.float64).ravel(),
+        "mean": np.asarray(h.mean, dtype=np.float64).ravel(),
+    }
 
 
 def _generations(result: InstanceResult) -> dict[str, int | None] | None:
@@ -399,6 +406,12 @@ class _Experiment:
         self.tau = (0.0, 0.0)
         self.next_monitor = 0.0
         self.pitch_range = math.radians(options.identification_range_deg)
+        # at the learner's rate the ring is the window: a running count decides its readiness
+        self._pitch_out = (
+            OutOfRangeCount(self.window, WINDOW_INDEX["pitch"], self.pitch_range)
+            if decimation == 1
+            else None
+        )
         self.next_try = 0.0
         self.instances: list[dict[str, Any]] = []
         self.n_replacements = 0
@@ -533,24 +546,33 @@ class _Experiment:
 
     # -- the learning layer ----------------------------------------------------------------------
 
-    def _window_ready(self) -> FloatArray | None:
+    def _window_ready(self) -> tuple[bool, FloatArray | None]:
+        """Whether the learner may use the window now, and its rows if the test copied them.
+
+        The model is the linearisation at hover: a window that strays far from it (a set-point
+        step to 10 deg, the take-off) would bias it (gravity adds a stiffness it lacks), so the
+        pitch must stay within the identification range throughout. At the learner's own rate
+        the ring holds exactly the window's rows and a running count of those out of range
+        decides without a copy (the rows are then taken by :meth:`_window_rows`); a faster loop
+        averages its rows first, and the test needs that copy.
+        """
         lc = self.learner_config
-        rows = lc.window * lc.decimation
-        if self.window.count < rows:  # fewer rows than one window so far: nothing to copy
-            return None
-        i_pitch = WINDOW_INDEX["pitch"]
-        if lc.decimation == 1 and self.window.capacity == rows:
-            # the ring holds exactly the window's rows: the test below, without the copy
-            if np.any(np.abs(self.window.slots(i_pitch)) > self.pitch_range):
-                return None
-        data = decimate_rows(self.window.snapshot(rows).data, lc.decimation)
-        if data.shape[0] < self.learner_config.window:
-            return None
-        # The model is the linearisation at hover: a window that strays far from it (a set-point
-        # step to 10 deg, the take-off) would bias it (gravity adds a stiffness it lacks).
+        if self.window.count < lc.window * lc.decimation:  # not one window so far
+            return False, None
+        if self._pitch_out is not None:
+            return self._pitch_out.count() == 0, None
+        data = decimate_rows(self.window.snapshot(lc.window * lc.decimation).data, lc.decimation)
+        if data.shape[0] < lc.window:
+            return False, None
         if np.any(np.abs(data[:, WINDOW_INDEX["pitch"]]) > self.pitch_range):
-            return None
-        return data
+            return False, None
+        return True, data
+
+    def _window_rows(self, data: FloatArray | None) -> FloatArray:
+        """Return the window's rows for the learner: ``data`` from the test, else a copy."""
+        if data is not None:
+            return data
+        return self.window.snapshot(self.learner_config.window).data
 
     def _instance_record(self, t: float, result: InstanceResult, decision: str) -> None:
         tune = result.tune
@@ -612,18 +634,19 @@ class _Experiment:
         if not sup.evolving:  # halted: the learner rates the model in use now and then
             if t >= self.next_monitor:
                 self.next_monitor = t + self.o.monitor_interval
-                window = self._window_ready()
-                if window is not None:
-                    learner.submit(RatingRequest(sup.model), window, now)
+                ready, data = self._window_ready()
+                if ready:
+                    learner.submit(RatingRequest(sup.model), self._window_rows(data), now)
             return
         if not self._may_start(t):
             return
-        window = self._window_ready()
-        if window is None:
+        ready, data = self._window_ready()
+        if not ready:
             return
         run, with_tuning = sup.wants_instance(t)  # a yes commits: start it now
         if not run:
             return
+        window = self._window_rows(data)  # (copied only for an instance that starts)
         request = InstanceRequest(
             model=sup.model,
             live_gains=sup.gains,
@@ -1047,9 +1070,10 @@ class _Experiment:
         with warnings.catch_warnings():  # the run is complete; summary.json comes next
             warnings.simplefilter("ignore")
             try:
-                samples = read_samples(self.o.out)  # not the events: hundreds of kB of JSON
+                # the columns the metrics use; not the events (hundreds of kB of JSON)
+                samples = read_samples(self.o.out, _SUMMARY_COLUMNS)
             except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
-                samples = {c: np.zeros(0) for c in COLUMN_INDEX}
+                samples = {c: np.zeros(0) for c in _SUMMARY_COLUMNS}
         t = samples["t"]
         error = np.column_stack(
             [samples["pitch_ref"] - samples["pitch"], samples["yaw_ref"] - samples["yaw"]]

@@ -42,7 +42,14 @@ from numpy.typing import ArrayLike, NDArray
 from evoctl.errors import ConfigError
 from evoctl.schema import WINDOW_COLUMNS, WINDOW_FROM_SAMPLE, WINDOW_WIDTH
 
-__all__ = ["DEFAULT_CAPACITY", "WINDOW_COLUMNS", "SharedWindow", "WindowSnapshot", "decimate_rows"]
+__all__ = [
+    "DEFAULT_CAPACITY",
+    "WINDOW_COLUMNS",
+    "OutOfRangeCount",
+    "SharedWindow",
+    "WindowSnapshot",
+    "decimate_rows",
+]
 
 
 def _untrack(shm: shared_memory.SharedMemory) -> None:
@@ -180,17 +187,6 @@ class SharedWindow:
             self._ring[: n - first] = cols[first:]
         hdr[0] = c + n
 
-    def slots(self, column: int) -> NDArray[np.float64]:
-        """Return a read-only view of one column of every slot of the ring, in slot order.
-
-        Once :attr:`count` reached the capacity these are the newest ``capacity`` rows, in no
-        particular order: enough for a test that does not depend on the order (is any value
-        out of range?) without copying the window. The single writer's process only.
-        """
-        view = self._ring[:, column]
-        view.flags.writeable = False
-        return view
-
     def snapshot(self, max_rows: int | None = None, *, attempts: int = 16) -> WindowSnapshot:
         """Return a consistent copy of the newest rows, oldest first. Never blocks.
 
@@ -241,6 +237,59 @@ class SharedWindow:
             self._shm.unlink()
         except FileNotFoundError:
             pass
+
+
+class OutOfRangeCount:
+    """How many of a window's newest rows have ``|value| > bound`` in one column, kept up to date.
+
+    The same answer as ``np.count_nonzero(np.abs(rows[:, column]) > bound)`` on a snapshot of
+    the newest ``min(count, capacity)`` rows (NaN counts as within range, as in that test),
+    but :meth:`count` only looks at the rows pushed since its last call: a run's readiness
+    test looks at the window every 0.1 s, when 10 of its 1000 rows are new, and a copy or a
+    scan of the whole ring costs more than the learner's decision needs. The window writer's
+    own process only (it reads the ring without the seqlock).
+
+    Parameters
+    ----------
+    window : SharedWindow
+        The window watched.
+    column : int
+        Column of :data:`WINDOW_COLUMNS` (e.g. the pitch).
+    bound : float
+        Largest magnitude within range.
+    """
+
+    def __init__(self, window: SharedWindow, column: int, bound: float) -> None:
+        self._window = window
+        self._column = column
+        self._bound = float(bound)
+        self._flags = np.zeros(window.capacity, dtype=bool)  # per ring slot: out of range
+        self._out = 0  # number of true flags
+        self._seen = 0  # rows of the window flagged so far
+
+    def count(self) -> int:
+        """Return the number of the newest ``min(count, capacity)`` rows out of range."""
+        window = self._window
+        c = window.count
+        new = c - self._seen
+        if new == 0:
+            return self._out
+        cap = window.capacity
+        values = window._ring[:, self._column]
+        flags = self._flags
+        if new >= cap:  # every slot was written since the last look
+            np.greater(np.abs(values), self._bound, out=flags)
+            self._out = int(np.count_nonzero(flags))
+        else:
+            lo = self._seen % cap
+            hi = lo + new
+            spans = ((lo, hi),) if hi <= cap else ((lo, cap), (0, hi - cap))
+            for a, b in spans:
+                fresh = np.abs(values[a:b]) > self._bound
+                self._out += int(np.count_nonzero(fresh)) - int(np.count_nonzero(flags[a:b]))
+                flags[a:b] = fresh
+        self._seen = c
+        return self._out
 
 
 def decimate_rows(rows: NDArray[np.float64], factor: int) -> NDArray[np.float64]:
