@@ -229,14 +229,10 @@ def _model_dict(model: LinearModel) -> dict[str, float]:
     return {k: float(v) for k, v in model._asdict().items()}
 
 
-def _history(h: Any) -> dict[str, FloatArray] | None:
-    # float64 vectors: the run directory's writer encodes them faster than lists (same text)
+def _history(h: Any) -> dict[str, list[float]] | None:
     if h is None:
         return None
-    return {
-        "best": np.asarray(h.best, dtype=np.float64).ravel(),
-        "mean": np.asarray(h.mean, dtype=np.float64).ravel(),
-    }
+    return {"best": [float(x) for x in h.best], "mean": [float(x) for x in h.mean]}
 
 
 def _generations(result: InstanceResult) -> dict[str, int | None] | None:
