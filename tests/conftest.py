@@ -7,15 +7,25 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import pytest
+
+if TYPE_CHECKING:
+    import numpy as np
+
+# One BLAS thread per process: the workers of `pytest -n N` already share the cores, and
+# OpenBLAS's threads waiting on each other then cost more than they compute for the tests'
+# small matrices (measured on a loaded 2-core host: lstsq of a 1000 x 52 matrix, 21 ms of CPU
+# with 2 threads, 1.1 ms with 1). Set before numpy is first imported; the workers inherit it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A seeded generator, so that every test is deterministic."""
+    import numpy as np
+
     return np.random.default_rng(20260101)
 
 
