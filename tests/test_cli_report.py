@@ -18,14 +18,8 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_run(tmp_path_factory.mktemp("cli") / "run", duration=10.0)
 
 
-def test_report_writes_figures_and_page(
-    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    assert main(["report", str(run_dir), "--out", str(tmp_path / "rep")]) == 0
-    out = capsys.readouterr().out
-    for name in (*FIGURE_FILES, "report.html"):
-        assert (tmp_path / "rep" / name).is_file()
-        assert name in out
+# `evoctl report RUN_DIR --out DIR` of a complete run, end to end: tests/report/test_build.py
+# (its module fixture; one build serves the figure and page checks there).
 
 
 def test_export_all_formats(run_dir: Path, tmp_path: Path) -> None:

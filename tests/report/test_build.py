@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
+from evoctl.cli import main
 from evoctl.errors import DataFileError
 from evoctl.plants.heli2dof import get_params
 from evoctl.record import read_run
@@ -18,28 +22,47 @@ from tests.report.rundata import TS, make_run, scenario_doc
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+class Reported(NamedTuple):
+    """What ``evoctl report RUN_DIR --out OUT`` made of a run."""
+
+    run_dir: Path
+    out: Path
+    exit_code: int
+    stdout: str
+    stderr: str
+
+    @property
+    def html(self) -> Path:
+        return self.out / "report.html"
+
+
 @pytest.fixture(scope="module")
-def report(tmp_path_factory: pytest.TempPathFactory):
-    run = make_run(tmp_path_factory.mktemp("report") / "run", duration=24.0)
-    return run, build_report(run)
+def report(tmp_path_factory: pytest.TempPathFactory) -> Reported:
+    # Built once, through the command line (its end-to-end test): a build draws every figure,
+    # several CPU-seconds.
+    where = tmp_path_factory.mktemp("report")
+    run = make_run(where / "run", duration=24.0)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["report", str(run), "--out", str(where / "rep")])
+    return Reported(run, where / "rep", code, out.getvalue(), err.getvalue())
 
 
-def test_every_figure_is_a_sane_png(report) -> None:
-    _, result = report
-    names = [p.name for p in result.files]
-    assert names == [*FIGURE_FILES, "report.html"]
+def test_the_command_writes_every_figure_as_a_sane_png(report: Reported) -> None:
+    assert report.exit_code == 0
+    assert report.stderr == ""  # no warning
+    written = [Path(line) for line in report.stdout.splitlines()]
+    assert [p.name for p in written] == [*FIGURE_FILES, "report.html"]
+    assert all(p.parent == report.out and p.is_file() for p in written)
     for name in FIGURE_FILES:
-        path = result.out_dir / name
-        data = path.read_bytes()
+        data = (report.out / name).read_bytes()
         assert data[:8] == PNG_MAGIC, name
         assert 10_000 < len(data) < 2_000_000, (name, len(data))
-    assert result.warnings == ()
 
 
-def test_html_references_figures_and_states_what_ran(report) -> None:
-    run_dir, result = report
-    page = result.html.read_text(encoding="utf-8")
-    meta = read_run(run_dir).meta
+def test_html_references_figures_and_states_what_ran(report: Reported) -> None:
+    page = report.html.read_text(encoding="utf-8")
+    meta = read_run(report.run_dir).meta
     for name in FIGURE_FILES:
         assert f'href="{name}"' in page
     assert page.count("data:image/png;base64,") == len(FIGURE_FILES)
@@ -53,10 +76,9 @@ def test_html_references_figures_and_states_what_ran(report) -> None:
     assert "T = N Ts + T_M + T_C" in page and "LQR+I" in page
 
 
-def test_timing_table_rows_match_the_instances(report) -> None:
-    run_dir, result = report
-    page = result.html.read_text(encoding="utf-8")
-    inst = [e for e in read_run(run_dir).events if e["kind"] == "instance"]
+def test_timing_table_rows_match_the_instances(report: Reported) -> None:
+    page = report.html.read_text(encoding="utf-8")
+    inst = [e for e in read_run(report.run_dir).events if e["kind"] == "instance"]
     assert len(inst) >= 3
     for e in inst:
         assert f"{e['details']['T']:.4g}" in page
