@@ -41,10 +41,21 @@ def tuning_and_run() -> None:
 
 
 def identification() -> None:
-    """The learner's identification and rating kernels (as `evoctl run`'s first-run helper)."""
+    """The learner's identification and rating kernels (as `evoctl run`'s first-run helper).
+
+    Then the basis of a window with an excluded segment (a plant change or a push inside the
+    window: the campaign's cells, fast runs of scenarios with events), about 4 s of CPU.
+    """
+    import numpy as np
+
+    from evoctl.ident.criterion import exclude_segments, prepare_window
     from evoctl.runtime.learner import LearnerConfig, warm_up_identification
 
     warm_up_identification(LearnerConfig())
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(1000, 2))
+    y = np.cumsum(0.01 * rng.normal(size=(1000, 2)), axis=0)
+    exclude_segments(prepare_window(u, y, 0.01), [(400, 449)])
 
 
 GROUPS = {"tuning-and-run": tuning_and_run, "identification": identification}
