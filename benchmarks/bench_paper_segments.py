@@ -8,12 +8,19 @@ ratio ITAE(run) / ITAE(LQR+I) of pitch + yaw, and the share of cases where the r
 then the mean ``|dV|`` per sample at hover (12-15 s and 42-45 s, at rest at 0 deg) as a ratio to
 LQR+I's, and the overshoot of the 10 deg pitch and 30 deg yaw steps at 15 s and 22 s.
 
-Run: ``python benchmarks/bench_paper_segments.py [--seeds 10] [--units 5] [--json]``.
+Also per case: the k11 of the last model replacement against the true k11 of the plant at the
+end (after the plant change), and the number of replacements. ``--excitation A`` (V) sets the
+identification excitation's amplitude on both axes (the scenario's own by default); the LQR+I
+baseline always flies without one.
+
+Run: ``python benchmarks/bench_paper_segments.py [--seeds 10] [--units 5] [--excitation 0.5]
+[--json]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -25,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from evoctl.campaign.spec import unit_scenario
+from evoctl.models import from_params
 from evoctl.plants.heli2dof import HeliParams
 from evoctl.record.rundir import read_run
 from evoctl.report.build import simulate_baseline
@@ -87,6 +95,9 @@ def _case(scenario: Any, seed: int) -> dict[str, Any]:
             base_run.t, base_run.measured[:, 1], 22.0, 30.0, 0.0, math.radians(30.0)
         ),
     }
+    repl = [e for e in run.events if e.get("kind") == "model_replaced"]
+    true_k11 = from_params(scenario.params_at(scenario.duration)).k11
+    k11 = float(repl[-1]["details"]["model"]["k11"]) if repl else math.nan
     volts = np.column_stack([s["v_pitch"], s["v_yaw"]]).astype(np.float64)
     hover = {}
     for t0, t1 in HOVER_WINDOWS:
@@ -101,6 +112,8 @@ def _case(scenario: Any, seed: int) -> dict[str, Any]:
         "overshoot": ov,
         "hover": hover,
         "wall": summary.get("wall_time_s"),
+        "replacements": len(repl),
+        "k11_error": k11 / true_k11 - 1.0,
     }
 
 
@@ -109,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--units", type=int, default=5)
     ap.add_argument("--unit-seed", type=int, default=2026)
+    ap.add_argument(
+        "--excitation", type=float, help="excitation amplitude on both axes (V)", default=None
+    )
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--load", help="print the tables of a --json output instead of running")
     a = ap.parse_args(argv)
@@ -116,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
         _print(json.loads(Path(a.load).read_text()))
         return 0
     paper = load_scenario("paper")
+    if a.excitation is not None:
+        exc = dataclasses.replace(paper.excitation, amplitude=(a.excitation, a.excitation))
+        paper = dataclasses.replace(paper, excitation=exc)
     cases: list[tuple[str, Any, int]] = [(f"seed {k}", paper, k) for k in range(a.seeds)]
     rng = np.random.default_rng(a.unit_seed)
     names = [f for f in HeliParams._fields if f != "g"]
@@ -160,6 +179,11 @@ def _print(results: list[dict[str, Any]]) -> None:
                 f"{dp.max():.2f}; yaw median {np.median(dy):.2f} max {dy.max():.2f} (LQR+I "
                 f"{np.median(h[:, 2]):.3f}, {np.median(h[:, 3]):.3f} V)"
             )
+        err = np.abs([r.get("k11_error", math.nan) for r in rs]) * 100.0
+        print(
+            f"final k11 vs the changed plant: median |error| {np.median(err):.1f} %, "
+            f"max {np.max(err):.1f} %"
+        )
         op = [r["overshoot"]["pitch"] for r in rs]
         oy = [r["overshoot"]["yaw"] for r in rs]
         print(

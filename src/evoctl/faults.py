@@ -3,7 +3,7 @@
 Each row of :data:`FAULT_MATRIX` is one fault (a :class:`~evoctl.runtime.scenario.FaultEvent`)
 flown in fast mode: the nominal simulated helicopter (``quanser-2006``, encoder quantisation,
 seeded noise of 0.01 deg) starts in hover at pitch 0 with the PID's integrators preloaded
-to the hover voltages, a PRBS excitation of 0.5 V per axis as in a run, the
+to the hover voltages, a PRBS excitation of 0.25 V per axis as in a run, the
 :class:`~evoctl.runtime.sensor_guard.SensorGuard` and the
 :class:`~evoctl.runtime.sensor_guard.CommandSlewLimiter` in the
 :class:`~evoctl.runtime.loop.ControlLoop`, and the fault injected by

@@ -30,7 +30,9 @@ def _events(run, kind):
 @pytest.fixture(scope="module")
 def plant_change(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "plant-change"
-    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=4))
+    # seed 10: a run in which a retune beats the live gains by the 5 % margin, so that the swap
+    # tests below have a swap to check (most seeds keep the start-up gains throughout)
+    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=10))
     return summary, read_run(out)
 
 

@@ -27,8 +27,8 @@ A scenario TOML document::
 
     [excitation]                     # optional; identification excitation on the voltages
     kind = "prbs"                    # "prbs" (default), "multisine" or "none"
-    amplitude_pitch = 0.5            # V, in [0, 3]
-    amplitude_yaw = 0.5              # V, in [0, 3]
+    amplitude_pitch = 0.25           # V, in [0, 3]
+    amplitude_yaw = 0.25             # V, in [0, 3]
     clock = 10                       # prbs: samples per bit (>= 1)
     w_low = 1.885                    # multisine: band (rad/s)
     w_high = 18.85
@@ -54,9 +54,12 @@ or stuck (``voltage`` V, default 0); ``duration`` (s, > 0) is required.
 
 :meth:`Scenario.to_doc` writes a scenario back as a document: ``parse_scenario(s.to_doc()) == s``.
 
-The excitation is on by default and small (PRBS, 0.5 V per axis, bits of 0.1 s at 100 Hz): it
+The excitation is on by default and small (PRBS, 0.25 V per axis, bits of 0.1 s at 100 Hz): it
 gives the identification persistent excitation from about 0.6 to 25 rad/s without spoiling tracking
-(the hover voltage is about 12.5 V); see :mod:`evoctl.signals`.
+(the hover voltage is about 12.5 V); see :mod:`evoctl.signals`. The amplitude is chosen by
+measurement (docs/scenarios.md, "The excitation's amplitude"): at 0.5 V the excitation itself
+cost the evolved PID half its margin over LQR+I on the pitch pushes of ``paper``; at 0.25 V the
+identification still follows every plant change it did.
 
 Built-in scenarios (:data:`BUILTIN_SCENARIOS`, files in ``evoctl/data/scenarios``): ``takeoff``,
 ``setpoints`` (the paper's Figure 9), ``disturbances`` (Figure 8), ``plant-change`` and ``paper``
@@ -230,7 +233,7 @@ class Excitation:
     """
 
     kind: Literal["prbs", "multisine", "none"] = "prbs"
-    amplitude: tuple[float, float] = (0.5, 0.5)
+    amplitude: tuple[float, float] = (0.25, 0.25)
     clock: int = 10
     w_low: float = 2.0 * math.pi * 0.3
     w_high: float = 2.0 * math.pi * 3.0

@@ -160,7 +160,7 @@ class GuardConfig:
     stop_time: float = 0.5
     """A pitch resting on the upper stop this long latches a fault (s)."""
     saturation_band: float = 1.0
-    """A command within this much of the limit counts as saturated (V): the excitation (0.5 V
+    """A command within this much of the limit counts as saturated (V): the excitation (0.25 V
     by default) rides on a saturated controller output."""
     progress_min: float = math.radians(1.0)
     """A saturated axis that approached its set point by this much over one
