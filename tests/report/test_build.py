@@ -108,7 +108,11 @@ def test_flat_scenario_form_of_meta_reads_as_the_toml_form() -> None:
             else e
             for e in scenario_doc(24.0)["events"]
         ],
-        "excitation": {"kind": "prbs", "amplitude": [0.5, 0.5], "clock": 10},
+        "excitation": {
+            "kind": "prbs",
+            "amplitude": list(toml_form.excitation.amplitude),
+            "clock": 10,
+        },
         "description": toml_form.description,
     }
     assert parse_scenario(_scenario_doc(flat), "fixture") == toml_form
