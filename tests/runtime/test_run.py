@@ -30,7 +30,7 @@ def _events(run, kind):
 @pytest.fixture(scope="module")
 def plant_change(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "plant-change"
-    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=4))
+    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=15))
     return summary, read_run(out)
 
 
@@ -79,8 +79,9 @@ def test_plant_change_is_reidentified_and_retuned(plant_change):
     assert tuned and tuned[0]["t"] < 45.0
     # The tracking error is back in its pre-change band within 15 s (0.7-0.8 s on seeds 0-9),
     # and the loop holds the helicopter through the change meanwhile.
-    # Seed 4: one of the seeds whose retune beats the start gains by the 5 % hysteresis, so
-    # that a swap happens (seeds 3 and 4 of 0-5).
+    # Seed 15: one of the seeds whose retune beats the start gains by the 5 % hysteresis, so
+    # that a swap happens (at the default instance interval of 0.3 s: seeds 11, 15, 18, 22,
+    # 24, 26 and 27 of 0-29).
     (latency,) = summary["adaptation_latency_s"]
     assert 0.0 <= latency < 15.0
     plant_segment = next(s for s in summary["segments"] if s["name"].startswith("plant"))
