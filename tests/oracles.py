@@ -766,6 +766,7 @@ class SensorGuardOracle:
         self.saturation_n = max(2, round(c.saturation_time / Ts))
         self.stop_n = max(2, round(c.stop_time / Ts))
         self.step = c.max_rate * Ts
+        self.drive_gain = 1.0 - math.exp(-Ts / c.stuck_filter_time)
         self.sat_run = [0, 0]
         self.sat_err = [math.nan, math.nan]
         self.top_run = self.low_run = self.samples = 0
@@ -774,7 +775,7 @@ class SensorGuardOracle:
         self.ch = [
             {"lo": lo, "hi": hi, "good": None, "rate": 0.0, "held": 0, "bad": 0, "dens": 0,
              "raw": math.nan, "same": 0, "u_min": math.inf, "u_max": -math.inf, "moved": 0,
-             "counts": [0, 0, 0, 0]}
+             "drive": None, "counts": [0, 0, 0, 0]}
             for lo, hi in bounds
         ]  # fmt: skip
         self.latched = None
@@ -807,10 +808,16 @@ class SensorGuardOracle:
                 self.sat_run[i] = 0
         for i, ch in enumerate(self.ch):
             x, r = meas[i], meas[i + 2]
+            # what accelerates the axis, in volts of its own motor, low-passed
+            drive = u[i] + c.stuck_coupling[i] * u[1 - i]
+            if ch["drive"] is None:
+                ch["drive"] = drive
+            else:
+                ch["drive"] += self.drive_gain * (drive - ch["drive"])
             if x == ch["raw"]:
                 ch["same"] += 1
-                ch["u_min"] = min(ch["u_min"], u[i])
-                ch["u_max"] = max(ch["u_max"], u[i])
+                ch["u_min"] = min(ch["u_min"], ch["drive"])
+                ch["u_max"] = max(ch["u_max"], ch["drive"])
                 if ch["u_max"] - ch["u_min"] >= c.stuck_span:
                     ch["moved"] += 1
             else:
@@ -874,12 +881,15 @@ class SensorGuardOracle:
 
     def state(self):
         """The fields as the kernel's state array (a list of floats)."""
+        import math
+
         g = [float(self.samples), *map(float, self.sat_run), float(self.top_run),
              float(self.low_run), *self.sat_err]  # fmt: skip
         for ch in self.ch:
             g += [0.0 if ch["good"] is None else 1.0, 0.0 if ch["good"] is None else ch["good"],
                   ch["rate"], ch["held"], ch["bad"], ch["dens"], ch["raw"], ch["same"],
-                  ch["u_min"], ch["u_max"], ch["moved"], *ch["counts"]]  # fmt: skip
+                  ch["u_min"], ch["u_max"], ch["moved"],
+                  math.nan if ch["drive"] is None else ch["drive"], *ch["counts"]]  # fmt: skip
         return [float(v) for v in g]
 
 

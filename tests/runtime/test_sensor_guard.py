@@ -139,17 +139,50 @@ def test_stuck_needs_an_unchanged_reading_under_a_moving_voltage():
     reason = None
     for k in range(200):
         m = [0.5, 0.1 + 1e-3 * k, 0.0, 0.0]
-        reason = g.check(m, np.array([12.0 + (k % 2), -3.8]))
+        reason = g.check(m, np.array([12.5 + (k >= 1), -3.8]))  # a 1 V step at k = 1
         if reason:
             break
     assert reason is not None and "pitch_sensor" in reason and "stuck" in reason
-    assert k == g.stuck_n + 1 == 51  # 0.5 s after the voltage had moved (at k = 1) unanswered
+    # 0.5 s after the drive had moved by 0.5 V unanswered: the identical run starts at k = 1,
+    # where the low-passed drive (20 ms) holds 0.39 V of the step; it is 0.53 V above that at
+    # k = 5, and 50 samples later the rule latches
+    assert k == g.stuck_n + 4 == 54
+
+
+def test_a_voltage_flicker_too_fast_to_move_the_axis_is_not_stuck():
+    """+-0.5 V alternating every sample moves the pitch by about 3e-5 rad, 2 % of a count."""
+    g = SensorGuard(TS)
+    _feed(g, _smooth(3))
+    reasons = [g.check([0.5, 0.1 + 1e-3 * k, 0.0, 0.0], np.array([12.5 + (k % 2), -3.8]))
+               for k in range(300)]  # fmt: skip
+    assert not any(reasons)
+
+
+def test_the_other_motors_coupling_is_not_a_drive():
+    """Yaw voltage that cancels the pitch motor's torque on yaw does not accelerate the yaw."""
+    g = SensorGuard(TS)
+    _feed(g, _smooth(3))
+    k_yp = g.config.stuck_coupling[1]
+    reasons = []
+    for k in range(300):
+        vp = 12.5 + 3.0 * math.sin(2 * math.pi * k / 100)  # the pitch motor swings +-3 V
+        u = np.array([vp, -3.8 - k_yp * (vp - 12.5)])  # the yaw motor cancels its torque
+        reasons.append(g.check([0.1 + 1e-3 * k, 0.5, 0.0, 0.0], u))
+    assert not any(reasons)
+    g = SensorGuard(TS, GuardConfig(stuck_coupling=(0.0, 0.0)))  # the voltage alone latches
+    _feed(g, _smooth(3))
+    for k in range(300):
+        vp = 12.5 + 3.0 * math.sin(2 * math.pi * k / 100)
+        reason = g.check([0.1 + 1e-3 * k, 0.5, 0.0, 0.0], np.array([vp, -3.8 - k_yp * (vp - 12.5)]))
+        if reason:
+            break
+    assert reason is not None and "yaw_sensor" in reason and "stuck" in reason
 
 
 def test_a_reading_still_at_rest_is_not_stuck_when_the_motor_starts():
     """After an emergency stop the helicopter rests; the first samples after the re-arm move it."""
     g = SensorGuard(TS)
-    _feed(g, _smooth(3))
+    _feed(g, _smooth(3), u=(0.0, 0.0))
     assert _feed(g, [(0.5, 0.1)] * 300, u=(0.0, 0.0))[1] is None  # 3 s at rest, 0 V
     reason = None
     for _ in range(g.stuck_n - 1):  # the voltage jumps; the reading may lag a few samples

@@ -23,10 +23,11 @@ from evoctl.plants.heli2dof import Heli2DOF, get_params, hover_voltages
 from evoctl.plants.sensors import SensorConfig
 from evoctl.runtime.loop import ControlLoop
 from evoctl.runtime.scenario import FaultEvent
-from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard
+from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, motor_coupling
 
 TS = 0.01
-SAT = np.array([24.0, -3.8])  # pitch motor at its limit
+# pitch motor at its limit; the yaw voltage balances its torque on yaw (the yaw at rest)
+SAT = np.array([24.0, -24.0 * motor_coupling(get_params())[1]])
 REF = np.array([0.0, 0.0])
 COUNT = 2 * math.pi / 4096  # one pitch encoder count (rad)
 # A PID whose derivative does not knock a saturated output out of the 1 V band: the motor sits

@@ -18,8 +18,10 @@ angle| at the start of axis ``i``'s saturated window (rad, NaN when unknown), th
 :data:`C_LEN` per channel (pitch at ``G_CH``, yaw at ``G_CH + C_LEN``): ``C_KNOWN`` (1 once a
 good angle was seen), ``C_GOOD`` / ``C_RATE`` the last good angle and rate, ``C_HELD`` samples
 bridged since, ``C_BAD`` bad run, ``C_DENS`` error density, ``C_RAW`` the last reading,
-``C_SAME`` its identical run, ``C_UMIN`` / ``C_UMAX`` the axis voltage's range over that run,
-``C_MOVED`` samples of the run since that range reached the stuck span, ``C_COUNT + r`` samples
+``C_SAME`` its identical run, ``C_UMIN`` / ``C_UMAX`` the axis drive's range over that run,
+``C_MOVED`` samples of the run since that range reached the stuck span, ``C_DRIVE`` the axis
+drive (its voltage plus ``K_CROSS0 + i`` times the other's, low-passed with the gain
+``K_DRIVE_GAIN``; NaN before the first sample), ``C_COUNT + r`` samples
 that broke rule ``r`` of :data:`~evoctl.runtime.sensor_guard.RULES` (finite, range, rate,
 stuck).
 
@@ -75,14 +77,14 @@ __all__ = [
 G_SAMPLES, G_SAT0, G_SAT1, G_TOP, G_LOW, G_SERR0, G_SERR1 = range(7)
 G_CH = 7
 (C_KNOWN, C_GOOD, C_RATE, C_HELD, C_BAD, C_DENS, C_RAW, C_SAME, C_UMIN, C_UMAX, C_MOVED,
- C_COUNT) = range(12)  # fmt: skip
+ C_DRIVE, C_COUNT) = range(13)  # fmt: skip
 C_LEN = C_COUNT + 4
 G_LEN = G_CH + 2 * C_LEN
 # Guard constants.
 (K_BAND, K_SAT_N, K_LIM0, K_LIM1, K_STEP, K_TOL, K_MAXRATE, K_SPAN, K_STUCK_N, K_STOP_N,
  K_STOP_LO, K_STOP_HI, K_LO0, K_HI0, K_LO1, K_HI1, K_PROGRESS, K_PERSIST, K_DENS_GAIN,
- K_DENS_LIMIT) = range(20)  # fmt: skip
-K_LEN = 20
+ K_DENS_LIMIT, K_CROSS0, K_CROSS1, K_DRIVE_GAIN) = range(23)  # fmt: skip
+K_LEN = 23
 # Slew state.
 S_LAST, S_LARGEST, S_LIMITED = 0, 2, 4
 S_LEN = 5
@@ -210,12 +212,20 @@ def guard_check(
         c = G_CH + i * C_LEN
         x = meas[i]
         r = meas[i + 2]
-        # stuck: bit-identical readings while the axis voltage moves
+        # stuck: bit-identical readings while the drive of the axis moves. The drive is the
+        # axis's own voltage plus the other motor's, weighted by the model's coupling (what
+        # accelerates this axis, in volts of its own motor), low-passed (a flicker too short
+        # to move the axis by one count is no drive)
+        d = u[i] + gk[K_CROSS0 + i] * u[1 - i]
+        if math.isnan(g[c + C_DRIVE]):
+            g[c + C_DRIVE] = d
+        else:
+            g[c + C_DRIVE] += gk[K_DRIVE_GAIN] * (d - g[c + C_DRIVE])
         if x == g[c + C_RAW]:
             g[c + C_SAME] += 1.0
-            ui = u[i]
-            g[c + C_UMIN] = py_min(g[c + C_UMIN], ui)
-            g[c + C_UMAX] = py_max(g[c + C_UMAX], ui)
+            d = g[c + C_DRIVE]
+            g[c + C_UMIN] = py_min(g[c + C_UMIN], d)
+            g[c + C_UMAX] = py_max(g[c + C_UMAX], d)
             if g[c + C_UMAX] - g[c + C_UMIN] >= gk[K_SPAN]:
                 g[c + C_MOVED] += 1.0
         else:

@@ -88,7 +88,13 @@ from evoctl.runtime.scenario import (
     Scenario,
     event_to_doc,
 )
-from evoctl.runtime.sensor_guard import CommandSlewLimiter, SensorGuard, default_slew
+from evoctl.runtime.sensor_guard import (
+    CommandSlewLimiter,
+    GuardConfig,
+    SensorGuard,
+    default_slew,
+    motor_coupling,
+)
 from evoctl.runtime.supervisor import Decision, EventKind, Supervisor, SupervisorConfig
 from evoctl.runtime.window import OutOfRangeCount, SharedWindow, decimate_rows
 from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX
@@ -316,7 +322,8 @@ class _Experiment:
             from evoctl.io.faulty import FaultyIO
 
             self.io = FaultyIO(self.io, options.scenario.faults, self.clock, seed=options.seed)
-        self.guard = SensorGuard(Ts)
+        # the stuck rule weighs the motors' cross coupling of the plant flown (docs/safety.md)
+        self.guard = SensorGuard(Ts, GuardConfig(stuck_coupling=motor_coupling(params)))
         self.slew = CommandSlewLimiter(default_slew(Ts))
         self.pid = DecoupledPID(options.initial_gains, Ts)
         self.fallback: LQRI = quanser_lqri(params, Ts)

@@ -41,14 +41,22 @@ encoder (``pitch_sensor``, ``yaw_sensor``), with these rules (:data:`RULES`):
     samples at that voltage.
 ``stuck``
     The reading stayed bit-identical for :attr:`GuardConfig.stuck_time` (0.5 s) counted from the
-    moment the voltage on its axis had moved over a span of at least
+    moment the *drive* of its axis had moved over a span of at least
     :attr:`GuardConfig.stuck_span` (0.5 V) since the reading last changed (a helicopter resting
-    on its stop reads the same count for as long as it rests: only the time after the voltage
-    moved can tell a stuck encoder).
+    on its stop reads the same count for as long as it rests: only the time after the drive
+    moved can tell a stuck encoder). The drive is what accelerates the axis, in volts of its own
+    motor: ``V_p + (k12 / k11) V_y`` on pitch, ``V_y + (k21 / k22) V_p`` on yaw
+    (:attr:`GuardConfig.stuck_coupling`, the linear model's input matrix), low-passed with
+    :attr:`GuardConfig.stuck_filter_time` (20 ms). A coupled controller (the LQR+I fallback)
+    moves the yaw voltage with the pitch states to cancel the pitch motor's torque on yaw, and
+    its rate feedback on the quantised encoders flickers the voltages from one sample to the
+    next; neither moves the axis, and the voltage alone latched a healthy yaw 0.5 s into a pitch
+    push (``tests/runtime/test_sensor_guard_coupled.py``).
     An encoder of a hovering helicopter may legitimately read the same count for a long time
-    (longest run in the paper scenario: 28 samples), but not while its motor's voltage changes:
-    0.5 V on pitch accelerates it by 2.6 rad/s^2, 27 counts in 0.5 s. A constant reading under
-    a constant voltage is undetectable, and harmless until something moves.
+    (longest run in the paper scenario: 28 samples), but not while its drive changes: 0.5 V on
+    pitch accelerates it by 2.4 rad/s^2 (``k11`` of the nominal plant) and, against its damping,
+    moves it by 0.05 rad, 33 counts, in 0.5 s. A constant reading under a constant
+    drive is undetectable, and harmless until something moves.
 
 A sample that breaks ``finite``, ``range`` or ``rate`` is **bridged**: the channel holds its last
 good angle and rate (no extrapolation: a rate estimate next to a glitch is the least trustworthy
@@ -95,7 +103,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from evoctl.errors import ConfigError
-from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, V_P_MAX, V_Y_MAX
+from evoctl.plants.heli2dof import THETA_MAX, THETA_MIN, V_P_MAX, V_Y_MAX, HeliParams
 from evoctl.runtime import _sample_kernels as _gk
 
 __all__ = [
@@ -106,6 +114,7 @@ __all__ = [
     "GuardConfig",
     "SensorGuard",
     "default_slew",
+    "motor_coupling",
 ]
 
 SENSORS = ("pitch_sensor", "yaw_sensor")
@@ -124,6 +133,19 @@ _LIMITS = (V_P_MAX, V_Y_MAX)
 # A pitch reading within 1 deg of a stop may stay unchanged: the stop holds it (no `stuck`).
 _STOP_LO = THETA_MIN + math.radians(1.0)
 _STOP_HI = THETA_MAX - math.radians(1.0)
+
+
+def motor_coupling(params: HeliParams) -> tuple[float, float]:
+    """Return ``(K_py / K_pp, K_yp / K_yy)``, the motors' cross coupling of a plant.
+
+    Each motor's torque on the other axis, in volts of that axis's own motor (``k12 / k11`` and
+    ``k21 / k22`` of :func:`evoctl.models.from_params`; the inertias cancel), for
+    :attr:`GuardConfig.stuck_coupling`.
+    """
+    return (params.K_py / params.K_pp, params.K_yp / params.K_yy)
+
+
+_NOMINAL_COUPLING = motor_coupling(HeliParams())
 
 
 def _positive(name: str, value: float) -> float:
@@ -156,6 +178,12 @@ class GuardConfig:
     """Identical readings for this long under a moving voltage latch a fault (s)."""
     stuck_span: float = 0.5
     """Voltage span on the axis that makes an unchanged reading implausible (V)."""
+    stuck_coupling: tuple[float, float] = _NOMINAL_COUPLING
+    """``(k12 / k11, k21 / k22)``: the yaw motor's volts on pitch and the pitch motor's volts on
+    yaw, each in volts of the axis's own motor (the linear model's input matrix,
+    :mod:`evoctl.models.linear`); the nominal plant's by default."""
+    stuck_filter_time: float = 0.02
+    """Time constant of the low-pass on the axis drive of the ``stuck`` rule (s)."""
     saturation_time: float = 5.0
     """A motor commanded at its amplifier limit this long latches a fault (s)."""
     stop_time: float = 0.5
@@ -177,12 +205,20 @@ class GuardConfig:
             "persist_time",
             "stuck_time",
             "stuck_span",
+            "stuck_filter_time",
             "saturation_time",
             "saturation_band",
             "stop_time",
             "progress_min",
         ):
             _positive(name, getattr(self, name))
+        cross = self.stuck_coupling
+        if not (
+            isinstance(cross, tuple)
+            and len(cross) == 2
+            and all(isinstance(v, int | float) and math.isfinite(v) for v in cross)
+        ):
+            raise ConfigError(f"stuck_coupling must be two finite numbers, got {cross!r}")
         for name in ("density_gain", "density_limit"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -240,6 +276,8 @@ class SensorGuard:
         k[_gk.K_PERSIST] = self.persist
         k[_gk.K_DENS_GAIN] = c.density_gain
         k[_gk.K_DENS_LIMIT] = c.density_limit
+        k[_gk.K_CROSS0], k[_gk.K_CROSS1] = c.stuck_coupling
+        k[_gk.K_DRIVE_GAIN] = 1.0 - math.exp(-self.Ts / c.stuck_filter_time)
         self.constants = k
         g = np.zeros(_gk.G_LEN)
         g[_gk.G_SERR0] = g[_gk.G_SERR1] = math.nan  # unknown: never counts as progress
@@ -248,6 +286,7 @@ class SensorGuard:
             g[ch + _gk.C_RAW] = math.nan
             g[ch + _gk.C_UMIN] = math.inf
             g[ch + _gk.C_UMAX] = -math.inf
+            g[ch + _gk.C_DRIVE] = math.nan  # no voltage seen yet
         self.state = g
         self._meas = np.zeros(4)
         self._ref = np.zeros(2)
