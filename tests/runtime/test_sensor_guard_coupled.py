@@ -139,3 +139,48 @@ def test_a_stuck_encoder_is_still_caught_under_coupled_control(sensor, k):
     loop = _fly(p, p, excite=True, faults=(fault,))
     assert loop.faulted and f"{sensor} failed rule stuck" in loop.fault_reason
     assert 200 < loop.steps <= 200 + 150  # within 1.5 s of the onset
+
+
+_PUSHES = """
+duration = 30.0
+[[events]]
+t = 0.0
+set = { pitch_ref_deg = 0.0, yaw_ref_deg = 0.0 }
+[[events]]
+t = 12.0
+disturbance = { axis = "pitch", torque = 0.4, duration = 0.5 }
+[[events]]
+t = 17.0
+set = { pitch_ref_deg = 8.0 }
+[[events]]
+t = 20.0
+set = { pitch_ref_deg = 0.0 }
+[[events]]
+t = 25.0
+disturbance = { axis = "pitch", torque = -0.4, duration = 0.5 }
+[excitation]
+kind = "none"
+"""
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_run_handed_over_to_the_fallback_flies_pitch_pushes_and_steps(tmp_path, seed):
+    """The whole run in fast mode: an envelope of 0.5 deg hands over to the LQR+I at the first
+    error beyond it, and it is never handed back. The voltage-only rule latched a healthy
+    pitch in both runs (6.8 s and 27.9 s in, seeds 0 and 1)."""
+    import tomllib
+
+    from evoctl.record import read_run
+    from evoctl.runtime.run import RunOptions, run_experiment
+    from evoctl.runtime.scenario import parse_scenario
+    from evoctl.runtime.supervisor import SupervisorConfig
+
+    scenario = parse_scenario(tomllib.loads(_PUSHES))
+    sup = SupervisorConfig(envelope_deg=(0.5, 0.5), release_s=1e6)
+    out = tmp_path / "run"
+    summary = run_experiment(RunOptions(scenario=scenario, out=out, seed=seed, supervisor=sup))
+    run = read_run(out)
+    engaged = [e["t"] for e in run.events if e["kind"] == "fallback_engaged"]
+    assert engaged and engaged[0] <= 12.5  # the LQR+I flies (at the latest from the first push)
+    assert not [e for e in run.events if e["kind"] == "fault"]
+    assert summary["end"]["reason"] == "run complete"
