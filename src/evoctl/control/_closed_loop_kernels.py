@@ -309,7 +309,9 @@ def _make_itae_kernel(filtered: bool, quantised: bool) -> Callable[..., None]:
                         s[_PSD, i] = a11y * psd + b21 * up + b22 * uy + ipsd
                         s[_ACC, i] += twp * abs(r_p - th) + twy * abs(r_y - ps)
                 k = k_end
-                j = 0
+                # np.int64, not 0: numba types the call of _move_lane below with j's first type
+                # too, and would compile it a second time for Literal[int](0).
+                j = np.int64(0)  # type: ignore[assignment]
                 while j < n_alive:
                     ep = abs(r_p - s[_TH, j])
                     ey = abs(r_y - s[_PS, j])

@@ -38,6 +38,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from evoctl._copy import copy1, copy2
 from evoctl._jit import njit
 from evoctl.errors import ConfigError
 from evoctl.ga._kernels import generation_step_kernel, n_generation_uniforms, store_fitness_kernel
@@ -137,8 +138,10 @@ def _static_loop(
     decode(cur_pop, args, cur_phen)
     rate(cur_phen, args, vals)
     nfev = n
-    initial_fitness[:] = vals
-    best, fun, mean = store_fitness_kernel(cur_fit, 0, vals)
+    copy1(initial_fitness, vals)
+    # np.int64(0), not 0: a literal would compile store_fitness_kernel for a type of its own
+    # (numba types a constant argument as Literal[int](0)) beside the int64 of n_elite and tell().
+    best, fun, mean = store_fitness_kernel(cur_fit, np.int64(0), vals)  # type: ignore[arg-type]
     hist_best[0] = fun
     hist_mean[0] = mean
     heartbeat[0] += 1
@@ -159,8 +162,8 @@ def _static_loop(
         cur_pop, nxt_pop = nxt_pop, cur_pop
         cur_phen, nxt_phen = nxt_phen, cur_phen
         cur_fit, nxt_fit = nxt_fit, cur_fit
-    population[:, :] = cur_pop
-    fitness[:] = cur_fit
+    copy2(population, cur_pop)
+    copy1(fitness, cur_fit)
     return best, nfev
 
 
@@ -201,11 +204,12 @@ def _dynamic_loop(
             nxt_pop, nxt_fit, elite,
         )  # fmt: skip
         if gen == 0 and k > 0:
-            nxt_pop[n - k :] = pending
+            copy2(nxt_pop[n - k :], pending)
             nxt_fit[n - k :] = np.nan
         decode(nxt_pop, args, phen)
         rate(phen, args, vals)
-        best, fun, mean = store_fitness_kernel(nxt_fit, 0, vals)
+        # np.int64(0), not 0: as in the static loop
+        best, fun, mean = store_fitness_kernel(nxt_fit, np.int64(0), vals)  # type: ignore[arg-type]
         hist_best[gen] = fun
         hist_mean[gen] = mean
         heartbeat[0] += 1

@@ -258,6 +258,8 @@ class GeneticAlgorithm:
                 f"fitness must return shape ({n},) for the {n} individuals asked, "
                 f"got shape {f.shape}"
             )
+        # Contiguous (a copy only of a strided view, e.g. a column): one signature to compile.
+        f = np.ascontiguousarray(f)
         best, fun, mean = _kernels.store_fitness_kernel(self._fits[self._cur], self._start, f)
         self._best_index = best
         self._hist_best.append(fun)

@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from evoctl._copy import copy1, copy2
 from evoctl._jit import njit
 
 _SERIES_X = 1.0e-2
@@ -861,8 +862,8 @@ def _projected_given(
     n = c.shape[1]
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
-    w[2, :] = c[2]
-    w[5, :] = c[3]
+    copy1(w[2], c[2])
+    copy1(w[5], c[3])
     _project_out3(q0, qp, w[0], w[1], w[2])
     _project_out3(q0, qy, w[3], w[4], w[5])
     return w
@@ -987,13 +988,13 @@ def _decode(
 @njit
 def _loop_decode(genes: np.ndarray, args: tuple, out: np.ndarray) -> None:
     """:func:`_decode` for the GA's compiled loop: ``args`` = (columns, log, fixed, factor)."""
-    out[:, :] = _decode(genes, args[0], args[1], args[2])
+    copy2(out, _decode(genes, args[0], args[1], args[2]))
 
 
 @njit
 def _loop_rate(models: np.ndarray, args: tuple, out: np.ndarray) -> None:
     """:func:`_criterion_batch_factor` for the GA's compiled loop (``args`` as above)."""
-    out[:] = _criterion_batch_factor(args[3], models)
+    copy1(out, _criterion_batch_factor(args[3], models))
 
 
 @njit

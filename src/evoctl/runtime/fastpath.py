@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from evoctl._copy import copy1
 from evoctl._jit import njit
 from evoctl.control._kernels import pid_step
 from evoctl.control._lqr_kernels import lqri_step
@@ -201,18 +202,21 @@ def advance_chunk(
     meas = np.empty(4)
     u = np.empty(2)
     info = np.empty(I_LEN)
+    # np.bool_, not a literal True: numba would compile guard_check for Literal[bool](True)
+    # beside the bool that SensorGuard passes (one more signature to compile).
+    has_ref = np.bool_(True)
     T = pid_k[12]
     tau_row = row_const[0:2]
     for j in range(n):
         # Keep the state before this sample: an extraordinary sample is undone and left to
         # the per-sample path.
-        bw[:] = w
-        bs[:] = s
-        by[:] = y
-        bg[:] = g
-        bpp[:] = pid_p
-        bpy[:] = pid_y
-        blq[:] = lq_st
+        copy1(bw, w)
+        copy1(bs, s)
+        copy1(by, y)
+        copy1(bg, g)
+        copy1(bpp, pid_p)
+        copy1(bpy, pid_y)
+        copy1(blq, lq_st)
         b_time = plant_time[0]
         b_iok = ints[_I_IOK]
         b_noise = ints[_I_NOISE]
@@ -238,7 +242,7 @@ def advance_chunk(
             meas[i] = y[i]
         # -- sensor guard (SensorGuard.check): a reading it would bridge, or a rule that
         # would latch, is left to the per-sample path
-        if ok and guard_check(g, gk, meas, loop_u, refs[j], True, info) != PLAUSIBLE:
+        if ok and guard_check(g, gk, meas, loop_u, refs[j], has_ref, info) != PLAUSIBLE:  # type: ignore[arg-type]
             ok = False
         # -- controller (DecoupledPID.step without feed-forward, or LQRI.step) and the loop's
         # command guard
@@ -262,13 +266,13 @@ def advance_chunk(
             if not command(u, u0, u1, lim, last_good, exc, k0 + j, exc_scale):
                 ok = False
         if not ok:
-            w[:] = bw
-            s[:] = bs
-            y[:] = by
-            g[:] = bg
-            pid_p[:] = bpp
-            pid_y[:] = bpy
-            lq_st[:] = blq
+            copy1(w, bw)
+            copy1(s, bs)
+            copy1(y, by)
+            copy1(g, bg)
+            copy1(pid_p, bpp)
+            copy1(pid_y, bpy)
+            copy1(lq_st, blq)
             plant_time[0] = b_time
             ints[_I_IOK] = b_iok
             ints[_I_NOISE] = b_noise

@@ -386,11 +386,14 @@ def scan_rows(
         Its :class:`Outcome` value (0 for ``m``).
     """
     m = t.shape[0]
+    # np.bool_, not a literal True: numba would compile apply_row for Literal[bool](True)
+    # beside the bool of RowRules.apply (one more signature to compile).
+    has_refs = np.bool_(True)
     for j in range(i0, m):
         p = pitch[j]
         pr = pitch_ref[j]
         yr = yaw_ref[j]
-        code = apply_row(t[j], pr - p, yr - yaw[j], p, True, pr, yr, st, buf)
+        code = apply_row(t[j], pr - p, yr - yaw[j], p, has_refs, pr, yr, st, buf)  # type: ignore[arg-type]
         if code != 0:
             return j, code
     return m, 0
@@ -482,6 +485,12 @@ class RowRules:
         yaw_ref: FloatArray,
     ) -> tuple[int, int]:
         """:func:`scan_rows` from row ``i0`` (growing the ring when it is full)."""
+        # Contiguous copies: the columns of a block of rows are strided views (a one-row block
+        # is contiguous), and each layout is a signature of its own that numba compiles.
+        t, pitch, yaw = (np.ascontiguousarray(a, dtype=np.float64) for a in (t, pitch, yaw))
+        pitch_ref, yaw_ref = (
+            np.ascontiguousarray(a, dtype=np.float64) for a in (pitch_ref, yaw_ref)
+        )
         while True:
             j, code = scan_rows(i0, t, pitch, yaw, pitch_ref, yaw_ref, self.state, self.buf)
             if code != _NEED_ROOM:
