@@ -301,7 +301,8 @@ def apply_row(
     if abs(p) > st[_K_STOP]:
         why |= _NEAR_STOP
     if why != 0:
-        engage(st, False)
+        # np.bool_, not a literal False: one signature with the bool of the fallback machine
+        engage(st, np.bool_(False))  # type: ignore[arg-type]
         why |= _ENGAGED | _RETUNE
         if st[EVOLVING] == 0.0:
             resume(st, t)
