@@ -286,11 +286,12 @@ def guard_check(
         meas[i] = g[c + C_GOOD]
         meas[i + 2] = g[c + C_RATE]
         bridged = True
-    # upper_stop: pitch on the upper stop; lower_stop: on the lower one at full thrust
-    if _on_stop(g, G_TOP, meas[0] >= gk[K_STOP_HI], gk[K_STOP_N], meas[0], info):
+    # upper_stop: pitch on the upper stop; lower_stop: on the lower one at full thrust. The
+    # slots go in as int64, not as the constants' literal types: one compiled _on_stop for both.
+    if _on_stop(g, np.int64(G_TOP), meas[0] >= gk[K_STOP_HI], gk[K_STOP_N], meas[0], info):  # type: ignore[arg-type]
         return LATCH_UPPER_STOP
     low = meas[0] <= gk[K_STOP_LO] and u[0] >= gk[K_LIM0] - band
-    if _on_stop(g, G_LOW, low, gk[K_STOP_N], meas[0], info):
+    if _on_stop(g, np.int64(G_LOW), low, gk[K_STOP_N], meas[0], info):  # type: ignore[arg-type]
         return LATCH_LOWER_STOP
     return BRIDGED if bridged else PLAUSIBLE
 
