@@ -279,7 +279,12 @@ def _dots3(
 @njit
 def _normalise_or_zero(x: np.ndarray, norm0: float) -> float:
     """Scale ``x`` to unit norm and return its norm; zero it (return 0) if it is negligible."""
-    norm = math.sqrt(_dot(x, x))
+    return _scale_or_zero(x, math.sqrt(_dot(x, x)), norm0)
+
+
+@njit
+def _scale_or_zero(x: np.ndarray, norm: float, norm0: float) -> float:
+    """:func:`_normalise_or_zero` of ``x`` whose norm ``norm`` the caller already has."""
     if norm == 0.0 or norm <= _RANK_TOL * norm0:
         for k in range(x.shape[0]):
             x[k] = 0.0
@@ -910,8 +915,9 @@ def _factor_of(projected: np.ndarray) -> np.ndarray:
                 break
             before = after
         # A dependent column (e.g. a silent input) gets a zero Q row and R diagonal: W = Q R
-        # still holds to working precision, so R c still gives the error norms.
-        r[j, j] = _normalise_or_zero(w[j], norm0)
+        # still holds to working precision, so R c still gives the error norms. ``after`` is
+        # the squared norm of the column as it stands.
+        r[j, j] = _scale_or_zero(w[j], math.sqrt(after), norm0)
     scale = 1.0 / math.sqrt(n)
     for i in range(6):
         for j in range(6):

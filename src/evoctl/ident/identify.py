@@ -230,18 +230,20 @@ def _models(coding: _Coding, genes: FloatArray) -> FloatArray:
     return _kernels._decode(genes, coding.columns, coding.log, coding.fixed)
 
 
-def _genes(coding: _Coding, model: LinearModel) -> FloatArray:
-    """Genes (G,) of a model, clipped into the bounds (an injected model may lie outside)."""
-    m = check_model(model)
-    b = coding.bounds
+def _genes(coding: _Coding, model: LinearModel, *, checked: bool = False) -> FloatArray:
+    """Genes (G,) of a model, clipped into the bounds (an injected model may lie outside).
+
+    ``checked``: ``model`` already comes from :func:`check_model` (six floats).
+    """
+    m = model if checked else check_model(model)
     g = np.empty(coding.columns.shape[0])
-    for i, (col, is_log) in enumerate(
-        zip(coding.columns.tolist(), coding.log.tolist(), strict=True)
+    for i, (col, is_log, (lo, hi)) in enumerate(
+        zip(coding.columns.tolist(), coding.log.tolist(), coding.bounds.tolist(), strict=True)
     ):
         v = m[col]
         if is_log:
-            v = math.log(v) if v > 0.0 else b[i, 0]  # a sign the bounds exclude: the lowest
-        g[i] = min(max(v, b[i, 0]), b[i, 1])
+            v = math.log(v) if v > 0.0 else lo  # a sign the bounds exclude: the lowest
+        g[i] = min(max(v, lo), hi)
     return g
 
 
@@ -541,12 +543,13 @@ def _profile_fit(coding: _Coding, window: Window, x0: FloatArray) -> tuple[Float
 
 
 def _model_of(coding: _Coding, x: FloatArray) -> LinearModel:
-    return LinearModel(*(float(v) for v in _models(coding, x[None, :])[0]))
+    return LinearModel(*_models(coding, x[None, :])[0].tolist())
 
 
-def _bound_notes(coding: _Coding, x: FloatArray) -> list[str]:
-    m = _models(coding, x[None, :])[0]
-    values = [float(m[c]) for c in coding.columns.tolist()]
+def _bound_notes(coding: _Coding, x: FloatArray, model: LinearModel | None = None) -> list[str]:
+    """Bound warnings of genes ``x``; ``model``: their decoded model, if already at hand."""
+    m = _model_of(coding, x) if model is None else model
+    values = [m[c] for c in coding.columns.tolist()]
     return robust.bound_warnings(coding.structure.genes, x, coding.bounds, values)
 
 
@@ -829,8 +832,10 @@ class IdentificationLoop:
             q0 = window.basis.q0
             projected = _kernels._projected_given(columns, window.ts, q0, qp, qy, ap, ay)
         segments: list[tuple[int, int]] = []
+        if current is not None:
+            current = check_model(current)
         if current is not None and not errors:
-            cur = np.array(check_model(current), dtype=np.float64)
+            cur = np.array(current, dtype=np.float64)
             e0 = self._residual(reuse, window, columns, (), cur, projected)
             segments = robust.find_transients(window, current, e=e0)
         fit_window = reuse.exclude(window, segments)
@@ -847,7 +852,7 @@ class IdentificationLoop:
         cur_fit = math.nan
         newcomers = []
         if current is not None:
-            g = _genes(self._coding, current)[None, :]
+            g = _genes(self._coding, current, checked=True)[None, :]
             cur_fit = float(fitness(g)[0])
             newcomers.append(g)
         nfev0 = ga.nfev
@@ -855,7 +860,8 @@ class IdentificationLoop:
             b = self._coding.bounds
             step = self._spread * (b[:, 1] - b[:, 0])
             z = self._imm_rng.standard_normal((self._immigrants, b.shape[0]))
-            newcomers.append(np.clip(ga.best.x + step * z, b[:, 0], b[:, 1]))
+            # np.minimum/np.maximum: np.clip's numbers at a fraction of its call overhead
+            newcomers.append(np.minimum(np.maximum(ga.best.x + step * z, b[:, 0]), b[:, 1]))
         if newcomers:
             ga.inject(np.concatenate(newcomers) if len(newcomers) > 1 else newcomers[0])
         history = self._generations_on(fitness, beat, factor=factor)
@@ -874,7 +880,7 @@ class IdentificationLoop:
             excluded=segments,
             t0=float(t0),
             fit=robust.fit_of(fit_window, model, segments, e=e),
-            bound_notes=_bound_notes(self._coding, best.x),
+            bound_notes=_bound_notes(self._coding, best.x, model),
             excitation_notes=errors + excitation_notes,
         )
         return IdentStep(
