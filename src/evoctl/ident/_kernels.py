@@ -599,7 +599,9 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
                 raw[t, k] = 1.0 - abs(k - off) / c
     f = _sosfilt_rows(sos, raw)
     q = np.empty((m0 + r, n))
-    q[:m0] = q0
+    for i in range(m0):  # a loop, not ``q[:m0] = q0``: numba compiles slice copies slowly
+        for k in range(n):
+            q[i, k] = q0[i, k]
     for i in range(r):
         row = q[m0 + i]
         s = lo[i]
@@ -866,8 +868,9 @@ def _projected_given(
     n = c.shape[1]
     w = np.empty((6, n))
     _simulate4(a_p, a_y, ts, c[0], c[1], w)
-    w[2, :] = c[2]
-    w[5, :] = c[3]
+    for k in range(n):  # a loop, not slice copies: those compile slowly
+        w[2, k] = c[2, k]
+        w[5, k] = c[3, k]
     _project_out3(q0, qp, w[0], w[1], w[2])
     _project_out3(q0, qy, w[3], w[4], w[5])
     return w
@@ -993,13 +996,18 @@ def _decode(
 @njit
 def _loop_decode(genes: np.ndarray, args: tuple, out: np.ndarray) -> None:
     """:func:`_decode` for the GA's compiled loop: ``args`` = (columns, log, fixed, factor)."""
-    out[:, :] = _decode(genes, args[0], args[1], args[2])
+    m = _decode(genes, args[0], args[1], args[2])
+    for i in range(m.shape[0]):  # loops, not slice copies: those compile slowly
+        for j in range(6):
+            out[i, j] = m[i, j]
 
 
 @njit
 def _loop_rate(models: np.ndarray, args: tuple, out: np.ndarray) -> None:
     """:func:`_criterion_batch_factor` for the GA's compiled loop (``args`` as above)."""
-    out[:] = _criterion_batch_factor(args[3], models)
+    f = _criterion_batch_factor(args[3], models)
+    for i in range(f.shape[0]):
+        out[i] = f[i]
 
 
 @njit
