@@ -115,7 +115,7 @@ def _as_signal(x: npt.ArrayLike, name: str) -> FloatArray:
         raise ConfigError(
             f"{name} must have at least {MIN_SAMPLES} samples (rows), got {arr.shape[0]}"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # the method: np.all adds a wrapper call
         raise ConfigError(f"{name} must hold finite numbers only")
     return arr
 
@@ -134,7 +134,7 @@ def check_sos(sos: npt.ArrayLike) -> FloatArray:
         raise ConfigError(f"sos must be a numeric array of shape (n_sections, 6): {exc}") from None
     if arr.ndim != 2 or arr.shape[1] != 6 or arr.shape[0] < 1:
         raise ConfigError(f"sos must have shape (n_sections, 6), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # the method: np.all adds a wrapper call
         raise ConfigError("sos must hold finite numbers only")
     if not np.allclose(arr[:, 3], 1.0):
         raise ConfigError("sos must be normalised: column 3 (a0) of every section must be 1")
