@@ -164,19 +164,21 @@ def find_transients(
     order = np.argsort(-ratio)
     lead = round(TRANSIENT_LEAD_S / window.ts)
     segs: list[tuple[int, int]] = []
-    taken = np.zeros(n_chunks, dtype=np.bool_)
+    # Python floats and lists: the same comparisons, without a numpy scalar per element read
+    r = ratio.tolist()
+    taken = [False] * n_chunks
     for j in order.tolist():
-        if ratio[j] < ratio_limit:
+        if r[j] < ratio_limit:
             break
         if taken[j]:
             continue
         lo = hi = j
-        edge = max(TRANSIENT_EDGE_RATIO, ratio[j] / ratio_limit)
-        while lo > max(0, j - 2) and ratio[lo - 1] > edge and not taken[lo - 1]:
+        edge = max(TRANSIENT_EDGE_RATIO, r[j] / ratio_limit)
+        while lo > max(0, j - 2) and r[lo - 1] > edge and not taken[lo - 1]:
             lo -= 1
-        while hi < min(n_chunks - 1, j + 3) and ratio[hi + 1] > edge and not taken[hi + 1]:
+        while hi < min(n_chunks - 1, j + 3) and r[hi + 1] > edge and not taken[hi + 1]:
             hi += 1
-        taken[lo : hi + 1] = True
+        taken[lo : hi + 1] = [True] * (hi + 1 - lo)
         segs.append((max(0, bounds[lo][0] - lead), bounds[hi][1] - 1))
         if worst_only:
             break
