@@ -77,6 +77,12 @@ def check_model(model: LinearModel) -> LinearModel:
     ConfigError
         If there are not six values or one of them is not a finite number.
     """
+    if (
+        type(model) is LinearModel
+        and all(type(v) is float for v in model)
+        and math.isfinite(sum(model))  # finite unless a value is not (or the sum overflows)
+    ):
+        return model  # already what the checks below would return (a model passes every step)
     values = tuple(model)
     if len(values) != len(LinearModel._fields):
         raise ConfigError(
