@@ -31,8 +31,8 @@ def _events(run, kind):
 def plant_change(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "plant-change"
     # seed 15: one of the seeds whose retune beats the start gains by the 5 % hysteresis, so
-    # that a swap happens (at the default instance interval of 0.3 s and excitation of 0.25 V:
-    # seeds 3, 4, 7, 10, 11, 15, 18, 19, 22, 24 and 28 of 0-29).
+    # that a swap happens (at the default instance interval of 0.2 s and excitation of 0.25 V:
+    # seeds 0, 4, 10, 15, 16, 18, 19, 21, 22 and 27 of 0-29).
     summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=15))
     return summary, read_run(out)
 
@@ -92,13 +92,14 @@ def test_plant_change_is_reidentified_and_retuned(plant_change):
 
 
 def test_plant_change_adapts_within_15_s_with_the_start_gains(tmp_path):
-    """Seed 0 keeps its start gains (every retune fails the hysteresis) and still adapts.
+    """Seed 1 keeps its start gains (every retune fails the hysteresis) and still adapts.
 
-    Its error is back at the pre-change level 0.7 s after the change; the band on 1.5 times
-    the pre-change mean reported 15.2 s, the last of the noise excursions before 48 s.
+    Its error is back at the pre-change level within a second of the change (the latency's
+    band on the pre-change peak, and the independent reading below); a band on 1.5 times the
+    pre-change *mean* was crossed by noise alone and reported 18 s here.
     """
-    out = tmp_path / "pc0"
-    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=0))
+    out = tmp_path / "pc1"
+    summary = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=out, seed=1))
     (latency,) = summary["adaptation_latency_s"]
     assert 0.0 < latency < 15.0
     run = read_run(out)

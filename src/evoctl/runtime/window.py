@@ -245,7 +245,7 @@ class OutOfRangeCount:
     The same answer as ``np.count_nonzero(np.abs(rows[:, column]) > bound)`` on a snapshot of
     the newest ``min(count, capacity)`` rows (NaN counts as within range, as in that test),
     but :meth:`count` only looks at the rows pushed since its last call: a run's readiness
-    test looks at the window once per instance interval (0.3 s by default), when 30 of its
+    test looks at the window once per instance interval (0.2 s by default), when 20 of its
     1000 rows are new, and a copy or a scan of the whole ring costs more than the learner's
     decision needs. The window writer's
     own process only (it reads the ring without the seqlock).

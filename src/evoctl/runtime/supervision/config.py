@@ -73,19 +73,11 @@ class SupervisorConfig:
         degradation and satisfaction tests wait this long (s): a set-point step is not a
         degradation.
     instance_interval_s : float
-        Least time between the starts of two instances (s). The paper runs them back to back;
-        at 0.3 s the window moves by 30 of its 1000 samples between instances. Against 0.1 s
-        (the previous default), measured: a fast ``paper`` run has about 120 instances instead
-        of 404 and about half the CPU time (0.23 s against 0.44 s, median of the 200 units
-        below), and the outcomes hold: no push-caused model replacement
-        over 10 seeds of ``disturbances``, the final k11 within 2.1 % of the changed plant over
-        10 seeds of ``paper``, the same adaptation latency on ``plant-change`` (0.71-0.77 s,
-        seeds 0-9; the first model replacement comes 10.45 s after the change instead of
-        10.05 s: one window length is waited for either way), and over 200 units with every
-        plant constant within +-30 % the same shares within the envelope (154), adapting
-        within 15 s (191 of 196, 190 at 0.1 s) and beating LQR+I on every segment (134, 133
-        at 0.1 s), with a median ITAE ratio to the 0.1 s run of the same unit of 1.000
-        (5-95 %: 0.91-1.08).
+        Least time between the starts of two instances (s). The paper runs them back to back
+        (each took tens of seconds there); at 0.2 s the window moves by 20 of its 1000 samples
+        between instances. Against 0.1 s it halves the identification work of a run with the
+        same outcomes; at 0.3 s the final k11 of ``paper`` drifts up to 7 % from the changed
+        plant at the 0.25 V excitation (docs/campaigns.md, "The instance interval").
     monitor_threshold : float
         While halted, the model in use is rated on the moving window (one evaluation of eq. 5,
         :meth:`~evoctl.runtime.supervisor.Supervisor.on_monitor`): evolution resumes when its
@@ -112,7 +104,7 @@ class SupervisorConfig:
     min_improvement: float = 0.05
     retune_interval_s: float = 5.0
     reference_grace_s: float = 3.0
-    instance_interval_s: float = 0.3
+    instance_interval_s: float = 0.2
     monitor_threshold: float = 3.0
     min_evolve_s: float = 10.0
 
