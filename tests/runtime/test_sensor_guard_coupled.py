@@ -125,9 +125,23 @@ def test_the_voltage_alone_latches_a_healthy_plant_under_coupled_control():
     assert all("stuck" in why for *_, why in latches)
 
 
-def test_no_false_latch_under_coupled_control_with_pushes_and_steps():
-    units: list[HeliParams] = [get_params(), *_units(5, seed=2026)]
-    assert _false_latches(units) == []
+UNITS: list[HeliParams] = [get_params(), *_units(5, seed=2026)]
+"""The nominal plant, then five drawn units; the fast set flies the first two."""
+
+
+@pytest.mark.parametrize(
+    "k",
+    [
+        0,
+        1,
+        *(
+            pytest.param(k, marks=pytest.mark.slow(reason="3 s of flights per unit"))
+            for k in range(2, len(UNITS))
+        ),
+    ],
+)
+def test_no_false_latch_under_coupled_control_with_pushes_and_steps(k):
+    assert _false_latches([UNITS[k]]) == []
 
 
 @pytest.mark.parametrize("sensor", ["pitch_sensor", "yaw_sensor"])
