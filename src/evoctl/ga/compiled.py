@@ -229,6 +229,13 @@ def _bind(template: Callable[..., Any], name: str, kernels: dict[str, Any]) -> A
     return fn
 
 
+def _loop_name(decode: Any, rate: Any) -> str:
+    """Return a name for the loop of the kernels ``decode`` and ``rate`` (their import paths)."""
+    return "__".join(
+        f"{k.py_func.__module__}.{k.py_func.__qualname__}".replace(".", "_") for k in (decode, rate)
+    )
+
+
 def static_loop(decode: Any, rate: Any) -> Any:
     """Compile the static-fitness generation loop for the kernels ``decode`` and ``rate``.
 
@@ -245,9 +252,7 @@ def static_loop(decode: Any, rate: Any) -> Any:
     numba dispatcher
         The loop; its arguments are those of :meth:`CompiledGA.run`'s call to it.
     """
-    name = "__".join(
-        f"{k.py_func.__module__}.{k.py_func.__qualname__}".replace(".", "_") for k in (decode, rate)
-    )
+    name = _loop_name(decode, rate)
     kernels = {"decode": decode, "rate": rate}
     offspring = njit(_bind(_rate_offspring, name, kernels))
     return njit(_bind(_static_loop, name, {**kernels, "_rate_offspring": offspring}))
@@ -271,9 +276,7 @@ def dynamic_loop(decode: Any, rate: Any) -> Any:
     -------
     numba dispatcher
     """
-    name = "__".join(
-        f"{k.py_func.__module__}.{k.py_func.__qualname__}".replace(".", "_") for k in (decode, rate)
-    )
+    name = _loop_name(decode, rate)
     return njit(_bind(_dynamic_loop, name, {"decode": decode, "rate": rate}))
 
 
