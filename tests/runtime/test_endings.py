@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from evoctl.record import read_run
@@ -97,15 +98,35 @@ def _cli(args: list[str], **kw) -> subprocess.Popen:
     )
 
 
+def _recorded_samples(path: Path) -> int:
+    """Return how many samples the complete record batches of a live sample log hold."""
+    if not path.is_file():
+        return 0
+    n = 0
+    try:
+        with pa.OSFile(str(path)) as f, pa.ipc.open_stream(f) as reader:
+            for batch in reader:
+                n += batch.num_rows
+    except (pa.ArrowInvalid, OSError):  # a batch being written: count the complete ones
+        pass
+    return n
+
+
 @pytest.mark.slow  # a subprocess run
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_ends_the_run_cleanly(tmp_path, signum, code):
     out = tmp_path / "sig"
-    proc = _cli(["run", "--scenario", "paper", "--fast", "--out", str(out)])
-    events = out / "events.jsonl"
+    # On the wall clock, so that the signal surely lands mid-run (a fast run may be over in
+    # less than a poll): the operator's Ctrl-C on a rig.
+    proc = _cli(
+        ["run", "--scenario", "takeoff", "--realtime", "--duration", "60", "--out", str(out)]
+    )
+    samples = out / "samples.arrows"
     try:
+        # The signal must land mid-run: wait for the first record batch (<= 1 s of samples),
+        # not just the start event, after which the run may not have taken a step yet.
         for _ in range(1200):  # bounded: up to 120 s for the start (imports, kernels)
-            if events.is_file() and '"start"' in events.read_text():
+            if _recorded_samples(samples) > 0:
                 break
             if proc.poll() is not None:
                 break
@@ -123,6 +144,7 @@ def test_a_signal_ends_the_run_cleanly(tmp_path, signum, code):
     assert end and signal.Signals(signum).name in end[-1]["reason"]
     assert "0 V" in end[-1]["reason"]
     assert run.samples["t"].size > 0
+    assert run.samples["t"].size == run.summary["loop"]["steps"]  # every step taken is recorded
     assert f"wrote {out}" in stdout and "run ended early" in err
 
 
