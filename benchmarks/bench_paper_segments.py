@@ -8,13 +8,22 @@ ratio ITAE(run) / ITAE(LQR+I) of pitch + yaw, and the share of cases where the r
 then the mean ``|dV|`` per sample at hover (12-15 s and 42-45 s, at rest at 0 deg) as a ratio to
 LQR+I's, and the overshoot of the 10 deg pitch and 30 deg yaw steps at 15 s and 22 s.
 
+The hover ``|dV|`` is also split so that like is compared with like: 12-15 s second by second
+(LQR+I is still settling at 12-13 s; on noise-free encoders it then sits still on one count,
+``|dV| = 0``), the PID's own output (the voltage applied minus the excitation, regenerated from
+the seed with :func:`evoctl.runtime.run.excitation_rows`; at hover neither the voltage limits nor
+the slew limit act, so this is the PID's output), the excitation alone, and LQR+I flown with the
+run's excitation rows added to its output. ``--noise DEG`` adds Gaussian sensor noise of that
+standard deviation to both axes of the run and of both baselines (the same noise rows: the
+baselines draw from the run's noise stream).
+
 Also per case: the k11 of the last model replacement against the true k11 of the plant at the
 end (after the plant change), and the number of replacements. ``--excitation A`` (V) sets the
 identification excitation's amplitude on both axes (the scenario's own by default); the LQR+I
 baseline always flies without one.
 
 Run: ``python benchmarks/bench_paper_segments.py [--seeds 10] [--units 5] [--excitation 0.5]
-[--json]``.
+[--noise 0.02] [--json]``.
 """
 
 from __future__ import annotations
@@ -32,15 +41,50 @@ from typing import Any
 import numpy as np
 
 from evoctl.campaign.spec import unit_scenario
+from evoctl.control.lqr import quanser_lqri
 from evoctl.models import from_params
-from evoctl.plants.heli2dof import HeliParams
+from evoctl.plants.drive import ClosedLoopRun, run_closed_loop
+from evoctl.plants.heli2dof import THETA_MIN, Heli2DOF, HeliParams
+from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.record.rundir import read_run
 from evoctl.report.build import simulate_baseline
+from evoctl.runtime.baseline import noise_generator, params_at
+from evoctl.runtime.fastpath import disturbance_table, reference_table
 from evoctl.runtime.metrics import segment_metrics, segments
-from evoctl.runtime.run import RunOptions, run_experiment
-from evoctl.runtime.scenario import load_scenario
+from evoctl.runtime.run import RunOptions, excitation_generator, excitation_rows, run_experiment
+from evoctl.runtime.scenario import PlantEvent, Scenario, load_scenario
 
-HOVER_WINDOWS = ((12.0, 15.0), (42.0, 45.0))  # at rest at 0 deg, after the take-off / a step
+# at rest at 0 deg: after the take-off (and that span second by second), after a step
+HOVER_WINDOWS = ((12.0, 15.0), (42.0, 45.0), (12.0, 13.0), (13.0, 14.0), (14.0, 15.0))
+
+
+def _baseline_excited(
+    scenario: Scenario, Ts: float, n: int, sensors: SensorConfig, seed: int, exc: np.ndarray
+) -> ClosedLoopRun:
+    """LQR+I as :func:`simulate_baseline` flies it, but with the run's excitation rows added."""
+    p0 = scenario.params()
+    changes = [
+        (e.t, params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
+    ]
+    t = np.arange(n, dtype=np.float64) * Ts
+    rng = noise_generator(seed) if sensors.has_noise else None
+    return run_closed_loop(
+        Heli2DOF(p0, sensors=sensors, rng=rng),
+        quanser_lqri(p0, Ts),
+        n,
+        Ts,
+        theta0=THETA_MIN,
+        reference=reference_table(scenario, t),
+        excitation=exc,
+        disturbance=disturbance_table(scenario, t),
+        plant_changes=changes,
+    )
+
+
+def _mean_abs_du(t: np.ndarray, v: np.ndarray, t0: float, t1: float) -> list[float]:
+    """Mean |v[k] - v[k-1]| per axis over the samples in [t0, t1)."""
+    m = (t >= t0) & (t < t1)
+    return [float(x) for x in np.abs(np.diff(v[m], axis=0)).mean(axis=0)]
 
 
 def _overshoot(t: np.ndarray, y: np.ndarray, t0: float, t1: float, y0: float, y1: float) -> float:
@@ -51,11 +95,13 @@ def _overshoot(t: np.ndarray, y: np.ndarray, t0: float, t1: float, y0: float, y1
     return float(max(0.0, peak - 1.0) * 100.0)
 
 
-def _case(scenario: Any, seed: int) -> dict[str, Any]:
+def _case(scenario: Any, seed: int, sensors: SensorConfig) -> dict[str, Any]:
     Ts = 0.01
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        summary = run_experiment(RunOptions(scenario=scenario, out=out, mode="fast", seed=seed))
+        summary = run_experiment(
+            RunOptions(scenario=scenario, out=out, mode="fast", seed=seed, sensors=sensors)
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             run = read_run(out)
@@ -65,7 +111,7 @@ def _case(scenario: Any, seed: int) -> dict[str, Any]:
     fault = any(e.get("kind") == "fault" for e in run.events)
     parts = segments(scenario, n * Ts)
     mine = summary["segments"]
-    base_run = simulate_baseline(scenario, scenario.params(), Ts, n)
+    base_run = simulate_baseline(scenario, scenario.params(), Ts, n, sensors=sensors, seed=seed)
     base = segment_metrics(
         base_run.t, base_run.reference - base_run.measured, parts, base_run.voltages
     )
@@ -99,13 +145,21 @@ def _case(scenario: Any, seed: int) -> dict[str, Any]:
     true_k11 = from_params(scenario.params_at(scenario.duration)).k11
     k11 = float(repl[-1]["details"]["model"]["k11"]) if repl else math.nan
     volts = np.column_stack([s["v_pitch"], s["v_yaw"]]).astype(np.float64)
+    # the run's learner samples at the loop's rate here (decimation 1)
+    exc = excitation_rows(scenario.excitation, n, 1, Ts, excitation_generator(seed))
+    exc = np.zeros((n, 2)) if exc is None else exc
+    base_exc = _baseline_excited(scenario, Ts, n, sensors, seed, exc)
     hover = {}
     for t0, t1 in HOVER_WINDOWS:
-        m = (t >= t0) & (t < t1)
-        mb = (base_run.t >= t0) & (base_run.t < t1)
-        mine_du = np.abs(np.diff(volts[m], axis=0)).mean(axis=0)
-        base_du = np.abs(np.diff(base_run.voltages[mb], axis=0)).mean(axis=0)
-        hover[f"{t0:g}-{t1:g}"] = [float(x) for x in (*mine_du, *base_du)]
+        # [PID applied p, y, LQR+I p, y, PID own output p, y, LQR+I with the excitation p, y,
+        #  the excitation alone p, y]
+        hover[f"{t0:g}-{t1:g}"] = [
+            *_mean_abs_du(t, volts, t0, t1),
+            *_mean_abs_du(base_run.t, base_run.voltages, t0, t1),
+            *_mean_abs_du(t, volts - exc, t0, t1),
+            *_mean_abs_du(base_exc.t, base_exc.voltages, t0, t1),
+            *_mean_abs_du(t, exc, t0, t1),
+        ]
     return {
         "fault": fault,
         "segments": rows,
@@ -125,6 +179,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--excitation", type=float, help="excitation amplitude on both axes (V)", default=None
     )
+    ap.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        help="sensor noise (deg, standard deviation) on both axes, run and baselines",
+    )
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--load", help="print the tables of a --json output instead of running")
     a = ap.parse_args(argv)
@@ -135,6 +195,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.excitation is not None:
         exc = dataclasses.replace(paper.excitation, amplitude=(a.excitation, a.excitation))
         paper = dataclasses.replace(paper, excitation=exc)
+    if not (math.isfinite(a.noise) and a.noise >= 0.0):
+        ap.error("--noise must be a finite standard deviation >= 0 deg")
+    sensors = dataclasses.replace(ENCODER_SENSORS, noise_std=(math.radians(a.noise),) * 2)
     cases: list[tuple[str, Any, int]] = [(f"seed {k}", paper, k) for k in range(a.seeds)]
     rng = np.random.default_rng(a.unit_seed)
     names = [f for f in HeliParams._fields if f != "g"]
@@ -143,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         cases.append((f"unit {len(cases) - a.seeds}", unit_scenario(paper, scales), 0))
     results = []
     for label, scen, seed in cases:
-        r = _case(scen, seed)
+        r = _case(scen, seed, sensors)
         r["case"] = label
         results.append(r)
         print(f"{label}: fault={r['fault']} wall={r['wall']:.2f}s", file=sys.stderr)
@@ -173,12 +236,15 @@ def _print(results: list[dict[str, Any]]) -> None:
             )
         for win in rs[0]["hover"]:
             h = np.array([r["hover"][win] for r in rs])
-            dp, dy = h[:, 0] / h[:, 2], h[:, 1] / h[:, 3]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dp, dy = h[:, 0] / h[:, 2], h[:, 1] / h[:, 3]
             print(
                 f"hover {win} s, mean |dV| / LQR+I: pitch median {np.median(dp):.2f} max "
                 f"{dp.max():.2f}; yaw median {np.median(dy):.2f} max {dy.max():.2f} (LQR+I "
                 f"{np.median(h[:, 2]):.3f}, {np.median(h[:, 3]):.3f} V)"
             )
+        if rs[0]["hover"] and len(next(iter(rs[0]["hover"].values()))) >= 10:
+            _print_hover(rs)
         err = np.abs([r.get("k11_error", math.nan) for r in rs]) * 100.0
         print(
             f"final k11 vs the changed plant: median |error| {np.median(err):.1f} %, "
@@ -190,6 +256,33 @@ def _print(results: list[dict[str, Any]]) -> None:
             f"overshoot pitch {min(op):.0f}-{max(op):.0f} % (LQR+I "
             f"{rs[0]['overshoot']['pitch_lqri']:.0f} %), yaw {min(oy):.0f}-{max(oy):.0f} % "
             f"(LQR+I {rs[0]['overshoot']['yaw_lqri']:.0f} %)"
+        )
+
+
+def _print_hover(rs: list[dict[str, Any]]) -> None:
+    """The hover |dV| split: medians (V per sample, pitch, yaw) and the like-for-like ratios."""
+    print(
+        "\n| span | PID applied | PID own output | excitation alone | LQR+I | LQR+I + excitation "
+        "| applied / LQR+I, median (max) | applied / (LQR+I + excitation), median (max) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for win in rs[0]["hover"]:
+        h = np.array([r["hover"][win] for r in rs])
+        med = np.median(h, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r0 = h[:, 0:2] / h[:, 2:4]
+            r1 = h[:, 0:2] / h[:, 6:8]
+
+        def pair(x: np.ndarray) -> str:
+            return f"{x[0]:.3f}, {x[1]:.3f}"
+
+        def ratio(r: np.ndarray) -> str:
+            m, x = np.median(r, axis=0), r.max(axis=0)
+            return f"{m[0]:.2f} ({x[0]:.2f}), {m[1]:.2f} ({x[1]:.2f})"
+
+        print(
+            f"| {win} s | {pair(med[0:2])} | {pair(med[4:6])} | {pair(med[8:10])} | "
+            f"{pair(med[2:4])} | {pair(med[6:8])} | {ratio(r0)} | {ratio(r1)} |"
         )
 
 

@@ -84,6 +84,7 @@ from evoctl.runtime.metrics import adaptation_latencies, segment_metrics, segmen
 from evoctl.runtime.operator import Budget
 from evoctl.runtime.realtime import RTStatus, enter_realtime, leave_realtime
 from evoctl.runtime.scenario import (
+    Excitation,
     PlantEvent,
     Scenario,
     event_to_doc,
@@ -109,6 +110,8 @@ __all__ = [
     "EXIT_RECORDER",
     "RunOptions",
     "RunStatus",
+    "excitation_generator",
+    "excitation_rows",
     "run_experiment",
 ]
 
@@ -263,6 +266,50 @@ def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
     }
 
 
+def excitation_generator(seed: int | None) -> np.random.Generator:
+    """Return the excitation generator of a run with this seed (the second of its three streams).
+
+    The run splits ``numpy.random.default_rng(seed)`` into plant noise, excitation and learner
+    (:func:`evoctl.runtime.baseline.noise_generator` is the first).
+    """
+    return np.random.default_rng(seed).spawn(3)[1]
+
+
+def excitation_rows(
+    excitation: Excitation,
+    n_steps: int,
+    decimation: int,
+    learner_ts: float,
+    rng: np.random.Generator,
+) -> FloatArray | None:
+    """Return the excitation voltages the loop adds to the controller's output, per sample.
+
+    Parameters
+    ----------
+    excitation : Excitation
+        The scenario's excitation.
+    n_steps : int
+        Samples of the run.
+    decimation : int
+        Loop samples per learner sample.
+    learner_ts : float
+        The learner's sample time (s).
+    rng : numpy.random.Generator
+        The run's excitation stream (:func:`excitation_generator`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_steps, 2), or None
+        ``[V_p, V_y]`` (V); None without an excitation. Made at the learner's rate and held over
+        each block, so that its spectrum (PRBS bit length, multisine band) does not depend on the
+        loop's rate.
+    """
+    if excitation.kind == "none":
+        return None
+    slow = excitation.signal(-(-n_steps // decimation), learner_ts, rng)
+    return np.repeat(slow, decimation, axis=0)[:n_steps]
+
+
 class _Experiment:
     """The state of one run; :func:`run_experiment` is its only user."""
 
@@ -348,14 +395,13 @@ class _Experiment:
         lc = self.learner_config
         self.budget = Budget(lc.ident_generations, lc.tune_generations)
         self.window = SharedWindow.create(self.learner_config.window * decimation)
-        excitation = options.scenario.excitation
-        exc = None
-        if excitation.kind != "none":
-            # Made at the learner's rate and held over each block, so that its spectrum (PRBS
-            # bit length, multisine band) does not depend on the loop's rate.
-            n_slow = -(-self.n_steps // decimation)
-            slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
-            exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
+        exc = excitation_rows(
+            options.scenario.excitation,
+            self.n_steps,
+            decimation,
+            options.learner.ts,
+            excitation_rng,
+        )
         self.out_existed = Path(options.out).exists()
         # real time: the Arrow writes in a process of their own, off the loop's interpreter lock;
         # fast mode: in this thread (a recorder thread would only compete for that lock)
