@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -20,26 +19,11 @@ if TYPE_CHECKING:
 # small matrices (measured on a loaded 2-core host: lstsq of a 1000 x 52 matrix, 21 ms of CPU
 # with 2 threads, 1.1 ms with 1). Set before numpy is first imported; the workers inherit it.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-
-def _bytecode_in_a_folder_of_this_run() -> str | None:
-    # With PYTHONDONTWRITEBYTECODE (a CI host's setting, so that nothing is written beside the
-    # sources) every process of the run compiles what it imports from source again: each worker
-    # evoctl's modules and the tests' rewritten asserts, and each evoctl process a test starts
-    # the modules it imports. Measured: collecting the tests costs 10.5 s of CPU without
-    # bytecode, 7.2 s with it. The bytecode goes to a folder of this run instead (removed at its
-    # end), which the workers and the processes the tests start inherit.
-    if not os.environ.get("PYTHONDONTWRITEBYTECODE") or os.environ.get("PYTHONPYCACHEPREFIX"):
-        return None
-    prefix = tempfile.mkdtemp(prefix="evoctl-test-bytecode-")
-    os.environ["PYTHONPYCACHEPREFIX"] = prefix
-    del os.environ["PYTHONDONTWRITEBYTECODE"]
-    sys.pycache_prefix = prefix
-    sys.dont_write_bytecode = False
-    return prefix
-
-
-_bytecode_prefix = _bytecode_in_a_folder_of_this_run()
+# PYTHONDONTWRITEBYTECODE is honoured as it is: a bytecode folder of the run's own
+# (PYTHONPYCACHEPREFIX) would also hide the bytecode pip wrote for the installed packages, which
+# then compile from source in every process. Measured in a fresh virtual environment: a worker's
+# collection 13.3 s of CPU with such a folder, 8.2 s without; a fresh-clone run 145 s of CPU
+# with it, 126 s without.
 
 
 @pytest.fixture
@@ -169,11 +153,6 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
     lock_path = os.environ.pop(_WAIT_ENV, None)
     if lock_path is not None:
         os.unlink(lock_path)
-
-
-def pytest_unconfigure(config: pytest.Config) -> None:
-    if _bytecode_prefix is not None:
-        shutil.rmtree(_bytecode_prefix, ignore_errors=True)
 
 
 def pytest_keyboard_interrupt() -> None:
