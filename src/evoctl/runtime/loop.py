@@ -50,7 +50,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from evoctl.clock import Clock, PeriodicSchedule
+from evoctl.clock import Clock, PeriodicSchedule, SimClock
 from evoctl.control.pid import PITCH_LIMIT_V, YAW_LIMIT_V, DecoupledGains
 from evoctl.errors import ConfigError, PlantIOError
 from evoctl.runtime import _sample_kernels
@@ -605,7 +605,10 @@ class ControlLoop:
             release. At least one of ``n_steps`` and ``until`` is required.
         disable_gc : bool, optional
             Suspend the cyclic garbage collector while running (its pauses are a latency hazard;
-            the loop creates no reference cycles). Restored afterwards.
+            the loop creates no reference cycles). Restored afterwards. On a wall clock a full
+            collection comes first, so that the pause falls before the first release; on a
+            :class:`~evoctl.clock.SimClock` a pause costs no simulated time, and the
+            collection (tens of milliseconds of a large heap) is left out.
 
         Returns
         -------
@@ -617,7 +620,8 @@ class ControlLoop:
             raise ConfigError(f"n_steps must be an int >= 0, got {n_steps!r}")
         was_enabled = gc.isenabled()
         if disable_gc:
-            gc.collect()
+            if not isinstance(self.clock, SimClock):
+                gc.collect()
             gc.disable()
         try:
             done = 0
