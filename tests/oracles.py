@@ -265,6 +265,18 @@ def ga_store_fitness_oracle(fitness, start, values):
     return f, best, f[best], mean
 
 
+def ga_first_outside_oracle(x, bounds):
+    """Row-major index of the first gene that is not finite or outside its bounds, else -1."""
+    import math
+
+    for i, row in enumerate(x):
+        for g, v in enumerate(row):
+            low, high = bounds[g]
+            if not math.isfinite(v) or v < low or v > high:
+                return i * len(bounds) + g
+    return -1
+
+
 # --- evoctl.plants._kernels -------------------------------------------------------------------
 
 

@@ -13,6 +13,7 @@ from evoctl.ga import _kernels as K
 from tests.oracles import (
     ga_blend_pair_oracle,
     ga_elite_oracle,
+    ga_first_outside_oracle,
     ga_generation_step_oracle,
     ga_mutate_oracle,
     ga_perturb_pair_oracle,
@@ -184,3 +185,27 @@ def test_store_fitness_matches_oracle(seed: int, n: int, data: st.DataObject) ->
     assert fitness.tolist() == expected[0]
     assert (best, fun) == (expected[1], expected[2])
     assert (math.isnan(mean) and math.isnan(expected[3])) or mean == expected[3]
+
+
+@SETTINGS
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 6),
+    n_genes=st.integers(1, 5),
+    special=st.sampled_from([None, math.nan, math.inf, -math.inf, "low", "high", "out"]),
+)
+def test_first_outside_matches_oracle(seed: int, n: int, n_genes: int, special: object) -> None:
+    rng = np.random.default_rng(seed)
+    bounds = _bounds(rng, n_genes)
+    x = _population(rng, bounds, n)
+    if special is not None:
+        i, g = rng.integers(0, n), rng.integers(0, n_genes)
+        low, high = bounds[g]
+        x[i, g] = {"low": low, "high": high, "out": high + 1e-9 * (1 + abs(high))}.get(
+            special,  # type: ignore[call-overload]
+            special,
+        )
+    expected = ga_first_outside_oracle(x.tolist(), bounds.tolist())
+    assert K.first_outside_kernel(x, bounds) == expected
+    if special in ("low", "high"):
+        assert expected == -1  # a gene on its bound is within

@@ -55,6 +55,7 @@ from evoctl._jit import njit
 __all__ = [
     "blend_crossover_kernel",
     "elite_kernel",
+    "first_outside_kernel",
     "generation_step_kernel",
     "n_generation_uniforms",
     "reflect",
@@ -303,3 +304,19 @@ def store_fitness_kernel(
             count += 1
     mean = total / count if count > 0 else np.nan
     return best, fitness[best], mean
+
+
+@njit
+def first_outside_kernel(x: np.ndarray, bounds: np.ndarray) -> int:
+    """Row-major index ``i * G + g`` of the first gene of ``x`` (n, G) not within its bounds.
+
+    A gene is within ``bounds[g]`` = (low, high) when ``low <= x[i, g] <= high``: NaN never is,
+    and with finite bounds neither is an infinity. Returns -1 when every gene is within.
+    """
+    n, n_genes = x.shape
+    for i in range(n):
+        for g in range(n_genes):
+            v = x[i, g]
+            if not (v >= bounds[g, 0] and v <= bounds[g, 1]):
+                return i * n_genes + g
+    return -1

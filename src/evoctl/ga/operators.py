@@ -124,9 +124,10 @@ def checked_in_bounds(x: ArrayLike, bounds: FloatArray, *, name: str = "individu
     """
     b = bounds
     a = _population(x, b.shape[0], name)
-    bad = ~(np.isfinite(a) & (a >= b[:, 0]) & (a <= b[:, 1]))
-    if bad.any():
-        i, g = (int(v) for v in np.argwhere(bad)[0])
+    # One compiled pass (the bounds are finite: a comparison also rejects NaN and infinities).
+    k = _kernels.first_outside_kernel(a, b)
+    if k >= 0:
+        i, g = divmod(k, b.shape[0])
         raise ConfigError(
             f"{name}[{i}, {g}] = {a[i, g]} is outside bounds[{g}] = "
             f"({b[g, 0]}, {b[g, 1]}) (or not finite); out-of-bound individuals are rejected, "

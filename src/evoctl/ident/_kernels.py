@@ -133,8 +133,15 @@ def _sosfilt_rows(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     four at a time with their states in scalars: four independent recursions overlap in the
     processor's pipeline, where one alone would be bound by the latency of its multiply-adds.
     """
-    m, n = x.shape
     out = x.copy()
+    _sosfilt_rows_inplace(sos, out)
+    return out
+
+
+@njit
+def _sosfilt_rows_inplace(sos: np.ndarray, out: np.ndarray) -> None:
+    """:func:`_sosfilt_rows` overwriting its input ``out`` (m, n) with the result."""
+    m, n = out.shape
     for s in range(sos.shape[0]):
         b0 = sos[s, 0]
         b1 = sos[s, 1]
@@ -182,7 +189,6 @@ def _sosfilt_rows(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
                 z2 = b2 * v - a2 * yk
                 r[k] = yk
             j += 1
-    return out
 
 
 @njit
@@ -1110,4 +1116,102 @@ def _excitation_sums(uf: np.ndarray, yf: np.ndarray) -> np.ndarray:
         out[2] += a * b
         out[3] += c * c
         out[4] += d * d
+    return out
+
+
+@njit
+def _online_window(
+    u: np.ndarray, y: np.ndarray, sos: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Prepare the data of an on-line instance's window in one call.
+
+    Returns ``(finite, c, uf, yf, sums)``: whether ``u`` and ``y`` (n, 2) hold finite numbers
+    only, then :func:`_filter_window`'s ``uf``, ``yf``, their columns ``c`` (4, n) as
+    :func:`_columns` gives them and :func:`_excitation_sums` of ``uf``, ``yf``: the same
+    operations in the same order as those kernels called one after the other, so the same
+    numbers to the last bit. Data that are not finite return empty arrays.
+    """
+    n = u.shape[0]
+    finite = True
+    for k in range(n):
+        for i in range(2):
+            if not (math.isfinite(u[k, i]) and math.isfinite(y[k, i])):
+                finite = False
+    if not finite:
+        e = np.empty((0, 2))
+        return False, np.empty((4, 0)), e, e, np.zeros(5)
+    # _filter_window's steps, filtering in place, its rows kept as the columns (the same values)
+    c = np.empty((4, n))
+    for k in range(n):
+        c[0, k] = u[k, 0] - u[0, 0]
+        c[1, k] = u[k, 1] - u[0, 1]
+        c[2, k] = y[k, 0] - y[0, 0]
+        c[3, k] = y[k, 1] - y[0, 1]
+    _sosfilt_rows_inplace(sos, c)
+    uf = np.empty((n, 2))
+    yf = np.empty((n, 2))
+    for k in range(n):
+        uf[k, 0] = c[0, k]
+        uf[k, 1] = c[1, k]
+        yf[k, 0] = c[2, k]
+        yf[k, 1] = c[3, k]
+    return True, c, uf, yf, _excitation_sums(uf, yf)
+
+
+@njit
+def _online_projection(
+    c: np.ndarray,
+    ts: float,
+    q0: np.ndarray,
+    qp: np.ndarray,
+    qy: np.ndarray,
+    a_p: float,
+    a_y: float,
+    current: np.ndarray,
+    size: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Derive in one call what the fixed-rate on-line instance needs of a window's projection.
+
+    Returns ``(w, r, e, ratio)``: :func:`_projected_given` of the columns ``c`` with the rows
+    ``qp``, ``qy`` of ``a_p``, ``a_y``, its factor (:func:`_factor_of`), the residual of the
+    model ``current`` (6,) with those rates (:func:`_residuals_of`) and that residual's chunk
+    ratios with every chunk of ``size`` samples taking part (:func:`_chunk_ratios`): the same
+    numbers as those kernels called one after the other.
+    """
+    w = _projected_given(c, ts, q0, qp, qy, a_p, a_y)
+    e = _residuals_of(w, current)
+    return w, _factor_of(w), e, _chunk_ratios(e, size, np.ones(c.shape[1] // size, np.bool_))
+
+
+@njit
+def _online_check(
+    w: np.ndarray, params: np.ndarray, yf: np.ndarray, size: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the evolved model's residual, chunk ratios and fit from the projection ``w``.
+
+    Returns ``(e, ratio, fit)``: :func:`_residuals_of` of ``params`` (6,), :func:`_chunk_ratios`
+    of ``e`` with every chunk taking part and :func:`_fit_kept` on every sample: the same
+    numbers as those kernels called one after the other (no segment excluded).
+    """
+    n = w.shape[1]
+    e = _residuals_of(w, params)
+    ratio = _chunk_ratios(e, size, np.ones(n // size, np.bool_))
+    return e, ratio, _fit_kept(yf, e, np.ones(n, np.bool_))
+
+
+@njit
+def _immigrants(
+    best: np.ndarray, step: np.ndarray, z: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> np.ndarray:
+    """Local immigrants (k, G): ``best + step * z`` clipped into ``[low, high]`` gene by gene.
+
+    ``best``, ``step``, ``low``, ``high`` (G,), ``z`` (k, G) standard normal draws; the numbers
+    of ``np.minimum(np.maximum(best + step * z, low), high)`` for finite inputs.
+    """
+    k, n_genes = z.shape
+    out = np.empty((k, n_genes))
+    for i in range(k):
+        for g in range(n_genes):
+            v = best[g] + step[g] * z[i, g]
+            out[i, g] = min(max(v, low[g]), high[g])
     return out

@@ -84,7 +84,8 @@ class BasisReuse:
 
         The caller must not write into the arrays returned.
         """
-        key = (tuple((int(a), int(b)) for a, b in segments), float(a_p), float(a_y))
+        segs = tuple((int(a), int(b)) for a, b in segments) if segments else ()
+        key = (segs, float(a_p), float(a_y))
         got = self._rates.get(key)
         if got is None:
             b = window.basis

@@ -56,6 +56,7 @@ from evoctl.ga.result import History
 from evoctl.ident import _kernels, robust
 from evoctl.ident._reuse import BasisReuse
 from evoctl.ident.criterion import (
+    MIN_SAMPLES,
     NuisanceBasis,
     Window,
     exclude_segments,
@@ -170,6 +171,7 @@ class _Coding(NamedTuple):
     log: npt.NDArray[np.bool_]
     bounds: FloatArray  # (G, 2) in gene space
     fixed: FloatArray  # (6,) model used for the non-evolved fields
+    genes: tuple[tuple[int, bool, float, float], ...]  # (column, log, low, high) of each gene
 
 
 def _check_bounds(
@@ -220,7 +222,9 @@ def _coding(
     for name in ("a_p", "a_y"):
         if name not in s.genes and not f[_FIELDS.index(name)] > 0.0:
             raise ConfigError(f"fixed {name} must be > 0 (1/s), got {f[_FIELDS.index(name)]}")
-    return _Coding(s, cols, log, gene_bounds, f)
+    low, high = gene_bounds[:, 0].tolist(), gene_bounds[:, 1].tolist()
+    genes = tuple(zip(cols.tolist(), log.tolist(), low, high, strict=True))
+    return _Coding(s, cols, log, gene_bounds, f, genes)
 
 
 def _models(coding: _Coding, genes: FloatArray) -> FloatArray:
@@ -236,10 +240,8 @@ def _genes(coding: _Coding, model: LinearModel, *, checked: bool = False) -> Flo
     ``checked``: ``model`` already comes from :func:`check_model` (six floats).
     """
     m = model if checked else check_model(model)
-    g = np.empty(coding.columns.shape[0])
-    for i, (col, is_log, (lo, hi)) in enumerate(
-        zip(coding.columns.tolist(), coding.log.tolist(), coding.bounds.tolist(), strict=True)
-    ):
+    g = np.empty(len(coding.genes))
+    for i, (col, is_log, lo, hi) in enumerate(coding.genes):
         v = m[col]
         if is_log:
             v = math.log(v) if v > 0.0 else lo  # a sign the bounds exclude: the lowest
@@ -729,6 +731,19 @@ class IdentificationLoop:
         self._reuse: BasisReuse | None = None
         self._bounds_arg = None if bounds is None else dict(bounds)
         self._log = bool(log_genes)
+        self._derive()
+
+    def _derive(self) -> None:
+        """Set what every instance uses and the settings fix: the filter, the immigrants' steps.
+
+        Computed once here with the operations an instance would repeat, so the same numbers.
+        """
+        self._sos = np.array(self._band.sos, dtype=np.float64)  # contiguous, for the kernels
+        self._min_samples = max(MIN_SAMPLES, self._band.min_samples)
+        b = self._coding.bounds
+        self._imm_step = self._spread * (b[:, 1] - b[:, 0])
+        self._low = b[:, 0].copy()
+        self._high = b[:, 1].copy()
 
     @classmethod
     def _one_record(
@@ -770,6 +785,7 @@ class IdentificationLoop:
         self._reuse = None
         self._bounds_arg = None
         self._log = bool(np.any(coding.log))
+        self._derive()
         return self
 
     @property
@@ -815,37 +831,42 @@ class IdentificationLoop:
         """
         clock = time.perf_counter()
         beat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
-        window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
+        window, columns, sums = self._window(u, y)
         if self._reuse is None or window.basis is not self._reuse.basis:
             self._reuse = BasisReuse(window.basis)
         reuse = self._reuse
         self._basis = window.basis
-        columns = _kernels._columns(window.uf, window.yf)
-        errors, excitation_notes = robust.excitation_problems(window)
-        fast = _fast(self._coding)
-        ap, ay = float(self._coding.fixed[4]), float(self._coding.fixed[5])
-        # The fixed-rate structure: the window's projected regressors give the factor and the
-        # residual of every model with the fixed rates (the error is linear in the gains).
-        projected = None
-        if fast:
-            qp, qy = reuse.rates(window, (), ap, ay)
-            q0 = window.basis.q0
-            projected = _kernels._projected_given(columns, window.ts, q0, qp, qy, ap, ay)
-        segments: list[tuple[int, int]] = []
+        errors, excitation_notes = robust.excitation_problems(window, sums)
+        fixed = self._coding.fixed
+        ap, ay = float(fixed[4]), float(fixed[5])
+        size = robust.chunk_size(window.ts)
         if current is not None:
             current = check_model(current)
+        cur = fixed if current is None else np.array(current, dtype=np.float64)
+        # The fixed-rate structure: the window's projected regressors give the factor and the
+        # residual of every model with the fixed rates (the error is linear in the gains). One
+        # compiled call gives them with the running model's residual and its chunk ratios.
+        projected = factor = e0 = ratio0 = None
+        if _fast(self._coding):
+            qp, qy = reuse.rates(window, (), ap, ay)
+            same_rates = current is not None and cur[4] == fixed[4] and cur[5] == fixed[5]
+            projected, factor, e0, ratio0 = _kernels._online_projection(
+                columns, window.ts, window.basis.q0, qp, qy, ap, ay,
+                cur if same_rates else fixed, size,
+            )  # fmt: skip
+            if not same_rates:
+                e0 = ratio0 = None
+        segments: list[tuple[int, int]] = []
         if current is not None and not errors:
-            cur = np.array(current, dtype=np.float64)
-            e0 = self._residual(reuse, window, columns, (), cur, projected)
-            segments = robust.find_transients(window, current, e=e0)
+            if e0 is None:
+                e0 = self._residual(reuse, window, columns, (), cur, projected)
+            segments = robust.find_transients(window, current, e=e0, ratio=ratio0)
         fit_window = reuse.exclude(window, segments)
-        factor = None
-        if projected is not None:
-            if segments:
-                qp, qy = reuse.rates(fit_window, segments, ap, ay)
-                projected = _kernels._projected_given(
-                    columns, window.ts, fit_window.basis.q0, qp, qy, ap, ay
-                )
+        if projected is not None and segments:
+            qp, qy = reuse.rates(fit_window, segments, ap, ay)
+            projected = _kernels._projected_given(
+                columns, window.ts, fit_window.basis.q0, qp, qy, ap, ay
+            )
             factor = _kernels._factor_of(projected)
         fitness = _fitness(self._coding, fit_window, factor)
         ga = self._ga
@@ -857,29 +878,35 @@ class IdentificationLoop:
             newcomers.append(g)
         nfev0 = ga.nfev
         if self._immigrants and ga.nfev:
-            b = self._coding.bounds
-            step = self._spread * (b[:, 1] - b[:, 0])
-            z = self._imm_rng.standard_normal((self._immigrants, b.shape[0]))
-            # np.minimum/np.maximum: np.clip's numbers at a fraction of its call overhead
-            newcomers.append(np.minimum(np.maximum(ga.best.x + step * z, b[:, 0]), b[:, 1]))
+            z = self._imm_rng.standard_normal((self._immigrants, self._low.shape[0]))
+            imm = _kernels._immigrants(ga.best.x, self._imm_step, z, self._low, self._high)
+            newcomers.append(imm)
         if newcomers:
             ga.inject(np.concatenate(newcomers) if len(newcomers) > 1 else newcomers[0])
         history = self._generations_on(fitness, beat, factor=factor)
         best = ga.best
         model = _model_of(self._coding, best.x)
-        e = self._residual(
-            reuse, fit_window, columns, segments, np.array(model, dtype=np.float64), projected
-        )
+        params = np.array(model, dtype=np.float64)
+        fit = ratio = None
+        if projected is not None and not segments:
+            # The evolved model has the fixed rates: residual, chunk ratios, fit in one call.
+            e, ratio, fit = _kernels._online_check(projected, params, window.yf, size)
+        else:
+            e = self._residual(reuse, fit_window, columns, segments, params, projected)
         if not errors:
             # The evolved model may see a transient the running one hid in a larger misfit.
-            found = robust.find_transients(fit_window, model, excluded=segments, e=e)
-            segments = robust.merge_segments(segments + found) if found else segments
+            found = robust.find_transients(fit_window, model, excluded=segments, e=e, ratio=ratio)
+            if found:
+                segments = robust.merge_segments(segments + found)
+                fit = None
+        if fit is None:
+            fit = robust.fit_of(fit_window, model, segments, e=e)
         warnings = robust.model_warnings(
             window,
             model,
             excluded=segments,
             t0=float(t0),
-            fit=robust.fit_of(fit_window, model, segments, e=e),
+            fit=fit,
             bound_notes=_bound_notes(self._coding, best.x, model),
             excitation_notes=errors + excitation_notes,
         )
@@ -893,6 +920,38 @@ class IdentificationLoop:
             excluded=_spans(segments, float(t0), self._ts),
             history=history,
         )
+
+    def _window(
+        self, u: npt.ArrayLike, y: npt.ArrayLike
+    ) -> tuple[Window, FloatArray, FloatArray | None]:
+        """:func:`prepare_window` with this loop's band, its columns and excitation sums.
+
+        Returns the window, its data as :func:`_kernels._columns` gives them and
+        :func:`_kernels._excitation_sums` (None when not computed). Float64 data of a valid
+        shape take one compiled call; anything else, and data that are not finite, go through
+        :func:`prepare_window` (the same window, or its error).
+        """
+        if (
+            isinstance(u, np.ndarray)
+            and isinstance(y, np.ndarray)
+            and u.dtype == np.float64
+            and y.dtype == np.float64
+            and u.ndim == 2
+            and u.shape == y.shape
+            and u.shape[1] == 2
+            and u.shape[0] >= self._min_samples
+        ):
+            ua = np.ascontiguousarray(u)
+            ya = np.ascontiguousarray(y)
+            finite, columns, uf, yf, sums = _kernels._online_window(ua, ya, self._sos)
+            if finite:
+                n = ua.shape[0]
+                basis = self._basis
+                if basis is None or basis.h.shape != (n,):
+                    basis = NuisanceBasis(*_kernels._fixed_basis(self._sos, self._ts, n))
+                return Window(uf, yf, self._sos, self._ts, basis), columns, sums
+        window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
+        return window, _kernels._columns(window.uf, window.yf), None
 
     def _residual(
         self,
@@ -994,6 +1053,7 @@ class IdentificationLoop:
             self._imm_rng = np.random.Generator(bit_generator)
             self._basis = None
             self._reuse = None
+            self._derive()
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(
                 f"identification loop state is incomplete or malformed: {exc!r}"

@@ -95,6 +95,11 @@ def excluded_mask(n: int, segments: Sequence[tuple[int, int]]) -> npt.NDArray[np
     return m
 
 
+def chunk_size(ts: float) -> int:
+    """Return the samples per chunk of :func:`find_transients` at the sampling period ``ts`` (s)."""
+    return max(1, round(TRANSIENT_CHUNK_S / ts))
+
+
 def residual(window: Window, model: LinearModel) -> FloatArray:
     """Projected prediction error (N, 2) of ``model`` on a checked ``window`` (rad).
 
@@ -114,6 +119,7 @@ def find_transients(
     worst_only: bool = False,
     ratio_limit: float = TRANSIENT_RATIO,
     e: FloatArray | None = None,
+    ratio: FloatArray | None = None,
 ) -> list[tuple[int, int]]:
     """Sample ranges where ``model`` leaves a short burst of error it does not explain.
 
@@ -140,6 +146,9 @@ def find_transients(
         partly absorbed by it.
     e : ndarray, shape (N, 2), optional
         ``model``'s residual on ``window`` (:func:`residual`), if already computed.
+    ratio : ndarray, shape (N // chunk_size(ts),), optional
+        The chunk ratios of ``e`` (:func:`evoctl.ident._kernels._chunk_ratios`) with the
+        chunks of ``excluded`` taking no part, if already computed.
 
     Returns
     -------
@@ -149,14 +158,15 @@ def find_transients(
     """
     e = residual(window, model) if e is None else e
     n = e.shape[0]
-    size = max(1, round(TRANSIENT_CHUNK_S / window.ts))
+    size = chunk_size(window.ts)
     n_chunks = n // size
     if n_chunks < 5:
         return []
-    free = np.ones(n_chunks, dtype=np.bool_)
-    for k0, k1 in excluded:
-        free[k0 // size : min(k1 // size, n_chunks - 1) + 1] = False
-    ratio = _kernels._chunk_ratios(e, size, free)
+    if ratio is None:
+        free = np.ones(n_chunks, dtype=np.bool_)
+        for k0, k1 in excluded:
+            free[k0 // size : min(k1 // size, n_chunks - 1) + 1] = False
+        ratio = _kernels._chunk_ratios(e, size, free)
     if not ratio.max() >= ratio_limit:
         return []
     out_mask = excluded_mask(n, excluded)
@@ -200,12 +210,15 @@ def merge_segments(segments: Sequence[tuple[int, int]]) -> list[tuple[int, int]]
     return [(a, b) for a, b in out]
 
 
-def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
+def excitation_problems(
+    window: Window, sums: FloatArray | None = None
+) -> tuple[list[str], list[str]]:
     """Check the band-passed data for excitation: ``(errors, warnings)`` as sentences.
 
     An error is a signal that is constant over the window (nothing to identify from); a warning
     is an input with less than :data:`MIN_INPUT_RMS_V` in the band, or two inputs correlated
-    above :data:`MAX_INPUT_CORRELATION`.
+    above :data:`MAX_INPUT_CORRELATION`. ``sums``: the window's
+    :func:`evoctl.ident._kernels._excitation_sums`, if already computed.
     """
     names_u = ("V_p", "V_y")
     names_y = ("pitch", "yaw")
@@ -213,7 +226,9 @@ def excitation_problems(window: Window) -> tuple[list[str], list[str]]:
     warnings: list[str] = []
     n = window.uf.shape[0]
     # The band-passed inputs have (nearly) zero mean: their Gram matrix gives RMS and correlation.
-    uu0, uu1, uu01, yy0, yy1 = _kernels._excitation_sums(window.uf, window.yf).tolist()
+    if sums is None:
+        sums = _kernels._excitation_sums(window.uf, window.yf)
+    uu0, uu1, uu01, yy0, yy1 = sums.tolist()
     rms_u = (math.sqrt(uu0 / n), math.sqrt(uu1 / n))
     rms_y = (math.sqrt(yy0 / n), math.sqrt(yy1 / n))
     for name, r in zip(names_u, rms_u, strict=True):
@@ -300,6 +315,7 @@ __all__ = [
     "POOR_FIT_PERCENT",
     "TRANSIENT_RATIO",
     "bound_warnings",
+    "chunk_size",
     "excitation_problems",
     "excluded_mask",
     "find_transients",
