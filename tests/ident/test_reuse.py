@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from evoctl.errors import ConfigError
 from evoctl.ident import IdentificationLoop, _kernels, closed_loop_data, robust
 from evoctl.ident._reuse import MAX_EXCLUSIONS, BasisReuse
 from evoctl.ident.criterion import exclude_segments, prepare_window
@@ -177,3 +178,78 @@ def test_loop_steps_match_the_public_functions(record):
     fit = robust.fit_of(fw, s2.model, segs_all, e=e)
     for name, f in zip(("pitch", "yaw"), fit.tolist(), strict=True):
         assert (f"poor fit on {name}" in " ".join(s2.warnings)) == (f < robust.POOR_FIT_PERCENT)
+
+
+def test_online_window_is_the_filter_the_columns_and_the_sums(record, window):
+    u = np.ascontiguousarray(record.u[700 : 700 + N])
+    y = np.ascontiguousarray(record.y[700 : 700 + N])
+    finite, c, uf, yf, sums = _kernels._online_window(u, y, window.sos)
+    assert finite
+    assert uf.tobytes() == window.uf.tobytes() and yf.tobytes() == window.yf.tobytes()
+    assert c.tobytes() == _kernels._columns(window.uf, window.yf).tobytes()
+    assert sums.tobytes() == _kernels._excitation_sums(window.uf, window.yf).tobytes()
+    for bad in (np.nan, np.inf):
+        v = y.copy()
+        v[N // 2, 1] = bad
+        assert not _kernels._online_window(u, v, window.sos)[0]
+
+
+@pytest.mark.parametrize("segments", [[], [(420, 649)]])
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_online_projection_and_check_are_the_kernels_one_by_one(window, segments, scale):
+    fw = exclude_segments(window, segments) if segments else window
+    b = fw.basis
+    qp, qy = _kernels._rates(TRUE[4], TRUE[5], TS, b.q0, b.h, b.starts)
+    c = _kernels._columns(fw.uf, fw.yf)
+    model = TRUE.copy()
+    model[:4] *= scale  # far from the fit: large chunk ratios nowhere, or everywhere
+    size = robust.chunk_size(TS)
+    w, r, e, ratio = _kernels._online_projection(
+        c, TS, b.q0, qp, qy, TRUE[4], TRUE[5], model, size, np.inf
+    )
+    ref_w = _kernels._projected_given(c, TS, b.q0, qp, qy, TRUE[4], TRUE[5])
+    ref_e = _kernels._residuals_of(ref_w, model)
+    free = np.ones(N // size, dtype=np.bool_)
+    assert w.tobytes() == ref_w.tobytes()
+    assert r.tobytes() == _kernels._factor_of(ref_w).tobytes()
+    assert e.tobytes() == ref_e.tobytes()
+    assert ratio.tobytes() == _kernels._chunk_ratios(ref_e, size, free).tobytes()
+    # The factor is left out exactly when a ratio reaches the limit.
+    for limit in (0.0, ratio.max(), np.nextafter(ratio.max(), np.inf)):
+        got = _kernels._online_projection(c, TS, b.q0, qp, qy, TRUE[4], TRUE[5], model, size, limit)
+        assert got[1].shape == ((0, 6) if ratio.max() >= limit else (6, 6))
+    e2, ratio2, fit = _kernels._online_check(w, model, fw.yf, size)
+    assert e2.tobytes() == ref_e.tobytes() and ratio2.tobytes() == ratio.tobytes()
+    assert fit.tobytes() == robust.fit_of(fw, tuple(model), [], e=ref_e).tobytes()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 4), spread=st.floats(1e-3, 10.0))
+def test_immigrants_are_the_clipped_numpy_steps(seed, k, spread):
+    r = np.random.default_rng(seed)
+    low = r.uniform(-5, 0, 4)
+    high = low + r.uniform(0.1, 5, 4)
+    best = low + r.random(4) * (high - low)
+    step = spread * (high - low)
+    z = r.standard_normal((k, 4))
+    ref = np.minimum(np.maximum(best + step * z, low), high)
+    assert _kernels._immigrants(best, step, z, low, high).tobytes() == ref.tobytes()
+
+
+def test_loop_takes_any_layout_and_dtype_of_the_data_alike(record):
+    # Contiguous float64 windows take the loop's compiled preparation; views of other layouts,
+    # other dtypes and lists go through prepare_window: the same instances.
+    loops = [IdentificationLoop(TS, rng=np.random.default_rng(2)) for _ in range(3)]
+    current = [None] * 3
+    for i in range(6):
+        k = 150 * i
+        u, y = record.u[k : k + N], record.y[k : k + N]
+        forms = [(u, y), (np.asfortranarray(u), np.asfortranarray(y)), (u.tolist(), y.tolist())]
+        steps = [
+            loop.step(a, b, current[j], t0=k * TS)._replace(T_M=0.0, history=None)
+            for j, (loop, (a, b)) in enumerate(zip(loops, forms, strict=True))
+        ]
+        assert steps[0] == steps[1] == steps[2]
+        current = [s.model for s in steps]
+    with pytest.raises(ConfigError, match="finite numbers only"):
+        loops[0].step(np.full((N, 2), np.nan), record.y[:N])

@@ -1169,6 +1169,7 @@ def _online_projection(
     a_y: float,
     current: np.ndarray,
     size: int,
+    limit: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Derive in one call what the fixed-rate on-line instance needs of a window's projection.
 
@@ -1176,11 +1177,21 @@ def _online_projection(
     ``qp``, ``qy`` of ``a_p``, ``a_y``, its factor (:func:`_factor_of`), the residual of the
     model ``current`` (6,) with those rates (:func:`_residuals_of`) and that residual's chunk
     ratios with every chunk of ``size`` samples taking part (:func:`_chunk_ratios`): the same
-    numbers as those kernels called one after the other.
+    numbers as those kernels called one after the other. The factor is left out (shape (0, 6))
+    when a ratio reaches ``limit``: the window then probably has segments to exclude, and its
+    factor is that of another projection.
     """
     w = _projected_given(c, ts, q0, qp, qy, a_p, a_y)
     e = _residuals_of(w, current)
-    return w, _factor_of(w), e, _chunk_ratios(e, size, np.ones(c.shape[1] // size, np.bool_))
+    ratio = _chunk_ratios(e, size, np.ones(c.shape[1] // size, np.bool_))
+    peak = 0.0  # np.max of the ratios (>= 0), NaN if one is NaN
+    for j in range(ratio.shape[0]):
+        if math.isnan(ratio[j]):
+            peak = ratio[j]
+            break
+        peak = max(peak, ratio[j])
+    r = _factor_of(w) if not peak >= limit else np.empty((0, 6))
+    return w, r, e, ratio
 
 
 @njit

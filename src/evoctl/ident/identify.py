@@ -850,9 +850,11 @@ class IdentificationLoop:
         if _fast(self._coding):
             qp, qy = reuse.rates(window, (), ap, ay)
             same_rates = current is not None and cur[4] == fixed[4] and cur[5] == fixed[5]
+            # The factor is skipped where the running model's residual has a transient.
+            limit = robust.TRANSIENT_RATIO if same_rates and not errors else math.inf
             projected, factor, e0, ratio0 = _kernels._online_projection(
                 columns, window.ts, window.basis.q0, qp, qy, ap, ay,
-                cur if same_rates else fixed, size,
+                cur if same_rates else fixed, size, limit,
             )  # fmt: skip
             if not same_rates:
                 e0 = ratio0 = None
@@ -867,6 +869,8 @@ class IdentificationLoop:
             projected = _kernels._projected_given(
                 columns, window.ts, fit_window.basis.q0, qp, qy, ap, ay
             )
+            factor = _kernels._factor_of(projected)
+        elif projected is not None and factor is not None and not factor.shape[0]:
             factor = _kernels._factor_of(projected)
         fitness = _fitness(self._coding, fit_window, factor)
         ga = self._ga
