@@ -26,15 +26,26 @@ learner does for one identification), and ``T_M`` at Table 1 settings
 (:func:`evoctl.bench.time_identification`, 30 instances). Medians over instances, then over
 rounds.
 
-Run: ``python benchmarks/bench_ident.py [--quick] [--accuracy] [--json]`` or
-``python benchmarks/bench_ident.py --against /path/to/other/checkout [--rounds 5] [--json]``.
+``--replay-against TREE`` replays recorded windows through the on-line loop in this tree and in
+another checkout (a fresh process each) and compares every instance's outcome to the last bit:
+model, criteria, evaluations, warnings, excluded spans, history, and the engine's state at the
+end. The windows slide over closed-loop records of the nominal plant and of units with their
+constants moved up to 30 %, with and without torque pushes, with and without noise, in both
+structures, some as strided views, some without a running model, with a state round trip in
+the middle; then the error cases (constant, non-finite, too short, bad shapes).
+
+Run: ``python benchmarks/bench_ident.py [--quick] [--accuracy] [--json]``,
+``python benchmarks/bench_ident.py --against /path/to/other/checkout [--rounds 5] [--json]`` or
+``python benchmarks/bench_ident.py --replay-against /path/to/other/checkout``.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
+import pickle
 import statistics
 import subprocess
 import sys
@@ -48,6 +59,7 @@ from _harness import format_seconds, print_table, summarize
 
 from evoctl import peers
 from evoctl.ident import IdentificationLoop, _kernels, closed_loop_data, identify, prepare_window
+from evoctl.ident.datagen import Push
 from evoctl.ident.identify import DEFAULT_BOUNDS
 from evoctl.ident.preprocess import BandPass
 from evoctl.models import from_params
@@ -278,6 +290,92 @@ def against(other: Path, rounds: int, seed: int) -> dict[str, Any]:
     return report
 
 
+def replay_digests() -> dict[str, Any]:
+    """Replay recorded windows through :class:`IdentificationLoop` (module docstring).
+
+    Returns the SHA-256 of every instance's outcome (its exact bits), in order, and counts.
+    """
+    nominal = from_params(get_params())
+    pushes = (Push(7.0, 0.4, 0.0, 0.5), Push(16.0, 0.0, -0.3, 0.5), Push(24.0, -0.4, 0.3, 0.5))
+    digests: list[str] = []
+    counts = {"instances": 0, "with_exclusions": 0, "with_warnings": 0}
+
+    def record(*items: Any) -> None:
+        digests.append(hashlib.sha256(pickle.dumps(items)).hexdigest()[:16])
+
+    for seed in range(6):
+        rng = np.random.default_rng(100 + seed)
+        scale = 1.0 + 0.3 * (rng.random(4) * 2 - 1) if seed >= 2 else np.ones(4)
+        p = get_params(K_pp=0.204 * scale[0], K_yy=0.072 * scale[1], B_p=0.8 * scale[2],
+                       B_y=0.318 * scale[3])  # fmt: skip
+        noise = 0.0 if seed == 4 else 1e-3
+        d = closed_loop_data(p, rng=rng, noise_std=(noise, noise), duration=30.0,
+                             pushes=pushes if seed % 2 else ())  # fmt: skip
+        for structure in ("paper", "extended") if seed < 2 else ("paper",):
+            loop = IdentificationLoop(d.ts, rng=np.random.default_rng(seed), structure=structure)
+            current = nominal
+            for i, k in enumerate(range(0, 2000, 20)):
+                if structure == "extended" and i % 5:
+                    continue  # the extended structure simulates every candidate: fewer windows
+                u, y = d.u[k : k + N], d.y[k : k + N]
+                if i % 7 == 3:
+                    u = np.asfortranarray(u)  # a strided view, as columns of a record are
+                s = loop.step(u, y, current=None if i % 11 == 5 else current, t0=k * d.ts)
+                assert s.history is not None
+                record(seed, structure, i, tuple(s.model), s.criterion, s.current_criterion,
+                       s.nfev, s.warnings, s.excluded, s.history.best.tobytes(),
+                       s.history.mean.tobytes())  # fmt: skip
+                counts["instances"] += 1
+                counts["with_exclusions"] += bool(s.excluded)
+                counts["with_warnings"] += bool(s.warnings)
+                if not s.warnings:
+                    current = s.model  # a model with a warning never replaces the running one
+                if i == 40:  # the state round trip of a restarted learner
+                    loop = IdentificationLoop.from_state(
+                        pickle.loads(pickle.dumps(loop.get_state()))
+                    )
+            record("state", seed, structure, pickle.dumps(loop.get_state()["ga"]))
+    loop = IdentificationLoop(0.01, rng=np.random.default_rng(0))
+    z = np.zeros((N, 2))
+    for u, y in [(z, z), (np.full((N, 2), np.nan), z), (z[:10], z[:10]), (np.zeros((N, 3)),) * 2,
+                 (z, z[:-1])]:  # fmt: skip
+        try:
+            s = loop.step(u, y, current=nominal)
+            record("ok", tuple(s.model), s.criterion, s.warnings, s.excluded)
+        except Exception as exc:  # the error is part of the outcome
+            record("error", type(exc).__name__, str(exc))
+    return {"digests": digests, **counts}
+
+
+_REPLAY_WORKER = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import bench_ident
+print(json.dumps(bench_ident.replay_digests()))
+"""
+
+
+def replay_against(other: Path) -> dict[str, Any]:
+    """:func:`replay_digests` in this tree and in ``other`` (fresh processes), compared."""
+    here = Path(__file__).resolve()
+    out = {}
+    for name, tree in (("this tree", here.parents[1]), ("other tree", other.resolve())):
+        env = dict(os.environ, PYTHONPATH=str(tree / "src"))
+        proc = subprocess.run(
+            [sys.executable, "-c", _REPLAY_WORKER, str(here.parent)],
+            env=env, check=True, capture_output=True, text=True,
+        )  # fmt: skip
+        out[name] = json.loads(proc.stdout.strip().splitlines()[-1])
+    a, b = out["this tree"]["digests"], out["other tree"]["digests"]
+    differ = [i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y]
+    return {
+        "same": len(a) == len(b) and not differ,
+        "records": len(a),
+        "first_difference": differ[0] if differ else None,
+        **{k: v for k, v in out["this tree"].items() if k != "digests"},
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
@@ -289,7 +387,22 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--against", type=Path, help="another checkout to compare with")
     parser.add_argument("--rounds", type=int, default=5, help="rounds of --against")
     parser.add_argument("--seed", type=int, default=1, help="seed of the --against run")
+    parser.add_argument(
+        "--replay-against", type=Path, help="another checkout: replay windows in both, compare"
+    )
     args = parser.parse_args(argv)
+    if args.replay_against is not None:
+        rep = replay_against(args.replay_against)
+        if args.json:
+            sys.stdout.write(json.dumps(rep, indent=2) + "\n")
+        else:
+            print(
+                f"replay of {rep['instances']} instances ({rep['with_exclusions']} with "
+                f"exclusions, {rep['with_warnings']} with warnings) and the error cases: "
+                f"same models, exclusions and warnings: {rep['same']}"
+                + ("" if rep["same"] else f" (first difference: record {rep['first_difference']})")
+            )
+        return rep
     if args.against is not None:
         rep = against(args.against, args.rounds, args.seed)
         if args.json:

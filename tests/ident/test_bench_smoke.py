@@ -31,3 +31,15 @@ def test_bench_ident_smoke(capsys: pytest.CaptureFixture[str]) -> None:
     for timing in report["T_M"].values():
         assert timing["median_s"] > 0
     assert "evoctl loop (on-line instance)" in report["T_M"]
+
+
+def test_bench_ident_replay_is_deterministic_and_covers_every_path() -> None:
+    # --replay-against compares these digests between two trees: within one tree they repeat,
+    # and the replay takes the paths that matter (exclusions, warnings, errors).
+    bench = _load()
+    first = bench.replay_digests()
+    again = bench.replay_digests()
+    assert first == again
+    assert first["instances"] > 500 and first["with_exclusions"] > 100
+    assert first["with_warnings"] > first["with_exclusions"]
+    assert len(set(first["digests"])) == len(first["digests"])  # every outcome its own
