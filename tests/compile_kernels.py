@@ -9,6 +9,7 @@ line printed is the group's CPU and wall time.
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import tempfile
@@ -16,11 +17,40 @@ import time
 from pathlib import Path
 
 
-def tuning_and_run() -> None:
-    """The tuning loop (the largest kernel, about 14 s of CPU), then 12 s of a fast `paper` run.
+def group_lock_env(group: str) -> str:
+    """Name of the variable that holds the path of ``group``'s lock file (tests/conftest.py).
 
-    The run compiles the chunked loop, the plant, the supervisor's row scan and the LQR+I
-    baseline; by its first learner instance (at 10 s) the identification kernels are cached.
+    The group's process holds the file locked while it runs; without the variable (a group
+    run by hand, or not on POSIX) there is nothing to wait for.
+    """
+    return "EVOCTL_TEST_KERNELS_COMPILING_" + group.upper().replace("-", "_")
+
+
+def wait_for(group: str) -> None:
+    """Return once ``group``'s process has exited (its kernels are cached, or it failed)."""
+    path = os.environ.get(group_lock_env(group))
+    if path is None:
+        return
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:  # removed: the group is long done
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH)  # blocks while the group's process holds it
+    finally:
+        os.close(fd)
+
+
+def tuning_and_run() -> None:
+    """The tuning loop (the largest kernel), then fast `paper` runs: 5 s, then 12 s.
+
+    The first run, which ends before the learner's first instance (at 10 s), compiles the
+    chunked loop, the plant, the supervisor's row scan and the LQR+I baseline; the second one
+    reaches the first instances, whose identification kernels the other group compiles: it
+    waits for that group first, or it would compile them a second time (measured: this group
+    alone 25.7 s of CPU, 15.0 s with the identification's kernels cached).
     """
     import numpy as np
 
@@ -30,14 +60,17 @@ def tuning_and_run() -> None:
 
     TuningLoop(rng=np.random.default_rng(0))
     with tempfile.TemporaryDirectory() as tmp:
-        options = RunOptions(
-            scenario=load_scenario("paper"),
-            out=Path(tmp) / "run",
-            mode="fast",
-            seed=0,
-            duration=12.0,
-        )
-        run_experiment(options)
+        for k, duration in enumerate((5.0, 12.0)):
+            if k == 1:
+                wait_for("identification")
+            options = RunOptions(
+                scenario=load_scenario("paper"),
+                out=Path(tmp) / f"run{k}",
+                mode="fast",
+                seed=0,
+                duration=duration,
+            )
+            run_experiment(options)
 
 
 def identification() -> None:
@@ -58,7 +91,7 @@ def identification() -> None:
     exclude_segments(prepare_window(u, y, 0.01), [(400, 449)])
 
 
-GROUPS = {"tuning-and-run": tuning_and_run, "identification": identification}
+GROUPS = {"identification": identification, "tuning-and-run": tuning_and_run}
 
 
 if __name__ == "__main__":
