@@ -10,7 +10,8 @@ run first: compiled kernels loaded).
 
 ``--cells`` times a campaign cell instead of a bare run (:func:`evoctl.campaign.task.run_cell`
 on the first units of ``benchmarks/units200.toml``): the cell's CPU time, the run inside it, the
-metrics read back from the run directory, and the rest (scratch directory, removal).
+row's metrics (from the run's summary; an older tree reads them back from the run directory),
+and the rest (scratch directory, removal).
 
 ``--against SRC`` runs the same in a worker process per tree (this tree's ``src`` and another
 checkout's), alternating, so that both see the same host load.
@@ -51,6 +52,7 @@ ITEMS: list[tuple[str, str, str]] = [
     ("chunk kernel", "evoctl.runtime.fastpath", "ChunkRunner.compute"),
     ("summary", "evoctl.runtime.run", "_Experiment._summary"),
     ("  read samples", "evoctl.runtime.run", "read_samples"),
+    ("  kept columns", "evoctl.record.rundir", "RunWriter.kept"),
     ("  LQR+I baseline", "evoctl.runtime.run", "with_baseline"),
     ("  segment metrics", "evoctl.runtime.run", "segment_metrics"),
     ("  adaptation latency", "evoctl.runtime.run", "adaptation_latencies"),
@@ -69,7 +71,7 @@ TOP = {
 }
 CELL_ITEMS: list[tuple[str, str, str]] = [
     ("run", "evoctl.runtime.run", "run_experiment"),
-    ("metrics (read back)", "evoctl.campaign.task", "_metrics"),
+    ("metrics", "evoctl.campaign.task", "_metrics"),
 ]
 
 
@@ -135,9 +137,7 @@ def _one_cell(index: int, spent: dict[str, float]) -> dict[str, float]:
         raise RuntimeError(row["error"])
     result = {"cell CPU": total}
     result.update(spent)
-    result["rest of the cell"] = (
-        total - spent.get("run", 0.0) - spent.get("metrics (read back)", 0.0)
-    )
+    result["rest of the cell"] = total - spent.get("run", 0.0) - spent.get("metrics", 0.0)
     return result
 
 

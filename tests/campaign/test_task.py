@@ -1,4 +1,4 @@
-"""A cell's result row: read from the run directory the light way, checked against the full read."""
+"""A cell's result row: from the run's summary, checked against the full read of its run."""
 
 from __future__ import annotations
 
@@ -50,7 +50,13 @@ def test_a_cells_row_matches_the_full_read_of_its_run(write_spec, tmp_path):
     assert {k: row[k] for k in expected} == expected
     # the whole row again from the kept directory, and the same row from a temporary one
     summary = json.loads((run_dir / "summary.json").read_text())
-    again = _metrics(cell, unit_scenario(cell.scenario, cell.plant_scales()), summary, run_dir)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = read_run(run_dir)
+    kinds = [e["kind"] for e in run.events]
+    assert summary["event_counts"] == {k: kinds.count(k) for k in set(kinds)}
+    assert summary["recorded"]["samples"] == run.n_samples
+    again = _metrics(cell, unit_scenario(cell.scenario, cell.plant_scales()), summary)
     assert again == {k: row[k] for k in again}
     fresh = run_cell(cell)
     varying = {"wall_time_s", "cpu_time_s", "run_wall_time_s"}

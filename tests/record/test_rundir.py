@@ -113,6 +113,34 @@ def test_inline_writer_writes_the_threaded_writers_files_byte_for_byte(tmp_path,
     np.testing.assert_array_equal(run.samples["v_pitch"], rows[:n, COLUMN_INDEX["v_pitch"]])
 
 
+@pytest.mark.parametrize("backend", ["thread", "inline"])
+def test_kept_columns_are_what_the_log_reads_back(tmp_path, rng, backend):
+    from evoctl.record.rundir import read_samples
+
+    rows = _rows(1473, rng)
+    keep = ("t", "v_yaw", "controller", "gains_version")
+    w = RunWriter(tmp_path / "r", config={}, Ts=0.01, flush_s=0.37, keep=keep, **BACKENDS[backend])
+    w.append_rows(rows[:100])
+    w.sync()
+    assert w.kept()["t"].shape == (100,)
+    w.append_rows(rows[100:1000])
+    for r in rows[1000:]:
+        w.append(r)
+    w.sync()
+    kept = w.kept()
+    w.close()
+    back = read_samples(tmp_path / "r", keep)
+    for name in ("t", "v_yaw", "gains_version"):
+        np.testing.assert_array_equal(kept[name], back[name])
+        assert kept[name].flags.c_contiguous
+    codes = np.where(back["controller"] == "fallback", CONTROLLER_FALLBACK, 0)
+    np.testing.assert_array_equal(kept["controller"], codes)
+    with pytest.raises(ConfigError, match="no sample columns"):
+        RunWriter(tmp_path / "b", config={}, Ts=0.01, keep=("nope",))
+    with pytest.raises(ConfigError, match="keeps no columns"):
+        RunWriter(tmp_path / "c", config={}, Ts=0.01, keep=("t",), process=True)
+
+
 def test_inline_writer_has_no_thread_and_refuses_a_process_too(tmp_path):
     w = RunWriter(tmp_path / "a", config={}, Ts=0.01, inline=True)
     assert w.thread_id is None and w.recorder_pid is None

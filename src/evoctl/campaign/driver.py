@@ -198,7 +198,7 @@ def connect(
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     environ["NUMBA_NUM_THREADS"] = 1
     with (
-        dask.config.set({"distributed.nanny.pre-spawn-environ": environ}),
+        dask.config.set({"distributed.nanny.pre-spawn-environ": environ, **_QUIET_WORKERS}),
         LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -212,6 +212,20 @@ def connect(
     ):
         _check_workers(client, warm_up_s)
         yield client
+
+
+_QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+}
+"""Dask settings of the LocalCluster's workers: less work beside the cells.
+
+By default each worker samples its task thread's stack every 10 ms (for the dashboard's profile
+page) and polls its process's resources every 0.5 s. Beside a busy task that cost the worker's
+other threads about 22 ms of CPU per wall second; without the profiler and with the monitor at
+5 s, about 14 ms (a task spinning 2 s, 6 tasks, 3 rounds alternating; the nanny's own 20 ms per
+second is unchanged). An existing cluster (``--scheduler``) keeps its own settings.
+"""
 
 
 def _usable_cores() -> int:

@@ -24,7 +24,6 @@ from evoctl import __version__
 from evoctl.campaign.spec import Cell, unit_scenario
 from evoctl.models import LinearModel, from_params
 from evoctl.models.structures import get_structure
-from evoctl.record.rundir import read_events, read_samples
 from evoctl.runtime.scenario import PlantEvent, Scenario
 
 __all__ = ["MODEL_FIELDS", "ROW_STATUSES", "run_cell", "worker_info"]
@@ -96,31 +95,32 @@ def _model_error(final: LinearModel, true: LinearModel, structure: str) -> float
     return float(np.max(np.abs(f - t) / np.abs(t)))
 
 
-def _metrics(
-    cell: Cell, scenario: Scenario, summary: dict[str, Any], run_dir: Path
-) -> dict[str, Any]:
-    # Only what the row needs: the full read (read_run) parses every event, the identification
-    # instances' included, and builds every column (about 10 ms a cell).
-    s = read_samples(run_dir, ("t", "controller", "v_pitch", "v_yaw"))
-    events = read_events(run_dir, ("fault", "fallback_engaged"))
+def _metrics(cell: Cell, scenario: Scenario, summary: dict[str, Any]) -> dict[str, Any]:
+    """Return the row's metrics, from the run's summary alone (the run directory is not read).
+
+    The summary's ``recorded`` block and ``event_counts`` hold what the cell took from the
+    sample log and the events before (docs/run-directory.md); a run's only ``fault`` event is
+    the one that ends it, with the summary's ``end`` reason.
+    """
     row: dict[str, Any] = {}
     Ts = cell.run_settings()["Ts"]
-    n = int(s["t"].shape[0])
-    fault = [e for e in events if e.get("kind") == "fault"]
+    recorded = summary["recorded"]
+    counts = summary.get("event_counts", {})
+    n = int(recorded["samples"])
+    fault = int(counts.get("fault", 0)) > 0
     row["status"] = "fault" if fault else "ok"
-    row["fault"] = str(fault[0].get("reason", "")) if fault else None
+    row["fault"] = str(summary["end"]["reason"]) if fault else None
     row["samples"] = n
     row["instances"] = len(summary.get("instances", []))
     row["model_replacements"] = int(summary.get("model_replacements", 0))
     row["retunes"] = int(summary.get("retunes", 0))
     row["overruns"] = int(summary.get("loop", {}).get("overruns", 0))
     row["run_wall_time_s"] = float(summary.get("wall_time_s", math.nan))
-    row["fallback_time_s"] = float(np.count_nonzero(s["controller"] == "fallback")) * Ts
-    row["fallback_engagements"] = sum(1 for e in events if e.get("kind") == "fallback_engaged")
+    row["fallback_time_s"] = float(recorded["fallback_samples"]) * Ts
+    row["fallback_engagements"] = int(counts.get("fallback_engaged", 0))
     # Voltage activity: mean |u[k] - u[k-1]| per sample (V).
     for axis in ("pitch", "yaw"):
-        v = s[f"v_{axis}"]
-        row[f"mean_abs_du_{axis}"] = float(np.mean(np.abs(np.diff(v)))) if n > 1 else math.nan
+        row[f"mean_abs_du_{axis}"] = float(recorded[f"mean_abs_du_{axis}"])
     # Adaptation latency: plant changes after the start only (factors at t = 0 describe the
     # unit, not a change to adapt to); the longest of them.
     lat = list(summary.get("adaptation_latency_s", []))
@@ -222,7 +222,7 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
             identification_range_deg=settings["identification_range_deg"],
         )
         summary = run_experiment(options)
-        row.update(_metrics(cell, scenario, summary, out))
+        row.update(_metrics(cell, scenario, summary))
     except Exception as exc:  # a failing cell is a result, not the end of the campaign
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"[:_MAX_ERROR_CHARS]

@@ -134,24 +134,12 @@ encoding time."""
 
 _ARROW_TYPES = {np.dtype(np.float64): pa.float64(), np.dtype(np.int64): pa.int64()}
 
-
-def _numeric(values: NDArray[np.float64] | NDArray[np.int64]) -> pa.Array:
-    """Return a float64 or int64 vector as an Arrow array, from a copy of its buffer.
-
-    Not ``pa.array``: that asks pandas whether the input is one of its types, which imports
-    pandas (half a second) into every run.
-    """
-    data = np.array(values, order="C", copy=True)
-    kind = _ARROW_TYPES[data.dtype]
-    return pa.Array.from_buffers(kind, len(data), [None, pa.py_buffer(data)])
-
-
 _CONTROLLER_BYTES = [name.encode() for name in CONTROLLER_CODES]
 _CONTROLLER_LENGTHS = np.array([len(b) for b in _CONTROLLER_BYTES], dtype=np.int32)
 
 
 def _controller_names(codes: NDArray[np.int64]) -> pa.Array:
-    """Return controller codes as an Arrow string array (buffers built here, as _numeric)."""
+    """Return controller codes as an Arrow string array (buffers built here, as the others)."""
     offsets = np.zeros(len(codes) + 1, dtype=np.int32)
     np.cumsum(_CONTROLLER_LENGTHS[codes], out=offsets[1:])
     data = b"".join([_CONTROLLER_BYTES[c] for c in codes.tolist()])
@@ -160,13 +148,27 @@ def _controller_names(codes: NDArray[np.int64]) -> pa.Array:
     )
 
 
+_N_FLOAT = len(FLOAT_COLUMNS)
+_INT_COLUMNS = [COLUMN_INDEX["gains_version"], COLUMN_INDEX["controller"], COLUMN_INDEX["overrun"]]
+
+
 def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
-    """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`."""
-    arrays = [_numeric(b[:, i]) for i in range(len(FLOAT_COLUMNS))]
-    codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
-    arrays.append(_numeric(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
-    arrays.append(_controller_names(codes))
-    arrays.append(_numeric(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
+    """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`.
+
+    The columns are rows of one transposed copy of ``b`` (one copy for the batch, not one per
+    column): each Arrow array is a view of its row, kept alive by the buffer. Not
+    ``pa.array``: that asks pandas whether the input is one of its types, which imports pandas
+    (half a second) into every run.
+    """
+    n = b.shape[0]
+    floats = np.ascontiguousarray(b[:, :_N_FLOAT].T)  # (n_float, n), a copy: ``b`` is reused
+    # (3, n): gains_version, controller, overrun
+    ints = b[:, _INT_COLUMNS].T.astype(np.int64, order="C")
+    f64, i64 = pa.float64(), pa.int64()
+    arrays = [pa.Array.from_buffers(f64, n, [None, pa.py_buffer(col)]) for col in floats]
+    arrays.append(pa.Array.from_buffers(i64, n, [None, pa.py_buffer(ints[0])]))
+    arrays.append(_controller_names(ints[1].clip(0, 1)))
+    arrays.append(pa.Array.from_buffers(i64, n, [None, pa.py_buffer(ints[2])]))
     return pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA)
 
 
@@ -195,6 +197,9 @@ class RunWriter:
         clock): the same files, byte for byte, and the same :attr:`failure`, without handing
         each batch to a thread that competes for the interpreter lock with the run.
         Not together with ``process``.
+    keep : tuple of str, optional
+        Sample columns to keep in memory as they are written (:meth:`kept`), for a summary
+        computed at the end without reading the log back. Not together with ``process``.
 
     Notes
     -----
@@ -214,9 +219,15 @@ class RunWriter:
         flush_s: float = 1.0,
         process: bool = False,
         inline: bool = False,
+        keep: tuple[str, ...] = (),
     ) -> None:
         if process and inline:
             raise ConfigError("a RunWriter writes inline or in a process, not both")
+        if process and keep:
+            raise ConfigError("a RunWriter in a process keeps no columns")
+        unknown = set(keep) - set(SAMPLE_COLUMNS)
+        if unknown:
+            raise ConfigError(f"no sample columns {sorted(unknown)}")
         if not (isinstance(Ts, int | float) and math.isfinite(Ts) and Ts > 0):
             raise ConfigError(f"Ts must be a period > 0 s, got {Ts!r}")
         if not (isinstance(flush_s, int | float) and 0 < flush_s <= 1.0):
@@ -260,6 +271,9 @@ class RunWriter:
         """Why writing failed (disk full, file-size limit, ...), or None. Set by the recorder
         (thread); the run checks it and ends. Rows and events after a failure are dropped."""
         self._inline = inline
+        self._keep = tuple(keep)
+        self._keep_index = [COLUMN_INDEX[c] for c in keep]
+        self._kept: list[NDArray[np.float64]] = []  # per batch written, (n, len(keep))
         self._thread: threading.Thread | None = None
         if not inline:
             drain = self._drain if self._proc is None else self._hand_over
@@ -306,6 +320,21 @@ class RunWriter:
     def rows_on_disk(self) -> int:
         """Rows handed to the operating system so far (what a crash of this process keeps)."""
         return self._on_disk
+
+    def kept(self) -> dict[str, NDArray[np.float64]]:
+        """Return the columns named in ``keep``, over the rows written to the log so far.
+
+        The same numbers as :func:`read_samples` reads back for these columns (``controller``
+        as its code, a float, and the integer columns as floats): the rows of every batch
+        handed to the operating system, none buffered or dropped after a failure. Call
+        :meth:`sync` first for every row appended.
+        """
+        rows = (
+            np.concatenate(self._kept)
+            if self._kept
+            else np.zeros((0, len(self._keep)), dtype=np.float64)
+        )
+        return {c: np.ascontiguousarray(rows[:, i]) for i, c in enumerate(self._keep)}
 
     @property
     def rows_written(self) -> int:
@@ -378,6 +407,8 @@ class RunWriter:
                 self._writer.write_batch(_record_batch(payload))
                 self._sink.flush()
                 self._on_disk += payload.shape[0]
+                if self._keep_index:
+                    self._kept.append(payload[:, self._keep_index])  # (a copy)
             else:
                 self._events.write(payload)
                 self._events.flush()

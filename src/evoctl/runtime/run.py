@@ -123,7 +123,7 @@ EXIT_RECORDER = 5
 
 FloatArray = NDArray[np.float64]
 
-_SUMMARY_COLUMNS = ("t", "pitch", "yaw", "pitch_ref", "yaw_ref", "v_pitch", "v_yaw")
+_SUMMARY_COLUMNS = ("t", "pitch", "yaw", "pitch_ref", "yaw_ref", "v_pitch", "v_yaw", "controller")
 """The sample columns summary.json's metrics are computed from."""
 
 _CHUNK = 128
@@ -366,6 +366,7 @@ class _Experiment:
             seed=options.seed,
             process=options.mode == "realtime",
             inline=options.mode == "fast",
+            keep=_SUMMARY_COLUMNS if options.mode == "fast" else (),
         )
         self.loop = ControlLoop(
             self.io,
@@ -417,6 +418,7 @@ class _Experiment:
         )
         self.next_try = 0.0
         self.instances: list[dict[str, Any]] = []
+        self.event_counts: dict[str, int] = {}  # events recorded, by kind (summary.json)
         self.n_replacements = 0
         self.n_retunes = 0
         self.wall0 = time.perf_counter()
@@ -485,6 +487,7 @@ class _Experiment:
 
     def _event(self, t: float, kind: str, reason: str, details: dict[str, Any] | None = None):
         self.writer.event(t, kind, reason, details or {})
+        self.event_counts[kind] = self.event_counts.get(kind, 0) + 1
         if self.console is not None:  # console hook: publish the event (never blocks)
             self.console.event(t, kind, reason, details or {})
 
@@ -1069,14 +1072,29 @@ class _Experiment:
 
     def _summary(self, loop_stats: dict[str, Any]) -> dict[str, Any]:
         self.writer.sync()
-        with warnings.catch_warnings():  # the run is complete; summary.json comes next
-            warnings.simplefilter("ignore")
-            try:
-                # the columns the metrics use; not the events (hundreds of kB of JSON)
-                samples = read_samples(self.o.out, _SUMMARY_COLUMNS)
-            except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
-                samples = {c: np.zeros(0) for c in _SUMMARY_COLUMNS}
+        if self.o.mode == "fast":  # the writer kept the columns as it wrote them
+            samples = self.writer.kept()
+            fallback = samples["controller"] == float(CONTROLLER_FALLBACK)
+        else:
+            with warnings.catch_warnings():  # the run is complete; summary.json comes next
+                warnings.simplefilter("ignore")
+                try:
+                    # the columns the metrics use; not the events (hundreds of kB of JSON)
+                    samples = read_samples(self.o.out, _SUMMARY_COLUMNS)
+                except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
+                    samples = {c: np.zeros(0) for c in _SUMMARY_COLUMNS}
+            fallback = samples["controller"] == "fallback"
         t = samples["t"]
+        n = int(t.shape[0])
+        recorded: dict[str, Any] = {
+            "samples": n,
+            "fallback_samples": int(np.count_nonzero(fallback)),
+        }
+        for axis in ("pitch", "yaw"):  # mean |v[k] - v[k-1]| per sample (V), as per segment
+            v = samples[f"v_{axis}"]
+            recorded[f"mean_abs_du_{axis}"] = (
+                float(np.mean(np.abs(np.diff(v)))) if n > 1 else math.nan
+            )
         error = np.column_stack(
             [samples["pitch_ref"] - samples["pitch"], samples["yaw_ref"] - samples["yaw"]]
         )
@@ -1099,6 +1117,8 @@ class _Experiment:
             "loop": loop,
             "model_replacements": self.n_replacements,
             "retunes": self.n_retunes,
+            "recorded": recorded,
+            "event_counts": dict(self.event_counts),
             "adaptation_latency_s": adaptation_latencies(t, error, scenario),
             "segments": with_baseline(  # the LQR+I's numbers beside the run's
                 segment_metrics(
