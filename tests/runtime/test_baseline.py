@@ -19,6 +19,7 @@ from evoctl.runtime.scenario import PlantEvent, load_scenario, parse_scenario
 from evoctl.runtime.sensor_guard import default_slew
 
 NOISY = SensorConfig(noise_std=(math.radians(0.02), math.radians(0.02)))
+QUIET = SensorConfig()
 
 
 class _PerSample:
@@ -110,3 +111,53 @@ def test_the_slew_limit_would_never_act_on_the_baseline():
     exempt = np.any(np.diff(base.reference, axis=0) != 0.0, axis=1)  # set-point changes
     assert exempt.sum() >= 4
     assert np.all(du[~exempt].max(axis=0) < np.array(default_slew(0.01)))
+
+
+def test_the_baselines_cache_is_keyed_by_everything_its_numbers_depend_on(monkeypatch):
+    from evoctl.runtime import baseline
+
+    scenario = parse_scenario(
+        {
+            "duration": 4.0,
+            "events": [
+                {"t": 0.0, "set": {"pitch_ref_deg": 0.0, "yaw_ref_deg": 0.0}},
+                {"t": 2.0, "set": {"pitch_ref_deg": 5.0, "yaw_ref_deg": 10.0}},
+            ],
+        },
+        "short",
+    )
+    rows = [{"name": "a", "t0": 0.0, "t1": 2.0}, {"name": "b", "t0": 2.0, "t1": 4.0}]
+    simulated = []
+    real = baseline.simulate_baseline
+
+    def counted(*args, **kwargs):
+        simulated.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(baseline, "simulate_baseline", counted)
+    monkeypatch.setattr(baseline, "_CACHE", {})
+
+    def numbers(sc=scenario, sensors=QUIET, seed=0, n=400, parts=rows):
+        out = baseline.with_baseline(parts, sc, 0.01, n, sensors=sensors, seed=seed)
+        return [{k: r[k] for k in BASELINE_FIELDS.values()} for r in out]
+
+    first = numbers()
+    assert numbers(seed=7) == first and len(simulated) == 1  # no noise: the seed draws nothing
+    out = numbers()
+    out[0]["itae_lqri_pitch"] = -1.0  # a caller's change never reaches the cache
+    assert numbers() == first and len(simulated) == 1
+    moved = parse_scenario(
+        {"duration": 4.0, "events": [{"t": 0.0, "plant": {"K_pp_scale": 0.8}}]}, "short"
+    )
+    noisy = [numbers(sensors=NOISY, seed=1), numbers(sensors=NOISY, seed=2)]
+    assert noisy[0] != noisy[1] and noisy[0] != first
+    for other in (
+        numbers(n=300),
+        numbers(sc=moved),
+        numbers(parts=rows[:1] + [dict(rows[1], t1=3.0)]),
+    ):
+        assert other != first
+    assert len(simulated) == 6
+    # a fresh simulation gives the cached numbers, to the bit
+    monkeypatch.setattr(baseline, "_CACHE", {})
+    assert numbers() == first and len(simulated) == 7

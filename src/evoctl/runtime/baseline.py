@@ -1,8 +1,9 @@
 """Quanser's LQR+I baseline on a run's scenario: its trajectory and its numbers per segment.
 
-Every run simulates the baseline after its last sample (a compiled closed loop, some 40 ms for
+Every run simulates the baseline after its last sample (a compiled closed loop, some 25 ms for
 120 s at 100 Hz) and writes its per-segment numbers beside the run's own in ``summary.json``
-(:func:`with_baseline`); the report draws its figures from the same trajectory
+(:func:`with_baseline`, which remembers the last few: the runs of a campaign often share
+one); the report draws its figures from the same trajectory
 (:func:`simulate_baseline`), and campaigns read the numbers from the summary.
 
 The baseline flies the run's scenario (set points, disturbances, plant changes) on the nonlinear
@@ -158,8 +159,29 @@ def with_baseline(
     list of dict
         New rows: each run row followed by the baseline's fields of the same segment.
     """
-    parts = [Segment(str(r["name"]), float(r["t0"]), float(r["t1"])) for r in rows]
+    parts = tuple(Segment(str(r["name"]), float(r["t0"]), float(r["t1"])) for r in rows)
     if not parts or n < 1:
         return [dict(r) for r in rows]
-    run = simulate_baseline(scenario, scenario.params(), Ts, n, sensors=sensors, seed=seed)
-    return [{**r, **b} for r, b in zip(rows, baseline_metrics(run, parts), strict=True)]
+    p0 = scenario.params()
+    # everything simulate_baseline and baseline_metrics read; the seed only draws the noise
+    key = (p0, scenario.events, float(Ts), int(n), sensors, seed if sensors.has_noise else None)
+    key += (parts,)
+    numbers = _CACHE.pop(key, None)
+    if numbers is None:
+        run = simulate_baseline(scenario, p0, Ts, n, sensors=sensors, seed=seed)
+        numbers = baseline_metrics(run, parts)
+    _CACHE[key] = numbers  # the newest last
+    while len(_CACHE) > _CACHE_SIZE:
+        del _CACHE[next(iter(_CACHE))]
+    return [{**r, **b} for r, b in zip(rows, numbers, strict=True)]
+
+
+_CACHE_SIZE = 16
+_CACHE: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+""":func:`with_baseline`'s numbers by everything they depend on, the most recent last.
+
+A campaign repeats a baseline wherever its cells share the plant, the scenario and the sensors
+(a grid over learner or supervisor settings, or seeds without sensor noise): a worker then
+simulates it once (some 25 ms of a ``paper`` run's 0.25 s), not per cell. The entries are
+never handed out (each caller gets new dicts).
+"""
