@@ -164,8 +164,8 @@ def with_baseline(
         return [dict(r) for r in rows]
     p0 = scenario.params()
     # everything simulate_baseline and baseline_metrics read; the seed only draws the noise
-    key = (p0, scenario.events, float(Ts), int(n), sensors, seed if sensors.has_noise else None)
-    key += (parts,)
+    noise_seed = seed if sensors.has_noise else None
+    key: tuple[Any, ...] = (p0, scenario.events, float(Ts), int(n), sensors, noise_seed, parts)
     numbers = _CACHE.pop(key, None)
     if numbers is None:
         run = simulate_baseline(scenario, p0, Ts, n, sensors=sensors, seed=seed)
