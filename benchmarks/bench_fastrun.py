@@ -49,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import format_seconds, print_table, summarize  # noqa: E402
 
 from evoctl.record.rundir import read_run  # noqa: E402
+from evoctl.runtime import baseline as baseline_module  # noqa: E402
 from evoctl.runtime import learner as learner_module  # noqa: E402
 from evoctl.runtime.run import RunOptions, run_experiment  # noqa: E402
 from evoctl.runtime.scenario import load_scenario  # noqa: E402
@@ -88,6 +89,8 @@ def _run(
             spent[1] += time.thread_time() - c
 
     learner_module.Learner.answer = timed  # type: ignore[method-assign]
+    # each run simulates its own LQR+I baseline: empty the cache a campaign's cells share
+    getattr(baseline_module, "_CACHE", {}).clear()
     out = where / f"run-{int(chunked)}"
     try:
         cpu = time.thread_time()

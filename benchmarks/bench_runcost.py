@@ -6,7 +6,9 @@ items it calls (``events`` inside ``instance records``, the ``summary`` parts in
 ``summary``). The genetic loops are the learner's ``answer``. ``other`` is the run's CPU time
 minus the genetic loops and the top-level items (chunk kernel and its bookkeeping, scenario
 events, the main loop itself). The numbers are medians of ``--repeat`` warm runs (one warm-up
-run first: compiled kernels loaded).
+run first: compiled kernels loaded). Each run simulates its LQR+I baseline: the cache that
+lets a campaign's cells share one (:func:`evoctl.runtime.baseline.with_baseline`) is emptied
+before each.
 
 ``--cells`` times a campaign cell instead of a bare run (:func:`evoctl.campaign.task.run_cell`
 on the first units of ``benchmarks/units200.toml``): the cell's CPU time, the run inside it, the
@@ -100,12 +102,22 @@ def _wrap(items: list[tuple[str, str, str]], spent: dict[str, float]) -> None:
         setattr(owner, name, make(fn, label))
 
 
+def _forget_baselines() -> None:
+    """Empty the LQR+I baseline's cache (trees that have one): each run pays for its own."""
+    from evoctl.runtime import baseline
+
+    cache = getattr(baseline, "_CACHE", None)
+    if cache is not None:
+        cache.clear()
+
+
 def _one_run(scenario: str, seed: int, where: Path, spent: dict[str, float]) -> dict[str, float]:
     from evoctl.runtime.run import RunOptions, run_experiment
     from evoctl.runtime.scenario import load_scenario
 
     for k in spent:
         spent[k] = 0.0
+    _forget_baselines()
     out = where / "run"
     c = time.thread_time()
     summary = run_experiment(
@@ -130,6 +142,7 @@ def _one_cell(index: int, spent: dict[str, float]) -> dict[str, float]:
     cell = spec.cells()[index]
     for k in spent:
         spent[k] = 0.0
+    _forget_baselines()
     c = time.thread_time()
     row = run_cell(cell)
     total = time.thread_time() - c

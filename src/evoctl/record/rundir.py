@@ -261,7 +261,8 @@ class RunWriter:
             self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
             self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
             self._sink.flush()
-            self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
+            # unbuffered bytes: each event line goes to the OS in one write, no text layer
+            self._events = open(self.path / EVENTS_FILE, "ab", buffering=0)  # noqa: SIM115
         # File writes can stall for tens of milliseconds: unless inline, a thread does them, in
         # order, so that the control loop only copies rows into a queue (pyarrow releases the
         # interpreter lock while it writes).
@@ -410,8 +411,9 @@ class RunWriter:
                 if self._keep_index:
                     self._kept.append(payload[:, self._keep_index])  # (a copy)
             else:
-                self._events.write(payload)
-                self._events.flush()
+                data = memoryview(payload.encode("utf-8"))
+                while data:  # a raw write may take fewer bytes than given
+                    data = data[self._events.write(data) :]
         except (OSError, pa.ArrowException) as exc:
             self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
 

@@ -983,6 +983,7 @@ class _Experiment:
         next_s = 0  # index into scenario_ks
         i_p, i_y = COLUMN_INDEX["pitch"], COLUMN_INDEX["yaw"]
         i_pr, i_yr = COLUMN_INDEX["pitch_ref"], COLUMN_INDEX["yaw_ref"]
+        supervised = [i_p, i_y, i_pr, i_yr]
         k = 0
         while k < n:
             if self.stop_signal is not None or self.writer.failure is not None:
@@ -1030,15 +1031,18 @@ class _Experiment:
                 k += 1
                 continue
             m = rows.shape[0]
+            # the supervisor's inputs as contiguous columns, once per chunk (not per piece)
+            times = np.arange(k, k + m, dtype=np.float64) * Ts  # k Ts, exact
+            cols = rows[:, supervised].T.copy()  # (4, m): pitch, yaw, pitch_ref, yaw_ref
             done = 0  # rows of the chunk that happened
             while done < m:
                 # The supervisor takes the rows up to the learner's next chance to act, or up
                 # to the first where it decides something.
                 q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
-                times = np.arange(k + done, q + 1, dtype=np.float64) * Ts  # k Ts, exact
-                part = rows[done : q + 1 - k]
+                a, b = done, q + 1 - k
+                part = rows[a:b]
                 j, decisions = sup.on_rows(
-                    times, part[:, i_p], part[:, i_y], part[:, i_pr], part[:, i_yr]
+                    times[a:b], cols[0, a:b], cols[1, a:b], cols[2, a:b], cols[3, a:b]
                 )
                 self.writer.append_rows(part[:j])
                 self.window.push_sample_rows(part[:j])
