@@ -217,14 +217,20 @@ def connect(
 _QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
-"""Dask settings of the LocalCluster's workers: less work beside the cells.
+"""Dask settings of the LocalCluster: less work beside the cells.
 
 By default each worker samples its task thread's stack every 10 ms (for the dashboard's profile
-page) and polls its process's resources every 0.5 s. Beside a busy task that cost the worker's
-other threads about 22 ms of CPU per wall second; without the profiler and with the monitor at
-5 s, about 14 ms (a task spinning 2 s, 6 tasks, 3 rounds alternating; the nanny's own 20 ms per
-second is unchanged). An existing cluster (``--scheduler``) keeps its own settings.
+page), polls its process's resources every 0.5 s and its memory every 0.1 s, and every server
+(scheduler, nannies, workers) ticks its event loop every 20 ms to notice a blocked loop. Beside
+a busy task, this cost the worker's other threads 22 to 47 ms of CPU per wall second and the
+driver's process (scheduler, nannies) 20 to 37 ms; with these settings 3 to 6 and 5 to 8 ms (a
+one-worker cluster running tasks that spin 2 s, 6 tasks a round, 4 rounds alternating with
+the defaults on a shared 2-core host). A blocked event loop is still reported
+(after ``distributed.admin.tick.limit``, 3 s), and the memory limit acts within a second. An
+existing cluster (``--scheduler``) keeps its own settings.
 """
 
 
