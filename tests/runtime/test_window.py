@@ -126,8 +126,7 @@ def test_decimate_rows_averages_blocks_and_keeps_their_start_time():
     seed=st.integers(0, 2**32 - 1),
 )
 def test_out_of_range_count_equals_the_plain_test_on_a_copy(capacity, bound, pushes, seed):
-    """The running count of rows out of range (and the newest such row) against the test on a
-    snapshot of the ring."""
+    """The running count of rows out of range against the test on a snapshot of the ring."""
     rng = np.random.default_rng(seed)
     w = SharedWindow.create(capacity)
     col = WINDOW_COLUMNS.index("pitch")
@@ -143,10 +142,8 @@ def test_out_of_range_count_equals_the_plain_test_on_a_copy(capacity, bound, pus
             else:
                 w.push_sample_rows(rows)
             if look:
-                snap = w.snapshot(capacity)
-                out = np.flatnonzero(np.abs(snap.data[:, col]) > bound)
-                assert watch.newest() == (snap.first + int(out[-1]) if out.size else -1)
-                assert watch.count() == out.size
+                data = w.snapshot(capacity).data
+                assert watch.count() == np.count_nonzero(np.abs(data[:, col]) > bound)
         data = w.snapshot(capacity).data
         assert watch.count() == np.count_nonzero(np.abs(data[:, col]) > bound)
     finally:

@@ -338,11 +338,6 @@ class RunWriter:
         return {c: np.ascontiguousarray(rows[:, i]) for i, c in enumerate(self._keep)}
 
     @property
-    def rows_to_flush(self) -> int:
-        """Rows still to append before the next record batch is written (>= 1)."""
-        return self._rows - self._n
-
-    @property
     def rows_written(self) -> int:
         """Rows appended so far (flushed or buffered)."""
         return self._total + self._n

@@ -1034,17 +1034,11 @@ class _Experiment:
             # the supervisor's inputs as contiguous columns, once per chunk (not per piece)
             times = np.arange(k, k + m, dtype=np.float64) * Ts  # k Ts, exact
             cols = rows[:, supervised].T.copy()  # (4, m): pitch, yaw, pitch_ref, yaw_ref
-            out_of_range = None  # chunk rows whose pitch keeps the window from being ready
             done = 0  # rows of the chunk that happened
             while done < m:
                 # The supervisor takes the rows up to the learner's next chance to act, or up
                 # to the first where it decides something.
                 q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
-                passed: list[tuple[int, float]] = []
-                if q < k + m - 1 and self._pitch_out is not None:
-                    if out_of_range is None:
-                        out_of_range = np.flatnonzero(np.abs(cols[0]) > self.pitch_range)
-                    q = self._pass_idle_chances(k, done, q, m, out_of_range, passed)
                 a, b = done, q + 1 - k
                 part = rows[a:b]
                 j, decisions = sup.on_rows(
@@ -1053,11 +1047,6 @@ class _Experiment:
                 self.writer.append_rows(part[:j])
                 self.window.push_sample_rows(part[:j])
                 done += j
-                for i, (at, next_try) in enumerate(passed):
-                    if at >= k + done - 1:  # the scan stopped at or before it: not passed
-                        self.next_try = next_try
-                        del passed[i:]
-                        break
                 # Simulated time charged meanwhile (an injected delay) makes the next sample
                 # late: the per-sample path takes it.
                 late = loop.clock.now() > loop.schedule.t0 + (k + done - 1) * Ts
@@ -1074,63 +1063,6 @@ class _Experiment:
                     break
             k += done
         chunks.sync()
-
-    def _pass_idle_chances(
-        self,
-        k: int,
-        done: int,
-        q: int,
-        m: int,
-        out_of_range: NDArray[np.intp],
-        passed: list[tuple[int, float]],
-    ) -> int:
-        """Pass over the learner's chances at which :meth:`_learn` would only move ``next_try``.
-
-        At a chance while evolution runs and the learner is idle, :meth:`_learn` sets the next
-        try one instance interval on and looks at the window; a window not ready (fewer rows
-        than it holds, or a pitch out of the identification range among them) ends it there.
-        Whether the window will be ready at a sample of the chunk is known from its rows, so
-        such a chance need not end the supervisor's piece of rows: ``next_try`` moves on as
-        :meth:`_learn` would move it, and each chance passed is appended to ``passed`` as
-        ``(sample, next_try before it)``, for the caller to take back those the supervisor
-        does not reach (a decision at or before it: the learner then acts on the new state).
-        The writer's next flush also ends the passing, so that a failed write ends the run
-        after the same piece as without it.
-
-        Parameters
-        ----------
-        k, done, m : int
-            The chunk's first sample, its rows taken so far and its rows.
-        q : int
-            The next chance (a sample of the chunk, not its last).
-        out_of_range : numpy.ndarray of int
-            Offsets into the chunk of its rows with ``|pitch|`` above the range.
-
-        Returns
-        -------
-        int
-            The sample the piece of rows ends at: the first chance not passed, else the
-            chunk's last sample.
-        """
-        learner, sup, window = self.learner, self.supervisor, self.window
-        Ts = self.o.Ts
-        interval = sup.config.instance_interval_s
-        last = k + m - 1
-        cap = window.capacity
-        pushed = window.count  # rows in the window before sample k + done
-        newest_out = self._pitch_out.newest() if self._pitch_out is not None else -1
-        flush_at = k + done + self.writer.rows_to_flush - 1  # the sample whose row flushes
-        while q < last and q < flush_at and not learner.busy and sup.evolving:
-            n_rows = pushed + (q - k - done) + 1  # rows in the window after sample q
-            i = int(np.searchsorted(out_of_range, q - k, side="right"))
-            if i > 0 and out_of_range[i - 1] >= done:  # the newest out of range, a chunk row
-                newest_out = pushed + int(out_of_range[i - 1]) - done
-            if n_rows >= cap and newest_out < n_rows - cap:
-                break  # ready: the learner acts at q
-            passed.append((q, self.next_try))
-            self.next_try = q * Ts + interval  # as _may_start moves it
-            q = self._first(q + 1, last, self._learn_may_act, self._learn_time())
-        return q
 
     def _after_sample(self, t: float) -> None:
         """Drive the learning layer and the progress report after the sample at ``t`` (fast)."""

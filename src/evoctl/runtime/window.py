@@ -292,18 +292,6 @@ class OutOfRangeCount:
         self._seen = c
         return self._out
 
-    def newest(self) -> int:
-        """Return the position of the newest row out of range, or -1 if none is.
-
-        Positions count the rows pushed (0 for the first); only the newest
-        ``min(count, capacity)`` rows are looked at, as by :meth:`count`.
-        """
-        if self.count() == 0:
-            return -1
-        c, cap = self._seen, self._window.capacity
-        slots = np.flatnonzero(self._flags)
-        return int(np.max(c - 1 - (c - 1 - slots) % cap))
-
 
 def decimate_rows(rows: NDArray[np.float64], factor: int) -> NDArray[np.float64]:
     """Average window rows in blocks of ``factor`` (a loop faster than the learner's rate).
