@@ -134,12 +134,24 @@ encoding time."""
 
 _ARROW_TYPES = {np.dtype(np.float64): pa.float64(), np.dtype(np.int64): pa.int64()}
 
+
+def _numeric(values: NDArray[np.float64] | NDArray[np.int64]) -> pa.Array:
+    """Return a float64 or int64 vector as an Arrow array, from a copy of its buffer.
+
+    Not ``pa.array``: that asks pandas whether the input is one of its types, which imports
+    pandas (half a second) into every run.
+    """
+    data = np.array(values, order="C", copy=True)
+    kind = _ARROW_TYPES[data.dtype]
+    return pa.Array.from_buffers(kind, len(data), [None, pa.py_buffer(data)])
+
+
 _CONTROLLER_BYTES = [name.encode() for name in CONTROLLER_CODES]
 _CONTROLLER_LENGTHS = np.array([len(b) for b in _CONTROLLER_BYTES], dtype=np.int32)
 
 
 def _controller_names(codes: NDArray[np.int64]) -> pa.Array:
-    """Return controller codes as an Arrow string array (buffers built here, as the others)."""
+    """Return controller codes as an Arrow string array (buffers built here, as _numeric)."""
     offsets = np.zeros(len(codes) + 1, dtype=np.int32)
     np.cumsum(_CONTROLLER_LENGTHS[codes], out=offsets[1:])
     data = b"".join([_CONTROLLER_BYTES[c] for c in codes.tolist()])
@@ -148,27 +160,13 @@ def _controller_names(codes: NDArray[np.int64]) -> pa.Array:
     )
 
 
-_N_FLOAT = len(FLOAT_COLUMNS)
-_INT_COLUMNS = [COLUMN_INDEX["gains_version"], COLUMN_INDEX["controller"], COLUMN_INDEX["overrun"]]
-
-
 def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
-    """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`.
-
-    The columns are rows of one transposed copy of ``b`` (one copy for the batch, not one per
-    column): each Arrow array is a view of its row, kept alive by the buffer. Not
-    ``pa.array``: that asks pandas whether the input is one of its types, which imports pandas
-    (half a second) into every run.
-    """
-    n = b.shape[0]
-    floats = np.ascontiguousarray(b[:, :_N_FLOAT].T)  # (n_float, n), a copy: ``b`` is reused
-    # (3, n): gains_version, controller, overrun
-    ints = b[:, _INT_COLUMNS].T.astype(np.int64, order="C")
-    f64, i64 = pa.float64(), pa.int64()
-    arrays = [pa.Array.from_buffers(f64, n, [None, pa.py_buffer(col)]) for col in floats]
-    arrays.append(pa.Array.from_buffers(i64, n, [None, pa.py_buffer(ints[0])]))
-    arrays.append(_controller_names(ints[1].clip(0, 1)))
-    arrays.append(pa.Array.from_buffers(i64, n, [None, pa.py_buffer(ints[2])]))
+    """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`."""
+    arrays = [_numeric(b[:, i]) for i in range(len(FLOAT_COLUMNS))]
+    codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
+    arrays.append(_numeric(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
+    arrays.append(_controller_names(codes))
+    arrays.append(_numeric(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
     return pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA)
 
 
@@ -261,8 +259,7 @@ class RunWriter:
             self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
             self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
             self._sink.flush()
-            # unbuffered bytes: each event line goes to the OS in one write, no text layer
-            self._events = open(self.path / EVENTS_FILE, "ab", buffering=0)  # noqa: SIM115
+            self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
         # File writes can stall for tens of milliseconds: unless inline, a thread does them, in
         # order, so that the control loop only copies rows into a queue (pyarrow releases the
         # interpreter lock while it writes).
@@ -411,9 +408,8 @@ class RunWriter:
                 if self._keep_index:
                     self._kept.append(payload[:, self._keep_index])  # (a copy)
             else:
-                data = memoryview(payload.encode("utf-8"))
-                while data:  # a raw write may take fewer bytes than given
-                    data = data[self._events.write(data) :]
+                self._events.write(payload)
+                self._events.flush()
         except (OSError, pa.ArrowException) as exc:
             self.failure = f"writing {'samples' if kind == 'samples' else 'events'}: {exc}"
 
