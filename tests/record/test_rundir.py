@@ -141,6 +141,28 @@ def test_kept_columns_are_what_the_log_reads_back(tmp_path, rng, backend):
         RunWriter(tmp_path / "c", config={}, Ts=0.01, keep=("t",), process=True)
 
 
+def test_a_writer_without_a_directory_keeps_the_columns_and_writes_nothing(tmp_path, rng):
+    rows = _rows(1473, rng)
+    keep = ("t", "v_pitch", "controller")
+    files = RunWriter(tmp_path / "r", config={}, Ts=0.01, inline=True, keep=keep)
+    bare = RunWriter(None, config={}, Ts=0.01, inline=True, keep=keep)
+    for w in (files, bare):
+        w.append_rows(rows[:700])
+        w.event(1.0, "tick", "x", {"v": 1})
+        for r in rows[700:]:
+            w.append(r)
+        w.set_meta("rt", {"policy": "other"})
+        w.sync()
+        assert w.rows_on_disk == 1473 and w.failure is None and w.thread_id is None
+    for name in keep:
+        np.testing.assert_array_equal(bare.kept()[name], files.kept()[name])
+    files.close({"x": 1})
+    bare.close({"x": 1})
+    assert bare.path is None and sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+    with pytest.raises(ConfigError, match="inline"):
+        RunWriter(None, config={}, Ts=0.01)
+
+
 def test_inline_writer_has_no_thread_and_refuses_a_process_too(tmp_path):
     w = RunWriter(tmp_path / "a", config={}, Ts=0.01, inline=True)
     assert w.thread_id is None and w.recorder_pid is None

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from evoctl.errors import ConfigError
 from evoctl.models import from_params
 from evoctl.record import read_run
 from evoctl.runtime.run import RunOptions, run_experiment
@@ -238,3 +239,24 @@ def test_a_1khz_loop_feeds_the_learner_at_its_own_rate(tmp_path):
     for inst in summary["instances"]:  # N = 1000 learner samples at 10 ms
         assert inst["T"] == pytest.approx(10.0 + inst["T_M"] + inst["T_C"])
     assert np.max(np.abs(np.degrees(run.samples["pitch"][run.samples["t"] > 10.0]))) < 2.0
+
+
+def _steady(summary):
+    """The summary without what the wall clock measures."""
+    out = {k: v for k, v in summary.items() if k not in ("wall_time_s", "instances", "loop")}
+    out["instances"] = [{k: v for k, v in i.items() if k not in ("T_M", "T_C", "T")}
+                        for i in summary["instances"]]  # fmt: skip
+    out["loop"] = {k: v for k, v in summary["loop"].items() if k != "details"}
+    return out
+
+
+def test_a_fast_run_without_a_directory_returns_the_same_summary(plant_change, tmp_path):
+    summary, _ = plant_change
+    bare = run_experiment(RunOptions(scenario=load_scenario("plant-change"), out=None, seed=15))
+    assert _steady(bare) == _steady(summary)
+    assert bare["model_replacements"] >= 1  # (the run did something to compare)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ConfigError, match="run directory"):
+        run_experiment(
+            RunOptions(scenario=load_scenario("takeoff"), out=None, mode="realtime", duration=0.1)
+        )

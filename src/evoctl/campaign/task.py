@@ -12,7 +12,6 @@ import math
 import os
 import shutil
 import socket
-import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -37,16 +36,6 @@ ROW_STATUSES = ("ok", "fault", "error", "crashed")
 
 _MAX_ERROR_CHARS = 2000
 _MAX_TRACEBACK_CHARS = 8000
-
-
-def _scratch() -> str | None:
-    """Where a cell's run directory goes when it is not kept: memory (tmpfs) if the host has it.
-
-    The run syncs its JSON files to disk (fsync) for a crash of the machine; for a directory
-    removed when the cell ends that buys nothing, and on tmpfs it costs nothing.
-    """
-    shm = "/dev/shm"
-    return shm if os.path.isdir(shm) and os.access(shm, os.W_OK | os.X_OK) else None
 
 
 def worker_info() -> dict[str, Any]:
@@ -172,8 +161,8 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
     ----------
     cell : Cell
     runs_dir : str, optional
-        Keep the run directory as ``runs_dir/<cell_id>``; without it the run goes to a temporary
-        directory that is removed.
+        Keep the run directory as ``runs_dir/<cell_id>``; without it the run writes no
+        directory (``RunOptions(out=None)``): the row comes from its summary either way.
 
     Returns
     -------
@@ -195,16 +184,13 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
         "error": None,
         "traceback": None,
     }
-    tmp = None
     try:
         if cell.config.get("evoctl") != __version__:
             raise RuntimeError(
                 f"this worker runs evoctl {__version__}, the campaign {cell.config.get('evoctl')}"
             )
-        if runs_dir is None:
-            tmp = tempfile.mkdtemp(prefix="evoctl-cell-", dir=_scratch())
-            out = Path(tmp) / "run"
-        else:
+        out = None  # a run directory nobody would read is not written
+        if runs_dir is not None:
             out = Path(runs_dir) / cell.cell_id
             shutil.rmtree(out, ignore_errors=True)  # left by an attempt that was killed
         scenario = unit_scenario(cell.scenario, cell.plant_scales())
@@ -227,9 +213,6 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
         row["status"] = "error"
         row["error"] = f"{type(exc).__name__}: {exc}"[:_MAX_ERROR_CHARS]
         row["traceback"] = traceback.format_exc()[-_MAX_TRACEBACK_CHARS:]
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
     row["wall_time_s"] = time.perf_counter() - t0
     # CPU time of the worker process: the cost of a cell even on a machine shared with others
     row["cpu_time_s"] = time.process_time() - cpu0

@@ -175,8 +175,11 @@ class RunWriter:
 
     Parameters
     ----------
-    path : str or Path
-        The run directory; created (with parents). It must not hold a run already.
+    path : str or Path or None
+        The run directory; created (with parents). It must not hold a run already. None: no
+        directory and no files (``inline`` only): the writer keeps its ``keep`` columns, counts
+        the rows as written and drops the events, for a run whose directory nobody would read
+        (a campaign cell without ``--keep-runs``).
     config : dict
         The run's configuration (JSON-serialisable), stored in ``meta.json``.
     Ts : float
@@ -209,7 +212,7 @@ class RunWriter:
 
     def __init__(
         self,
-        path: str | os.PathLike[str],
+        path: str | os.PathLike[str] | None,
         *,
         config: dict[str, Any],
         Ts: float,
@@ -223,6 +226,8 @@ class RunWriter:
             raise ConfigError("a RunWriter writes inline or in a process, not both")
         if process and keep:
             raise ConfigError("a RunWriter in a process keeps no columns")
+        if path is None and not inline:
+            raise ConfigError("a RunWriter without a directory writes inline")
         unknown = set(keep) - set(SAMPLE_COLUMNS)
         if unknown:
             raise ConfigError(f"no sample columns {sorted(unknown)}")
@@ -230,10 +235,11 @@ class RunWriter:
             raise ConfigError(f"Ts must be a period > 0 s, got {Ts!r}")
         if not (isinstance(flush_s, int | float) and 0 < flush_s <= 1.0):
             raise ConfigError(f"flush_s must be in (0, 1] s, got {flush_s!r}")
-        self.path = Path(path)
-        self.path.mkdir(parents=True, exist_ok=True)
-        if (self.path / META_FILE).exists() or (self.path / SAMPLES_FILE).exists():
-            raise ConfigError(f"run directory {str(self.path)!r} already holds a run")
+        self.path = None if path is None else Path(path)
+        if self.path is not None:
+            self.path.mkdir(parents=True, exist_ok=True)
+            if (self.path / META_FILE).exists() or (self.path / SAMPLES_FILE).exists():
+                raise ConfigError(f"run directory {str(self.path)!r} already holds a run")
         self._rows = max(1, int(math.floor(flush_s / Ts + 1e-9)))
         self._buf = np.zeros((self._rows, len(SAMPLE_COLUMNS)))
         self._n = 0
@@ -249,17 +255,19 @@ class RunWriter:
             "samples_file": SAMPLES_FILE,
             "versions": _versions(),
         }
-        _write_json_atomic(self.path / META_FILE, self._meta)
         self._closed = False
         self._proc: Any = None
         self._conn: Any = None
-        if process:
-            self._start_process()
-        else:
-            self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
-            self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
-            self._sink.flush()
-            self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
+        self._writer: Any = None  # the Arrow stream (None without files, or in a process)
+        if self.path is not None:
+            _write_json_atomic(self.path / META_FILE, self._meta)
+            if process:
+                self._start_process()
+            else:
+                self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
+                self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
+                self._sink.flush()
+                self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
         # File writes can stall for tens of milliseconds: unless inline, a thread does them, in
         # order, so that the control loop only copies rows into a queue (pyarrow releases the
         # interpreter lock while it writes).
@@ -279,7 +287,8 @@ class RunWriter:
             self._thread.start()
         # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
         # first flush inside a running control loop.
-        _record_batch(self._buf[:1])
+        if self.path is not None:
+            _record_batch(self._buf[:1])
 
     def _start_process(self) -> None:
         """Spawn the recorder process; return once it has created the files."""
@@ -312,7 +321,8 @@ class RunWriter:
     def set_meta(self, key: str, value: Any) -> None:
         """Add or replace a top-level key of ``meta.json`` (rewritten atomically)."""
         self._meta[key] = value
-        _write_json_atomic(self.path / META_FILE, self._meta)
+        if self.path is not None:
+            _write_json_atomic(self.path / META_FILE, self._meta)
 
     @property
     def rows_on_disk(self) -> int:
@@ -402,8 +412,9 @@ class RunWriter:
             return
         try:
             if kind == "samples":
-                self._writer.write_batch(_record_batch(payload))
-                self._sink.flush()
+                if self.path is not None:
+                    self._writer.write_batch(_record_batch(payload))
+                    self._sink.flush()
                 self._on_disk += payload.shape[0]
                 if self._keep_index:
                     self._kept.append(payload[:, self._keep_index])  # (a copy)
@@ -479,6 +490,8 @@ class RunWriter:
         details : dict, optional
             JSON-serialisable extra data.
         """
+        if self.path is None:  # no files: nothing reads the events
+            return
         obj = {"t": float(t), "kind": str(kind), "reason": str(reason), "details": details or {}}
         line = _EVENT_ENCODER.encode(obj) + "\n"
         if self._inline:
@@ -501,13 +514,13 @@ class RunWriter:
             if self._proc.is_alive():
                 self._proc.kill()
             self._conn.close()
-        else:
+        elif self.path is not None:
             for closing in (self._writer.close, self._sink.close, self._events.close):
                 try:
                     closing()
                 except (OSError, pa.ArrowException) as exc:
                     self.failure = self.failure or f"closing the files: {exc}"
-        if summary is not None:
+        if summary is not None and self.path is not None:
             _write_json_atomic(self.path / SUMMARY_FILE, summary)
 
     def __enter__(self) -> RunWriter:

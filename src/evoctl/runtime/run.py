@@ -138,8 +138,9 @@ class RunOptions:
     ----------
     scenario : Scenario
         Events, plant and excitation (:func:`evoctl.runtime.scenario.load_scenario`).
-    out : Path
-        Run directory to create.
+    out : Path or None
+        Run directory to create. None (fast mode only): no run directory, no files; the
+        summary is only returned (a campaign cell that would remove the directory).
     mode : {"fast", "realtime"}
         Simulated or wall clock.
     plant : str
@@ -180,7 +181,7 @@ class RunOptions:
     """
 
     scenario: Scenario
-    out: Path
+    out: Path | None
     mode: Literal["fast", "realtime"] = "fast"
     plant: str = "sim"
     seed: int = 0
@@ -356,7 +357,9 @@ class _Experiment:
             n_slow = -(-self.n_steps // decimation)
             slow = excitation.signal(n_slow, options.learner.ts, excitation_rng)
             exc = np.repeat(slow, decimation, axis=0)[: self.n_steps]
-        self.out_existed = Path(options.out).exists()
+        if options.out is None and options.mode != "fast":
+            raise ConfigError("a real-time run needs a run directory")
+        self.out_existed = options.out is not None and Path(options.out).exists()
         # real time: the Arrow writes in a process of their own, off the loop's interpreter lock;
         # fast mode: in this thread (a recorder thread would only compete for that lock)
         self.writer = RunWriter(
@@ -774,6 +777,8 @@ class _Experiment:
         self.writer.close(None)
         self.window.close()
         self.window.unlink()
+        if self.o.out is None:
+            return
         out = Path(self.o.out)
         if self.out_existed:
             for child in out.iterdir():
@@ -1084,6 +1089,7 @@ class _Experiment:
                 warnings.simplefilter("ignore")
                 try:
                     # the columns the metrics use; not the events (hundreds of kB of JSON)
+                    assert self.o.out is not None  # (real time has a directory)
                     samples = read_samples(self.o.out, _SUMMARY_COLUMNS)
                 except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
                     samples = {c: np.zeros(0) for c in _SUMMARY_COLUMNS}
@@ -1171,6 +1177,7 @@ def run_experiment(
     dict
         The summary written to ``summary.json`` (docs/run-directory.md).
     """
-    if Path(options.out).exists() and any(Path(options.out).iterdir()):
+    out = options.out
+    if out is not None and Path(out).exists() and any(Path(out).iterdir()):
         raise ConfigError(f"run directory {str(options.out)!r} exists and is not empty")
     return _Experiment(options, on_status, console).run()
