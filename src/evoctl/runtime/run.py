@@ -584,14 +584,30 @@ class _Experiment:
         return self.window.snapshot(self.learner_config.window).data
 
     def _instance_record(self, t: float, result: InstanceResult, decision: str) -> None:
+        T = result.T(result.n_samples, self.learner_config.ts)
+        # Without a run directory or a console nothing reads the event's details: not built.
+        details = (
+            self._instance_details(result, decision, len(self.instances), T)
+            if self.writer.path is not None or self.console is not None
+            else None
+        )
+        self._event(t, "instance", decision, details)
+        self.instances.append(
+            {"t": t, "T_M": result.T_M, "T_C": result.T_C, "T": T, "decision": decision}
+        )
+
+    @staticmethod
+    def _instance_details(
+        result: InstanceResult, decision: str, index: int, T: float
+    ) -> dict[str, Any]:
+        """Return an instance event's details (docs/run-directory.md)."""
         tune = result.tune
-        n = result.n_samples
-        record = {
-            "index": len(self.instances),
+        return {
+            "index": index,
             "window": [float(result.window[0]), float(result.window[1])],
             "T_M": result.T_M,
             "T_C": result.T_C,
-            "T": result.T(n, self.learner_config.ts),
+            "T": T,
             "model": _model_dict(result.ident.model),
             "criterion": float(result.ident.criterion),
             "current_criterion": float(result.ident.current_criterion),
@@ -612,10 +628,6 @@ class _Experiment:
             "ident_history": _history(result.ident_history),
             "tune_history": _history(result.tune_history),
         }
-        self._event(t, "instance", decision, record)
-        self.instances.append(
-            {"t": t, "T_M": result.T_M, "T_C": result.T_C, "T": record["T"], "decision": decision}
-        )
 
     def _may_start(self, t: float) -> bool:
         """Look at the window for a new instance at most once per instance interval."""
