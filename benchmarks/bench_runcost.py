@@ -6,11 +6,14 @@ items it calls (``events`` inside ``instance records``, the ``summary`` parts in
 ``summary``). The genetic loops are the learner's ``answer``. ``other`` is the run's CPU time
 minus the genetic loops and the top-level items (chunk kernel and its bookkeeping, scenario
 events, the main loop itself). The numbers are medians of ``--repeat`` warm runs (one warm-up
-run first: compiled kernels loaded).
+run first: compiled kernels loaded). Each run simulates its LQR+I baseline: the cache that
+lets a campaign's cells share one (:func:`evoctl.runtime.baseline.with_baseline`) is emptied
+before each.
 
 ``--cells`` times a campaign cell instead of a bare run (:func:`evoctl.campaign.task.run_cell`
 on the first units of ``benchmarks/units200.toml``): the cell's CPU time, the run inside it, the
-metrics read back from the run directory, and the rest (scratch directory, removal).
+row's metrics (from the run's summary; an older tree reads them back from the run directory),
+and the rest (scratch directory, removal).
 
 ``--against SRC`` runs the same in a worker process per tree (this tree's ``src`` and another
 checkout's), alternating, so that both see the same host load.
@@ -51,6 +54,7 @@ ITEMS: list[tuple[str, str, str]] = [
     ("chunk kernel", "evoctl.runtime.fastpath", "ChunkRunner.compute"),
     ("summary", "evoctl.runtime.run", "_Experiment._summary"),
     ("  read samples", "evoctl.runtime.run", "read_samples"),
+    ("  kept columns", "evoctl.record.rundir", "RunWriter.kept"),
     ("  LQR+I baseline", "evoctl.runtime.run", "with_baseline"),
     ("  segment metrics", "evoctl.runtime.run", "segment_metrics"),
     ("  adaptation latency", "evoctl.runtime.run", "adaptation_latencies"),
@@ -69,7 +73,7 @@ TOP = {
 }
 CELL_ITEMS: list[tuple[str, str, str]] = [
     ("run", "evoctl.runtime.run", "run_experiment"),
-    ("metrics (read back)", "evoctl.campaign.task", "_metrics"),
+    ("metrics", "evoctl.campaign.task", "_metrics"),
 ]
 
 
@@ -98,12 +102,22 @@ def _wrap(items: list[tuple[str, str, str]], spent: dict[str, float]) -> None:
         setattr(owner, name, make(fn, label))
 
 
+def _forget_baselines() -> None:
+    """Empty the LQR+I baseline's cache (trees that have one): each run pays for its own."""
+    from evoctl.runtime import baseline
+
+    cache = getattr(baseline, "_CACHE", None)
+    if cache is not None:
+        cache.clear()
+
+
 def _one_run(scenario: str, seed: int, where: Path, spent: dict[str, float]) -> dict[str, float]:
     from evoctl.runtime.run import RunOptions, run_experiment
     from evoctl.runtime.scenario import load_scenario
 
     for k in spent:
         spent[k] = 0.0
+    _forget_baselines()
     out = where / "run"
     c = time.thread_time()
     summary = run_experiment(
@@ -128,6 +142,7 @@ def _one_cell(index: int, spent: dict[str, float]) -> dict[str, float]:
     cell = spec.cells()[index]
     for k in spent:
         spent[k] = 0.0
+    _forget_baselines()
     c = time.thread_time()
     row = run_cell(cell)
     total = time.thread_time() - c
@@ -135,9 +150,7 @@ def _one_cell(index: int, spent: dict[str, float]) -> dict[str, float]:
         raise RuntimeError(row["error"])
     result = {"cell CPU": total}
     result.update(spent)
-    result["rest of the cell"] = (
-        total - spent.get("run", 0.0) - spent.get("metrics (read back)", 0.0)
-    )
+    result["rest of the cell"] = total - spent.get("run", 0.0) - spent.get("metrics", 0.0)
     return result
 
 

@@ -126,7 +126,7 @@ EXIT_RECORDER = 5
 
 FloatArray = NDArray[np.float64]
 
-_SUMMARY_COLUMNS = ("t", "pitch", "yaw", "pitch_ref", "yaw_ref", "v_pitch", "v_yaw")
+_SUMMARY_COLUMNS = ("t", "pitch", "yaw", "pitch_ref", "yaw_ref", "v_pitch", "v_yaw", "controller")
 """The sample columns summary.json's metrics are computed from."""
 
 _CHUNK = 128
@@ -141,8 +141,9 @@ class RunOptions:
     ----------
     scenario : Scenario
         Events, plant and excitation (:func:`evoctl.runtime.scenario.load_scenario`).
-    out : Path
-        Run directory to create.
+    out : Path or None
+        Run directory to create. None (fast mode only): no run directory, no files; the
+        summary is only returned (a campaign cell that would remove the directory).
     mode : {"fast", "realtime"}
         Simulated or wall clock.
     plant : str
@@ -183,7 +184,7 @@ class RunOptions:
     """
 
     scenario: Scenario
-    out: Path
+    out: Path | None
     mode: Literal["fast", "realtime"] = "fast"
     plant: str = "sim"
     seed: int = 0
@@ -402,7 +403,9 @@ class _Experiment:
             options.learner.ts,
             excitation_rng,
         )
-        self.out_existed = Path(options.out).exists()
+        if options.out is None and options.mode != "fast":
+            raise ConfigError("a real-time run needs a run directory")
+        self.out_existed = options.out is not None and Path(options.out).exists()
         # real time: the Arrow writes in a process of their own, off the loop's interpreter lock;
         # fast mode: in this thread (a recorder thread would only compete for that lock)
         self.writer = RunWriter(
@@ -412,6 +415,7 @@ class _Experiment:
             seed=options.seed,
             process=options.mode == "realtime",
             inline=options.mode == "fast",
+            keep=_SUMMARY_COLUMNS if options.mode == "fast" else (),
         )
         self.loop = ControlLoop(
             self.io,
@@ -463,6 +467,7 @@ class _Experiment:
         )
         self.next_try = 0.0
         self.instances: list[dict[str, Any]] = []
+        self.event_counts: dict[str, int] = {}  # events recorded, by kind (summary.json)
         self.n_replacements = 0
         self.n_retunes = 0
         self.wall0 = time.perf_counter()
@@ -531,6 +536,7 @@ class _Experiment:
 
     def _event(self, t: float, kind: str, reason: str, details: dict[str, Any] | None = None):
         self.writer.event(t, kind, reason, details or {})
+        self.event_counts[kind] = self.event_counts.get(kind, 0) + 1
         if self.console is not None:  # console hook: publish the event (never blocks)
             self.console.event(t, kind, reason, details or {})
 
@@ -624,14 +630,30 @@ class _Experiment:
         return self.window.snapshot(self.learner_config.window).data
 
     def _instance_record(self, t: float, result: InstanceResult, decision: str) -> None:
+        T = result.T(result.n_samples, self.learner_config.ts)
+        # Without a run directory or a console nothing reads the event's details: not built.
+        details = (
+            self._instance_details(result, decision, len(self.instances), T)
+            if self.writer.path is not None or self.console is not None
+            else None
+        )
+        self._event(t, "instance", decision, details)
+        self.instances.append(
+            {"t": t, "T_M": result.T_M, "T_C": result.T_C, "T": T, "decision": decision}
+        )
+
+    @staticmethod
+    def _instance_details(
+        result: InstanceResult, decision: str, index: int, T: float
+    ) -> dict[str, Any]:
+        """Return an instance event's details (docs/run-directory.md)."""
         tune = result.tune
-        n = result.n_samples
-        record = {
-            "index": len(self.instances),
+        return {
+            "index": index,
             "window": [float(result.window[0]), float(result.window[1])],
             "T_M": result.T_M,
             "T_C": result.T_C,
-            "T": result.T(n, self.learner_config.ts),
+            "T": T,
             "model": _model_dict(result.ident.model),
             "criterion": float(result.ident.criterion),
             "current_criterion": float(result.ident.current_criterion),
@@ -652,10 +674,6 @@ class _Experiment:
             "ident_history": _history(result.ident_history),
             "tune_history": _history(result.tune_history),
         }
-        self._event(t, "instance", decision, record)
-        self.instances.append(
-            {"t": t, "T_M": result.T_M, "T_C": result.T_C, "T": record["T"], "decision": decision}
-        )
 
     def _may_start(self, t: float) -> bool:
         """Look at the window for a new instance at most once per instance interval."""
@@ -817,6 +835,8 @@ class _Experiment:
         self.writer.close(None)
         self.window.close()
         self.window.unlink()
+        if self.o.out is None:
+            return
         out = Path(self.o.out)
         if self.out_existed:
             for child in out.iterdir():
@@ -1026,6 +1046,7 @@ class _Experiment:
         next_s = 0  # index into scenario_ks
         i_p, i_y = COLUMN_INDEX["pitch"], COLUMN_INDEX["yaw"]
         i_pr, i_yr = COLUMN_INDEX["pitch_ref"], COLUMN_INDEX["yaw_ref"]
+        supervised = [i_p, i_y, i_pr, i_yr]
         k = 0
         while k < n:
             if self.stop_signal is not None or self.writer.failure is not None:
@@ -1073,15 +1094,18 @@ class _Experiment:
                 k += 1
                 continue
             m = rows.shape[0]
+            # the supervisor's inputs as contiguous columns, once per chunk (not per piece)
+            times = np.arange(k, k + m, dtype=np.float64) * Ts  # k Ts, exact
+            cols = rows[:, supervised].T.copy()  # (4, m): pitch, yaw, pitch_ref, yaw_ref
             done = 0  # rows of the chunk that happened
             while done < m:
                 # The supervisor takes the rows up to the learner's next chance to act, or up
                 # to the first where it decides something.
                 q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
-                times = np.arange(k + done, q + 1, dtype=np.float64) * Ts  # k Ts, exact
-                part = rows[done : q + 1 - k]
+                a, b = done, q + 1 - k
+                part = rows[a:b]
                 j, decisions = sup.on_rows(
-                    times, part[:, i_p], part[:, i_y], part[:, i_pr], part[:, i_yr]
+                    times[a:b], cols[0, a:b], cols[1, a:b], cols[2, a:b], cols[3, a:b]
                 )
                 self.writer.append_rows(part[:j])
                 self.window.push_sample_rows(part[:j])
@@ -1115,14 +1139,30 @@ class _Experiment:
 
     def _summary(self, loop_stats: dict[str, Any]) -> dict[str, Any]:
         self.writer.sync()
-        with warnings.catch_warnings():  # the run is complete; summary.json comes next
-            warnings.simplefilter("ignore")
-            try:
-                # the columns the metrics use; not the events (hundreds of kB of JSON)
-                samples = read_samples(self.o.out, _SUMMARY_COLUMNS)
-            except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
-                samples = {c: np.zeros(0) for c in _SUMMARY_COLUMNS}
+        if self.o.mode == "fast":  # the writer kept the columns as it wrote them
+            samples = self.writer.kept()
+            fallback = samples["controller"] == float(CONTROLLER_FALLBACK)
+        else:
+            with warnings.catch_warnings():  # the run is complete; summary.json comes next
+                warnings.simplefilter("ignore")
+                try:
+                    # the columns the metrics use; not the events (hundreds of kB of JSON)
+                    assert self.o.out is not None  # (real time has a directory)
+                    samples = read_samples(self.o.out, _SUMMARY_COLUMNS)
+                except Exception:  # noqa: BLE001 - a failed recorder may have left no readable log
+                    samples = {c: np.zeros(0) for c in _SUMMARY_COLUMNS}
+            fallback = samples["controller"] == "fallback"
         t = samples["t"]
+        n = int(t.shape[0])
+        recorded: dict[str, Any] = {
+            "samples": n,
+            "fallback_samples": int(np.count_nonzero(fallback)),
+        }
+        for axis in ("pitch", "yaw"):  # mean |v[k] - v[k-1]| per sample (V), as per segment
+            v = samples[f"v_{axis}"]
+            recorded[f"mean_abs_du_{axis}"] = (
+                float(np.mean(np.abs(np.diff(v)))) if n > 1 else math.nan
+            )
         error = np.column_stack(
             [samples["pitch_ref"] - samples["pitch"], samples["yaw_ref"] - samples["yaw"]]
         )
@@ -1145,6 +1185,8 @@ class _Experiment:
             "loop": loop,
             "model_replacements": self.n_replacements,
             "retunes": self.n_retunes,
+            "recorded": recorded,
+            "event_counts": dict(self.event_counts),
             "adaptation_latency_s": adaptation_latencies(t, error, scenario),
             "segments": with_baseline(  # the LQR+I's numbers beside the run's
                 segment_metrics(
@@ -1193,6 +1235,7 @@ def run_experiment(
     dict
         The summary written to ``summary.json`` (docs/run-directory.md).
     """
-    if Path(options.out).exists() and any(Path(options.out).iterdir()):
+    out = options.out
+    if out is not None and Path(out).exists() and any(Path(out).iterdir()):
         raise ConfigError(f"run directory {str(options.out)!r} exists and is not empty")
     return _Experiment(options, on_status, console).run()
