@@ -42,13 +42,13 @@ from evoctl.plants.drive import run_closed_loop  # noqa: E402
 from evoctl.plants.heli2dof import THETA_MIN, Heli2DOF  # noqa: E402
 from evoctl.plants.sensors import SensorConfig  # noqa: E402
 from evoctl.runtime.baseline import (  # noqa: E402
-    noise_generator,
     params_at,
     simulate_baseline,
     with_baseline,
 )
 from evoctl.runtime.metrics import segments  # noqa: E402
 from evoctl.runtime.scenario import PlantEvent, load_scenario  # noqa: E402
+from evoctl.runtime.streams import run_streams  # noqa: E402
 
 TS = 0.01
 NOISY = SensorConfig(noise_std=(math.radians(0.02), math.radians(0.02)))
@@ -79,7 +79,7 @@ def main() -> None:
         return simulate_baseline(sc, p0, TS, n, sensors=NOISY, seed=0)
 
     def per_sample():
-        plant = Heli2DOF(p0, sensors=NOISY, rng=noise_generator(0))
+        plant = Heli2DOF(p0, sensors=NOISY, rng=run_streams(0).noise)
         return run_closed_loop(
             plant, _PerSample(quanser_lqri(p0, TS)), n, TS, theta0=THETA_MIN,
             reference=sc.reference_at, disturbance=sc.disturbance_at, plant_changes=changes,

@@ -48,11 +48,12 @@ from evoctl.plants.heli2dof import THETA_MIN, Heli2DOF, HeliParams
 from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.record.rundir import read_run
 from evoctl.report.build import simulate_baseline
-from evoctl.runtime.baseline import noise_generator, params_at
+from evoctl.runtime.baseline import params_at
 from evoctl.runtime.fastpath import disturbance_table, reference_table
 from evoctl.runtime.metrics import segment_metrics, segments
-from evoctl.runtime.run import RunOptions, excitation_generator, excitation_rows, run_experiment
+from evoctl.runtime.run import RunOptions, excitation_rows, run_experiment
 from evoctl.runtime.scenario import PlantEvent, Scenario, load_scenario
+from evoctl.runtime.streams import run_streams
 
 # at rest at 0 deg: after the take-off (and that span second by second), after a step
 HOVER_WINDOWS = ((12.0, 15.0), (42.0, 45.0), (12.0, 13.0), (13.0, 14.0), (14.0, 15.0))
@@ -67,7 +68,7 @@ def _baseline_excited(
         (e.t, params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
     ]
     t = np.arange(n, dtype=np.float64) * Ts
-    rng = noise_generator(seed) if sensors.has_noise else None
+    rng = run_streams(seed).noise if sensors.has_noise else None
     return run_closed_loop(
         Heli2DOF(p0, sensors=sensors, rng=rng),
         quanser_lqri(p0, Ts),
@@ -146,7 +147,7 @@ def _case(scenario: Any, seed: int, sensors: SensorConfig) -> dict[str, Any]:
     k11 = float(repl[-1]["details"]["model"]["k11"]) if repl else math.nan
     volts = np.column_stack([s["v_pitch"], s["v_yaw"]]).astype(np.float64)
     # the run's learner samples at the loop's rate here (decimation 1)
-    exc = excitation_rows(scenario.excitation, n, 1, Ts, excitation_generator(seed))
+    exc = excitation_rows(scenario.excitation, n, 1, Ts, run_streams(seed).excitation)
     exc = np.zeros((n, 2)) if exc is None else exc
     base_exc = _baseline_excited(scenario, Ts, n, sensors, seed, exc)
     hover = {}

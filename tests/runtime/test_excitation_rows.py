@@ -11,8 +11,9 @@ import pytest
 
 from evoctl.control.pid import DecoupledGains, PIDGains
 from evoctl.record.rundir import read_run
-from evoctl.runtime.run import RunOptions, excitation_generator, excitation_rows, run_experiment
+from evoctl.runtime.run import RunOptions, excitation_rows, run_experiment
 from evoctl.runtime.scenario import load_scenario
+from evoctl.runtime.streams import run_streams
 
 ZERO = DecoupledGains(pitch=PIDGains(kp=0.0, ki=0.0, kd=0.0), yaw=PIDGains(kp=0.0, ki=0.0, kd=0.0))
 
@@ -20,13 +21,13 @@ ZERO = DecoupledGains(pitch=PIDGains(kp=0.0, ki=0.0, kd=0.0), yaw=PIDGains(kp=0.
 def test_none_gives_no_rows() -> None:
     paper = load_scenario("paper")
     none = dataclasses.replace(paper.excitation, kind="none")
-    assert excitation_rows(none, 10, 1, 0.01, excitation_generator(0)) is None
+    assert excitation_rows(none, 10, 1, 0.01, run_streams(0).excitation) is None
 
 
 def test_rows_hold_each_learner_sample_over_its_block() -> None:
     exc = load_scenario("paper").excitation
-    slow = exc.signal(4, 0.01, excitation_generator(7))
-    rows = excitation_rows(exc, 37, 10, 0.01, excitation_generator(7))
+    slow = exc.signal(4, 0.01, run_streams(7).excitation)
+    rows = excitation_rows(exc, 37, 10, 0.01, run_streams(7).excitation)
     assert rows is not None and rows.shape == (37, 2)
     np.testing.assert_array_equal(rows, slow[np.arange(37) // 10])
 
@@ -58,7 +59,7 @@ def test_a_run_without_controller_output_applies_exactly_the_rows(
     applied = np.column_stack([s["v_pitch"], s["v_yaw"]]).astype(np.float64)
     decimation = round(0.01 / Ts)
     rows = excitation_rows(
-        paper.excitation, applied.shape[0], decimation, 0.01, excitation_generator(seed)
+        paper.excitation, applied.shape[0], decimation, 0.01, run_streams(seed).excitation
     )
     assert rows is not None
     assert np.ptp(rows[:, 0]) > 0.4  # the PRBS switched within the run

@@ -10,8 +10,8 @@ The baseline flies the run's scenario (set points, disturbances, plant changes) 
 plant, from rest on the lower stop, without the identification excitation, designed for the
 plant at the start and never retuned (docs/baseline.md). It reads the run's sensors: the same
 encoder quantisation and sensor noise, the noise drawn from the stream the run's simulated plant
-draws from (:func:`noise_generator`), so that its voltage activity (mean ``|dV|`` per sample) is
-comparable with the PID's.
+draws from (:func:`evoctl.runtime.streams.run_streams`), so that its voltage activity (mean
+``|dV|`` per sample) is comparable with the PID's.
 """
 
 from __future__ import annotations
@@ -29,11 +29,11 @@ from evoctl.plants.heli2dof import THETA_MIN, Heli2DOF, HeliParams
 from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.runtime.fastpath import disturbance_table, reference_table
 from evoctl.runtime.scenario import PlantEvent, Scenario
+from evoctl.runtime.streams import run_streams
 
 __all__ = [
     "BASELINE_FIELDS",
     "baseline_metrics",
-    "noise_generator",
     "params_at",
     "simulate_baseline",
     "with_baseline",
@@ -50,16 +50,6 @@ BASELINE_FIELDS = {
     "mean_abs_du_yaw": "mean_abs_du_lqri_yaw",
 }
 """A run's segment metric -> the name of the same metric of the baseline in ``summary.json``."""
-
-
-def noise_generator(seed: int | None) -> np.random.Generator:
-    """Return the sensor-noise generator of a run with this seed (its simulated plant's).
-
-    :func:`evoctl.runtime.run.run_experiment` splits ``numpy.random.default_rng(seed)`` into
-    three streams: plant noise, excitation, learner. The baseline takes a fresh copy of the
-    first, so the PID and the LQR+I see the same noise rows (common random numbers).
-    """
-    return np.random.default_rng(seed).spawn(3)[0]
 
 
 def params_at(p0: HeliParams, scenario: Scenario | None, t: float) -> HeliParams:
@@ -99,7 +89,7 @@ def simulate_baseline(
     sensors : SensorConfig
         The run's sensors (encoder quantisation on, no noise by default).
     seed : int, optional
-        The run's seed, for the noise (:func:`noise_generator`); used only with noise.
+        The run's seed, for the noise (the run's noise stream); used only with noise.
 
     Returns
     -------
@@ -110,7 +100,7 @@ def simulate_baseline(
         (e.t, params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
     ]
     t = np.arange(n, dtype=np.float64) * float(Ts)  # the driver's sample times
-    rng = noise_generator(seed) if sensors.has_noise else None
+    rng = run_streams(seed).noise if sensors.has_noise else None
     return run_closed_loop(
         Heli2DOF(p0, sensors=sensors, rng=rng),
         quanser_lqri(p0, Ts),

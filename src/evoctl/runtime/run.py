@@ -96,6 +96,7 @@ from evoctl.runtime.sensor_guard import (
     default_slew,
     motor_coupling,
 )
+from evoctl.runtime.streams import run_streams
 from evoctl.runtime.supervisor import Decision, EventKind, Supervisor, SupervisorConfig
 from evoctl.runtime.window import OutOfRangeCount, SharedWindow, decimate_rows
 from evoctl.schema import WINDOW_FROM_SAMPLE, WINDOW_INDEX
@@ -110,7 +111,6 @@ __all__ = [
     "EXIT_RECORDER",
     "RunOptions",
     "RunStatus",
-    "excitation_generator",
     "excitation_rows",
     "run_experiment",
 ]
@@ -267,15 +267,6 @@ def _scenario_dict(scenario: Scenario) -> dict[str, Any]:
     }
 
 
-def excitation_generator(seed: int | None) -> np.random.Generator:
-    """Return the excitation generator of a run with this seed (the second of its three streams).
-
-    The run splits ``numpy.random.default_rng(seed)`` into plant noise, excitation and learner
-    (:func:`evoctl.runtime.baseline.noise_generator` is the first).
-    """
-    return np.random.default_rng(seed).spawn(3)[1]
-
-
 def excitation_rows(
     excitation: Excitation,
     n_steps: int,
@@ -296,7 +287,7 @@ def excitation_rows(
     learner_ts : float
         The learner's sample time (s).
     rng : numpy.random.Generator
-        The run's excitation stream (:func:`excitation_generator`).
+        The run's excitation stream (:func:`evoctl.runtime.streams.run_streams`).
 
     Returns
     -------
@@ -337,19 +328,18 @@ class _Experiment:
             )
         self.n_steps = round(self.duration / Ts)
         self.clock: Clock = SimClock() if options.mode == "fast" else MonotonicClock()
-        rng = np.random.default_rng(options.seed)
-        noise_rng, excitation_rng, learner_rng = rng.spawn(3)
+        streams = run_streams(options.seed)
         params = options.scenario.params()
         self.nominal_model = from_params(params)
-        if options.tune_at_start:  # the generator's fourth child: the other three stay as they were
+        if options.tune_at_start:
             gains, _ = start_gains(
-                self.nominal_model, rng=rng.spawn(1)[0], fallback=options.initial_gains
+                self.nominal_model, rng=streams.start_tuning, fallback=options.initial_gains
             )
             options = self.o = replace(options, initial_gains=gains)
         self.io: PlantIOBase
         self.plant: Heli2DOF | None = None
         if options.plant == "sim":
-            self.plant = Heli2DOF(params, sensors=options.sensors, rng=noise_rng)
+            self.plant = Heli2DOF(params, sensors=options.sensors, rng=streams.noise)
             self.io = SimulatedIO(self.plant, self.clock, ts=Ts)
         else:
             from evoctl.io.auth import load_key
@@ -401,7 +391,7 @@ class _Experiment:
             self.n_steps,
             decimation,
             options.learner.ts,
-            excitation_rng,
+            streams.excitation,
         )
         if options.out is None and options.mode != "fast":
             raise ConfigError("a real-time run needs a run directory")
@@ -442,7 +432,7 @@ class _Experiment:
         self.learner: LearnerBackend
         if options.mode == "fast":
             self.learner = InProcessLearner(
-                Learner(self.learner_config, rng=learner_rng),
+                Learner(self.learner_config, rng=streams.learner),
                 compute_latency=self.compute_latency,
             )
         else:
