@@ -9,7 +9,6 @@ line printed is the group's CPU and wall time.
 
 from __future__ import annotations
 
-import os
 import resource
 import sys
 import tempfile
@@ -17,60 +16,37 @@ import time
 from pathlib import Path
 
 
-def group_lock_env(group: str) -> str:
-    """Name of the variable that holds the path of ``group``'s lock file (tests/conftest.py).
-
-    The group's process holds the file locked while it runs; without the variable (a group
-    run by hand, or not on POSIX) there is nothing to wait for.
-    """
-    return "EVOCTL_TEST_KERNELS_COMPILING_" + group.upper().replace("-", "_")
-
-
-def wait_for(group: str) -> None:
-    """Return once ``group``'s process has exited (its kernels are cached, or it failed)."""
-    path = os.environ.get(group_lock_env(group))
-    if path is None:
-        return
-    import fcntl
-
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # removed: the group is long done
-        return
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH)  # blocks while the group's process holds it
-    finally:
-        os.close(fd)
-
-
 def tuning_and_run() -> None:
-    """The tuning loop (the largest kernel), then fast `paper` runs: 5 s, then 12 s.
+    """The tuning loop (the largest kernel), then the first 5 s of a fast `paper` run.
 
-    The first run, which ends before the learner's first instance (at 10 s), compiles the
-    chunked loop, the plant, the supervisor's row scan and the LQR+I baseline; the second one
-    reaches the first instances, whose identification kernels the other group compiles: it
-    waits for that group first, or it would compile them a second time (measured: this group
-    alone 25.7 s of CPU, 15.0 s with the identification's kernels cached).
+    The run compiles the chunked loop, the plant, the supervisor's row scan and the LQR+I
+    baseline, and ends before the learner's first instance (at 10 s), whose kernels are the
+    other group's: a run reaching it before that group has cached them would compile them a
+    second time (measured: this group with a 12 s run 25.7 s of CPU alone, 15.0 s with the
+    identification's kernels cached; with the 5 s run 15.0 s, and a 30 s run afterwards
+    compiles nothing).
     """
     import numpy as np
 
+    from evoctl.control.pid import PID, PIDGains
     from evoctl.control.tune import TuningLoop
     from evoctl.runtime.run import RunOptions, run_experiment
     from evoctl.runtime.scenario import load_scenario
 
     TuningLoop(rng=np.random.default_rng(0))
+    pid = PID(PIDGains(1.0, 1.0, 0.1), 0.01, -24.0, 24.0)  # a gain change on a live PID
+    pid.step(0.0, 0.0)
+    pid.set_gains(PIDGains(2.0, 1.0, 0.1))
+    pid.step(0.0, 0.0)
     with tempfile.TemporaryDirectory() as tmp:
-        for k, duration in enumerate((5.0, 12.0)):
-            if k == 1:
-                wait_for("identification")
-            options = RunOptions(
-                scenario=load_scenario("paper"),
-                out=Path(tmp) / f"run{k}",
-                mode="fast",
-                seed=0,
-                duration=duration,
-            )
-            run_experiment(options)
+        options = RunOptions(
+            scenario=load_scenario("paper"),
+            out=Path(tmp) / "run",
+            mode="fast",
+            seed=0,
+            duration=5.0,
+        )
+        run_experiment(options)
 
 
 def identification() -> None:
@@ -91,7 +67,7 @@ def identification() -> None:
     exclude_segments(prepare_window(u, y, 0.01), [(400, 449)])
 
 
-GROUPS = {"identification": identification, "tuning-and-run": tuning_and_run}
+GROUPS = {"tuning-and-run": tuning_and_run, "identification": identification}
 
 
 if __name__ == "__main__":

@@ -55,11 +55,11 @@ _hypothesis_without_deadlines()
 # controller starts two processes that compile disjoint groups of the product's kernels into the
 # cache (each save and load of a kernel's cache holds evoctl._jit's file lock, so two processes
 # saving one kernel cannot mix up its index), and the workers collect meanwhile and wait before
-# their first test, then load the kernels from the cache. A group that calls another's kernels
-# waits for that group first (a kernel not yet cached is compiled by whoever calls it). Kernels
-# only tests compile (fitnesses defined in test modules, odd argument layouts) are still
-# compiled by the worker that needs them.
+# their first test, then load the kernels from the cache. Kernels only tests compile (fitnesses
+# defined in test modules, odd argument layouts) are still compiled by the worker that needs them.
 
+_WAIT_ENV = "EVOCTL_TEST_KERNELS_COMPILING"
+"""A lock file, held by the compiling processes while they run; a worker waits for it."""
 _SCRIPT = Path(__file__).with_name("compile_kernels.py")
 
 _compiling: list[tuple[str, subprocess.Popen[bytes], Any]] = []
@@ -79,35 +79,31 @@ def pytest_configure(config: pytest.Config) -> None:
 
     if kernels_cached():
         return
-    from tests.compile_kernels import GROUPS, group_lock_env
-
     try:
         import fcntl
     except ImportError:  # not POSIX: compile first, then let the workers start
         fcntl = None
-    # One lock file per group, locked here and held by that group's process alone until it
-    # exits (the lock belongs to the open file, which only the child keeps open): the workers
-    # and the groups that need another group's kernels wait on it (compile_kernels.wait_for).
-    locks: dict[str, int] = {}
+    lock_fd = -1
     if fcntl is not None:
-        for name in GROUPS:
-            fd, path = tempfile.mkstemp(prefix=f"evoctl-compiling-{name}-", suffix=".lock")
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            locks[name] = fd
-            os.environ[group_lock_env(name)] = path  # the groups and the workers inherit it
+        lock_fd, lock_path = tempfile.mkstemp(prefix="evoctl-compiling-", suffix=".lock")
+        fcntl.flock(lock_fd, fcntl.LOCK_EX)
+        os.environ[_WAIT_ENV] = lock_path  # the workers inherit it
+    from tests.compile_kernels import GROUPS
+
     for name in GROUPS:
         log = tempfile.TemporaryFile()
+        # Each child holds a copy of the locked descriptor: the lock is free once both exited.
         proc = subprocess.Popen(
             [sys.executable, str(_SCRIPT), name],
             stdin=subprocess.DEVNULL,
             stdout=log,
             stderr=subprocess.STDOUT,
-            pass_fds=(locks[name],) if name in locks else (),
+            pass_fds=(lock_fd,) if lock_fd >= 0 else (),
         )
         _compiling.append((name, proc, log))
-    for fd in locks.values():
-        os.close(fd)
-    if not locks:
+    if lock_fd >= 0:
+        os.close(lock_fd)
+    else:
         _wait_for_compilers()
     print(
         f"compiling the kernels in {len(_compiling)} processes (none cached); the workers wait "
@@ -117,12 +113,19 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_finish(session: pytest.Session) -> None:
-    if not hasattr(session.config, "workerinput"):
+    lock_path = os.environ.get(_WAIT_ENV)
+    if lock_path is None or not hasattr(session.config, "workerinput"):
         return
-    from tests.compile_kernels import GROUPS, wait_for
+    import fcntl
 
-    for name in GROUPS:
-        wait_for(name)
+    try:
+        fd = os.open(lock_path, os.O_RDONLY)
+    except OSError:  # removed: the compilers are long done
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH)  # blocks until both compiling processes exited
+    finally:
+        os.close(fd)
 
 
 def _wait_for_compilers() -> list[str]:
@@ -147,12 +150,9 @@ def pytest_terminal_summary(terminalreporter: Any) -> None:
     for _, _, log in _compiling:
         log.close()
     _compiling.clear()
-    from tests.compile_kernels import GROUPS, group_lock_env
-
-    for name in GROUPS:
-        lock_path = os.environ.pop(group_lock_env(name), None)
-        if lock_path is not None:
-            os.unlink(lock_path)
+    lock_path = os.environ.pop(_WAIT_ENV, None)
+    if lock_path is not None:
+        os.unlink(lock_path)
 
 
 def pytest_keyboard_interrupt() -> None:

@@ -790,8 +790,9 @@ def warm_up_identification(config: LearnerConfig) -> None:
     w = _check_window(_made_up_window(c))
     nominal = from_params(get_params())
     ident = _identification_loop(c, np.random.default_rng(0))
-    ident.step(voltages(w), angles(w), current=nominal, t0=float(times(w)[0]),
-               heartbeat=new_heartbeat())  # fmt: skip
+    for _ in range(2):  # the second instance also injects immigrants around the best
+        ident.step(voltages(w), angles(w), current=nominal, t0=float(times(w)[0]),
+                   heartbeat=new_heartbeat())  # fmt: skip
     prepared = prepare_window(voltages(w), angles(w), c.ts)
     criterion_batch(prepared, np.array([tuple(nominal)]))
 
