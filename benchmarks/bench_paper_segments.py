@@ -41,45 +41,18 @@ from typing import Any
 import numpy as np
 
 from evoctl.campaign.spec import unit_scenario
-from evoctl.control.lqr import quanser_lqri
 from evoctl.models import from_params
-from evoctl.plants.drive import ClosedLoopRun, run_closed_loop
-from evoctl.plants.heli2dof import THETA_MIN, Heli2DOF, HeliParams
+from evoctl.plants.heli2dof import HeliParams
 from evoctl.plants.sensors import ENCODER_SENSORS, SensorConfig
 from evoctl.record.rundir import read_run
 from evoctl.report.build import simulate_baseline
-from evoctl.runtime.baseline import params_at
-from evoctl.runtime.fastpath import disturbance_table, reference_table
 from evoctl.runtime.metrics import segment_metrics, segments
 from evoctl.runtime.run import RunOptions, excitation_rows, run_experiment
-from evoctl.runtime.scenario import PlantEvent, Scenario, load_scenario
+from evoctl.runtime.scenario import load_scenario
 from evoctl.runtime.streams import run_streams
 
 # at rest at 0 deg: after the take-off (and that span second by second), after a step
 HOVER_WINDOWS = ((12.0, 15.0), (42.0, 45.0), (12.0, 13.0), (13.0, 14.0), (14.0, 15.0))
-
-
-def _baseline_excited(
-    scenario: Scenario, Ts: float, n: int, sensors: SensorConfig, seed: int, exc: np.ndarray
-) -> ClosedLoopRun:
-    """LQR+I as :func:`simulate_baseline` flies it, but with the run's excitation rows added."""
-    p0 = scenario.params()
-    changes = [
-        (e.t, params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
-    ]
-    t = np.arange(n, dtype=np.float64) * Ts
-    rng = run_streams(seed).noise if sensors.has_noise else None
-    return run_closed_loop(
-        Heli2DOF(p0, sensors=sensors, rng=rng),
-        quanser_lqri(p0, Ts),
-        n,
-        Ts,
-        theta0=THETA_MIN,
-        reference=reference_table(scenario, t),
-        excitation=exc,
-        disturbance=disturbance_table(scenario, t),
-        plant_changes=changes,
-    )
 
 
 def _mean_abs_du(t: np.ndarray, v: np.ndarray, t0: float, t1: float) -> list[float]:
@@ -149,7 +122,9 @@ def _case(scenario: Any, seed: int, sensors: SensorConfig) -> dict[str, Any]:
     # the run's learner samples at the loop's rate here (decimation 1)
     exc = excitation_rows(scenario.excitation, n, 1, Ts, run_streams(seed).excitation)
     exc = np.zeros((n, 2)) if exc is None else exc
-    base_exc = _baseline_excited(scenario, Ts, n, sensors, seed, exc)
+    base_exc = simulate_baseline(
+        scenario, scenario.params(), Ts, n, sensors=sensors, seed=seed, excitation=exc
+    )
     hover = {}
     for t0, t1 in HOVER_WINDOWS:
         # [PID applied p, y, LQR+I p, y, PID own output p, y, LQR+I with the excitation p, y,

@@ -198,22 +198,35 @@ def _filter_window(u: np.ndarray, y: np.ndarray, sos: np.ndarray) -> tuple[np.nd
     Removing the first sample makes the filtered signals start at zero (a smaller filter
     transient); what is left of the trim and the initial state is projected out later.
     """
+    _, uf, yf = _filtered(u, y, sos)
+    return uf, yf
+
+
+@njit
+def _filtered(
+    u: np.ndarray, y: np.ndarray, sos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_filter_window`'s signals, as rows and as columns.
+
+    Returns ``c`` (4, n), the rows ``[u_p, u_y, y_p, y_y]`` (what :func:`_columns` gives for
+    ``uf`` and ``yf``), and ``uf``, ``yf`` (n, 2).
+    """
     n = u.shape[0]
-    x = np.empty((4, n))
+    c = np.empty((4, n))
     for k in range(n):
-        x[0, k] = u[k, 0] - u[0, 0]
-        x[1, k] = u[k, 1] - u[0, 1]
-        x[2, k] = y[k, 0] - y[0, 0]
-        x[3, k] = y[k, 1] - y[0, 1]
-    f = _sosfilt_rows(sos, x)
+        c[0, k] = u[k, 0] - u[0, 0]
+        c[1, k] = u[k, 1] - u[0, 1]
+        c[2, k] = y[k, 0] - y[0, 0]
+        c[3, k] = y[k, 1] - y[0, 1]
+    _sosfilt_rows_inplace(sos, c)
     uf = np.empty((n, 2))
     yf = np.empty((n, 2))
     for k in range(n):
-        uf[k, 0] = f[0, k]
-        uf[k, 1] = f[1, k]
-        yf[k, 0] = f[2, k]
-        yf[k, 1] = f[3, k]
-    return uf, yf
+        uf[k, 0] = c[0, k]
+        uf[k, 1] = c[1, k]
+        yf[k, 0] = c[2, k]
+        yf[k, 1] = c[3, k]
+    return c, uf, yf
 
 
 @njit
@@ -1140,21 +1153,7 @@ def _online_window(
     if not finite:
         e = np.empty((0, 2))
         return False, np.empty((4, 0)), e, e, np.zeros(5)
-    # _filter_window's steps, filtering in place, its rows kept as the columns (the same values)
-    c = np.empty((4, n))
-    for k in range(n):
-        c[0, k] = u[k, 0] - u[0, 0]
-        c[1, k] = u[k, 1] - u[0, 1]
-        c[2, k] = y[k, 0] - y[0, 0]
-        c[3, k] = y[k, 1] - y[0, 1]
-    _sosfilt_rows_inplace(sos, c)
-    uf = np.empty((n, 2))
-    yf = np.empty((n, 2))
-    for k in range(n):
-        uf[k, 0] = c[0, k]
-        uf[k, 1] = c[1, k]
-        yf[k, 0] = c[2, k]
-        yf[k, 1] = c[3, k]
+    c, uf, yf = _filtered(u, y, sos)
     return True, c, uf, yf, _excitation_sums(uf, yf)
 
 

@@ -73,6 +73,7 @@ def simulate_baseline(
     *,
     sensors: SensorConfig = ENCODER_SENSORS,
     seed: int | None = None,
+    excitation: FloatArray | None = None,
 ) -> ClosedLoopRun:
     """Quanser's LQR+I on the nonlinear plant through ``n`` samples of the scenario.
 
@@ -90,11 +91,15 @@ def simulate_baseline(
         The run's sensors (encoder quantisation on, no noise by default).
     seed : int, optional
         The run's seed, for the noise (the run's noise stream); used only with noise.
+    excitation : ndarray, shape (n, 2), optional
+        Voltages (V) added to the LQR+I's output, e.g. a run's identification excitation for a
+        like-for-like comparison of voltage activity; None (the baseline of ``summary.json``
+        and the report) leaves the excitation out.
 
     Returns
     -------
     ClosedLoopRun
-        From rest on the lower stop; the identification excitation is left out.
+        From rest on the lower stop.
     """
     changes = [
         (e.t, params_at(p0, scenario, e.t)) for e in scenario.events if isinstance(e, PlantEvent)
@@ -108,6 +113,7 @@ def simulate_baseline(
         Ts,
         theta0=THETA_MIN,
         reference=reference_table(scenario, t),
+        excitation=excitation,
         disturbance=disturbance_table(scenario, t),
         plant_changes=changes,
     )
