@@ -30,12 +30,15 @@ def test_export_all_formats(run_dir: Path, tmp_path: Path) -> None:
     assert scipy.io.loadmat(tmp_path / "run.mat")["t"].shape == (n, 1)
 
 
+# A second full build of the figures (about 3 s of CPU; the fast set builds the report of a
+# complete run in tests/report/test_build.py, and reads cut-short runs in tests/record).
+@pytest.mark.slow
 def test_cut_short_run_warns_on_stderr(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run = make_run(tmp_path / "run", duration=6.0, cut_short=True)
     assert main(["report", str(run)]) == 0
     err = capsys.readouterr().err
     assert "warning" in err and "cut short" in err
-    # what the cut-short run holds is reported (also tests/report/test_build.py, in the slow set)
+    # what the cut-short run holds is reported
     assert {p.name for p in (run / "report").iterdir()} == {*FIGURE_FILES, "report.html"}
     page = (run / "report" / "report.html").read_text(encoding="utf-8")
     assert "cut short" in page and "summary.json is missing" in page

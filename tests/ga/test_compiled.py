@@ -53,7 +53,9 @@ def _numpy(kind: str, x: np.ndarray, shift: float) -> np.ndarray:
     return (d * d).sum(axis=1) if kind == "sphere" else np.abs(d).sum(axis=1)
 
 
-@pytest.mark.parametrize("kind", ["sphere", "abs"])
+# "abs" compiles a second loop of the same argument types (a collision of the two would show):
+# about 2 s of compilation, in the slow set.
+@pytest.mark.parametrize("kind", ["sphere", pytest.param("abs", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("memo", [True, False])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_a_compiled_run_is_the_engines_ask_tell_run(kind: str, memo: bool, seed: int) -> None:

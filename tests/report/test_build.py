@@ -84,18 +84,6 @@ def test_timing_table_rows_match_the_instances(report: Reported) -> None:
         assert f"{e['details']['T']:.4g}" in page
 
 
-# A second full build (a few CPU-s of figures); the fast set checks the same through the command
-# line: tests/test_cli_report.py::test_cut_short_run_warns_on_stderr.
-@pytest.mark.slow
-def test_cut_short_run_reports_what_it_holds_with_a_warning(tmp_path: Path) -> None:
-    run = make_run(tmp_path / "run", duration=12.0, cut_short=True)
-    result = build_report(run, tmp_path / "out")
-    assert any("cut short" in w for w in result.warnings)
-    assert {p.name for p in result.files} == {*FIGURE_FILES, "report.html"}
-    page = result.html.read_text(encoding="utf-8")
-    assert "cut short" in page and "summary.json is missing" in page
-
-
 def test_not_a_run_directory(tmp_path: Path) -> None:
     with pytest.raises(DataFileError, match="meta.json"):
         build_report(tmp_path / "missing")
