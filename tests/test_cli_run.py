@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from evoctl.cli import main
 
 
@@ -139,6 +141,7 @@ def test_a_first_run_says_it_compiles_and_compiles_beside_itself(tmp_path, capsy
     assert log == [] and "compiling" not in capsys.readouterr().err
 
 
+@pytest.mark.slow  # a subprocess (python -m evoctl or a fresh interpreter)
 def test_the_compile_helper_compiles_the_learners_kernels_and_exits(tmp_path) -> None:
     # run for real: its code is a string, so only running it shows that it works (with the
     # kernels cached it loads them and exits; on a fresh cache it compiles them)
@@ -167,6 +170,7 @@ def test_a_scenario_in_the_old_hz_keys_runs_and_says_how_to_update(tmp_path, cap
     assert json.loads(captured.out)["run_dir"] == str(out)
 
 
+@pytest.mark.slow  # a subprocess (python -m evoctl or a fresh interpreter)
 def test_a_run_imports_only_what_it_uses(tmp_path) -> None:
     # what a simulated run never needs: the report's libraries, the network link and server,
     # the replay, pandas, scipy's signal module (each costs start-up time)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -105,6 +106,7 @@ def _call_kernel(tmp_path: Path, *extra: str) -> dict[str, object]:
     return result
 
 
+@pytest.mark.slow  # a subprocess (python -m evoctl or a fresh interpreter)
 def test_a_cached_kernel_loads_without_numbas_compiler_set_up(tmp_path: Path) -> None:
     (tmp_path / "kern.py").write_text(_KERNEL_MODULE)
     first = _call_kernel(tmp_path)
@@ -163,6 +165,7 @@ def test_every_save_and_load_of_a_kernels_cache_holds_the_lock(tmp_path, monkeyp
     assert seen == ["load locked", "save locked", "load locked"]
 
 
+@pytest.mark.slow  # a subprocess (python -m evoctl or a fresh interpreter)
 def test_kernels_count_as_cached_only_for_the_checkout_that_compiled_them(
     tmp_path: Path, monkeypatch
 ) -> None:

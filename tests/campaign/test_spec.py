@@ -203,6 +203,7 @@ def test_unit_scenario_scales_the_unit_and_the_scenarios_own_changes():
     assert unit_scenario(paper, {}) is paper
 
 
+@pytest.mark.slow  # a subprocess (python -m evoctl or a fresh interpreter)
 def test_cli_rejects_an_invalid_spec_without_writing(tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text('scenario = "takeoff"\nseeds = [0]\n[grid]\nK_pp_scale = [-1.0]\n')

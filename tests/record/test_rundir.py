@@ -295,6 +295,7 @@ def test_log_reads_the_same_through_pyarrow(tmp_path, rng):
             np.testing.assert_array_equal(samples[name], table.column(name).to_numpy())
 
 
+@pytest.mark.slow  # a subprocess (python -m evoctl or a fresh interpreter)
 def test_writing_and_reading_a_run_does_not_import_pandas(tmp_path):
     code = textwrap.dedent(
         f"""
