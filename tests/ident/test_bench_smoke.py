@@ -24,6 +24,7 @@ def _load():
     return module
 
 
+@pytest.mark.slow  # the benchmark script end to end (seconds of CPU)
 def test_bench_ident_smoke(capsys: pytest.CaptureFixture[str]) -> None:
     report = _load().main(["--smoke", "--json"])
     assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(report))
@@ -33,6 +34,7 @@ def test_bench_ident_smoke(capsys: pytest.CaptureFixture[str]) -> None:
     assert "evoctl loop (on-line instance)" in report["T_M"]
 
 
+@pytest.mark.slow  # the benchmark script end to end (seconds of CPU)
 def test_bench_ident_replay_is_deterministic_and_covers_every_path() -> None:
     # --replay-against compares these digests between two trees: within one tree they repeat,
     # and the replay takes the paths that matter (exclusions, warnings, errors).
