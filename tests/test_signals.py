@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
@@ -236,12 +236,21 @@ def test_max_len_seq_long_sequence_equals_scipy():
     f_end=st.floats(0.05, 50.0),
     method=st.sampled_from(["linear", "logarithmic"]),
 )
+@example(n=3, f_start=0.05000000000000001, f_end=0.05, method="logarithmic")
+@example(n=400, f_start=1.0, f_end=1.0 + 1e-12, method="logarithmic")
 def test_chirp_equals_scipy_chirp(n, f_start, f_end, method):
     scipy_signal = pytest.importorskip("scipy.signal")
     ts = 0.01
     t = np.arange(n) * ts
-    expected = scipy_signal.chirp(t, f0=f_start, t1=t[-1], f1=f_end, method=method, phi=-90.0)
-    x = chirp(n, ts, w_start=TAU * f_start, w_end=TAU * f_end, amplitude=1.0, method=method)
+    w0, w1 = TAU * f_start, TAU * f_end
+    log_r = math.log(w1 / w0)
+    if method == "logarithmic" and abs(log_r) < 1e-6:
+        # scipy's r**s - 1 cancels here; the series of w0 t1 (r**s - 1) / ln r in ln r instead
+        s = t / t[-1]
+        expected = np.sin(w0 * t[-1] * (s + log_r * s**2 / 2 + log_r**2 * s**3 / 6))
+    else:
+        expected = scipy_signal.chirp(t, f0=f_start, t1=t[-1], f1=f_end, method=method, phi=-90.0)
+    x = chirp(n, ts, w_start=w0, w_end=w1, amplitude=1.0, method=method)
     # the phase reaches w t1 ~ 2e4 rad: a few ulps of it
     assert np.allclose(x, expected, rtol=0.0, atol=1e-9)
 

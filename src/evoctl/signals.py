@@ -313,7 +313,10 @@ def chirp(
     elif w0 == w1:
         phase = w0 * t
     else:
-        phase = w0 * (t1 / math.log(w1 / w0)) * (np.power(w1 / w0, t / t1) - 1.0)
+        # expm1, not r**s - 1: with w1 within a few ulps of w0, ln r is tiny and r**s - 1
+        # loses every digit (the phase of a 0.05 Hz chirp came out twice its value)
+        log_r = math.log(w1 / w0)
+        phase = w0 * (t1 / log_r) * np.expm1(log_r * (t / t1))
     return amplitude * np.clip(np.sin(phase), -1.0, 1.0)
 
 
