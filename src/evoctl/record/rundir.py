@@ -160,14 +160,107 @@ def _controller_names(codes: NDArray[np.int64]) -> pa.Array:
     )
 
 
+def _controller_codes(b: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Return the ``controller`` codes of sample rows (n, len(SAMPLE_COLUMNS)), 0 or 1 each.
+
+    The column cast to int64 and clipped to [0, 1] (``np.clip`` costs twice as long).
+    """
+    codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64)
+    np.maximum(codes, 0, out=codes)
+    return np.minimum(codes, 1, out=codes)
+
+
 def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
     """Sample rows (n, len(SAMPLE_COLUMNS)) as one Arrow record batch of :data:`_SCHEMA`."""
     arrays = [_numeric(b[:, i]) for i in range(len(FLOAT_COLUMNS))]
-    codes = b[:, COLUMN_INDEX["controller"]].astype(np.int64).clip(0, 1)
     arrays.append(_numeric(b[:, COLUMN_INDEX["gains_version"]].astype(np.int64)))
-    arrays.append(_controller_names(codes))
+    arrays.append(_controller_names(_controller_codes(b)))
     arrays.append(_numeric(b[:, COLUMN_INDEX["overrun"]].astype(np.int64)))
     return pa.RecordBatch.from_arrays(arrays, schema=_SCHEMA)
+
+
+# -- the sample log's bytes ----------------------------------------------------------------------
+#
+# An Arrow IPC stream (https://arrow.apache.org/docs/format/Columnar.html#ipc-streaming-format)
+# is the schema message, one message per record batch and an end-of-stream marker. A record
+# batch's message is a header (continuation marker, length, the flatbuffer metadata: row count,
+# null counts, buffer offsets and lengths) and a body: the batch's buffers one after another,
+# each padded to 8 bytes. For this schema and no nulls the header depends only on the row count
+# and on the length of the ``controller`` strings, and the body holds the columns' values as
+# they are. Building a batch through pyarrow (an Arrow array per column, a record batch, the
+# writer's one write() per buffer) takes about ten times as long as joining the body's bytes
+# here and prepending the header pyarrow wrote for the same shape.
+
+_EOS = b"\xff\xff\xff\xff\x00\x00\x00\x00"
+"""End of an Arrow IPC stream (continuation marker, then a message of length 0)."""
+
+_SCHEMA_MESSAGE = _SCHEMA.serialize().to_pybytes()
+"""The stream's first message, as pyarrow's stream writer writes it."""
+
+_HEADERS: dict[tuple[int, int], bytes] = {}
+"""(rows, bytes of controller names) -> the header pyarrow writes for a batch of that shape."""
+
+_MAX_HEADERS = 4096  # shapes per run: two row counts, the names' length at most 5 per row apart
+
+
+def _padded(data: bytes) -> list[bytes]:
+    """Return ``data`` and the zeros that pad it to a multiple of 8 bytes (IPC alignment)."""
+    return [data, bytes(-len(data) % 8)]
+
+
+def _batch_message(b: NDArray[np.float64]) -> bytes:
+    """Sample rows (n, len(SAMPLE_COLUMNS)) as one record batch message of the IPC stream.
+
+    The same bytes as ``_record_batch(b).serialize()`` (what pyarrow's stream writer writes):
+    the header is pyarrow's, kept per shape once pyarrow's body for that shape was seen to equal
+    the one built here; the body is built here.
+    """
+    codes = _controller_codes(b)
+    names = b"".join([_CONTROLLER_BYTES[c] for c in codes.tolist()])
+    offsets = np.zeros(len(codes) + 1, dtype=np.int32)
+    np.cumsum(_CONTROLLER_LENGTHS[codes], out=offsets[1:])
+    body = b"".join(
+        [
+            b[:, : len(FLOAT_COLUMNS)].T.tobytes(),  # column after column (lengths 8 n)
+            b[:, COLUMN_INDEX["gains_version"]].astype(np.int64).tobytes(),
+            *_padded(offsets.tobytes()),
+            *_padded(names),
+            b[:, COLUMN_INDEX["overrun"]].astype(np.int64).tobytes(),
+        ]
+    )
+    shape = (len(codes), len(names))
+    header = _HEADERS.get(shape)
+    if header is not None:
+        return header + body
+    message: bytes = _record_batch(b).serialize().to_pybytes()
+    end = 8 + int.from_bytes(message[4:8], "little")  # marker, length, metadata; then the body
+    if message[end:] == body:  # pyarrow lays out the body as above: keep its header
+        if len(_HEADERS) >= _MAX_HEADERS:
+            _HEADERS.clear()
+        _HEADERS[shape] = message[:end]
+    return message
+
+
+class _SampleStream:
+    """The sample log's Arrow IPC stream: each record batch handed to ``sink`` in one write.
+
+    The bytes pyarrow's ``ipc.new_stream(sink, _SCHEMA)`` writes for the same batches: the
+    schema with the first batch (or at :meth:`close`), the end-of-stream marker at close.
+    """
+
+    def __init__(self, sink: pa.NativeFile) -> None:
+        self._sink = sink
+        self._head = _SCHEMA_MESSAGE
+
+    def write_batch(self, rows: NDArray[np.float64]) -> None:
+        """Write sample rows (n, len(SAMPLE_COLUMNS)) as one record batch."""
+        head, self._head = self._head, b""
+        self._sink.write(head + _batch_message(rows))
+
+    def close(self) -> None:
+        """End the stream (the sink stays open)."""
+        head, self._head = self._head, b""
+        self._sink.write(head + _EOS)
 
 
 class RunWriter:
@@ -265,8 +358,7 @@ class RunWriter:
                 self._start_process()
             else:
                 self._sink = pa.OSFile(str(self.path / SAMPLES_FILE), "wb")
-                self._writer = pa.ipc.new_stream(self._sink, _SCHEMA)
-                self._sink.flush()
+                self._writer = _SampleStream(self._sink)
                 self._events = open(self.path / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
         # File writes can stall for tens of milliseconds: unless inline, a thread does them, in
         # order, so that the control loop only copies rows into a queue (pyarrow releases the
@@ -286,9 +378,9 @@ class RunWriter:
             self._thread = threading.Thread(target=drain, name="evoctl-recorder", daemon=True)
             self._thread.start()
         # pyarrow's first conversions load its kernels (about 0.15 s): do it here, not at the
-        # first flush inside a running control loop.
+        # first flush inside a running control loop, with the header of a full batch.
         if self.path is not None:
-            _record_batch(self._buf[:1])
+            _batch_message(self._buf)
 
     def _start_process(self) -> None:
         """Spawn the recorder process; return once it has created the files."""
@@ -413,8 +505,7 @@ class RunWriter:
         try:
             if kind == "samples":
                 if self.path is not None:
-                    self._writer.write_batch(_record_batch(payload))
-                    self._sink.flush()
+                    self._writer.write_batch(payload)
                 self._on_disk += payload.shape[0]
                 if self._keep_index:
                     self._kept.append(payload[:, self._keep_index])  # (a copy)
@@ -550,13 +641,12 @@ def _recorder_main(conn: Any, path: str, n_columns: int) -> None:
     folder = Path(path)
     try:
         sink = pa.OSFile(str(folder / SAMPLES_FILE), "wb")
-        writer = pa.ipc.new_stream(sink, _SCHEMA)
-        sink.flush()
+        writer = _SampleStream(sink)
         events = open(folder / EVENTS_FILE, "a", encoding="utf-8")  # noqa: SIM115
     except (OSError, pa.ArrowException) as exc:
         conn.send(("failure", str(exc)))
         return
-    _record_batch(np.zeros((1, n_columns)))  # load pyarrow's kernels before the first batch
+    _batch_message(np.zeros((1, n_columns)))  # load pyarrow's kernels before the first batch
     conn.send(("ready", None))
     rows = 0
     failure: str | None = None
@@ -576,8 +666,7 @@ def _recorder_main(conn: Any, path: str, n_columns: int) -> None:
         try:
             if kind == b"R":
                 batch = np.frombuffer(body, dtype=np.float64).reshape(-1, n_columns)
-                writer.write_batch(_record_batch(batch))
-                sink.flush()
+                writer.write_batch(batch)
                 rows += batch.shape[0]
                 conn.send(("written", rows))
             else:
