@@ -104,10 +104,20 @@ def _versions() -> dict[str, str]:
     }
 
 
-def _write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to a temporary file, fsync, rename over ``path``, fsync the directory."""
-    text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=True, default=_json_default)
-    write_text_atomic(path, text + "\n", fsync=True)
+def _json_text(obj: Any) -> str:
+    """Return the text of ``meta.json`` or ``summary.json`` holding ``obj``."""
+    return json.dumps(obj, indent=2, sort_keys=False, allow_nan=True, default=_json_default) + "\n"
+
+
+def _replace_file(path: Path, text: str, *, durable: bool) -> None:
+    """Write ``text`` to a temporary file and rename it over ``path`` (atomic).
+
+    ``durable``: fsync the file before the rename and the directory after it, so that the new
+    file survives an OS crash or a power cut (a few milliseconds each on a loaded disk).
+    """
+    write_text_atomic(path, text, fsync=durable)
+    if not durable:
+        return
     dir_fd = os.open(path.parent, os.O_RDONLY)
     try:
         os.fsync(dir_fd)
@@ -294,6 +304,15 @@ class RunWriter:
     keep : tuple of str, optional
         Sample columns to keep in memory as they are written (:meth:`kept`), for a summary
         computed at the end without reading the log back. Not together with ``process``.
+    meta : dict, optional
+        More top-level keys of ``meta.json`` (JSON-serialisable), after the writer's own: what
+        is known at the start, written with the first ``meta.json`` instead of rewriting it
+        with :meth:`set_meta`.
+    durable : bool, optional
+        Flush ``meta.json`` and ``summary.json`` to the disk (fsync of the file and of the
+        directory) each time they are written, so that they survive an OS crash or a power
+        cut; both are replaced atomically either way. True by default; a fast-mode run, which
+        its seed reproduces exactly, passes False.
 
     Notes
     -----
@@ -314,6 +333,8 @@ class RunWriter:
         process: bool = False,
         inline: bool = False,
         keep: tuple[str, ...] = (),
+        meta: dict[str, Any] | None = None,
+        durable: bool = True,
     ) -> None:
         if process and inline:
             raise ConfigError("a RunWriter writes inline or in a process, not both")
@@ -347,13 +368,16 @@ class RunWriter:
             "columns": list(SAMPLE_COLUMNS),
             "samples_file": SAMPLES_FILE,
             "versions": _versions(),
+            **(meta or {}),
         }
+        self._meta_text: str | None = None  # meta.json as last written
+        self._durable = durable
         self._closed = False
         self._proc: Any = None
         self._conn: Any = None
         self._writer: Any = None  # the Arrow stream (None without files, or in a process)
         if self.path is not None:
-            _write_json_atomic(self.path / META_FILE, self._meta)
+            self._write_meta()
             if process:
                 self._start_process()
             else:
@@ -411,10 +435,18 @@ class RunWriter:
         return None if self._thread is None else self._thread.native_id
 
     def set_meta(self, key: str, value: Any) -> None:
-        """Add or replace a top-level key of ``meta.json`` (rewritten atomically)."""
+        """Add or replace a top-level key of ``meta.json`` (rewritten atomically if it changes)."""
         self._meta[key] = value
         if self.path is not None:
-            _write_json_atomic(self.path / META_FILE, self._meta)
+            self._write_meta()
+
+    def _write_meta(self) -> None:
+        """Write ``meta.json`` atomically, unless it holds this text already."""
+        assert self.path is not None
+        text = _json_text(self._meta)
+        if text != self._meta_text:
+            _replace_file(self.path / META_FILE, text, durable=self._durable)
+            self._meta_text = text
 
     @property
     def rows_on_disk(self) -> int:
@@ -612,7 +644,7 @@ class RunWriter:
                 except (OSError, pa.ArrowException) as exc:
                     self.failure = self.failure or f"closing the files: {exc}"
         if summary is not None and self.path is not None:
-            _write_json_atomic(self.path / SUMMARY_FILE, summary)
+            _replace_file(self.path / SUMMARY_FILE, _json_text(summary), durable=self._durable)
 
     def __enter__(self) -> RunWriter:
         return self

@@ -242,7 +242,11 @@ def _model_dict(model: LinearModel) -> dict[str, float]:
 def _history(h: Any) -> dict[str, list[float]] | None:
     if h is None:
         return None
-    return {"best": [float(x) for x in h.best], "mean": [float(x) for x in h.mean]}
+    # (tolist: the same Python floats as float() of each element, without a numpy scalar each)
+    return {
+        "best": np.asarray(h.best, dtype=np.float64).tolist(),
+        "mean": np.asarray(h.mean, dtype=np.float64).tolist(),
+    }
 
 
 def _generations(result: InstanceResult) -> dict[str, int | None] | None:
@@ -396,6 +400,8 @@ class _Experiment:
         if options.out is None and options.mode != "fast":
             raise ConfigError("a real-time run needs a run directory")
         self.out_existed = options.out is not None and Path(options.out).exists()
+        # what the loop gets from the OS; _start raises it in real time (and rewrites meta.json)
+        self.rt = RTStatus("other", 0, [], False)
         # real time: the Arrow writes in a process of their own, off the loop's interpreter lock;
         # fast mode: in this thread (a recorder thread would only compete for that lock)
         self.writer = RunWriter(
@@ -406,6 +412,8 @@ class _Experiment:
             process=options.mode == "realtime",
             inline=options.mode == "fast",
             keep=_SUMMARY_COLUMNS if options.mode == "fast" else (),
+            meta={"rt": self.rt.as_dict()},
+            durable=options.mode != "fast",  # a fast run's seed reproduces its files
         )
         self.loop = ControlLoop(
             self.io,
@@ -442,7 +450,6 @@ class _Experiment:
                 seed=options.seed,
                 background=True,
             )
-        self.rt = RTStatus("other", 0, [], False)
         self.stop_signal: int | None = None
         self.events = list(options.scenario.events)
         self.next_event = 0
