@@ -262,7 +262,10 @@ def test_sigkilled_writer_leaves_a_readable_log(tmp_path, backend):
     assert n >= 1200 and n % 100 == 0
     np.testing.assert_array_equal(run.samples["v_pitch"], np.arange(n))
     np.testing.assert_allclose(run.samples["t"], np.arange(n) * 0.01)
-    assert len(run.events) >= 12
+    # every event before the last batch on disk (inline: they are written with the next batch;
+    # the thread and the process write each one as it comes)
+    assert len(run.events) >= n // 100 - 1
+    assert len(run.events) >= (11 if backend == "inline" else 12)
     assert [e["details"]["k"] for e in run.events] == list(range(99, 100 * len(run.events), 100))
 
 

@@ -99,8 +99,11 @@ def test_the_integer_and_controller_columns_as_the_loop_writes_them(n, controlle
     rows[:, COLUMN_INDEX["controller"]] = (controller * n)[:n]
     rows[:, COLUMN_INDEX["gains_version"]] = float(gains)
     rows[::3, COLUMN_INDEX["overrun"]] = float(overrun)
+    expected = _oracle_batch(rows)
     for _ in range(2):  # with and without a header kept for the shape
-        assert rundir._batch_message(rows) == _oracle_batch(rows).serialize().to_pybytes()
+        assert rundir._batch_message(rows) == expected.serialize().to_pybytes()
+    names = expected.column("controller").to_pylist()
+    assert (n, sum(len(s) for s in names)) in rundir._HEADERS  # the quick way was taken
 
 
 def test_a_header_is_kept_only_where_pyarrows_body_is_the_one_built_here(monkeypatch):
@@ -139,7 +142,7 @@ BACKENDS = {"thread": {}, "process": {"process": True}, "inline": {"inline": Tru
 def test_the_sample_log_is_pyarrows_stream_byte_for_byte(tmp_path, rng, backend):
     rows = rng.normal(size=(1000, len(SAMPLE_COLUMNS)))
     rows[:, COLUMN_INDEX["gains_version"]] = np.arange(1000) // 90
-    rows[:, COLUMN_INDEX["controller"]] = (np.arange(1000) // 13) % 2  # mixed and uniform
+    rows[:, COLUMN_INDEX["controller"]] = (np.arange(1000) // 150) % 2  # uniform and mixed
     rows[:, COLUMN_INDEX["overrun"]] = np.arange(1000) % 4
     rows[5, :3] = [np.nan, -0.0, np.inf]
     with RunWriter(tmp_path / "r", config={}, Ts=0.01, flush_s=0.37, **BACKENDS[backend]) as w:
@@ -234,3 +237,23 @@ def test_a_fast_run_writes_meta_once_and_waits_for_no_disk(tmp_path, monkeypatch
     run = read_run(tmp_path / "r")
     assert run.complete and run.summary == json.loads(json.dumps(summary))
     assert run.meta["rt"]["policy"] == "other" and run.meta["rt"]["priority"] == 0
+
+
+def test_inline_events_reach_the_file_with_the_next_batch_of_samples(tmp_path):
+    events = tmp_path / "r" / "events.jsonl"
+    w = RunWriter(tmp_path / "r", config={}, Ts=0.01, inline=True)  # 100 rows per batch
+    row = np.zeros(len(SAMPLE_COLUMNS))
+    for k in range(150):
+        w.append(row)  # the 100th row writes the events before it, then the batch
+        if k % 10 == 9:
+            w.event(k * 0.01, "tick", "", {"k": k})
+    assert [json.loads(line)["details"]["k"] for line in events.read_text().splitlines()] == [
+        9, 19, 29, 39, 49, 59, 69, 79, 89,
+    ]  # fmt: skip
+    w.sync()  # every row and event so far
+    assert len(events.read_text().splitlines()) == 15
+    w.event(1.5, "end")
+    w.close({"ok": True})
+    w.event(1.6, "late")  # after close: nothing is written
+    run = read_run(tmp_path / "r")
+    assert run.complete and [e["kind"] for e in run.events] == ["tick"] * 15 + ["end"]

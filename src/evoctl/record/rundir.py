@@ -6,7 +6,8 @@ Layout::
       meta.json       config, seed, Ts, columns, versions (evoctl, numpy, numba, pyarrow, python)
       samples.arrows  append-only sample log: Arrow IPC *stream* format, one record batch per
                       <= 1 s of samples (``flush_s``), each written straight to the OS
-      events.jsonl    one JSON object per line {"t", "kind", "reason", "details"}, flushed per line
+      events.jsonl    one JSON object per line {"t", "kind", "reason", "details"}, flushed per
+                      line (inline: with the next batch of samples)
       summary.json    written at the end of the run (absent if the run was cut short)
 
 Why an Arrow IPC stream: it has no footer, so a log whose writer died (SIGKILL, power cut of the
@@ -213,6 +214,18 @@ _HEADERS: dict[tuple[int, int], bytes] = {}
 _MAX_HEADERS = 4096  # shapes per run: two row counts, the names' length at most 5 per row apart
 
 
+def _controller_buffers(b: NDArray[np.float64]) -> tuple[bytes, bytes]:
+    """Return the ``controller`` column's buffers: offsets (int32, n + 1) and UTF-8 names."""
+    if not b[:, COLUMN_INDEX["controller"]].any():  # code 0 throughout, as in most batches
+        name = _CONTROLLER_BYTES[0]
+        n = len(b)
+        return np.arange(0, len(name) * n + 1, len(name), dtype=np.int32).tobytes(), name * n
+    codes = _controller_codes(b)
+    offsets = np.zeros(len(codes) + 1, dtype=np.int32)
+    np.cumsum(_CONTROLLER_LENGTHS[codes], out=offsets[1:])
+    return offsets.tobytes(), b"".join([_CONTROLLER_BYTES[c] for c in codes.tolist()])
+
+
 def _padded(data: bytes) -> list[bytes]:
     """Return ``data`` and the zeros that pad it to a multiple of 8 bytes (IPC alignment)."""
     return [data, bytes(-len(data) % 8)]
@@ -225,20 +238,17 @@ def _batch_message(b: NDArray[np.float64]) -> bytes:
     the header is pyarrow's, kept per shape once pyarrow's body for that shape was seen to equal
     the one built here; the body is built here.
     """
-    codes = _controller_codes(b)
-    names = b"".join([_CONTROLLER_BYTES[c] for c in codes.tolist()])
-    offsets = np.zeros(len(codes) + 1, dtype=np.int32)
-    np.cumsum(_CONTROLLER_LENGTHS[codes], out=offsets[1:])
+    offsets, names = _controller_buffers(b)
     body = b"".join(
         [
             b[:, : len(FLOAT_COLUMNS)].T.tobytes(),  # column after column (lengths 8 n)
             b[:, COLUMN_INDEX["gains_version"]].astype(np.int64).tobytes(),
-            *_padded(offsets.tobytes()),
+            *_padded(offsets),
             *_padded(names),
             b[:, COLUMN_INDEX["overrun"]].astype(np.int64).tobytes(),
         ]
     )
-    shape = (len(codes), len(names))
+    shape = (len(b), len(names))
     header = _HEADERS.get(shape)
     if header is not None:
         return header + body
@@ -299,8 +309,10 @@ class RunWriter:
     inline : bool, optional
         Write in the calling thread, no recorder thread (for fast-mode runs, which wait on no
         clock): the same files, byte for byte, and the same :attr:`failure`, without handing
-        each batch to a thread that competes for the interpreter lock with the run.
-        Not together with ``process``.
+        each batch to a thread that competes for the interpreter lock with the run. The events
+        are written with the next batch of samples (:meth:`event`), so a crash of the process
+        loses at most the last ``flush_s`` of samples and events. Not together with
+        ``process``.
     keep : tuple of str, optional
         Sample columns to keep in memory as they are written (:meth:`kept`), for a summary
         computed at the end without reading the log back. Not together with ``process``.
@@ -393,6 +405,9 @@ class RunWriter:
         """Why writing failed (disk full, file-size limit, ...), or None. Set by the recorder
         (thread); the run checks it and ends. Rows and events after a failure are dropped."""
         self._inline = inline
+        # Inline, the event lines wait for the next batch of samples: one write and flush per
+        # batch instead of one per event (a fast run writes some 200 events in 0.2 s).
+        self._lines: list[str] = []
         self._keep = tuple(keep)
         self._keep_index = [COLUMN_INDEX[c] for c in keep]
         self._kept: list[NDArray[np.float64]] = []  # per batch written, (n, len(keep))
@@ -500,9 +515,14 @@ class RunWriter:
                 self.flush()
 
     def flush(self) -> None:
-        """Write the buffered rows as one record batch (no-op when empty)."""
+        """Write the buffered rows as one record batch (inline: the waiting events first)."""
+        if self._closed:
+            return
+        if self._lines:  # (inline) the events that came before these rows, in one write
+            self._write("event", "".join(self._lines))
+            self._lines.clear()
         n = self._n
-        if n == 0 or self._closed:
+        if n == 0:
             return
         if self._inline:  # written before the buffer is reused: no copy
             self._write("samples", self._buf[:n])
@@ -600,7 +620,11 @@ class RunWriter:
     def event(
         self, t: float, kind: str, reason: str = "", details: dict[str, Any] | None = None
     ) -> None:
-        """Append one event line to ``events.jsonl`` and flush it.
+        """Append one event line to ``events.jsonl``.
+
+        Written and flushed at once, but by an ``inline`` writer: there the lines wait for the
+        next :meth:`flush` of the samples (at most ``flush_s`` of samples later), :meth:`sync`
+        or :meth:`close`, and are written together, before that batch.
 
         Parameters
         ----------
@@ -619,7 +643,7 @@ class RunWriter:
         line = _EVENT_ENCODER.encode(obj) + "\n"
         if self._inline:
             if not self._closed:  # as with a thread: nothing is written after close
-                self._write("event", line)
+                self._lines.append(line)
         else:
             self._queue.put(("event", line))
 
