@@ -199,8 +199,8 @@ def _record_batch(b: NDArray[np.float64]) -> pa.RecordBatch:
 # each padded to 8 bytes. For this schema and no nulls the header depends only on the row count
 # and on the length of the ``controller`` strings, and the body holds the columns' values as
 # they are. Building a batch through pyarrow (an Arrow array per column, a record batch, the
-# writer's one write() per buffer) takes about ten times as long as joining the body's bytes
-# here and prepending the header pyarrow wrote for the same shape.
+# writer's one write() per buffer: 80-100 us for 100 rows) takes five to ten times as long as
+# joining the body's bytes here and prepending the header pyarrow wrote for the same shape.
 
 _EOS = b"\xff\xff\xff\xff\x00\x00\x00\x00"
 """End of an Arrow IPC stream (continuation marker, then a message of length 0)."""
@@ -211,7 +211,7 @@ _SCHEMA_MESSAGE = _SCHEMA.serialize().to_pybytes()
 _HEADERS: dict[tuple[int, int], bytes] = {}
 """(rows, bytes of controller names) -> the header pyarrow writes for a batch of that shape."""
 
-_MAX_HEADERS = 4096  # shapes per run: two row counts, the names' length at most 5 per row apart
+_MAX_HEADERS = 4096  # a run writes a few shapes: its full batches and its last one
 
 
 def _controller_buffers(b: NDArray[np.float64]) -> tuple[bytes, bytes]:
@@ -329,9 +329,9 @@ class RunWriter:
     Notes
     -----
     :meth:`append` copies a row into a preallocated batch and, once per ``flush_s`` of samples,
-    writes one record batch (a few hundred microseconds at 100 rows). Use as a context manager
-    or call :meth:`close`; a writer that is never closed leaves a readable log without
-    ``summary.json``.
+    writes one record batch (about 10 us to build at 100 rows, then one write). Use as a
+    context manager or call :meth:`close`; a writer that is never closed leaves a readable log
+    without ``summary.json``.
     """
 
     def __init__(
