@@ -221,3 +221,55 @@ def test_the_kernels_median_is_numpys(values: list[float]) -> None:
     expected = np.median(x)
     got = _median(x.copy())
     assert (math.isnan(got) and math.isnan(expected)) or got == expected
+
+
+@pytest.mark.parametrize(
+    ("line", "declares"),
+    [
+        ("from evoctl._jit import njit", True),
+        ("from evoctl._jit import njit_inline", True),
+        ("from evoctl._jit import njit, njit_inline", True),
+        ("from evoctl._jit import njit as jit", False),  # not the project's spelling
+        ("# from evoctl._jit import njit", False),
+    ],
+)
+def test_a_module_declares_kernels_by_its_import_line(tmp_path: Path, line: str, declares) -> None:
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "kern.py").write_text(f'"""Kernels."""\n\n{line}\n')
+    assert _jit.kernel_dirs(tmp_path) == ([tmp_path / "sub"] if declares else [])
+
+
+def test_the_inlined_plant_step_is_the_called_one_to_the_last_bit() -> None:
+    # njit_inline changes where the code sits, not what it computes: the plant's sample
+    # period through a caller that inlines it equals the plain Python execution of the same
+    # source (numba's py_func), state and readings bit for bit.
+    from evoctl.plants import _kernels as pk
+    from evoctl.plants.heli2dof import Heli2DOF
+
+    plant = Heli2DOF()
+    plant.reset(theta0=-0.5)
+    coef = plant._filter_for(0.01)
+    rng = np.random.default_rng(7)
+    args = [(float(a), float(b)) for a, b in rng.uniform(-24.0, 24.0, size=(50, 2))]
+    states = []
+    for step in (pk.step_and_sample, _python_step_and_sample(pk)):
+        w, s, y = plant._w.copy(), plant._s.copy(), plant._y.copy()
+        rows = []
+        for vp, vy in args:
+            step(w, plant._p, plant._cfg, vp, vy, 0.01, -0.02, 0.01, s, coef, 0.0, 0.0, y)
+            rows.append(np.concatenate([w, s, y]))
+        states.append(np.array(rows))
+    assert np.array_equal(states[0], states[1])
+
+
+def _python_step_and_sample(pk):
+    """``step_and_sample`` run by the interpreter, with its callees also in Python."""
+    import types
+
+    names = ["accelerations", "constrained_rhs", "sanitize", "integrate_interval", "advance",
+             "quantize", "sample_sensors", "step_and_sample"]  # fmt: skip
+    ns = {"math": math, "np": np}
+    for name in names:
+        f = getattr(pk, name).py_func
+        ns[name] = types.FunctionType(f.__code__, ns, name)
+    return ns["step_and_sample"]

@@ -13,12 +13,12 @@ A scalar fill (``a[:, :] = 0.0``) does not take that path and costs no more than
 
 import numpy as np
 
-from evoctl._jit import njit
+from evoctl._jit import njit_inline
 
 __all__ = ["copy1", "copy2"]
 
 
-@njit
+@njit_inline
 def copy1(dst: np.ndarray, src: np.ndarray) -> None:
     """``dst[:] = src`` for arrays of one dimension, shape (n,) each (``src`` may not overlap)."""
     n = dst.shape[0]
@@ -28,7 +28,7 @@ def copy1(dst: np.ndarray, src: np.ndarray) -> None:
         dst[i] = src[i]
 
 
-@njit
+@njit_inline
 def copy2(dst: np.ndarray, src: np.ndarray) -> None:
     """``dst[:, :] = src`` for arrays of two dimensions, shape (n, m) each (no overlap)."""
     n, m = dst.shape

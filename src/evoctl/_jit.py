@@ -105,7 +105,7 @@ def _use_cache_dir(numba: Any) -> None:
             shutil.rmtree(stale, ignore_errors=True)
 
 
-_compile: Callable[[Any], Any] | None = None
+_compile: Callable[..., Any] | None = None
 _cache_class: Any = None
 
 
@@ -177,6 +177,22 @@ def _quick_load_cache() -> Any:
 
 def njit(fn: _F) -> _F:
     """Compile ``fn`` with evoctl's numba options, keeping its signature for the type checker."""
+    return _dispatcher(fn, inline="never")
+
+
+def njit_inline(fn: _F) -> _F:
+    """:func:`njit`, and inlined into every kernel that calls it (numba's ``inline="always"``).
+
+    For the small kernels an inner loop calls per step (the plant's right-hand side, a sample
+    of the sensors): a call between compiled functions passes each array argument by reference
+    count (an atomic increment and decrement per array and call) and returns tuples through
+    memory; inlined, the caller runs the same operations on the same values (the same numbers,
+    fastmath being off) without either. Called from Python, ``fn`` is an ordinary kernel.
+    """
+    return _dispatcher(fn, inline="always")
+
+
+def _dispatcher(fn: _F, inline: str) -> _F:
     global _compile, _cache_class
     if _compile is None:
         import numba
@@ -185,13 +201,15 @@ def njit(fn: _F) -> _F:
         _cache_class = _quick_load_cache()
         # cache=False here, the cache is set below: numba's own ``enable_caching`` is this
         # assignment, with numba's cache class.
-        _compile = numba.njit(cache=False, fastmath=False, nogil=True)
-    dispatcher: Any = _compile(fn)
+        _compile = functools.partial(numba.njit, cache=False, fastmath=False, nogil=True)
+    dispatcher: Any = _compile(inline=inline)(fn)
     dispatcher._cache = _cache_class(fn)
     return cast(_F, dispatcher)
 
 
-_KERNEL_IMPORT = re.compile(rb"^from evoctl\._jit import njit$", re.MULTILINE)
+_KERNEL_IMPORT = re.compile(
+    rb"^from evoctl\._jit import njit(_inline|, njit_inline)?$", re.MULTILINE
+)
 """The line by which a module of evoctl declares kernels (the modules numba caches)."""
 
 
@@ -241,6 +259,7 @@ __all__ = [
     "kernel_dirs",
     "kernels_cached",
     "njit",
+    "njit_inline",
     "numba_subpath",
     "source_digest",
 ]

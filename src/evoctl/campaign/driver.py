@@ -96,7 +96,6 @@ def warm_up(seconds: float = WARM_UP_S) -> dict[str, Any]:
     """
     import tempfile
 
-    import evoctl.report.build  # noqa: F401  (the LQR+I baseline)
     from evoctl.runtime.run import RunOptions, run_experiment
     from evoctl.runtime.scenario import load_scenario
 

@@ -56,6 +56,18 @@ DEFAULT_HIGH_HZ = 5.0
 """Default upper band edge (Hz); see the module docstring."""
 
 
+@functools.lru_cache(maxsize=16)
+def _designed(order: int, low_hz: float, high_hz: float, Ts: float) -> NDArray[np.float64]:
+    """Return the sections of one band-pass configuration, designed once per process.
+
+    A run makes a new :class:`BandPass` wherever it rates a model on a window (about 0.3 ms a
+    design): the same configuration shares one design, and every caller its read-only array.
+    """
+    sos = butter_bandpass_sos(order, low_hz, high_hz, 1.0 / Ts)
+    sos.setflags(write=False)
+    return sos
+
+
 @dataclass(frozen=True)
 class BandPass:
     """A Butterworth band-pass for identification data, with its second-order sections cached.
@@ -127,12 +139,9 @@ class BandPass:
         """
         return self._sos.copy()
 
-    @functools.cached_property
+    @property
     def _sos(self) -> NDArray[np.float64]:
-        # Designed once per configuration; read-only because every caller shares it.
-        sos = butter_bandpass_sos(self.order, self.low_hz, self.high_hz, 1.0 / self.Ts)
-        sos.setflags(write=False)
-        return sos
+        return _designed(int(self.order), float(self.low_hz), float(self.high_hz), float(self.Ts))
 
     def apply(self, x: ArrayLike) -> NDArray[np.float64]:
         """Filter ``x`` causally along time, from a zero initial state.

@@ -34,10 +34,10 @@ import math
 
 import numpy as np
 
-from evoctl._jit import njit
+from evoctl._jit import njit, njit_inline
 
 
-@njit
+@njit_inline
 def accelerations(
     theta: float,
     theta_dot: float,
@@ -85,7 +85,7 @@ def derivatives(x: np.ndarray, u: np.ndarray, p: np.ndarray, tau: np.ndarray) ->
     return out
 
 
-@njit
+@njit_inline
 def constrained_rhs(
     theta: float,
     theta_dot: float,
@@ -126,7 +126,7 @@ def constrained_rhs(
     return theta_dot, psi_dot, thdd, psdd, dvm_p, dvm_y
 
 
-@njit
+@njit_inline
 def sanitize(v: float, v_max: float) -> tuple[float, int]:
     """Amplifier: a non-finite command becomes 0 V (flagged 1), then saturation at +-v_max."""
     if not math.isfinite(v):
@@ -138,7 +138,7 @@ def sanitize(v: float, v_max: float) -> tuple[float, int]:
     return v, 0
 
 
-@njit
+@njit_inline
 def integrate_interval(
     w: np.ndarray,
     p: np.ndarray,
@@ -237,7 +237,7 @@ def integrate_interval(
         w[5] = vc_y
 
 
-@njit
+@njit_inline
 def advance(
     w: np.ndarray,
     p: np.ndarray,
@@ -300,7 +300,7 @@ def simulate_zoh(
     return bad
 
 
-@njit
+@njit_inline
 def quantize(angle: float, ref: float, res: float) -> float:
     """Incremental-encoder reading: whole counts of ``res`` from ``ref`` (``res = 0``: exact)."""
     if res > 0.0:
@@ -308,7 +308,7 @@ def quantize(angle: float, ref: float, res: float) -> float:
     return angle
 
 
-@njit
+@njit_inline
 def sample_sensors(
     w: np.ndarray, s: np.ndarray, coef: np.ndarray, noise_p: float, noise_y: float, y: np.ndarray
 ) -> None:
@@ -330,7 +330,7 @@ def sample_sensors(
     y[3] = rate_y
 
 
-@njit
+@njit_inline
 def step_and_sample(
     w: np.ndarray,
     p: np.ndarray,

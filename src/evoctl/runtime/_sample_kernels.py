@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from evoctl._jit import njit
+from evoctl._jit import njit_inline
 from evoctl.schema import (
     COL_CONTROLLER,
     COL_GAINS_VERSION,
@@ -115,18 +115,18 @@ I_LEN = 5
 BAD_FIRST, BAD_PERSIST, BAD_DENSITY = 0, 1, 2
 
 
-@njit
+@njit_inline
 def py_max(a: float, b: float) -> float:
     # Python's max(a, b): the first argument unless the second is larger.
     return b if b > a else a
 
 
-@njit
+@njit_inline
 def py_min(a: float, b: float) -> float:
     return b if b < a else a
 
 
-@njit
+@njit_inline
 def _on_stop(g: np.ndarray, at: int, on: bool, n: float, pitch: float, info: np.ndarray) -> bool:
     # Count the run g[at] of samples `on` a stop; True (info filled) when it reaches n.
     if not on:
@@ -141,7 +141,7 @@ def _on_stop(g: np.ndarray, at: int, on: bool, n: float, pitch: float, info: np.
     return True
 
 
-@njit
+@njit_inline
 def guard_check(
     g: np.ndarray,
     gk: np.ndarray,
@@ -296,7 +296,7 @@ def guard_check(
     return BRIDGED if bridged else PLAUSIBLE
 
 
-@njit
+@njit_inline
 def slew_apply(st: np.ndarray, max_step: np.ndarray, u: np.ndarray, exempt: bool) -> bool:
     """Limit ``u = [V_p, V_y]`` (V) in place against the last output; return whether it did.
 
@@ -328,7 +328,7 @@ def slew_apply(st: np.ndarray, max_step: np.ndarray, u: np.ndarray, exempt: bool
     return hit
 
 
-@njit
+@njit_inline
 def command(
     u: np.ndarray,
     out0: float,
@@ -365,7 +365,7 @@ def command(
     return True
 
 
-@njit
+@njit_inline
 def fill_row(
     row: np.ndarray,
     t: float,

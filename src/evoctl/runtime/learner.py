@@ -65,7 +65,7 @@ from evoctl.control.tune import FALLBACK_GAINS, TuneResult, TuningLoop
 from evoctl.errors import ConfigError
 from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
-from evoctl.ident.criterion import criterion_batch, prepare_window
+from evoctl.ident.criterion import NuisanceBasis, criterion_batch, prepare_window
 from evoctl.ident.identify import IdentificationLoop, IdentStep
 from evoctl.models.linear import LinearModel, check_model, from_params
 from evoctl.plants.heli2dof import get_params
@@ -418,6 +418,7 @@ class Learner:
             scenario=scenario,
         )
         self._instances = 0
+        self._rating_basis: NuisanceBasis | None = None
 
     @property
     def config(self) -> LearnerConfig:
@@ -546,7 +547,9 @@ class Learner:
     def rate(self, window: npt.ArrayLike, model: LinearModel) -> Rating:
         """Rate ``model`` on ``window`` (N, 7) with eq. 5: the supervisor's monitoring."""
         w = _check_window(window)
-        prepared = prepare_window(voltages(w), angles(w), self._scaled.ts)
+        prepared = prepare_window(voltages(w), angles(w), self._scaled.ts, basis=self._rating_basis)
+        # the nuisance basis depends on the window's length only: kept for the next rating
+        self._rating_basis = prepared.basis
         value = criterion_batch(prepared, np.array([tuple(check_model(model))]))[0]
         return Rating(t=float(w[-1, 0]), window=(float(w[0, 0]), float(w[-1, 0])),
                       criterion=float(value), data=w)  # fmt: skip
