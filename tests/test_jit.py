@@ -241,8 +241,9 @@ def test_a_module_declares_kernels_by_its_import_line(tmp_path: Path, line: str,
 
 def test_the_inlined_plant_step_is_the_called_one_to_the_last_bit() -> None:
     # njit_inline changes where the code sits, not what it computes: the plant's sample
-    # period through a caller that inlines it equals the plain Python execution of the same
-    # source (numba's py_func), state and readings bit for bit.
+    # period, whose integrator inlines the right-hand side and the accelerations, equals the
+    # plain Python execution of the same source (numba's py_func), state and readings bit for
+    # bit, on and off the pitch stops.
     from evoctl.plants import _kernels as pk
     from evoctl.plants.heli2dof import Heli2DOF
 

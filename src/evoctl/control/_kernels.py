@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from evoctl._jit import njit, njit_inline
+from evoctl._jit import njit
 
 Z = 0
 E_PREV = 1
@@ -68,7 +68,7 @@ def pid_init(state: np.ndarray, z0: float, u_min: float, u_max: float) -> None:
     state[PRIMED] = 0.0
 
 
-@njit_inline
+@njit
 def _derivative(state: np.ndarray, e: float, T: float, tf: float) -> float:
     # Backward-difference first-order filter D(k) = (tf D(k-1) + T (e(k) - e(k-1)) / T) / (tf + T)
     # written as a D(k-1) + c (e(k) - e(k-1)) with c = 1 / (tf + T), a = tf c: per sample that
@@ -86,7 +86,7 @@ def _derivative(state: np.ndarray, e: float, T: float, tf: float) -> float:
     return diff * c
 
 
-@njit_inline
+@njit
 def pid_step(
     state: np.ndarray,
     kp: float,

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from evoctl._jit import njit, njit_inline
+from evoctl._jit import njit
 from evoctl.plants._kernels import step_and_sample
 
 C_TS = 12
@@ -41,7 +41,7 @@ U = 2  # u_p, u_y
 N_STATE = 4
 
 
-@njit_inline
+@njit
 def lqri_step(
     st: np.ndarray,
     c: np.ndarray,

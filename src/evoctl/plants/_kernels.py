@@ -116,17 +116,23 @@ def constrained_rhs(
         v_y = vc_y
         dvm_p = 0.0
         dvm_y = 0.0
+    # -1: on the lower stop, 1: on the upper one, with the rate into it; 0: free. One call of
+    # the accelerations for the three cases keeps the inlined code small.
+    stop = 0
     if theta <= cfg[2] and theta_dot <= 0.0:
-        thdd, psdd = accelerations(theta, 0.0, psi_dot, v_p, v_y, p, tau_p, tau_y)
-        return 0.0, psi_dot, max(thdd, 0.0), psdd, dvm_p, dvm_y
-    if theta >= cfg[3] and theta_dot >= 0.0:
-        thdd, psdd = accelerations(theta, 0.0, psi_dot, v_p, v_y, p, tau_p, tau_y)
-        return 0.0, psi_dot, min(thdd, 0.0), psdd, dvm_p, dvm_y
-    thdd, psdd = accelerations(theta, theta_dot, psi_dot, v_p, v_y, p, tau_p, tau_y)
-    return theta_dot, psi_dot, thdd, psdd, dvm_p, dvm_y
+        stop = -1
+    elif theta >= cfg[3] and theta_dot >= 0.0:
+        stop = 1
+    rate = theta_dot if stop == 0 else 0.0
+    thdd, psdd = accelerations(theta, rate, psi_dot, v_p, v_y, p, tau_p, tau_y)
+    if stop < 0:
+        thdd = max(thdd, 0.0)
+    elif stop > 0:
+        thdd = min(thdd, 0.0)
+    return rate, psi_dot, thdd, psdd, dvm_p, dvm_y
 
 
-@njit_inline
+@njit
 def sanitize(v: float, v_max: float) -> tuple[float, int]:
     """Amplifier: a non-finite command becomes 0 V (flagged 1), then saturation at +-v_max."""
     if not math.isfinite(v):
@@ -138,7 +144,7 @@ def sanitize(v: float, v_max: float) -> tuple[float, int]:
     return v, 0
 
 
-@njit_inline
+@njit
 def integrate_interval(
     w: np.ndarray,
     p: np.ndarray,
@@ -237,7 +243,7 @@ def integrate_interval(
         w[5] = vc_y
 
 
-@njit_inline
+@njit
 def advance(
     w: np.ndarray,
     p: np.ndarray,
@@ -300,7 +306,7 @@ def simulate_zoh(
     return bad
 
 
-@njit_inline
+@njit
 def quantize(angle: float, ref: float, res: float) -> float:
     """Incremental-encoder reading: whole counts of ``res`` from ``ref`` (``res = 0``: exact)."""
     if res > 0.0:
@@ -308,7 +314,7 @@ def quantize(angle: float, ref: float, res: float) -> float:
     return angle
 
 
-@njit_inline
+@njit
 def sample_sensors(
     w: np.ndarray, s: np.ndarray, coef: np.ndarray, noise_p: float, noise_y: float, y: np.ndarray
 ) -> None:
@@ -330,7 +336,7 @@ def sample_sensors(
     y[3] = rate_y
 
 
-@njit_inline
+@njit
 def step_and_sample(
     w: np.ndarray,
     p: np.ndarray,

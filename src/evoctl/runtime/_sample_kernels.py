@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from evoctl._jit import njit_inline
+from evoctl._jit import njit, njit_inline
 from evoctl.schema import (
     COL_CONTROLLER,
     COL_GAINS_VERSION,
@@ -126,7 +126,7 @@ def py_min(a: float, b: float) -> float:
     return b if b < a else a
 
 
-@njit_inline
+@njit
 def _on_stop(g: np.ndarray, at: int, on: bool, n: float, pitch: float, info: np.ndarray) -> bool:
     # Count the run g[at] of samples `on` a stop; True (info filled) when it reaches n.
     if not on:
@@ -141,7 +141,7 @@ def _on_stop(g: np.ndarray, at: int, on: bool, n: float, pitch: float, info: np.
     return True
 
 
-@njit_inline
+@njit
 def guard_check(
     g: np.ndarray,
     gk: np.ndarray,
