@@ -34,10 +34,10 @@ import math
 
 import numpy as np
 
-from evoctl._jit import njit
+from evoctl._jit import njit, njit_inline
 
 
-@njit
+@njit_inline
 def accelerations(
     theta: float,
     theta_dot: float,
@@ -85,7 +85,7 @@ def derivatives(x: np.ndarray, u: np.ndarray, p: np.ndarray, tau: np.ndarray) ->
     return out
 
 
-@njit
+@njit_inline
 def constrained_rhs(
     theta: float,
     theta_dot: float,
@@ -116,14 +116,20 @@ def constrained_rhs(
         v_y = vc_y
         dvm_p = 0.0
         dvm_y = 0.0
+    # -1: on the lower stop, 1: on the upper one, with the rate into it; 0: free. One call of
+    # the accelerations for the three cases keeps the inlined code small.
+    stop = 0
     if theta <= cfg[2] and theta_dot <= 0.0:
-        thdd, psdd = accelerations(theta, 0.0, psi_dot, v_p, v_y, p, tau_p, tau_y)
-        return 0.0, psi_dot, max(thdd, 0.0), psdd, dvm_p, dvm_y
-    if theta >= cfg[3] and theta_dot >= 0.0:
-        thdd, psdd = accelerations(theta, 0.0, psi_dot, v_p, v_y, p, tau_p, tau_y)
-        return 0.0, psi_dot, min(thdd, 0.0), psdd, dvm_p, dvm_y
-    thdd, psdd = accelerations(theta, theta_dot, psi_dot, v_p, v_y, p, tau_p, tau_y)
-    return theta_dot, psi_dot, thdd, psdd, dvm_p, dvm_y
+        stop = -1
+    elif theta >= cfg[3] and theta_dot >= 0.0:
+        stop = 1
+    rate = theta_dot if stop == 0 else 0.0
+    thdd, psdd = accelerations(theta, rate, psi_dot, v_p, v_y, p, tau_p, tau_y)
+    if stop < 0:
+        thdd = max(thdd, 0.0)
+    elif stop > 0:
+        thdd = min(thdd, 0.0)
+    return rate, psi_dot, thdd, psdd, dvm_p, dvm_y
 
 
 @njit
