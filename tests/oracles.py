@@ -461,6 +461,77 @@ def ident_segment_rows_oracle(sos, n, segments, max_rows=24):
     return scipy.signal.sosfilt(sos, np.array(rows), axis=1)
 
 
+def ident_dot_oracle(a, b):
+    """``_dot``: four partial sums over the samples ``k = i (mod 4)`` below the last multiple
+    of four, each in increasing ``k``, the rest added to the first; then ``(s0 + s1) + (s2 + s3)``.
+    """
+    n = len(a)
+    m = n - n % 4
+    s = [0.0, 0.0, 0.0, 0.0]
+    for k in range(m):
+        s[k % 4] += float(a[k]) * float(b[k])
+    for k in range(m, n):
+        s[0] += float(a[k]) * float(b[k])
+    return (s[0] + s[1]) + (s[2] + s[3])
+
+
+def ident_orthogonalise_twice_oracle(q, p, x):
+    """Classical Gram-Schmidt of ``x`` against the rows ``q[:p]``, twice: in each pass every
+    inner product from the same ``x`` (``ident_dot_oracle``), then ``x += -d_j q_j`` for one row
+    after the other (numpy's elementwise product and sum: one rounding each, as in the kernel).
+    Returns the new ``x``."""
+    import numpy as np
+
+    x = np.array(x, dtype=np.float64)
+    for _ in range(2):
+        d = [ident_dot_oracle(q[j], x) for j in range(p)]
+        for j in range(p):
+            x = x + (-d[j]) * q[j]
+    return x
+
+
+def ident_segment_basis_oracle(sos, n, q0, segments, max_rows=24):
+    """``_segment_basis``: ``q0``'s rows, then ``ident_segment_rows_oracle``'s rows, each
+    orthogonalised against all rows before it (``ident_orthogonalise_twice_oracle``) and
+    scaled to unit norm, or zeroed if its norm fell below 1e-12 of its norm before."""
+    import numpy as np
+
+    raw = ident_segment_rows_oracle(sos, n, segments, max_rows)
+    q = np.vstack([np.asarray(q0, dtype=np.float64), raw])
+    m0 = len(q0)
+    for i in range(len(raw)):
+        row = q[m0 + i]
+        norm0 = math.sqrt(ident_dot_oracle(row, row))
+        row = ident_orthogonalise_twice_oracle(q, m0 + i, row)
+        norm = math.sqrt(ident_dot_oracle(row, row))
+        q[m0 + i] = np.zeros(n) if norm == 0.0 or norm <= 1e-12 * norm0 else row / norm
+    return q
+
+
+def ident_project_out_oracle(q0, q3, x, ratio=1e-4):
+    """``_project_out``: classical Gram-Schmidt of ``x`` against the rows of ``q0`` then ``q3``,
+    a second pass when the first left less than ``ratio`` of the squared norm. For two rows in
+    ``q0`` and one in ``q3`` the update is ``x -= d0 q0 + d1 q1 + d2 q3`` (one expression), else
+    ``x += -d_j q_j`` row after row. Returns the new ``x``."""
+    import numpy as np
+
+    rows = [np.asarray(r, dtype=np.float64) for r in list(q0) + list(q3)]
+    x = np.array(x, dtype=np.float64)
+    before = ident_dot_oracle(x, x)
+    for _ in range(2):
+        d = [ident_dot_oracle(r, x) for r in rows]
+        if len(q0) == 2 and len(q3) == 1:
+            x = x - (d[0] * rows[0] + d[1] * rows[1] + d[2] * rows[2])
+        else:
+            for dj, r in zip(d, rows, strict=True):
+                x = x + (-dj) * r
+        after = ident_dot_oracle(x, x)
+        if after >= ratio * before:
+            break
+        before = after
+    return x
+
+
 def ident_criterion_oracle(u, y, ts, sos, model):
     """Eq. 5 with the initial state and trim estimated, from raw data, the obvious way.
 

@@ -236,13 +236,24 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     Strict IEEE order forbids the compiler to split a single sum, which would leave the loop
     bound by the latency of one addition.
     """
+    return _dot_from(a, b, 0)
+
+
+@njit
+def _dot_from(a: np.ndarray, b: np.ndarray, start: int) -> float:
+    """:func:`_dot` of ``a`` and ``b`` where ``b`` is zero before sample ``start``: the same bits.
+
+    The products skipped are signed zeros (``a`` finite), and adding a zero to a partial sum
+    that started at +0.0 changes none of its bits; the partial sums keep their samples (the
+    loop starts at the multiple of four at or below ``start``).
+    """
     n = a.shape[0]
     m = n - n % 4
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
     s3 = 0.0
-    for k in range(0, m, 4):
+    for k in range(min(start - start % 4, m), m, 4):
         s0 += a[k] * b[k]
         s1 += a[k + 1] * b[k + 1]
         s2 += a[k + 2] * b[k + 2]
@@ -267,12 +278,20 @@ def _dots3(
 
     Each sum alone is bound by the latency of its additions; three overlap.
     """
+    return _dots3_from(a, b, c, x, 0)
+
+
+@njit
+def _dots3_from(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, x: np.ndarray, start: int
+) -> tuple[float, float, float]:
+    """:func:`_dots3` where ``x`` is zero before sample ``start`` (as in :func:`_dot_from`)."""
     n = x.shape[0]
     m = n - n % 4
     a0 = a1 = a2 = a3 = 0.0
     b0 = b1 = b2 = b3 = 0.0
     c0 = c1 = c2 = c3 = 0.0
-    for k in range(0, m, 4):
+    for k in range(min(start - start % 4, m), m, 4):
         x0 = x[k]
         x1 = x[k + 1]
         x2 = x[k + 2]
@@ -294,6 +313,52 @@ def _dots3(
         b0 += b[k] * x[k]
         c0 += c[k] * x[k]
     return (a0 + a1) + (a2 + a3), (b0 + b1) + (b2 + b3), (c0 + c1) + (c2 + c3)
+
+
+@njit
+def _dots_rows(q: np.ndarray, p: int, x: np.ndarray, d: np.ndarray, start: int) -> None:
+    """``d[j] = _dot(q[j], x)`` for the rows ``j < p`` of ``q``, three rows per pass over ``x``.
+
+    ``x`` is zero before sample ``start`` (:func:`_dot_from`; 0 if nothing is known).
+    """
+    j = 0
+    while j + 3 <= p:
+        d[j], d[j + 1], d[j + 2] = _dots3_from(q[j], q[j + 1], q[j + 2], x, start)
+        j += 3
+    while j < p:
+        d[j] = _dot_from(q[j], x, start)
+        j += 1
+
+
+@njit
+def _subtract_rows(q: np.ndarray, p: int, d: np.ndarray, x: np.ndarray) -> None:
+    """``x += -d[j] q[j]`` for the rows ``j < p`` of ``q`` in turn, four rows per pass over ``x``.
+
+    Every element sees the updates of :func:`_axpy` one row after the other, in the same order
+    (the same bits), but ``x`` is loaded and stored once per four rows instead of once per row.
+    """
+    n = x.shape[0]
+    j = 0
+    while j + 4 <= p:
+        a = q[j]
+        b = q[j + 1]
+        c = q[j + 2]
+        e = q[j + 3]
+        da = -d[j]
+        db = -d[j + 1]
+        dc = -d[j + 2]
+        de = -d[j + 3]
+        for k in range(n):
+            v = x[k]
+            v += da * a[k]
+            v += db * b[k]
+            v += dc * c[k]
+            v += de * e[k]
+            x[k] = v
+        j += 4
+    while j < p:
+        _axpy(-d[j], q[j], x)
+        j += 1
 
 
 @njit
@@ -446,10 +511,8 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
             for k in range(n):
                 x[k] -= da * a[k] + db * b[k] + dc * c[k]
         else:
-            for i in range(m0):
-                _axpy(-d[i], q0[i], x)
-            for i in range(m3):
-                _axpy(-d[m0 + i], q3[i], x)
+            _subtract_rows(q0, m0, d, x)
+            _subtract_rows(q3, m3, d[m0:], x)
         after = _dot(x, x)
         if after >= _REPROJECT_RATIO * before:
             break
@@ -506,7 +569,28 @@ def _project_out3(
                     for k in range(n):
                         v[k] -= da * a[k] + db * b[k] + dc * c[k]
         elif active[0] and active[1] and active[2]:
-            for i in range(m):
+            # Two rows a pass: each element gets the two updates in turn, as one by one.
+            i = 0
+            while i + 2 <= m:
+                a = q0[i] if i < m0 else q3[i - m0]
+                b = q0[i + 1] if i + 1 < m0 else q3[i + 1 - m0]
+                ax = -d[0, i]
+                ay = -d[1, i]
+                az = -d[2, i]
+                bx = -d[0, i + 1]
+                by = -d[1, i + 1]
+                bz = -d[2, i + 1]
+                for k in range(n):
+                    ak = a[k]
+                    bk = b[k]
+                    vx = x[k] + ax * ak
+                    vy = y[k] + ay * ak
+                    vz = z[k] + az * ak
+                    x[k] = vx + bx * bk
+                    y[k] = vy + by * bk
+                    z[k] = vz + bz * bk
+                i += 2
+            if i < m:
                 a = q0[i] if i < m0 else q3[i - m0]
                 ax = -d[0, i]
                 ay = -d[1, i]
@@ -520,8 +604,8 @@ def _project_out3(
             for j in range(3):
                 if active[j]:
                     v = vs[j]
-                    for i in range(m):
-                        _axpy(-d[j, i], q0[i] if i < m0 else q3[i - m0], v)
+                    _subtract_rows(q0, m0, d[j], v)
+                    _subtract_rows(q3, m3, d[j, m0:], v)
         for j in range(3):
             if active[j]:
                 v = vs[j]
@@ -629,32 +713,28 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
         for k in range(s, n):
             row[k] = proto[k - s]
         norm0 = math.sqrt(_dot(row, row))
-        _orthogonalise_twice(q, m0 + i, row)
+        _orthogonalise_twice(q, m0 + i, row, s)
         _normalise_or_zero(row, norm0)
     return q
 
 
 @njit
-def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray) -> None:
+def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray, start: int) -> None:
     """Remove from ``x`` (n,) its components along the rows ``q[:p]`` (orthonormal or zero).
 
     Classical Gram-Schmidt, always twice ("twice is enough": the result is orthogonal to the
     rows to working precision, as for the modified algorithm run twice). All inner products of
     a pass are taken from the same ``x``, three rows at a time, so that they overlap in the
     processor's pipeline where the modified algorithm's chain of inner product and update
-    cannot.
+    cannot; the updates go four rows a pass (:func:`_subtract_rows`). ``x`` is zero before
+    sample ``start`` (the first pass's products there are skipped, :func:`_dot_from`): the
+    same bits as with ``start = 0``.
     """
     d = np.empty(p)
-    for _ in range(2):
-        j = 0
-        while j + 3 <= p:
-            d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
-            j += 3
-        while j < p:
-            d[j] = _dot(q[j], x)
-            j += 1
-        for j in range(p):
-            _axpy(-d[j], q[j], x)
+    _dots_rows(q, p, x, d, start)
+    _subtract_rows(q, p, d, x)
+    _dots_rows(q, p, x, d, 0)
+    _subtract_rows(q, p, d, x)
 
 
 @njit

@@ -1,0 +1,185 @@
+"""The kernels of excluded segments against the formulation they replace, bit for bit.
+
+The segment basis (:func:`_kernels._segment_basis`) and the projections take their inner
+products from the first sample a row can be non-zero (:func:`_kernels._dot_from`) and update
+several rows a pass over the vector (:func:`_kernels._subtract_rows`): each element and each
+partial sum sees the same operations in the same order, so every number must be the same to
+the last bit as the one-row-at-a-time formulation of ``tests/oracles.py`` gives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evoctl.ident import _kernels
+from evoctl.ident.criterion import nuisance_basis
+from evoctl.ident.preprocess import BandPass
+from tests.oracles import (
+    ident_dot_oracle,
+    ident_orthogonalise_twice_oracle,
+    ident_project_out_oracle,
+    ident_segment_basis_oracle,
+    ident_segment_rows_oracle,
+)
+
+TS = 0.01
+SOS = np.array(BandPass(Ts=TS).sos)
+
+
+def _bits(a: np.ndarray) -> bytes:
+    return np.ascontiguousarray(a).tobytes()
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 70), start=st.integers(0, 80), seed=st.integers(0, 2**32 - 1))
+def test_dots_from_a_start_are_the_full_dots(n, start, seed):
+    # b is zero before start: the products skipped there are signed zeros (a has both signs)
+    r = np.random.default_rng(seed)
+    a, b, c, x = r.standard_normal((4, n))
+    x[: min(start, n)] = 0.0
+    full = _kernels._dot(a, x)
+    assert full == ident_dot_oracle(a, x)
+    assert np.float64(_kernels._dot_from(a, x, start)).tobytes() == np.float64(full).tobytes()
+    got = _kernels._dots3_from(a, b, c, x, start)
+    ref = _kernels._dots3(a, b, c, x)
+    assert np.array(got).tobytes() == np.array(ref).tobytes()
+    assert ref == (full, _kernels._dot(b, x), _kernels._dot(c, x))
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 5, 1000, 1001])
+def test_dots_of_an_all_zero_vector_stay_positive_zero(n):
+    # every product is a signed zero: the sums stay +0.0, with or without the skipped part
+    a = -np.ones(n)
+    x = np.zeros(n)
+    for start in (0, n // 2, n):
+        assert np.float64(_kernels._dot_from(a, x, start)).tobytes() == np.float64(0.0).tobytes()
+
+
+@settings(max_examples=60, deadline=None)
+@given(p=st.integers(0, 11), n=st.integers(1, 40), seed=st.integers(0, 2**32 - 1))
+def test_subtract_rows_is_one_axpy_per_row_in_order(p, n, seed):
+    r = np.random.default_rng(seed)
+    q = r.standard_normal((p + 1, n)) * r.choice([1e-8, 1.0, 1e8], size=(p + 1, 1))
+    d = r.standard_normal(p + 1)
+    x = r.standard_normal(n)
+    got = x.copy()
+    _kernels._subtract_rows(q, p, d, got)
+    one = x.copy()
+    for j in range(p):
+        _kernels._axpy(-d[j], q[j], one)
+    assert _bits(got) == _bits(one)
+    ref = x.copy()
+    for j in range(p):
+        ref = ref + (-d[j]) * q[j]
+    assert _bits(got) == _bits(ref)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    p=st.integers(0, 13),
+    n=st.integers(1, 300),
+    start=st.integers(0, 320),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_orthogonalise_twice_is_the_oracle(p, n, start, seed):
+    r = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(r.standard_normal((n, max(p, 1))))  # orthonormal columns
+    rows = np.ascontiguousarray(q.T[:p]) if p <= n else np.zeros((p, n))
+    x = r.standard_normal(n)
+    x[: min(start, n)] = 0.0
+    got = x.copy()
+    _kernels._orthogonalise_twice(rows, p, got, start)
+    assert _bits(got) == _bits(ident_orthogonalise_twice_oracle(rows, p, x))
+
+
+def test_the_filtered_rows_are_scipys_to_the_bit():
+    # The oracle of the segment basis builds its rows with scipy: the same recursion as the
+    # kernel's filter (placed at sample 0, then shifted), so the very same numbers.
+    n = 300
+    segs = [(10, 60), (200, 299)]
+    basis = nuisance_basis(SOS, TS, n)
+    q = _kernels._segment_basis(SOS, n, basis.q0, np.array(segs, dtype=np.int64))
+    ref = ident_segment_basis_oracle(SOS, n, basis.q0, segs)
+    assert q.shape == ref.shape == (2 + ident_segment_rows_oracle(SOS, n, segs).shape[0], n)
+    assert _bits(q) == _bits(ref)
+
+
+@st.composite
+def _layouts(draw: st.DrawFn) -> tuple[int, list[tuple[int, int]]]:
+    """A window length and sorted, disjoint segments: single samples, segments of up to 24
+    samples (one row per sample), long ones (piecewise-linear rows), ones ending at the end."""
+    n = draw(st.sampled_from([120, 250, 401]))
+    segs: list[tuple[int, int]] = []
+    k = draw(st.integers(0, 40))
+    for _ in range(draw(st.integers(1, 3))):
+        if k >= n:
+            break
+        kind = draw(st.sampled_from(["one", "short", "long", "to_end"]))
+        length = {
+            "one": 1,
+            "short": draw(st.integers(2, 24)),
+            "long": draw(st.integers(25, 160)),
+            "to_end": n - k,
+        }[kind]
+        k1 = min(k + length - 1, n - 1)
+        segs.append((k, k1))
+        k = k1 + 1 + draw(st.integers(0, 60))
+    return n, segs
+
+
+@settings(max_examples=25, deadline=None)
+@given(layout=_layouts())
+def test_segment_basis_is_the_one_row_at_a_time_formulation(layout):
+    n, segs = layout
+    basis = nuisance_basis(SOS, TS, n)
+    q = _kernels._segment_basis(SOS, n, basis.q0, np.array(segs, dtype=np.int64))
+    assert _bits(q) == _bits(ident_segment_basis_oracle(SOS, n, basis.q0, segs))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    layout=_layouts(),
+    restarts=st.integers(1, 3),
+    inside=st.lists(st.floats(0.0, 1.0), min_size=3, max_size=3),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_projections_are_the_one_row_at_a_time_formulation(layout, restarts, inside, seed):
+    # q0 of an excluded-segment basis (many rows) and one to three rate rows, as on line;
+    # vectors mostly inside the span take the second pass, others not: any mixture
+    n, segs = layout
+    basis = nuisance_basis(SOS, TS, n)
+    q0 = _kernels._segment_basis(SOS, n, basis.q0, np.array(segs, dtype=np.int64))
+    starts = np.unique(np.array([0] + [b + 1 for _, b in segs if b + 1 < n], dtype=np.int64))
+    starts = starts[:restarts]
+    qp, _ = _kernels._rates(9.26, 3.49, TS, q0, basis.h, starts)
+    rows = np.vstack([q0, qp])
+    r = np.random.default_rng(seed)
+    x = np.empty((3, n))
+    for j in range(3):
+        x[j] = inside[j] * (r.standard_normal(rows.shape[0]) @ rows)
+        x[j] += (1 - inside[j]) * r.standard_normal(n)
+    three = x.copy()
+    _kernels._project_out3(q0, qp, three[0], three[1], three[2])
+    for j in range(3):
+        one = x[j].copy()
+        _kernels._project_out(q0, qp, one)
+        ref = ident_project_out_oracle(q0, qp, x[j])
+        assert _bits(one) == _bits(ref)
+        assert _bits(three[j]) == _bits(ref)
+
+
+@pytest.mark.parametrize("m3", [1, 2])
+def test_projections_of_the_window_without_segments_are_the_oracle(rng, m3):
+    # two fixed rows and one rate row: the fused update of the common case
+    n = 500
+    basis = nuisance_basis(SOS, TS, n)
+    starts = np.array([0, 250][:m3], dtype=np.int64)
+    qp, _ = _kernels._rates(9.26, 3.49, TS, basis.q0, basis.h, starts)
+    x = rng.standard_normal((3, n))
+    three = x.copy()
+    _kernels._project_out3(basis.q0, qp, three[0], three[1], three[2])
+    for j in range(3):
+        assert _bits(three[j]) == _bits(ident_project_out_oracle(basis.q0, qp, x[j]))
