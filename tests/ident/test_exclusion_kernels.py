@@ -1,7 +1,7 @@
 """The kernels of excluded segments against the formulation they replace, bit for bit.
 
 The segment basis (:func:`_kernels._segment_basis`) and the projections take their inner
-products from the first sample a row can be non-zero (:func:`_kernels._dot_from`) and update
+products from the first sample a row can be non-zero (:func:`_kernels._dots_rows`) and update
 several rows a pass over the vector (:func:`_kernels._subtract_rows`): each element and each
 partial sum sees the same operations in the same order, so every number must be the same to
 the last bit as the one-row-at-a-time formulation of ``tests/oracles.py`` gives.
@@ -34,28 +34,36 @@ def _bits(a: np.ndarray) -> bytes:
 
 
 @settings(max_examples=60, deadline=None)
-@given(n=st.integers(1, 70), start=st.integers(0, 80), seed=st.integers(0, 2**32 - 1))
-def test_dots_from_a_start_are_the_full_dots(n, start, seed):
-    # b is zero before start: the products skipped there are signed zeros (a has both signs)
+@given(
+    p=st.integers(0, 8),
+    n=st.integers(1, 70),
+    start=st.integers(0, 80),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_dots_of_rows_from_a_start_are_the_full_dots(p, n, start, seed):
+    # x is zero before start: the products skipped there are signed zeros (q has both signs)
     r = np.random.default_rng(seed)
-    a, b, c, x = r.standard_normal((4, n))
+    q = r.standard_normal((p, n))
+    x = r.standard_normal(n)
     x[: min(start, n)] = 0.0
-    full = _kernels._dot(a, x)
-    assert full == ident_dot_oracle(a, x)
-    assert np.float64(_kernels._dot_from(a, x, start)).tobytes() == np.float64(full).tobytes()
-    got = _kernels._dots3_from(a, b, c, x, start)
-    ref = _kernels._dots3(a, b, c, x)
-    assert np.array(got).tobytes() == np.array(ref).tobytes()
-    assert ref == (full, _kernels._dot(b, x), _kernels._dot(c, x))
+    d = np.empty(p)
+    _kernels._dots_rows(q, p, x, d, start)
+    ref = np.array([_kernels._dot(q[j], x) for j in range(p)])
+    assert _bits(d) == _bits(ref)
+    assert ref.tolist() == [ident_dot_oracle(q[j], x) for j in range(p)]
+    if p >= 3:
+        assert _kernels._dots3(q[0], q[1], q[2], x) == tuple(ref[:3])
 
 
 @pytest.mark.parametrize("n", [1, 3, 4, 5, 1000, 1001])
 def test_dots_of_an_all_zero_vector_stay_positive_zero(n):
     # every product is a signed zero: the sums stay +0.0, with or without the skipped part
-    a = -np.ones(n)
+    q = -np.ones((4, n))
     x = np.zeros(n)
     for start in (0, n // 2, n):
-        assert np.float64(_kernels._dot_from(a, x, start)).tobytes() == np.float64(0.0).tobytes()
+        d = np.full(4, np.nan)
+        _kernels._dots_rows(q, 4, x, d, start)
+        assert _bits(d) == _bits(np.zeros(4))
 
 
 @settings(max_examples=60, deadline=None)

@@ -236,24 +236,13 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     Strict IEEE order forbids the compiler to split a single sum, which would leave the loop
     bound by the latency of one addition.
     """
-    return _dot_from(a, b, 0)
-
-
-@njit
-def _dot_from(a: np.ndarray, b: np.ndarray, start: int) -> float:
-    """:func:`_dot` of ``a`` and ``b`` where ``b`` is zero before sample ``start``: the same bits.
-
-    The products skipped are signed zeros (``a`` finite), and adding a zero to a partial sum
-    that started at +0.0 changes none of its bits; the partial sums keep their samples (the
-    loop starts at the multiple of four at or below ``start``).
-    """
     n = a.shape[0]
     m = n - n % 4
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
     s3 = 0.0
-    for k in range(min(start - start % 4, m), m, 4):
+    for k in range(0, m, 4):
         s0 += a[k] * b[k]
         s1 += a[k + 1] * b[k + 1]
         s2 += a[k + 2] * b[k + 2]
@@ -278,20 +267,12 @@ def _dots3(
 
     Each sum alone is bound by the latency of its additions; three overlap.
     """
-    return _dots3_from(a, b, c, x, 0)
-
-
-@njit
-def _dots3_from(
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, x: np.ndarray, start: int
-) -> tuple[float, float, float]:
-    """:func:`_dots3` where ``x`` is zero before sample ``start`` (as in :func:`_dot_from`)."""
     n = x.shape[0]
     m = n - n % 4
     a0 = a1 = a2 = a3 = 0.0
     b0 = b1 = b2 = b3 = 0.0
     c0 = c1 = c2 = c3 = 0.0
-    for k in range(min(start - start % 4, m), m, 4):
+    for k in range(0, m, 4):
         x0 = x[k]
         x1 = x[k + 1]
         x2 = x[k + 2]
@@ -317,16 +298,60 @@ def _dots3_from(
 
 @njit
 def _dots_rows(q: np.ndarray, p: int, x: np.ndarray, d: np.ndarray, start: int) -> None:
-    """``d[j] = _dot(q[j], x)`` for the rows ``j < p`` of ``q``, three rows per pass over ``x``.
+    """``d[j] = _dot(q[j], x)`` for the rows ``j < p`` of ``q`` (finite), three rows a pass.
 
-    ``x`` is zero before sample ``start`` (:func:`_dot_from`; 0 if nothing is known).
+    ``x`` is zero before sample ``start`` (0 if nothing is known), and the products there are
+    skipped: they are signed zeros, and adding a zero to a partial sum that started at +0.0
+    changes none of its bits. The partial sums keep their samples (the loop starts at the
+    multiple of four at or below ``start``), so the sums are :func:`_dot`'s to the last bit.
     """
+    n = x.shape[0]
+    m = n - n % 4
+    k0 = min(start - start % 4, m)
     j = 0
     while j + 3 <= p:
-        d[j], d[j + 1], d[j + 2] = _dots3_from(q[j], q[j + 1], q[j + 2], x, start)
+        a = q[j]
+        b = q[j + 1]
+        c = q[j + 2]
+        a0 = a1 = a2 = a3 = 0.0
+        b0 = b1 = b2 = b3 = 0.0
+        c0 = c1 = c2 = c3 = 0.0
+        for k in range(k0, m, 4):
+            x0 = x[k]
+            x1 = x[k + 1]
+            x2 = x[k + 2]
+            x3 = x[k + 3]
+            a0 += a[k] * x0
+            a1 += a[k + 1] * x1
+            a2 += a[k + 2] * x2
+            a3 += a[k + 3] * x3
+            b0 += b[k] * x0
+            b1 += b[k + 1] * x1
+            b2 += b[k + 2] * x2
+            b3 += b[k + 3] * x3
+            c0 += c[k] * x0
+            c1 += c[k + 1] * x1
+            c2 += c[k + 2] * x2
+            c3 += c[k + 3] * x3
+        for k in range(m, n):
+            a0 += a[k] * x[k]
+            b0 += b[k] * x[k]
+            c0 += c[k] * x[k]
+        d[j] = (a0 + a1) + (a2 + a3)
+        d[j + 1] = (b0 + b1) + (b2 + b3)
+        d[j + 2] = (c0 + c1) + (c2 + c3)
         j += 3
     while j < p:
-        d[j] = _dot_from(q[j], x, start)
+        a = q[j]
+        a0 = a1 = a2 = a3 = 0.0
+        for k in range(k0, m, 4):
+            a0 += a[k] * x[k]
+            a1 += a[k + 1] * x[k + 1]
+            a2 += a[k + 2] * x[k + 2]
+            a3 += a[k + 3] * x[k + 3]
+        for k in range(m, n):
+            a0 += a[k] * x[k]
+        d[j] = (a0 + a1) + (a2 + a3)
         j += 1
 
 
@@ -690,7 +715,11 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
             first[n_shapes] = i
             shape[i] = n_shapes
             n_shapes += 1
-    raw = np.zeros((n_shapes, n))
+    # Rows of zeros up to the next multiple of four where that saves time: the filter runs four
+    # rows at a time in one loop (independent recursions, the same operations per row), and one
+    # such pass costs less than two or three rows alone.
+    n_rows = n_shapes + (4 - n_shapes % 4 if n_shapes % 4 >= 2 else 0)
+    raw = np.zeros((n_rows, n))
     for t in range(n_shapes):
         i = first[t]
         if cs[i] == 0:
@@ -727,13 +756,19 @@ def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray, start: int) -> No
     a pass are taken from the same ``x``, three rows at a time, so that they overlap in the
     processor's pipeline where the modified algorithm's chain of inner product and update
     cannot; the updates go four rows a pass (:func:`_subtract_rows`). ``x`` is zero before
-    sample ``start`` (the first pass's products there are skipped, :func:`_dot_from`): the
+    sample ``start`` (the first pass's products there are skipped, :func:`_dots_rows`): the
     same bits as with ``start = 0``.
     """
     d = np.empty(p)
     _dots_rows(q, p, x, d, start)
     _subtract_rows(q, p, d, x)
-    _dots_rows(q, p, x, d, 0)
+    j = 0
+    while j + 3 <= p:
+        d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
+        j += 3
+    while j < p:
+        d[j] = _dot(q[j], x)
+        j += 1
     _subtract_rows(q, p, d, x)
 
 
