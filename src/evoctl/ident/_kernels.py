@@ -545,6 +545,83 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
 
 
 @njit
+def _dots3_rows2(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, a: np.ndarray, b: np.ndarray, d: np.ndarray, i: int
+) -> None:
+    """``d[:, i] = _dots3(x, y, z, a)`` and ``d[:, i + 1] = _dots3(x, y, z, b)`` in one pass.
+
+    The same six sums (four partial sums each, in the same order), reading ``x``, ``y`` and
+    ``z`` once for both rows.
+    """
+    n = x.shape[0]
+    m = n - n % 4
+    xa0 = xa1 = xa2 = xa3 = 0.0
+    ya0 = ya1 = ya2 = ya3 = 0.0
+    za0 = za1 = za2 = za3 = 0.0
+    xb0 = xb1 = xb2 = xb3 = 0.0
+    yb0 = yb1 = yb2 = yb3 = 0.0
+    zb0 = zb1 = zb2 = zb3 = 0.0
+    for k in range(0, m, 4):
+        a0 = a[k]
+        a1 = a[k + 1]
+        a2 = a[k + 2]
+        a3 = a[k + 3]
+        b0 = b[k]
+        b1 = b[k + 1]
+        b2 = b[k + 2]
+        b3 = b[k + 3]
+        x0 = x[k]
+        x1 = x[k + 1]
+        x2 = x[k + 2]
+        x3 = x[k + 3]
+        y0 = y[k]
+        y1 = y[k + 1]
+        y2 = y[k + 2]
+        y3 = y[k + 3]
+        z0 = z[k]
+        z1 = z[k + 1]
+        z2 = z[k + 2]
+        z3 = z[k + 3]
+        xa0 += x0 * a0
+        xa1 += x1 * a1
+        xa2 += x2 * a2
+        xa3 += x3 * a3
+        ya0 += y0 * a0
+        ya1 += y1 * a1
+        ya2 += y2 * a2
+        ya3 += y3 * a3
+        za0 += z0 * a0
+        za1 += z1 * a1
+        za2 += z2 * a2
+        za3 += z3 * a3
+        xb0 += x0 * b0
+        xb1 += x1 * b1
+        xb2 += x2 * b2
+        xb3 += x3 * b3
+        yb0 += y0 * b0
+        yb1 += y1 * b1
+        yb2 += y2 * b2
+        yb3 += y3 * b3
+        zb0 += z0 * b0
+        zb1 += z1 * b1
+        zb2 += z2 * b2
+        zb3 += z3 * b3
+    for k in range(m, n):
+        xa0 += x[k] * a[k]
+        ya0 += y[k] * a[k]
+        za0 += z[k] * a[k]
+        xb0 += x[k] * b[k]
+        yb0 += y[k] * b[k]
+        zb0 += z[k] * b[k]
+    d[0, i] = (xa0 + xa1) + (xa2 + xa3)
+    d[1, i] = (ya0 + ya1) + (ya2 + ya3)
+    d[2, i] = (za0 + za1) + (za2 + za3)
+    d[0, i + 1] = (xb0 + xb1) + (xb2 + xb3)
+    d[1, i + 1] = (yb0 + yb1) + (yb2 + yb3)
+    d[2, i + 1] = (zb0 + zb1) + (zb2 + zb3)
+
+
+@njit
 def _project_out3(
     q0: np.ndarray, q3: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray
 ) -> None:
@@ -565,7 +642,13 @@ def _project_out3(
     active = np.ones(3, dtype=np.bool_)
     for _ in range(2):
         if active[0] and active[1] and active[2]:
-            for i in range(m):
+            i = 0
+            while i + 2 <= m:
+                a = q0[i] if i < m0 else q3[i - m0]
+                b = q0[i + 1] if i + 1 < m0 else q3[i + 1 - m0]
+                _dots3_rows2(x, y, z, a, b, d, i)
+                i += 2
+            if i < m:
                 a = q0[i] if i < m0 else q3[i - m0]
                 # a * x == x * a exactly: these are the dots of a with x, y and z
                 d[0, i], d[1, i], d[2, i] = _dots3(x, y, z, a)
