@@ -532,6 +532,49 @@ def ident_project_out_oracle(q0, q3, x, ratio=1e-4):
     return x
 
 
+def ident_find_transients_oracle(window, e, ratio, *, excluded, worst_only, ratio_limit):
+    """``evoctl.ident.robust.find_transients`` with the residual ``e`` and chunk ratios ``ratio``
+    given, as first written: numpy's maximum and every chunk's bounds listed."""
+    import numpy as np
+
+    from evoctl.ident import robust
+
+    n = e.shape[0]
+    size = robust.chunk_size(window.ts)
+    n_chunks = n // size
+    if n_chunks < 5:
+        return []
+    if not ratio.max() >= ratio_limit:
+        return []
+    out_mask = robust.excluded_mask(n, excluded)
+    bounds = [(j * size, (j + 1) * size if j < n_chunks - 1 else n) for j in range(n_chunks)]
+    order = np.argsort(-ratio)
+    lead = round(robust.TRANSIENT_LEAD_S / window.ts)
+    segs = []
+    taken = [False] * n_chunks
+    for j in order:
+        if ratio[j] < ratio_limit:
+            break
+        if taken[j]:
+            continue
+        lo = hi = j
+        edge = max(robust.TRANSIENT_EDGE_RATIO, ratio[j] / ratio_limit)
+        while lo > max(0, j - 2) and ratio[lo - 1] > edge and not taken[lo - 1]:
+            lo -= 1
+        while hi < min(n_chunks - 1, j + 3) and ratio[hi + 1] > edge and not taken[hi + 1]:
+            hi += 1
+        for i in range(lo, hi + 1):
+            taken[i] = True
+        segs.append((max(0, bounds[lo][0] - lead), bounds[hi][1] - 1))
+        if worst_only:
+            break
+    segs = robust.merge_segments(segs)
+    total = sum(b - a + 1 for a, b in segs) + np.count_nonzero(out_mask)
+    if total > robust.MAX_EXCLUDED_FRACTION * n:
+        return []
+    return [(int(a), int(b)) for a, b in segs]
+
+
 def ident_criterion_oracle(u, y, ts, sos, model):
     """Eq. 5 with the initial state and trim estimated, from raw data, the obvious way.
 

@@ -9,16 +9,20 @@ the last bit as the one-row-at-a-time formulation of ``tests/oracles.py`` gives.
 
 from __future__ import annotations
 
+import math
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from evoctl.ident import _kernels
+from evoctl.ident import _kernels, robust
 from evoctl.ident.criterion import nuisance_basis
 from evoctl.ident.preprocess import BandPass
 from tests.oracles import (
     ident_dot_oracle,
+    ident_find_transients_oracle,
     ident_orthogonalise_twice_oracle,
     ident_project_out_oracle,
     ident_segment_basis_oracle,
@@ -27,6 +31,7 @@ from tests.oracles import (
 
 TS = 0.01
 SOS = np.array(BandPass(Ts=TS).sos)
+TRUE_MODEL = (2.3613, 0.07871, 0.24015, 0.78955, 9.2602, 3.4872)
 
 
 def _bits(a: np.ndarray) -> bytes:
@@ -191,3 +196,39 @@ def test_projections_of_the_window_without_segments_are_the_oracle(rng, m3):
     _kernels._project_out3(basis.q0, qp, three[0], three[1], three[2])
     for j in range(3):
         assert _bits(three[j]) == _bits(ident_project_out_oracle(basis.q0, qp, x[j]))
+
+
+_RATIOS = st.one_of(
+    st.sampled_from([0.0, 1.0, 2.9, 3.0, 3.1, 5.9, 6.0, 29.9, 30.0, 30.1, 300.0, 3e5]),
+    st.floats(0.0, 1e6),
+    st.sampled_from([math.inf, math.nan]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    ratios=st.lists(_RATIOS, min_size=5, max_size=40),
+    extra=st.integers(0, 49),
+    cuts=st.lists(st.integers(0, 2000), max_size=4, unique=True),
+    worst_only=st.booleans(),
+    ratio_limit=st.sampled_from([robust.TRANSIENT_RATIO, robust.POOR_FIT_RATIO]),
+)
+def test_find_transients_is_its_first_formulation(ratios, extra, cuts, worst_only, ratio_limit):
+    # given ratios (ties, NaN, infinities, values at the thresholds), segments already left out
+    # anywhere: the same segments, or none, as numpy's maximum and the listed chunk bounds gave
+    window = SimpleNamespace(ts=TS)
+    size = robust.chunk_size(TS)
+    ratio = np.array(ratios)
+    n = ratio.shape[0] * size + extra
+    e = np.zeros((n, 2))
+    cuts = sorted(c % n for c in cuts)
+    excluded = [(a, b) for a, b in zip(cuts[::2], cuts[1::2], strict=False)]
+    got = robust.find_transients(
+        window, TRUE_MODEL, excluded=excluded, worst_only=worst_only,
+        ratio_limit=ratio_limit, e=e, ratio=ratio,
+    )  # fmt: skip
+    ref = ident_find_transients_oracle(
+        window, e, ratio, excluded=excluded, worst_only=worst_only, ratio_limit=ratio_limit
+    )
+    assert got == ref
+    assert all(type(a) is int and type(b) is int for a, b in got)

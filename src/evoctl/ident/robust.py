@@ -167,15 +167,14 @@ def find_transients(
         for k0, k1 in excluded:
             free[k0 // size : min(k1 // size, n_chunks - 1) + 1] = False
         ratio = _kernels._chunk_ratios(e, size, free)
-    if not ratio.max() >= ratio_limit:
+    r = ratio.tolist()  # Python floats: the same comparisons, without numpy's per-call cost
+    # np.max's test: Python's max passes over a NaN that np.max would return, so a NaN is
+    # looked for where the maximum reaches the limit
+    if not max(r) >= ratio_limit or any(v != v for v in r):
         return []
-    out_mask = excluded_mask(n, excluded)
-    bounds = [(j * size, (j + 1) * size if j < n_chunks - 1 else n) for j in range(n_chunks)]
-    order = np.argsort(-ratio)
+    order = np.argsort(-ratio)  # numpy's order, ties included
     lead = round(TRANSIENT_LEAD_S / window.ts)
     segs: list[tuple[int, int]] = []
-    # Python floats and lists: the same comparisons, without a numpy scalar per element read
-    r = ratio.tolist()
     taken = [False] * n_chunks
     for j in order.tolist():
         if r[j] < ratio_limit:
@@ -189,11 +188,15 @@ def find_transients(
         while hi < min(n_chunks - 1, j + 3) and r[hi + 1] > edge and not taken[hi + 1]:
             hi += 1
         taken[lo : hi + 1] = [True] * (hi + 1 - lo)
-        segs.append((max(0, bounds[lo][0] - lead), bounds[hi][1] - 1))
+        # chunk j spans [j size, (j + 1) size); the last one takes the remainder
+        end = (hi + 1) * size if hi < n_chunks - 1 else n
+        segs.append((max(0, lo * size - lead), end - 1))
         if worst_only:
             break
     segs = merge_segments(segs)
-    total = sum(b - a + 1 for a, b in segs) + np.count_nonzero(out_mask)
+    total = sum(b - a + 1 for a, b in segs)
+    if len(excluded):
+        total += int(np.count_nonzero(excluded_mask(n, excluded)))
     if total > MAX_EXCLUDED_FRACTION * n:
         return []
     return segs
