@@ -232,3 +232,27 @@ def test_find_transients_is_its_first_formulation(ratios, extra, cuts, worst_onl
     )
     assert got == ref
     assert all(type(a) is int and type(b) is int for a, b in got)
+
+
+@settings(max_examples=40, deadline=None)
+@given(layout=_layouts(), seed=st.integers(0, 2**32 - 1))
+def test_online_check_with_segments_is_the_calls_it_replaces(layout, seed):
+    # residual from the projection, chunk ratios with the segments' chunks taking no part (as
+    # find_transients builds them), fit on the samples outside the segments (fit_of)
+    n, segs = layout
+    r = np.random.default_rng(seed)
+    w = r.standard_normal((6, n))
+    yf = r.standard_normal((n, 2))
+    params = np.array(TRUE_MODEL) * r.uniform(0.5, 1.5, 6)
+    size = 25  # chunks of a quarter second at 100 Hz: five or more in every layout
+    e, ratio, fit = _kernels._online_check(w, params, yf, size, np.array(segs, np.int64))
+    ref_e = _kernels._residuals_of(w, params)
+    free = np.ones(n // size, dtype=np.bool_)
+    for k0, k1 in segs:
+        free[k0 // size : min(k1 // size, n // size - 1) + 1] = False
+    assert _bits(e) == _bits(ref_e)
+    assert _bits(ratio) == _bits(_kernels._chunk_ratios(ref_e, size, free))
+    keep = ~robust.excluded_mask(n, segs)
+    assert _bits(fit) == _bits(_kernels._fit_kept(yf, ref_e, keep))
+    window = SimpleNamespace(ts=TS, yf=yf)
+    assert robust.fit_of(window, TRUE_MODEL, segs, e=ref_e).tobytes() == _bits(fit)

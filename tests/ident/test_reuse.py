@@ -218,7 +218,7 @@ def test_online_projection_and_check_are_the_kernels_one_by_one(window, segments
     for limit in (0.0, ratio.max(), np.nextafter(ratio.max(), np.inf)):
         got = _kernels._online_projection(c, TS, b.q0, qp, qy, TRUE[4], TRUE[5], model, size, limit)
         assert got[1].shape == ((0, 6) if ratio.max() >= limit else (6, 6))
-    e2, ratio2, fit = _kernels._online_check(w, model, fw.yf, size)
+    e2, ratio2, fit = _kernels._online_check(w, model, fw.yf, size, np.empty((0, 2), np.int64))
     assert e2.tobytes() == ref_e.tobytes() and ratio2.tobytes() == ratio.tobytes()
     assert fit.tobytes() == robust.fit_of(fw, tuple(model), [], e=ref_e).tobytes()
 

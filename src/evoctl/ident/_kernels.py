@@ -1393,18 +1393,30 @@ def _online_projection(
 
 @njit
 def _online_check(
-    w: np.ndarray, params: np.ndarray, yf: np.ndarray, size: int
+    w: np.ndarray, params: np.ndarray, yf: np.ndarray, size: int, segments: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the evolved model's residual, chunk ratios and fit from the projection ``w``.
 
     Returns ``(e, ratio, fit)``: :func:`_residuals_of` of ``params`` (6,), :func:`_chunk_ratios`
-    of ``e`` with every chunk taking part and :func:`_fit_kept` on every sample: the same
-    numbers as those kernels called one after the other (no segment excluded).
+    of ``e`` and :func:`_fit_kept`, with the excluded ``segments`` (S, 2) (inclusive ranges,
+    ``0 <= k0 <= k1 < n``; S may be 0) left out as :func:`evoctl.ident.robust.find_transients`
+    and :func:`evoctl.ident.robust.fit_of` leave them out: their chunks take no part in the
+    ratios (ratio 0), their samples none in the fit. The same numbers as those calls.
     """
     n = w.shape[1]
     e = _residuals_of(w, params)
-    ratio = _chunk_ratios(e, size, np.ones(n // size, np.bool_))
-    return e, ratio, _fit_kept(yf, e, np.ones(n, np.bool_))
+    n_chunks = n // size
+    free = np.ones(n_chunks, np.bool_)
+    keep = np.ones(n, np.bool_)
+    for i in range(segments.shape[0]):
+        k0 = segments[i, 0]
+        k1 = segments[i, 1]
+        for j in range(k0 // size, min(k1 // size, n_chunks - 1) + 1):
+            free[j] = False
+        for k in range(k0, k1 + 1):
+            keep[k] = False
+    ratio = _chunk_ratios(e, size, free)
+    return e, ratio, _fit_kept(yf, e, keep)
 
 
 @njit

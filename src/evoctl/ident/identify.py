@@ -892,9 +892,11 @@ class IdentificationLoop:
         model = _model_of(self._coding, best.x)
         params = np.array(model, dtype=np.float64)
         fit = ratio = None
-        if projected is not None and not segments:
-            # The evolved model has the fixed rates: residual, chunk ratios, fit in one call.
-            e, ratio, fit = _kernels._online_check(projected, params, window.yf, size)
+        if projected is not None:
+            # The evolved model has the fixed rates: residual, chunk ratios and fit, with the
+            # segments left out, in one call.
+            seg = np.array(segments, dtype=np.int64).reshape(-1, 2)
+            e, ratio, fit = _kernels._online_check(projected, params, window.yf, size, seg)
         else:
             e = self._residual(reuse, fit_window, columns, segments, params, projected)
         if not errors:
