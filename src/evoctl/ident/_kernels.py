@@ -845,6 +845,9 @@ def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray, start: int) -> No
     d = np.empty(p)
     _dots_rows(q, p, x, d, start)
     _subtract_rows(q, p, d, x)
+    # The second pass over all samples: _dots3's loop from sample 0 (the compiler does better
+    # with it than with _dots_rows's loop from a variable start: the segment basis of a
+    # recorded run took about 15 % longer so).
     j = 0
     while j + 3 <= p:
         d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
