@@ -461,6 +461,120 @@ def ident_segment_rows_oracle(sos, n, segments, max_rows=24):
     return scipy.signal.sosfilt(sos, np.array(rows), axis=1)
 
 
+def ident_dot_oracle(a, b):
+    """``_dot``: four partial sums over the samples ``k = i (mod 4)`` below the last multiple
+    of four, each in increasing ``k``, the rest added to the first; then ``(s0 + s1) + (s2 + s3)``.
+    """
+    n = len(a)
+    m = n - n % 4
+    s = [0.0, 0.0, 0.0, 0.0]
+    for k in range(m):
+        s[k % 4] += float(a[k]) * float(b[k])
+    for k in range(m, n):
+        s[0] += float(a[k]) * float(b[k])
+    return (s[0] + s[1]) + (s[2] + s[3])
+
+
+def ident_orthogonalise_twice_oracle(q, p, x):
+    """Classical Gram-Schmidt of ``x`` against the rows ``q[:p]``, twice: in each pass every
+    inner product from the same ``x`` (``ident_dot_oracle``), then ``x += -d_j q_j`` for one row
+    after the other (numpy's elementwise product and sum: one rounding each, as in the kernel).
+    Returns the new ``x``."""
+    import numpy as np
+
+    x = np.array(x, dtype=np.float64)
+    for _ in range(2):
+        d = [ident_dot_oracle(q[j], x) for j in range(p)]
+        for j in range(p):
+            x = x + (-d[j]) * q[j]
+    return x
+
+
+def ident_segment_basis_oracle(sos, n, q0, segments, max_rows=24):
+    """``_segment_basis``: ``q0``'s rows, then ``ident_segment_rows_oracle``'s rows, each
+    orthogonalised against all rows before it (``ident_orthogonalise_twice_oracle``) and
+    scaled to unit norm, or zeroed if its norm fell below 1e-12 of its norm before."""
+    import numpy as np
+
+    raw = ident_segment_rows_oracle(sos, n, segments, max_rows)
+    q = np.vstack([np.asarray(q0, dtype=np.float64), raw])
+    m0 = len(q0)
+    for i in range(len(raw)):
+        row = q[m0 + i]
+        norm0 = math.sqrt(ident_dot_oracle(row, row))
+        row = ident_orthogonalise_twice_oracle(q, m0 + i, row)
+        norm = math.sqrt(ident_dot_oracle(row, row))
+        q[m0 + i] = np.zeros(n) if norm == 0.0 or norm <= 1e-12 * norm0 else row / norm
+    return q
+
+
+def ident_project_out_oracle(q0, q3, x, ratio=1e-4):
+    """``_project_out``: classical Gram-Schmidt of ``x`` against the rows of ``q0`` then ``q3``,
+    a second pass when the first left less than ``ratio`` of the squared norm. For two rows in
+    ``q0`` and one in ``q3`` the update is ``x -= d0 q0 + d1 q1 + d2 q3`` (one expression), else
+    ``x += -d_j q_j`` row after row. Returns the new ``x``."""
+    import numpy as np
+
+    rows = [np.asarray(r, dtype=np.float64) for r in list(q0) + list(q3)]
+    x = np.array(x, dtype=np.float64)
+    before = ident_dot_oracle(x, x)
+    for _ in range(2):
+        d = [ident_dot_oracle(r, x) for r in rows]
+        if len(q0) == 2 and len(q3) == 1:
+            x = x - (d[0] * rows[0] + d[1] * rows[1] + d[2] * rows[2])
+        else:
+            for dj, r in zip(d, rows, strict=True):
+                x = x + (-dj) * r
+        after = ident_dot_oracle(x, x)
+        if after >= ratio * before:
+            break
+        before = after
+    return x
+
+
+def ident_find_transients_oracle(window, e, ratio, *, excluded, worst_only, ratio_limit):
+    """``evoctl.ident.robust.find_transients`` with the residual ``e`` and chunk ratios ``ratio``
+    given, as first written: numpy's maximum and every chunk's bounds listed."""
+    import numpy as np
+
+    from evoctl.ident import robust
+
+    n = e.shape[0]
+    size = robust.chunk_size(window.ts)
+    n_chunks = n // size
+    if n_chunks < 5:
+        return []
+    if not ratio.max() >= ratio_limit:
+        return []
+    out_mask = robust.excluded_mask(n, excluded)
+    bounds = [(j * size, (j + 1) * size if j < n_chunks - 1 else n) for j in range(n_chunks)]
+    order = np.argsort(-ratio)
+    lead = round(robust.TRANSIENT_LEAD_S / window.ts)
+    segs = []
+    taken = [False] * n_chunks
+    for j in order:
+        if ratio[j] < ratio_limit:
+            break
+        if taken[j]:
+            continue
+        lo = hi = j
+        edge = max(robust.TRANSIENT_EDGE_RATIO, ratio[j] / ratio_limit)
+        while lo > max(0, j - 2) and ratio[lo - 1] > edge and not taken[lo - 1]:
+            lo -= 1
+        while hi < min(n_chunks - 1, j + 3) and ratio[hi + 1] > edge and not taken[hi + 1]:
+            hi += 1
+        for i in range(lo, hi + 1):
+            taken[i] = True
+        segs.append((max(0, bounds[lo][0] - lead), bounds[hi][1] - 1))
+        if worst_only:
+            break
+    segs = robust.merge_segments(segs)
+    total = sum(b - a + 1 for a, b in segs) + np.count_nonzero(out_mask)
+    if total > robust.MAX_EXCLUDED_FRACTION * n:
+        return []
+    return [(int(a), int(b)) for a, b in segs]
+
+
 def ident_criterion_oracle(u, y, ts, sos, model):
     """Eq. 5 with the initial state and trim estimated, from raw data, the obvious way.
 

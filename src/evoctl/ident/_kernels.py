@@ -297,6 +297,96 @@ def _dots3(
 
 
 @njit
+def _dots_rows(q: np.ndarray, p: int, x: np.ndarray, d: np.ndarray, start: int) -> None:
+    """``d[j] = _dot(q[j], x)`` for the rows ``j < p`` of ``q`` (finite), three rows a pass.
+
+    ``x`` is zero before sample ``start`` (0 if nothing is known), and the products there are
+    skipped: they are signed zeros, and adding a zero to a partial sum that started at +0.0
+    changes none of its bits. The partial sums keep their samples (the loop starts at the
+    multiple of four at or below ``start``), so the sums are :func:`_dot`'s to the last bit.
+    """
+    n = x.shape[0]
+    m = n - n % 4
+    k0 = min(start - start % 4, m)
+    j = 0
+    while j + 3 <= p:
+        a = q[j]
+        b = q[j + 1]
+        c = q[j + 2]
+        a0 = a1 = a2 = a3 = 0.0
+        b0 = b1 = b2 = b3 = 0.0
+        c0 = c1 = c2 = c3 = 0.0
+        for k in range(k0, m, 4):
+            x0 = x[k]
+            x1 = x[k + 1]
+            x2 = x[k + 2]
+            x3 = x[k + 3]
+            a0 += a[k] * x0
+            a1 += a[k + 1] * x1
+            a2 += a[k + 2] * x2
+            a3 += a[k + 3] * x3
+            b0 += b[k] * x0
+            b1 += b[k + 1] * x1
+            b2 += b[k + 2] * x2
+            b3 += b[k + 3] * x3
+            c0 += c[k] * x0
+            c1 += c[k + 1] * x1
+            c2 += c[k + 2] * x2
+            c3 += c[k + 3] * x3
+        for k in range(m, n):
+            a0 += a[k] * x[k]
+            b0 += b[k] * x[k]
+            c0 += c[k] * x[k]
+        d[j] = (a0 + a1) + (a2 + a3)
+        d[j + 1] = (b0 + b1) + (b2 + b3)
+        d[j + 2] = (c0 + c1) + (c2 + c3)
+        j += 3
+    while j < p:
+        a = q[j]
+        a0 = a1 = a2 = a3 = 0.0
+        for k in range(k0, m, 4):
+            a0 += a[k] * x[k]
+            a1 += a[k + 1] * x[k + 1]
+            a2 += a[k + 2] * x[k + 2]
+            a3 += a[k + 3] * x[k + 3]
+        for k in range(m, n):
+            a0 += a[k] * x[k]
+        d[j] = (a0 + a1) + (a2 + a3)
+        j += 1
+
+
+@njit
+def _subtract_rows(q: np.ndarray, p: int, d: np.ndarray, x: np.ndarray) -> None:
+    """``x += -d[j] q[j]`` for the rows ``j < p`` of ``q`` in turn, four rows per pass over ``x``.
+
+    Every element sees the updates of :func:`_axpy` one row after the other, in the same order
+    (the same bits), but ``x`` is loaded and stored once per four rows instead of once per row.
+    """
+    n = x.shape[0]
+    j = 0
+    while j + 4 <= p:
+        a = q[j]
+        b = q[j + 1]
+        c = q[j + 2]
+        e = q[j + 3]
+        da = -d[j]
+        db = -d[j + 1]
+        dc = -d[j + 2]
+        de = -d[j + 3]
+        for k in range(n):
+            v = x[k]
+            v += da * a[k]
+            v += db * b[k]
+            v += dc * c[k]
+            v += de * e[k]
+            x[k] = v
+        j += 4
+    while j < p:
+        _axpy(-d[j], q[j], x)
+        j += 1
+
+
+@njit
 def _normalise_or_zero(x: np.ndarray, norm0: float) -> float:
     """Scale ``x`` to unit norm and return its norm; zero it (return 0) if it is negligible."""
     return _scale_or_zero(x, math.sqrt(_dot(x, x)), norm0)
@@ -446,14 +536,89 @@ def _project_out(q0: np.ndarray, q3: np.ndarray, x: np.ndarray) -> None:
             for k in range(n):
                 x[k] -= da * a[k] + db * b[k] + dc * c[k]
         else:
-            for i in range(m0):
-                _axpy(-d[i], q0[i], x)
-            for i in range(m3):
-                _axpy(-d[m0 + i], q3[i], x)
+            _subtract_rows(q0, m0, d, x)
+            _subtract_rows(q3, m3, d[m0:], x)
         after = _dot(x, x)
         if after >= _REPROJECT_RATIO * before:
             break
         before = after
+
+
+@njit
+def _dots3_rows2(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, a: np.ndarray, b: np.ndarray, d: np.ndarray, i: int
+) -> None:
+    """``d[:, i] = _dots3(x, y, z, a)`` and ``d[:, i + 1] = _dots3(x, y, z, b)`` in one pass.
+
+    The same six sums (four partial sums each, in the same order), reading ``x``, ``y`` and
+    ``z`` once for both rows.
+    """
+    n = x.shape[0]
+    m = n - n % 4
+    xa0 = xa1 = xa2 = xa3 = 0.0
+    ya0 = ya1 = ya2 = ya3 = 0.0
+    za0 = za1 = za2 = za3 = 0.0
+    xb0 = xb1 = xb2 = xb3 = 0.0
+    yb0 = yb1 = yb2 = yb3 = 0.0
+    zb0 = zb1 = zb2 = zb3 = 0.0
+    for k in range(0, m, 4):
+        a0 = a[k]
+        a1 = a[k + 1]
+        a2 = a[k + 2]
+        a3 = a[k + 3]
+        b0 = b[k]
+        b1 = b[k + 1]
+        b2 = b[k + 2]
+        b3 = b[k + 3]
+        x0 = x[k]
+        x1 = x[k + 1]
+        x2 = x[k + 2]
+        x3 = x[k + 3]
+        y0 = y[k]
+        y1 = y[k + 1]
+        y2 = y[k + 2]
+        y3 = y[k + 3]
+        z0 = z[k]
+        z1 = z[k + 1]
+        z2 = z[k + 2]
+        z3 = z[k + 3]
+        xa0 += x0 * a0
+        xa1 += x1 * a1
+        xa2 += x2 * a2
+        xa3 += x3 * a3
+        ya0 += y0 * a0
+        ya1 += y1 * a1
+        ya2 += y2 * a2
+        ya3 += y3 * a3
+        za0 += z0 * a0
+        za1 += z1 * a1
+        za2 += z2 * a2
+        za3 += z3 * a3
+        xb0 += x0 * b0
+        xb1 += x1 * b1
+        xb2 += x2 * b2
+        xb3 += x3 * b3
+        yb0 += y0 * b0
+        yb1 += y1 * b1
+        yb2 += y2 * b2
+        yb3 += y3 * b3
+        zb0 += z0 * b0
+        zb1 += z1 * b1
+        zb2 += z2 * b2
+        zb3 += z3 * b3
+    for k in range(m, n):
+        xa0 += x[k] * a[k]
+        ya0 += y[k] * a[k]
+        za0 += z[k] * a[k]
+        xb0 += x[k] * b[k]
+        yb0 += y[k] * b[k]
+        zb0 += z[k] * b[k]
+    d[0, i] = (xa0 + xa1) + (xa2 + xa3)
+    d[1, i] = (ya0 + ya1) + (ya2 + ya3)
+    d[2, i] = (za0 + za1) + (za2 + za3)
+    d[0, i + 1] = (xb0 + xb1) + (xb2 + xb3)
+    d[1, i + 1] = (yb0 + yb1) + (yb2 + yb3)
+    d[2, i + 1] = (zb0 + zb1) + (zb2 + zb3)
 
 
 @njit
@@ -477,7 +642,13 @@ def _project_out3(
     active = np.ones(3, dtype=np.bool_)
     for _ in range(2):
         if active[0] and active[1] and active[2]:
-            for i in range(m):
+            i = 0
+            while i + 2 <= m:
+                a = q0[i] if i < m0 else q3[i - m0]
+                b = q0[i + 1] if i + 1 < m0 else q3[i + 1 - m0]
+                _dots3_rows2(x, y, z, a, b, d, i)
+                i += 2
+            if i < m:
                 a = q0[i] if i < m0 else q3[i - m0]
                 # a * x == x * a exactly: these are the dots of a with x, y and z
                 d[0, i], d[1, i], d[2, i] = _dots3(x, y, z, a)
@@ -506,7 +677,28 @@ def _project_out3(
                     for k in range(n):
                         v[k] -= da * a[k] + db * b[k] + dc * c[k]
         elif active[0] and active[1] and active[2]:
-            for i in range(m):
+            # Two rows a pass: each element gets the two updates in turn, as one by one.
+            i = 0
+            while i + 2 <= m:
+                a = q0[i] if i < m0 else q3[i - m0]
+                b = q0[i + 1] if i + 1 < m0 else q3[i + 1 - m0]
+                ax = -d[0, i]
+                ay = -d[1, i]
+                az = -d[2, i]
+                bx = -d[0, i + 1]
+                by = -d[1, i + 1]
+                bz = -d[2, i + 1]
+                for k in range(n):
+                    ak = a[k]
+                    bk = b[k]
+                    vx = x[k] + ax * ak
+                    vy = y[k] + ay * ak
+                    vz = z[k] + az * ak
+                    x[k] = vx + bx * bk
+                    y[k] = vy + by * bk
+                    z[k] = vz + bz * bk
+                i += 2
+            if i < m:
                 a = q0[i] if i < m0 else q3[i - m0]
                 ax = -d[0, i]
                 ay = -d[1, i]
@@ -520,8 +712,8 @@ def _project_out3(
             for j in range(3):
                 if active[j]:
                     v = vs[j]
-                    for i in range(m):
-                        _axpy(-d[j, i], q0[i] if i < m0 else q3[i - m0], v)
+                    _subtract_rows(q0, m0, d[j], v)
+                    _subtract_rows(q3, m3, d[j, m0:], v)
         for j in range(3):
             if active[j]:
                 v = vs[j]
@@ -606,7 +798,11 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
             first[n_shapes] = i
             shape[i] = n_shapes
             n_shapes += 1
-    raw = np.zeros((n_shapes, n))
+    # Rows of zeros up to the next multiple of four where that saves time: the filter runs four
+    # rows at a time in one loop (independent recursions, the same operations per row), and one
+    # such pass costs less than two or three rows alone.
+    n_rows = n_shapes + (4 - n_shapes % 4 if n_shapes % 4 >= 2 else 0)
+    raw = np.zeros((n_rows, n))
     for t in range(n_shapes):
         i = first[t]
         if cs[i] == 0:
@@ -629,32 +825,37 @@ def _segment_basis(sos: np.ndarray, n: int, q0: np.ndarray, segments: np.ndarray
         for k in range(s, n):
             row[k] = proto[k - s]
         norm0 = math.sqrt(_dot(row, row))
-        _orthogonalise_twice(q, m0 + i, row)
+        _orthogonalise_twice(q, m0 + i, row, s)
         _normalise_or_zero(row, norm0)
     return q
 
 
 @njit
-def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray) -> None:
+def _orthogonalise_twice(q: np.ndarray, p: int, x: np.ndarray, start: int) -> None:
     """Remove from ``x`` (n,) its components along the rows ``q[:p]`` (orthonormal or zero).
 
     Classical Gram-Schmidt, always twice ("twice is enough": the result is orthogonal to the
     rows to working precision, as for the modified algorithm run twice). All inner products of
     a pass are taken from the same ``x``, three rows at a time, so that they overlap in the
     processor's pipeline where the modified algorithm's chain of inner product and update
-    cannot.
+    cannot; the updates go four rows a pass (:func:`_subtract_rows`). ``x`` is zero before
+    sample ``start`` (the first pass's products there are skipped, :func:`_dots_rows`): the
+    same bits as with ``start = 0``.
     """
     d = np.empty(p)
-    for _ in range(2):
-        j = 0
-        while j + 3 <= p:
-            d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
-            j += 3
-        while j < p:
-            d[j] = _dot(q[j], x)
-            j += 1
-        for j in range(p):
-            _axpy(-d[j], q[j], x)
+    _dots_rows(q, p, x, d, start)
+    _subtract_rows(q, p, d, x)
+    # The second pass over all samples: _dots3's loop from sample 0 (the compiler does better
+    # with it than with _dots_rows's loop from a variable start: the segment basis of a
+    # recorded run took about 15 % longer so).
+    j = 0
+    while j + 3 <= p:
+        d[j], d[j + 1], d[j + 2] = _dots3(q[j], q[j + 1], q[j + 2], x)
+        j += 3
+    while j < p:
+        d[j] = _dot(q[j], x)
+        j += 1
+    _subtract_rows(q, p, d, x)
 
 
 @njit
@@ -1195,18 +1396,30 @@ def _online_projection(
 
 @njit
 def _online_check(
-    w: np.ndarray, params: np.ndarray, yf: np.ndarray, size: int
+    w: np.ndarray, params: np.ndarray, yf: np.ndarray, size: int, segments: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return the evolved model's residual, chunk ratios and fit from the projection ``w``.
 
     Returns ``(e, ratio, fit)``: :func:`_residuals_of` of ``params`` (6,), :func:`_chunk_ratios`
-    of ``e`` with every chunk taking part and :func:`_fit_kept` on every sample: the same
-    numbers as those kernels called one after the other (no segment excluded).
+    of ``e`` and :func:`_fit_kept`, with the excluded ``segments`` (S, 2) (inclusive ranges,
+    ``0 <= k0 <= k1 < n``; S may be 0) left out as :func:`evoctl.ident.robust.find_transients`
+    and :func:`evoctl.ident.robust.fit_of` leave them out: their chunks take no part in the
+    ratios (ratio 0), their samples none in the fit. The same numbers as those calls.
     """
     n = w.shape[1]
     e = _residuals_of(w, params)
-    ratio = _chunk_ratios(e, size, np.ones(n // size, np.bool_))
-    return e, ratio, _fit_kept(yf, e, np.ones(n, np.bool_))
+    n_chunks = n // size
+    free = np.ones(n_chunks, np.bool_)
+    keep = np.ones(n, np.bool_)
+    for i in range(segments.shape[0]):
+        k0 = segments[i, 0]
+        k1 = segments[i, 1]
+        for j in range(k0 // size, min(k1 // size, n_chunks - 1) + 1):
+            free[j] = False
+        for k in range(k0, k1 + 1):
+            keep[k] = False
+    ratio = _chunk_ratios(e, size, free)
+    return e, ratio, _fit_kept(yf, e, keep)
 
 
 @njit
