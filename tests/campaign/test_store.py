@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -50,6 +51,33 @@ def test_parts_finished_and_compaction(tmp_path):
     # a crashed row never replaces a result
     store.write_part([_row(cells[0], "crashed")])
     assert store.compact().to_pylist()[0]["status"] == "ok"
+
+
+def test_compaction_reads_back_only_the_parts_of_other_invocations(tmp_path, monkeypatch):
+    # the rows a store wrote itself are compacted from memory: the same tables as from disk
+    spec = _spec()
+    cells = spec.cells()
+    earlier = ResultStore(tmp_path, results_schema(spec))
+    earlier.write_part([_row(cells[0], "ok", 0.5)])  # a killed invocation's part
+    store = ResultStore(tmp_path, results_schema(spec))
+    store.write_part([_row(cells[1], "ok", float("nan")), _row(cells[0], "ok", 4.0)])
+    store.write_part([_row(cells[2], "error", None)])
+    fresh = ResultStore(tmp_path, results_schema(spec))  # knows no part: reads them all
+    from_disk = pa.concat_tables([fresh._table(p) for p in fresh.parts()])
+    read = []
+    read_file = ResultStore._read
+
+    def counted(self, path, columns=None):
+        read.append(path)
+        return read_file(self, path, columns)
+
+    monkeypatch.setattr(ResultStore, "_read", counted)
+    from_memory = pa.concat_tables([store._table(p) for p in store.parts()])
+    assert from_memory.schema.equals(from_disk.schema)
+    assert repr(from_memory.to_pylist()) == repr(from_disk.to_pylist())  # (NaN as NaN)
+    assert read == store.parts()[:1]  # the earlier invocation's part only
+    rows = store.compact().to_pylist()
+    assert [(r["cell_index"], r["itae_pitch"]) for r in rows][0] == (0, 4.0)
 
 
 def test_compaction_keeps_only_the_spec_cells(tmp_path):

@@ -173,6 +173,9 @@ class ResultStore:
         self.directory = Path(directory)
         self.schema = schema
         self._seq = itertools.count()
+        # The parts this store wrote, with their tables: compaction takes them from here
+        # instead of reading them back (some 3 ms a part, one part per batch of cells).
+        self._written: dict[Path, pa.Table] = {}
 
     def open(self, meta: dict[str, Any]) -> None:
         """Create the directory or check that it holds the same kind of campaign; write meta.
@@ -213,6 +216,11 @@ class ResultStore:
             table = table.select(self.schema.names).cast(self.schema)
         return table
 
+    def _table(self, path: Path) -> pa.Table:
+        """Return the rows of a results or part file (a part this store wrote: as written)."""
+        table = self._written.get(path)
+        return self._read(path) if table is None else table
+
     def _files(self) -> list[Path]:
         results = self.directory / RESULTS_FILE
         return ([results] if results.exists() else []) + self.parts()
@@ -240,6 +248,7 @@ class ResultStore:
         path = self.directory / name
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
+        self._written[path] = table
         return path
 
     def compact(self, cell_ids: list[str] | None = None) -> pa.Table:
@@ -256,7 +265,7 @@ class ResultStore:
             The rows written, one per cell, sorted by ``cell_index``.
         """
         parts = self.parts()
-        tables = [self._read(p) for p in self._files()]
+        tables = [self._table(p) for p in self._files()]
         if not tables:
             table = self.schema.empty_table()
         else:
@@ -275,4 +284,5 @@ class ResultStore:
             pq.write_table(out, tmp)
         for p in parts:
             p.unlink(missing_ok=True)
+            self._written.pop(p, None)
         return out
