@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from evoctl._copy import copy1, copy2
-from evoctl._jit import njit
+from evoctl._jit import njit, njit_inline
 
 _SERIES_X = 1.0e-2
 """Below this ``a ts`` the ZOH coefficients use their Taylor series (avoids cancellation)."""
@@ -236,13 +236,24 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     Strict IEEE order forbids the compiler to split a single sum, which would leave the loop
     bound by the latency of one addition.
     """
+    return _dot_from(a, b, 0)
+
+
+@njit_inline
+def _dot_from(a: np.ndarray, b: np.ndarray, k0: int) -> float:
+    """:func:`_dot` with the samples before ``k0`` (a multiple of four) left out of the sums.
+
+    Where ``b`` is zero before ``k0``, the products left out are signed zeros, and adding a
+    zero to a partial sum that started at +0.0 changes none of its bits: the same sum as
+    :func:`_dot`'s. (Inlined: with ``k0 = 0`` it compiles to :func:`_dot`'s loop.)
+    """
     n = a.shape[0]
     m = n - n % 4
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
     s3 = 0.0
-    for k in range(0, m, 4):
+    for k in range(k0, m, 4):
         s0 += a[k] * b[k]
         s1 += a[k + 1] * b[k + 1]
         s2 += a[k + 2] * b[k + 2]
@@ -267,12 +278,20 @@ def _dots3(
 
     Each sum alone is bound by the latency of its additions; three overlap.
     """
+    return _dots3_from(a, b, c, x, 0)
+
+
+@njit_inline
+def _dots3_from(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, x: np.ndarray, k0: int
+) -> tuple[float, float, float]:
+    """:func:`_dots3` with the samples before ``k0`` left out, as :func:`_dot_from`."""
     n = x.shape[0]
     m = n - n % 4
     a0 = a1 = a2 = a3 = 0.0
     b0 = b1 = b2 = b3 = 0.0
     c0 = c1 = c2 = c3 = 0.0
-    for k in range(0, m, 4):
+    for k in range(k0, m, 4):
         x0 = x[k]
         x1 = x[k + 1]
         x2 = x[k + 2]
@@ -301,57 +320,17 @@ def _dots_rows(q: np.ndarray, p: int, x: np.ndarray, d: np.ndarray, start: int) 
     """``d[j] = _dot(q[j], x)`` for the rows ``j < p`` of ``q`` (finite), three rows a pass.
 
     ``x`` is zero before sample ``start`` (0 if nothing is known), and the products there are
-    skipped: they are signed zeros, and adding a zero to a partial sum that started at +0.0
-    changes none of its bits. The partial sums keep their samples (the loop starts at the
+    skipped (:func:`_dot_from`; the partial sums keep their samples: the loop starts at the
     multiple of four at or below ``start``), so the sums are :func:`_dot`'s to the last bit.
     """
-    n = x.shape[0]
-    m = n - n % 4
+    m = x.shape[0] - x.shape[0] % 4
     k0 = min(start - start % 4, m)
     j = 0
     while j + 3 <= p:
-        a = q[j]
-        b = q[j + 1]
-        c = q[j + 2]
-        a0 = a1 = a2 = a3 = 0.0
-        b0 = b1 = b2 = b3 = 0.0
-        c0 = c1 = c2 = c3 = 0.0
-        for k in range(k0, m, 4):
-            x0 = x[k]
-            x1 = x[k + 1]
-            x2 = x[k + 2]
-            x3 = x[k + 3]
-            a0 += a[k] * x0
-            a1 += a[k + 1] * x1
-            a2 += a[k + 2] * x2
-            a3 += a[k + 3] * x3
-            b0 += b[k] * x0
-            b1 += b[k + 1] * x1
-            b2 += b[k + 2] * x2
-            b3 += b[k + 3] * x3
-            c0 += c[k] * x0
-            c1 += c[k + 1] * x1
-            c2 += c[k + 2] * x2
-            c3 += c[k + 3] * x3
-        for k in range(m, n):
-            a0 += a[k] * x[k]
-            b0 += b[k] * x[k]
-            c0 += c[k] * x[k]
-        d[j] = (a0 + a1) + (a2 + a3)
-        d[j + 1] = (b0 + b1) + (b2 + b3)
-        d[j + 2] = (c0 + c1) + (c2 + c3)
+        d[j], d[j + 1], d[j + 2] = _dots3_from(q[j], q[j + 1], q[j + 2], x, k0)
         j += 3
     while j < p:
-        a = q[j]
-        a0 = a1 = a2 = a3 = 0.0
-        for k in range(k0, m, 4):
-            a0 += a[k] * x[k]
-            a1 += a[k + 1] * x[k + 1]
-            a2 += a[k + 2] * x[k + 2]
-            a3 += a[k + 3] * x[k + 3]
-        for k in range(m, n):
-            a0 += a[k] * x[k]
-        d[j] = (a0 + a1) + (a2 + a3)
+        d[j] = _dot_from(q[j], x, k0)
         j += 1
 
 
