@@ -72,7 +72,7 @@ def test_campaign_with_a_failing_cell_resumes_and_reports(write_spec, tmp_path):
     # noise-free sensors: the seeds share the baseline (each run simulates it)
     assert ok[0]["seg0_lqri_itae_pitch"] == ok[1]["seg0_lqri_itae_pitch"]
     assert ok[0]["itae_pitch"] != ok[1]["itae_pitch"]  # the seeds differ
-    assert not list(out.glob("part-*.parquet")) and not (out / "runs").exists()
+    assert not (out / "journal.jsonl").exists() and not (out / "runs").exists()
 
     again = run_campaign(spec, out, workers=1, processes=False)
     assert (again.done, again.skipped, again.failed) == (0, 4, 0)
@@ -139,8 +139,18 @@ def test_local_cluster_with_processes_through_the_cli(write_spec, tmp_path):
     rows = _rows(out)
     assert len({r["worker"] for r in rows}) >= 1 and all(r["status"] == "ok" for r in rows)
     with connect(workers=2) as client:
-        env = client.run(os.environ.get, "NUMBA_NUM_THREADS")
+        # read in the workers (os.environ.get itself would be pickled with this process's)
+        env = client.run(lambda: __import__("os").environ.get("NUMBA_NUM_THREADS"))
         assert len(env) == 2 and set(env.values()) == {"1"}
+
+        # forked from the warmed server: the chunk kernel is compiled before any cell
+        def compiled() -> int:
+            from evoctl.runtime.fastpath import advance_chunk
+
+            return len(advance_chunk.signatures)
+
+        loaded = client.run(compiled)
+        assert all(n > 0 for n in loaded.values()), loaded
     rep = subprocess.run(
         [sys.executable, "-m", "evoctl", "sweep-report", str(out), "--json"],
         capture_output=True,
@@ -245,16 +255,19 @@ def test_resume_after_the_driver_is_killed(write_spec, tmp_path):
     )
     try:
         end = time.monotonic() + 240
-        while not list(out.glob("part-*.parquet")):
+        journal = out / "journal.jsonl"
+        while not (journal.exists() and b"\n" in journal.read_bytes()):
             assert driver.poll() is None, "the driver ended before it was killed"
-            assert time.monotonic() < end, "no part file appeared"
+            assert time.monotonic() < end, "no row reached the journal"
             time.sleep(0.05)
     finally:
         os.killpg(driver.pid, signal.SIGKILL)  # the driver and its cluster's processes
         driver.wait(timeout=30)
     assert not (out / "results.parquet").exists()
     written = {
-        r["cell_id"] for p in out.glob("part-*.parquet") for r in pq.read_table(p).to_pylist()
+        json.loads(line)["cell_id"]
+        for line in journal.read_text().splitlines(keepends=True)
+        if line.endswith("\n")
     }
     assert 1 <= len(written) < 8
     spec = load_spec(spec_path)

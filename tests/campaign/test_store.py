@@ -1,14 +1,19 @@
-"""The result store: atomic parts, what counts as finished, compaction without duplicates."""
+"""The result store: the journal, what counts as finished, compaction without duplicates."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evoctl.campaign.spec import parse_spec
 from evoctl.campaign.store import ResultStore, campaign_meta, results_schema
-from evoctl.errors import ConfigError
+from evoctl.errors import ConfigError, DataFileError
 
 
 def _spec():
@@ -26,17 +31,17 @@ def _row(cell, status="ok", itae=1.0):
     }
 
 
-def test_parts_finished_and_compaction(tmp_path):
+def test_journal_finished_and_compaction(tmp_path):
     spec = _spec()
     cells = spec.cells()
     store = ResultStore(tmp_path / "c", results_schema(spec))
     store.open(campaign_meta(spec))
     assert store.finished() == set()
-    store.write_part([_row(cells[0]), _row(cells[1], "crashed")])
-    store.write_part([_row(cells[2], "error", None)])
+    store.append([_row(cells[0]), _row(cells[1], "crashed")])
+    store.append([_row(cells[2], "error", None)])
     assert not list((tmp_path / "c").glob(".*"))  # no temporary file is left behind
     assert store.finished() == {cells[0].cell_id, cells[2].cell_id}  # crashed runs again
-    store.write_part([_row(cells[1], "ok", 2.0), _row(cells[0], "ok", 3.0)])  # re-run, later
+    store.append([_row(cells[1], "ok", 2.0), _row(cells[0], "ok", 3.0)])  # re-run, later
     table = store.compact([c.cell_id for c in cells])
     assert table.schema.equals(results_schema(spec))
     rows = table.to_pylist()
@@ -46,45 +51,91 @@ def test_parts_finished_and_compaction(tmp_path):
         ("ok", 2.0),
         ("error", None),
     ]
-    assert store.parts() == []
+    assert not store.journal.exists()
     assert pq.read_table(tmp_path / "c" / "results.parquet").to_pylist() == rows
     # a crashed row never replaces a result
-    store.write_part([_row(cells[0], "crashed")])
+    store.append([_row(cells[0], "crashed")])
     assert store.compact().to_pylist()[0]["status"] == "ok"
 
 
-def test_compaction_reads_back_only_the_parts_of_other_invocations(tmp_path, monkeypatch):
-    # the rows a store wrote itself are compacted from memory: the same tables as from disk
+def test_a_line_cut_short_by_a_kill_is_dropped(tmp_path):
     spec = _spec()
     cells = spec.cells()
-    earlier = ResultStore(tmp_path, results_schema(spec))
-    earlier.write_part([_row(cells[0], "ok", 0.5)])  # a killed invocation's part
     store = ResultStore(tmp_path, results_schema(spec))
-    store.write_part([_row(cells[1], "ok", float("nan")), _row(cells[0], "ok", 4.0)])
-    store.write_part([_row(cells[2], "error", None)])
-    fresh = ResultStore(tmp_path, results_schema(spec))  # knows no part: reads them all
-    from_disk = pa.concat_tables([fresh._table(p) for p in fresh.parts()])
-    read = []
-    read_file = ResultStore._read
+    store.append([_row(cells[0], "ok", 1.5)])
+    whole = store.journal.read_bytes()
+    with open(store.journal, "ab") as fh:  # the driver killed during its next write
+        fh.write(whole[: len(whole) // 2])
+    assert store.finished() == {cells[0].cell_id}
+    store.append([_row(cells[1], "ok", 2.5)])
+    lines = store.journal.read_bytes().split(b"\n")
+    assert len(lines) == 3 and lines[0] + b"\n" == whole and lines[2] == b""
+    assert [r["itae_pitch"] for r in store.compact().to_pylist()] == [1.5, 2.5]
+    # a journal that is only a cut line
+    store.journal.write_bytes(b'{"cell_id": "x", "sta')
+    assert store.finished() == {cells[0].cell_id, cells[1].cell_id}
+    store.append([_row(cells[2])])
+    assert [r["cell_index"] for r in store.journal_rows()] == [2]
 
-    def counted(self, path, columns=None):
-        read.append(path)
-        return read_file(self, path, columns)
 
-    monkeypatch.setattr(ResultStore, "_read", counted)
-    from_memory = pa.concat_tables([store._table(p) for p in store.parts()])
-    assert from_memory.schema.equals(from_disk.schema)
-    assert repr(from_memory.to_pylist()) == repr(from_disk.to_pylist())  # (NaN as NaN)
-    assert read == store.parts()[:1]  # the earlier invocation's part only
+def test_a_damaged_line_is_an_error(tmp_path):
+    spec = _spec()
+    store = ResultStore(tmp_path, results_schema(spec))
+    store.journal.write_bytes(b"[1, 2]\n")
+    with pytest.raises(DataFileError, match="line 1"):
+        store.finished()
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(
+    value=st.floats(allow_nan=True, allow_infinity=True) | st.none(),
+    error=st.text(max_size=40) | st.none(),
+    samples=st.integers(-(2**63), 2**63 - 1),
+    numpy_scalar=st.booleans(),
+)
+def test_rows_read_back_as_written(tmp_path_factory, value, error, samples, numpy_scalar):
+    # every float bit for bit (NaN, infinities, -0.0, subnormals), strings with any character
+    spec = _spec()
+    cells = spec.cells()
+    store = ResultStore(tmp_path_factory.mktemp("c"), results_schema(spec))
+    row = {
+        **_row(cells[0], "fault", value),
+        "error": error,
+        "samples": samples,
+        "B_y_scale": np.float64(1.1) if numpy_scalar else 1.1,
+    }
+    store.append([row])
+    expected = pa.Table.from_pylist([row], schema=store.schema)
+    got = store.compact()
+    assert got.schema.equals(expected.schema)
+    for name in ("itae_pitch", "error", "samples", "B_y_scale"):
+        a, b = got.column(name).to_pylist()[0], expected.column(name).to_pylist()[0]
+        assert repr(a) == repr(b)  # NaN as NaN, -0.0 as -0.0
+        if isinstance(a, float):
+            assert math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+def test_an_earlier_releases_parts_are_read_and_compacted(tmp_path):
+    # earlier releases kept pending rows as part-*.parquet files instead of a journal
+    spec = _spec()
+    cells = spec.cells()
+    store = ResultStore(tmp_path, results_schema(spec))
+    part = tmp_path / "part-00000000000000000001-1-000000.parquet"
+    pq.write_table(pa.Table.from_pylist([_row(cells[0], "ok", 0.5)], schema=store.schema), part)
+    store.append([_row(cells[1], "ok", float("nan"))])
+    assert store.finished() == {cells[0].cell_id, cells[1].cell_id}
+    store.append([_row(cells[0], "ok", 4.0)])  # newer than the part
     rows = store.compact().to_pylist()
     assert [(r["cell_index"], r["itae_pitch"]) for r in rows][0] == (0, 4.0)
+    assert math.isnan(rows[1]["itae_pitch"])
+    assert not part.exists() and not store.journal.exists()
 
 
 def test_compaction_keeps_only_the_spec_cells(tmp_path):
     spec = _spec()
     cells = spec.cells()
     store = ResultStore(tmp_path, results_schema(spec))
-    store.write_part([_row(c) for c in cells])
+    store.append([_row(c) for c in cells])
     assert store.compact([cells[1].cell_id]).num_rows == 1
 
 

@@ -6,12 +6,16 @@ numba is kept to one thread per worker with ``NUMBA_NUM_THREADS=1``). With an ad
 an existing cluster (``dask scheduler`` / ``dask worker``) after checking that the client, the
 scheduler and the workers run the same package versions and the same evoctl.
 
-One task per cell: a fast-mode ``paper`` run takes seconds, against a scheduler overhead of about
-a millisecond per task, so batching cells would only make the progress coarser. The number of
-tasks handed to Dask at a time is bounded (twice the worker threads) and topped up as cells
-finish; each batch of finished cells becomes one atomic Parquet part before the next ones are
-handed out, so a driver killed at any moment loses only the cells in flight
-(:mod:`evoctl.campaign.store`).
+A task runs one or more cells: a fast-mode ``paper`` run takes a fifth of a second, and Dask
+costs a few milliseconds of CPU per task, so short cells go several to a task
+(:func:`cells_per_task`). The number of tasks handed to Dask at a time is bounded (twice the
+worker threads) and topped up as tasks finish; the rows of finished tasks are appended to the
+campaign's journal before the next ones are handed out, so a driver killed at any moment loses
+only the cells in flight (:mod:`evoctl.campaign.store`).
+
+The local cluster's workers are forked from one server that imported the run machinery and
+flew a warm-up run once (:mod:`evoctl.campaign.forkserver`); the workers of an existing cluster
+fly the warm-up themselves before they get cells.
 """
 
 from __future__ import annotations
@@ -26,12 +30,20 @@ from pathlib import Path
 from typing import Any
 
 from evoctl import __version__
+from evoctl.campaign import forkserver
 from evoctl.campaign.spec import CampaignSpec, Cell
 from evoctl.campaign.store import ResultStore, campaign_meta, results_schema
-from evoctl.campaign.task import run_cell, worker_info
+from evoctl.campaign.task import run_cells, worker_info
 from evoctl.errors import ConfigError
 
-__all__ = ["CampaignProgress", "CampaignResult", "connect", "run_campaign", "warm_up"]
+__all__ = [
+    "CampaignProgress",
+    "CampaignResult",
+    "cells_per_task",
+    "connect",
+    "run_campaign",
+    "warm_up",
+]
 
 FAILED_STATUSES = ("error", "crashed")
 """Statuses counted as failed: the cell produced no run (``fault`` is a run that ended early)."""
@@ -194,10 +206,18 @@ def connect(
     n = workers if workers is not None else _usable_cores()
     if n < 1:
         raise ConfigError(f"--workers must be >= 1, got {n}")
-    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-    environ["NUMBA_NUM_THREADS"] = 1
+    local: dict[str, Any] = dict(_QUIET_WORKERS)
+    if processes and forkserver.AVAILABLE:
+        # forked from one warmed server: they start with the kernels loaded, no warm-up
+        forkserver.start_worker_server()
+        _skip_dask_forkserver_preload()
+        local["distributed.worker.multiprocessing-method"] = forkserver.METHOD
+        warm_up_s = 0.0
+    else:  # spawned (or threads of this process): set before numba is imported
+        environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+        local["distributed.nanny.pre-spawn-environ"] = {**environ, **forkserver.WORKER_ENVIRON}
     with (
-        dask.config.set({"distributed.nanny.pre-spawn-environ": environ, **_QUIET_WORKERS}),
+        dask.config.set(local),
         LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -233,11 +253,66 @@ existing cluster (``--scheduler``) keeps its own settings.
 """
 
 
+def _skip_dask_forkserver_preload() -> None:
+    """Keep Dask from importing its optional packages (pandas among them) into this process.
+
+    Dask's ``get_mp_context`` sets the forkserver's preload on its first use, importing each
+    package it names here first; the server is running already (:mod:`.forkserver`), so that
+    preload could never take effect and the imports would only cost the driver some 0.3 s.
+    """
+    import distributed.utils
+
+    if hasattr(distributed.utils, "_forkserver_preload_set"):
+        distributed.utils._forkserver_preload_set = True
+
+
 def _usable_cores() -> int:
     """Cores this process may run on (its affinity mask where the system has one)."""
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1
+
+
+TASK_S = 1.0
+"""Wall time (s) a task aims at: cells shorter than this go several to a task."""
+
+MAX_CELLS_PER_TASK = 8
+"""Most cells in one task (a driver killed mid-way loses the cells of the tasks in flight)."""
+
+_RECENT = 64
+"""Finished cells whose median wall time sizes the next task."""
+
+
+def cells_per_task(cell_s: float | None, remaining: int, threads: int) -> int:
+    """Return how many cells the next task gets.
+
+    Dask costs a few milliseconds of CPU per task in the driver and as much in the worker
+    (scheduling, transfers, the worker's thread hand-over), some 5 % of a 0.2 s ``paper`` cell
+    on a shared 2-core machine. A task therefore gets about :data:`TASK_S` of cells once their
+    time is known (one cell before), at most :data:`MAX_CELLS_PER_TASK`, and never so many
+    that fewer than two tasks per worker thread remain: the last tasks are single cells, so the
+    workers finish together.
+
+    Parameters
+    ----------
+    cell_s : float or None
+        Typical wall time of a cell so far (s); None before the first has finished.
+    remaining : int
+        Cells not yet handed out.
+    threads : int
+        Worker threads of the cluster.
+    """
+    if cell_s is None or not cell_s > 0.0:
+        return 1
+    n = min(TASK_S / cell_s, MAX_CELLS_PER_TASK, remaining / (2 * max(threads, 1)))
+    return max(1, int(n))
+
+
+def _median(values: list[float]) -> float | None:
+    if not values:
+        return None
+    ordered = sorted(values)
+    return ordered[len(ordered) // 2]
 
 
 def _crashed_row(cell: Cell, exc: BaseException) -> dict[str, Any]:
@@ -312,14 +387,17 @@ def run_campaign(
             else connect(scheduler, workers, processes=processes)
         ) as client:
             n_threads = sum(client.nthreads().values())
-            pending = iter(todo)
-            by_key: dict[str, Cell] = {}
+            pending = list(reversed(todo))  # popped from the end: spec order
+            by_key: dict[str, list[Cell]] = {}
+            cell_times: list[float] = []
             t0 = time.perf_counter()
 
-            def submit(cell: Cell) -> Any:
-                key = f"cell-{cell.cell_id}"
-                by_key[key] = cell
-                return client.submit(run_cell, cell, runs_dir, key=key, pure=False)
+            def submit() -> Any:
+                n = cells_per_task(_median(cell_times[-_RECENT:]), len(pending), n_threads)
+                batch = [pending.pop() for _ in range(min(n, len(pending)))]
+                key = f"cells-{batch[0].cell_id}-{len(batch)}"
+                by_key[key] = batch
+                return client.submit(run_cells, batch, runs_dir, key=key, pure=False)
 
             def report() -> None:
                 if on_progress is not None:
@@ -328,28 +406,28 @@ def run_campaign(
 
             report()
             in_flight = max(2 * n_threads, n_threads + 2)
-            first = [submit(c) for _, c in zip(range(in_flight), pending, strict=False)]
-            queue = as_completed(first)
+            queue = as_completed([submit() for _ in range(min(in_flight, len(pending)))])
             try:
-                for batch in queue.batches():
+                for finished_tasks in queue.batches():
                     rows = []
-                    for fut in batch:
-                        cell = by_key.pop(fut.key)
+                    for fut in finished_tasks:
+                        batch = by_key.pop(fut.key)
                         try:
-                            row = fut.result()
+                            task_rows = fut.result()
                         except Exception as exc:  # the worker died or the cluster went away
-                            row = _crashed_row(cell, exc)
+                            task_rows = [_crashed_row(cell, exc) for cell in batch]
                         fut.release()
-                        rows.append(row)
+                        rows += task_rows
+                    for row in rows:
                         if row["status"] in FAILED_STATUSES:
                             failed += 1
                         else:
                             done += 1
-                    store.write_part(rows)
-                    for _ in rows:
-                        nxt = next(pending, None)
-                        if nxt is not None:
-                            queue.add(submit(nxt))
+                            cell_times.append(float(row["wall_time_s"]))
+                    store.append(rows)
+                    for _ in finished_tasks:
+                        if pending:
+                            queue.add(submit())
                     report()
             except BaseException:  # Ctrl-C: what is on disk stays; the rest runs on resume
                 client.cancel(list(getattr(queue, "futures", ())))

@@ -1,32 +1,34 @@
-"""The results of a campaign on disk: atomic Parquet parts, resume, compaction.
+"""The results of a campaign on disk: an append-only journal, resume, compaction.
 
 Layout of a campaign directory (docs/campaigns.md)::
 
     DIR/
       campaign.json        the spec, the cells' keys and segments, the schema version
       results.parquet      one row per cell (written by compaction)
-      part-*.parquet       rows not yet compacted (one file per batch of finished cells)
+      journal.jsonl        rows not yet compacted, one JSON object a line, oldest first
       runs/<cell_id>/      run directories (only with --keep-runs)
 
-The driver is the only writer. Each batch of finished cells goes to a hidden ``.part-*.tmp``
-file that is then renamed to ``part-*.parquet`` (rename is atomic on POSIX), so a reader, or a
-resume after the driver was killed, never meets a half-written file: a killed campaign loses
-only the cells in flight. Compaction writes ``results.parquet`` atomically and then removes the
-parts it merged; a row that appears twice (a kill between the two steps, a cell re-run after its
-worker crashed) is kept once, the last written. ``results.parquet`` holds the cells of the spec
-last run into the directory.
+The driver is the only writer. Each batch of finished cells is appended to the journal in one
+``write`` (about 50 us a row, against 3 to 5 ms for a Parquet file a batch, the first of which
+imported pandas into the driver). A driver killed mid-way leaves at most one line cut short at
+the end, which the reader and the next append drop: a killed campaign loses only the cells in
+flight. Floats are written as Python's shortest repr (they read back bit for bit; NaN and the
+infinities as ``NaN`` and ``Infinity``). Compaction writes ``results.parquet`` atomically and
+then removes the journal; a row that appears twice (a kill between the two steps, a cell re-run
+after its worker crashed) is kept once, the last written. ``results.parquet`` holds the cells of
+the spec last run into the directory. Directories of earlier releases may hold ``part-*.parquet``
+files instead of a journal: they are read and compacted the same way.
 """
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
-import time
 import typing
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -39,6 +41,7 @@ from evoctl.runtime.metrics import segments
 __all__ = [
     "CAMPAIGN_FILE",
     "CAMPAIGN_FORMAT",
+    "JOURNAL_FILE",
     "RESULTS_FILE",
     "ResultStore",
     "campaign_meta",
@@ -49,7 +52,8 @@ __all__ = [
 CAMPAIGN_FORMAT = "evoctl-campaign/1"
 CAMPAIGN_FILE = "campaign.json"
 RESULTS_FILE = "results.parquet"
-_PART_GLOB = "part-*.parquet"
+JOURNAL_FILE = "journal.jsonl"
+_PART_GLOB = "part-*.parquet"  # earlier releases' pending rows
 
 _STR = ("status", "error", "traceback", "fault", "worker", "evoctl")
 _INT = (
@@ -172,10 +176,11 @@ class ResultStore:
     def __init__(self, directory: Path, schema: pa.Schema):
         self.directory = Path(directory)
         self.schema = schema
-        self._seq = itertools.count()
-        # The parts this store wrote, with their tables: compaction takes them from here
-        # instead of reading them back (some 3 ms a part, one part per batch of cells).
-        self._written: dict[Path, pa.Table] = {}
+
+    @property
+    def journal(self) -> Path:
+        """The journal of rows not yet compacted."""
+        return self.directory / JOURNAL_FILE
 
     def open(self, meta: dict[str, Any]) -> None:
         """Create the directory or check that it holds the same kind of campaign; write meta.
@@ -204,7 +209,7 @@ class ResultStore:
         write_text_atomic(path, json.dumps(meta, indent=2) + "\n")
 
     def parts(self) -> list[Path]:
-        """Return the part files, oldest first."""
+        """Return an earlier release's part files, oldest first."""
         return sorted(self.directory.glob(_PART_GLOB))
 
     def _read(self, path: Path, columns: list[str] | None = None) -> pa.Table:
@@ -216,43 +221,74 @@ class ResultStore:
             table = table.select(self.schema.names).cast(self.schema)
         return table
 
-    def _table(self, path: Path) -> pa.Table:
-        """Return the rows of a results or part file (a part this store wrote: as written)."""
-        table = self._written.get(path)
-        return self._read(path) if table is None else table
-
-    def _files(self) -> list[Path]:
+    def _parquet_files(self) -> list[Path]:
         results = self.directory / RESULTS_FILE
         return ([results] if results.exists() else []) + self.parts()
 
+    def journal_rows(self) -> list[dict[str, Any]]:
+        """Return the journal's rows, oldest first (a last line cut short is not a row).
+
+        Raises
+        ------
+        DataFileError
+            If a complete line is not a JSON object.
+        """
+        try:
+            data = self.journal.read_bytes()
+        except FileNotFoundError:
+            return []
+        except OSError as exc:
+            raise DataFileError(f"cannot read {str(self.journal)!r}: {exc}") from None
+        lines = data.split(b"\n")[:-1]  # after the last newline: a write cut short, or nothing
+        rows = []
+        for i, line in enumerate(lines, 1):
+            try:
+                row = json.loads(line)
+            except ValueError:
+                row = None
+            if not isinstance(row, dict):
+                raise DataFileError(f"{str(self.journal)!r} line {i} is not a result row")
+            rows.append(row)
+        return rows
+
     def finished(self) -> set[str]:
         """Ids of the cells with a result (a crashed worker's cells are not finished)."""
-        done: set[str] = set()
-        for path in self._files():
+        statuses: list[tuple[str, str]] = []
+        for path in self._parquet_files():
             t = self._read(path, ["cell_id", "status"]).to_pydict()
-            for cid, status in zip(t["cell_id"], t["status"], strict=True):
-                if status == "crashed":
-                    done.discard(cid)
-                else:
-                    done.add(cid)
+            statuses += zip(t["cell_id"], t["status"], strict=True)
+        statuses += ((r["cell_id"], r["status"]) for r in self.journal_rows())
+        done: set[str] = set()
+        for cid, status in statuses:
+            if status == "crashed":
+                done.discard(cid)
+            else:
+                done.add(cid)
         return done
 
-    def write_part(self, rows: list[dict[str, Any]]) -> Path | None:
-        """Write finished rows as one new part file, atomically; return its path."""
+    def append(self, rows: list[dict[str, Any]]) -> None:
+        """Append finished rows to the journal in one write.
+
+        A line cut short by a kill during the previous append is removed first, so that every
+        line of the journal stays a whole row.
+        """
         if not rows:
-            return None
-        table = pa.Table.from_pylist(
-            [{k: r.get(k) for k in self.schema.names} for r in rows], schema=self.schema
+            return
+        text = "".join(
+            json.dumps({k: r.get(k) for k in self.schema.names}, default=_plain) + "\n"
+            for r in rows
         )
-        name = f"part-{time.time_ns():020d}-{os.getpid()}-{next(self._seq):06d}.parquet"
-        path = self.directory / name
-        with atomic_path(path) as tmp:
-            pq.write_table(table, tmp)
-        self._written[path] = table
-        return path
+        fd = os.open(self.journal, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o666)
+        try:
+            size = os.fstat(fd).st_size
+            if size and os.pread(fd, 1, size - 1) != b"\n":
+                _drop_cut_line(fd, size)
+            os.write(fd, text.encode())
+        finally:
+            os.close(fd)
 
     def compact(self, cell_ids: list[str] | None = None) -> pa.Table:
-        """Merge results.parquet and the parts into results.parquet; remove the parts merged.
+        """Merge results.parquet and the journal into results.parquet; remove the journal.
 
         Parameters
         ----------
@@ -265,13 +301,10 @@ class ResultStore:
             The rows written, one per cell, sorted by ``cell_index``.
         """
         parts = self.parts()
-        tables = [self._table(p) for p in self._files()]
-        if not tables:
-            table = self.schema.empty_table()
-        else:
-            table = pa.concat_tables(tables)
+        tables = [self._read(p) for p in self._parquet_files()]
         rows: dict[str, dict[str, Any]] = {}
-        for r in table.to_pylist():  # later files win: parts are newer than the results
+        older = pa.concat_tables(tables).to_pylist() if tables else []
+        for r in older + self.journal_rows():  # later rows win: the journal is the newest
             old = rows.get(r["cell_id"])
             if old is None or r["status"] != "crashed" or old["status"] == "crashed":
                 rows[r["cell_id"]] = r
@@ -284,5 +317,27 @@ class ResultStore:
             pq.write_table(out, tmp)
         for p in parts:
             p.unlink(missing_ok=True)
-            self._written.pop(p, None)
+        self.journal.unlink(missing_ok=True)
         return out
+
+
+def _plain(value: Any) -> Any:
+    """JSON for the numpy scalars a row may hold (a spec's values drawn by numpy)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"a result row holds {type(value).__name__} {value!r}")
+
+
+def _drop_cut_line(fd: int, size: int) -> None:
+    """Truncate the file behind ``fd`` (``size`` bytes) after its last newline."""
+    tail = min(size, 1 << 16)
+    while True:
+        chunk = os.pread(fd, tail, size - tail)
+        cut = chunk.rfind(b"\n")
+        if cut >= 0:
+            os.ftruncate(fd, size - tail + cut + 1)
+            return
+        if tail == size:
+            os.ftruncate(fd, 0)
+            return
+        tail = min(size, 2 * tail)

@@ -1,9 +1,10 @@
 """The work of one cell: a fast-mode run, its metrics and the LQR+I baseline, as one result row.
 
-:func:`run_cell` is what the Dask workers execute. It never raises: an exception in the run
-becomes a row with ``status = "error"``, the message and the traceback, so that one bad cell
-cannot stop a campaign and Dask's retries have nothing to do. Workers import this module (the
-function is pickled by reference), so they need the same evoctl installed.
+:func:`run_cells` is what the Dask workers execute (one or more cells a task). :func:`run_cell`
+never raises: an exception in the run becomes a row with ``status = "error"``, the message and
+the traceback, so that one bad cell cannot stop a campaign and Dask's retries have nothing to
+do. Workers import this module (the function is pickled by reference), so they need the same
+evoctl installed.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from evoctl.models import LinearModel, from_params
 from evoctl.models.structures import get_structure
 from evoctl.runtime.scenario import PlantEvent, Scenario
 
-__all__ = ["MODEL_FIELDS", "ROW_STATUSES", "run_cell", "worker_info"]
+__all__ = ["MODEL_FIELDS", "ROW_STATUSES", "run_cell", "run_cells", "worker_info"]
 
 MODEL_FIELDS = LinearModel._fields
 """The model parameters, in order (k11, k12, k21, k22, a_p, a_y)."""
@@ -217,3 +218,8 @@ def run_cell(cell: Cell, runs_dir: str | None = None) -> dict[str, Any]:
     # CPU time of the worker process: the cost of a cell even on a machine shared with others
     row["cpu_time_s"] = time.process_time() - cpu0
     return row
+
+
+def run_cells(cells: list[Cell], runs_dir: str | None = None) -> list[dict[str, Any]]:
+    """Run cells one after the other (:func:`run_cell` each); return their rows, in order."""
+    return [run_cell(cell, runs_dir) for cell in cells]

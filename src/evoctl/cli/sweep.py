@@ -25,6 +25,10 @@ def sweep_command(
     json_out: bool = typer.Option(False, "--json", help="Print the counts as one JSON object."),
 ) -> None:
     """Run every cell of a campaign (one fast-mode run each) and write OUT/results.parquet."""
+    if scheduler is None:  # its imports and warm-up run beside this process's own
+        from evoctl.campaign.forkserver import start_worker_server
+
+        start_worker_server()
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
