@@ -3,7 +3,9 @@
 For each worker count, a campaign of ``--cells`` fast-mode runs of a scenario (``paper`` by
 default) on a fresh LocalCluster (one single-threaded worker process per worker, as
 ``evoctl sweep`` makes it). Timed from the first task handed out to the last result written
-(cluster start and worker warm-up excluded, reported apart). Reported per case:
+(cluster start excluded, reported apart). The local workers are forked from one warmed server
+(:mod:`evoctl.campaign.forkserver`), started once before the first case and timed apart (its
+imports and warm-up run). Reported per case:
 
 - runs per core-minute: cells / (wall x workers / 60 s), and per CPU-minute: 60 s / median
   CPU time of a task (what a cell costs when the cores are shared with other work);
@@ -15,8 +17,8 @@ default) on a fresh LocalCluster (one single-threaded worker process per worker,
   inside a cell), ``head`` (before a worker's first cell), ``gaps`` per cell (between cells)
   and ``tail`` (after a worker's last cell while another runs: stragglers);
 - efficiency against one worker: throughput(N) / (N x throughput(1)), the one-worker
-  throughput the median of its rounds; without and with the start-up (cluster start and the
-  workers' warm-up, :func:`evoctl.campaign.driver.warm_up`, ``--warm-up`` simulated seconds);
+  throughput the median of its rounds; without and with the start-up (the cluster's start:
+  scheduler, nannies, workers forked from the running server);
 - the 1-minute load average at the end of each case: the host may be shared, so ``--repeat``
   alternates the worker counts;
 - a no-op round trip: ``--noop`` empty tasks through the same cluster, wall time per task.
@@ -29,7 +31,7 @@ Usage::
     python benchmarks/bench_sweep.py                        # paper, 6 cells, 1 and 2 workers
     python benchmarks/bench_sweep.py --cells 10 --workers 1 2 --no-baseline
     python benchmarks/bench_sweep.py --profile --scenario paper
-    python benchmarks/bench_sweep.py --cells 20 --repeat 3 --warm-up 0   # without the warm-up
+    python benchmarks/bench_sweep.py --cells 20 --repeat 3
     python benchmarks/bench_sweep.py --json
 """
 
@@ -53,7 +55,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _harness import print_table  # noqa: E402
 
 from evoctl.campaign import parse_spec, run_campaign  # noqa: E402
-from evoctl.campaign.driver import WARM_UP_S, connect  # noqa: E402
+from evoctl.campaign.driver import connect  # noqa: E402
+from evoctl.campaign.forkserver import METHOD, start_worker_server  # noqa: E402
 
 
 def _noop() -> None:
@@ -93,9 +96,19 @@ def _timeline(stream: list[dict[str, Any]], t0: float, t1: float, workers: int) 
     return out
 
 
-def campaign_case(
-    scenario: str, cells: int, workers: int, baseline: bool, warm_up_s: float
-) -> dict[str, Any]:
+def server_start() -> float:
+    """Start the local workers' server and wait until it forks (s): its imports and warm-up."""
+    import multiprocessing
+
+    t0 = time.perf_counter()
+    start_worker_server()
+    child = multiprocessing.get_context(METHOD).Process(target=int)
+    child.start()  # served once the server has imported and warmed up
+    child.join()
+    return time.perf_counter() - t0
+
+
+def campaign_case(scenario: str, cells: int, workers: int, baseline: bool) -> dict[str, Any]:
     """One campaign of ``cells`` seeds on a fresh LocalCluster; its times (module doc)."""
     from distributed import get_task_stream
 
@@ -108,7 +121,7 @@ def campaign_case(
     )
     with tempfile.TemporaryDirectory() as tmp:
         t_start = time.perf_counter()
-        with connect(workers=workers, warm_up_s=warm_up_s) as client:
+        with connect(workers=workers) as client:
             startup = time.perf_counter() - t_start
             with get_task_stream(client) as ts:
                 e0 = time.time()
@@ -127,7 +140,6 @@ def campaign_case(
     return {
         "workers": workers,
         "cells": cells,
-        "warm_up_s": warm_up_s,
         "failed": result.failed,
         "wall_s": wall,
         "startup_s": startup,
@@ -176,9 +188,6 @@ def main() -> None:
     ap.add_argument("--no-baseline", action="store_true", help="skip the LQR+I baseline")
     ap.add_argument("--noop", type=int, default=200, help="empty tasks for the round trip")
     ap.add_argument("--repeat", type=int, default=1, help="rounds of the worker counts")
-    ap.add_argument(
-        "--warm-up", type=float, default=WARM_UP_S, help="simulated s each worker flies first"
-    )
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--json", action="store_true")
@@ -186,12 +195,11 @@ def main() -> None:
     if args.profile:
         print(profile_run(args.scenario, args.top))
         return
+    server_s = server_start()
     cases = []
     for _ in range(args.repeat):  # alternate the worker counts: the host's load drifts
         for w in args.workers:
-            cases.append(
-                campaign_case(args.scenario, args.cells, w, not args.no_baseline, args.warm_up)
-            )
+            cases.append(campaign_case(args.scenario, args.cells, w, not args.no_baseline))
     base = (
         statistics.median(c["runs_per_core_minute"] for c in cases if c["workers"] == 1)
         if any(c["workers"] == 1 for c in cases)
@@ -214,12 +222,13 @@ def main() -> None:
                 if c["workers"] == w:
                     c["noop_per_task_s"] = per_task
     if args.json:
-        print(json.dumps({"load_average": os.getloadavg(), "cases": cases}, indent=2))
+        doc = {"load_average": os.getloadavg(), "server_start_s": server_s, "cases": cases}
+        print(json.dumps(doc, indent=2))
         return
     print_table(
         f"evoctl sweep: {args.scenario}, {args.cells} cells per case, "
-        f"baseline {'off' if args.no_baseline else 'on'}, warm-up {args.warm_up:g} s, "
-        f"{os.cpu_count()} cores",
+        f"baseline {'off' if args.no_baseline else 'on'}, {os.cpu_count()} cores, "
+        f"workers' server start {server_s:.1f} s",
         [
             "workers",
             "load",

@@ -93,14 +93,16 @@ class CampaignResult:
         }
 
 
-WARM_UP_S = 3.0
-"""Simulated seconds of the ``paper`` run each worker flies before it gets cells (s)."""
+WARM_UP_S = 120.0
+"""Simulated seconds of the ``paper`` run a worker flies before it gets cells (s): the whole
+run, so that every kernel and cache a cell uses is loaded (the first 3 s left 0.15 to 0.3 s of
+loading to each worker's first cell)."""
 
 
 def warm_up(seconds: float = WARM_UP_S) -> dict[str, Any]:
     """Ready a worker for cells; return :func:`worker_info` and the time it took.
 
-    Imports the run machinery and flies a short fast-mode ``paper`` run into a temporary
+    Imports the run machinery and flies a fast-mode ``paper`` run into a temporary
     directory: a worker's first run otherwise loads the compiled kernels of the plant, the
     chunked loop and the genetic loops on the way, which cost its first cell 0.3 to 1.0 s more
     than the others (200-unit campaign, 2 workers), and a campaign's scaling with it. Each cell

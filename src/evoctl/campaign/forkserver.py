@@ -4,7 +4,7 @@ A :class:`distributed.LocalCluster` starts each worker as a new Python process
 (multiprocessing's ``spawn``): every worker imports Dask and the run machinery and loads the
 compiled kernels on its first run, some 2 to 2.5 s of CPU each on a 2-core machine, paid again
 by every worker of every campaign. With multiprocessing's ``forkserver`` method, one server
-process does this once, flying a short warm-up run (:mod:`evoctl.campaign._server_warm_up`),
+process does this once, flying a warm-up run (:mod:`evoctl.campaign._server_warm_up`),
 and each worker is a fork of it: it starts with the modules imported and the kernels loaded
 (copy-on-write memory, shared with its siblings).
 
