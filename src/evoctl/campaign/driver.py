@@ -23,11 +23,14 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import pyarrow as pa
 
 from evoctl import __version__
 from evoctl.campaign import forkserver
@@ -383,6 +386,9 @@ def run_campaign(
     done = failed = 0
     n_threads = 0
     if todo:
+        # pyarrow imports pandas for its first table (0.2-0.3 s): while the cluster starts,
+        # not after the last cell, when the compaction would wait for it
+        threading.Thread(target=pa.array, args=([0.0],), daemon=True).start()
         with (
             contextlib.nullcontext(client)
             if client is not None
