@@ -1049,3 +1049,21 @@ def command_oracle(out, lim, last_good, exc_row, exc_scale):
     if exc_row is not None:
         u = [min(max(u[i] + exc_scale * exc_row[i], -lim[i]), lim[i]) for i in (0, 1)]
     return u, True
+
+
+# --- evoctl.runtime._window_kernels ----------------------------------------------------------
+
+
+def window_finite_columns_oracle(w, m):
+    """Whether every value of the first ``m`` columns of the rows ``w`` is a finite number."""
+    return all(math.isfinite(v) for row in w for v in row[:m])
+
+
+def window_flag_out_of_range_oracle(ring, column, bound, flags, lo, hi):
+    """The flags with ``flags[k] = |ring[k][column]| > bound`` for lo <= k < hi, and the change
+    in the number of True flags (NaN is within range)."""
+    new = list(flags)
+    for k in range(lo, hi):
+        v = ring[k][column]
+        new[k] = not math.isnan(v) and abs(v) > bound
+    return new, sum(new) - sum(flags)

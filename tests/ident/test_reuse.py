@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
-from evoctl.ident import IdentificationLoop, _kernels, closed_loop_data, robust
+from evoctl.ident import IdentificationLoop, _kernels, _reuse, closed_loop_data, robust
 from evoctl.ident._reuse import MAX_EXCLUSIONS, BasisReuse
 from evoctl.ident.criterion import exclude_segments, prepare_window
 from evoctl.ident.datagen import Push
@@ -140,7 +140,8 @@ def _steps(record, keep: bool, hop: int = 30, count: int = 40):
     for i in range(count):
         k = i * hop
         if not keep:
-            loop._reuse = None  # nothing kept from the windows before
+            _reuse._SHARED.clear()  # nothing kept from the windows before, by any loop
+            loop._reuse = None
         s = loop.step(record.u[k : k + N], record.y[k : k + N], current, t0=k * TS)
         current = s.model
         out.append(s._replace(T_M=0.0))
@@ -159,6 +160,54 @@ def test_loop_with_reuse_gives_the_same_steps_as_without(record):
         )
         assert a.warnings == b.warnings and a.excluded == b.excluded
         assert a.history.best.tobytes() == b.history.best.tobytes()
+
+
+def test_loops_of_one_configuration_share_the_store_and_keep_their_results(record):
+    # A loop that runs after another one filled the process's store (the next run of a
+    # campaign) gives the steps of a loop that starts from an empty store.
+    _reuse._SHARED.clear()
+    _steps(record, keep=True, hop=45, count=20)  # an earlier run: other windows, same places
+    store = _reuse.shared(IdentificationLoop(TS, rng=np.random.default_rng(0))._sos, TS, N)
+    filled = len(store._excluded)
+    assert filled >= 3
+    later = _steps(record, keep=True)
+    assert len(store._excluded) > filled or filled == MAX_EXCLUSIONS  # some sets were new
+    fresh = _steps(record, keep=False)
+    for a, b in zip(later, fresh, strict=True):
+        assert a._replace(history=None) == b._replace(history=None)
+        assert a.history.best.tobytes() == b.history.best.tobytes()
+
+
+def test_the_store_is_shared_by_threads_without_changing_results(record):
+    import threading
+
+    _reuse._SHARED.clear()
+    alone = _steps(record, keep=True, count=20)
+    _reuse._SHARED.clear()
+    out: list[list] = [[], []]
+
+    def run(i: int) -> None:
+        out[i] = _steps(record, keep=True, count=20)
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for steps in out:
+        assert [s.excluded for s in steps] == [s.excluded for s in alone]
+        assert [s.model for s in steps] == [s.model for s in alone]
+        assert [s.warnings for s in steps] == [s.warnings for s in alone]
+
+
+def test_shared_store_is_the_basis_prepare_window_computes(record):
+    loop = IdentificationLoop(TS, rng=np.random.default_rng(0))
+    store = _reuse.shared(loop._sos, TS, N)
+    assert _reuse.shared(loop._sos.copy(), TS, N) is store  # keyed by the values
+    w = prepare_window(record.u[:N], record.y[:N], TS)
+    for a, b in zip(store.basis, w.basis, strict=True):
+        assert a.tobytes() == b.tobytes()
+    assert _reuse.shared(loop._sos, TS, N - 1) is not store
 
 
 def test_loop_steps_match_the_public_functions(record):
@@ -237,14 +286,15 @@ def test_immigrants_are_the_clipped_numpy_steps(seed, k, spread):
 
 
 def test_loop_takes_any_layout_and_dtype_of_the_data_alike(record):
-    # Contiguous float64 windows take the loop's compiled preparation; views of other layouts,
-    # other dtypes and lists go through prepare_window: the same instances.
+    # Float64 windows of any layout take the loop's compiled preparation; other dtypes and
+    # lists go through prepare_window: the same instances.
     loops = [IdentificationLoop(TS, rng=np.random.default_rng(2)) for _ in range(3)]
     current = [None] * 3
     for i in range(6):
         k = 150 * i
         u, y = record.u[k : k + N], record.y[k : k + N]
-        forms = [(u, y), (np.asfortranarray(u), np.asfortranarray(y)), (u.tolist(), y.tolist())]
+        rows = np.concatenate([u, y], axis=1)  # the learner's: column views of window rows
+        forms = [(u, y), (rows[:, :2], rows[:, 2:]), (u.tolist(), y.tolist())]
         steps = [
             loop.step(a, b, current[j], t0=k * TS)._replace(T_M=0.0, history=None)
             for j, (loop, (a, b)) in enumerate(zip(loops, forms, strict=True))

@@ -55,9 +55,9 @@ from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
 from evoctl.ident import _kernels, robust
 from evoctl.ident._reuse import BasisReuse
+from evoctl.ident._reuse import shared as shared_reuse
 from evoctl.ident.criterion import (
     MIN_SAMPLES,
-    NuisanceBasis,
     Window,
     exclude_segments,
     prepare_window,
@@ -101,6 +101,9 @@ MAX_ROUNDS = 6
 """Most transients :func:`identify` leaves out, one per new fit."""
 
 _FIELDS = LinearModel._fields
+
+_NO_SEGMENTS = np.empty((0, 2), dtype=np.int64)
+"""No excluded segments, for the kernels that take them (S, 2); never written."""
 
 _FACTOR_LOOP = dynamic_loop(_kernels._loop_decode, _kernels._loop_rate)
 """The on-line instance's generations in one compiled call (fixed damping rates: the O(1)
@@ -727,7 +730,6 @@ class IdentificationLoop:
             # One instance's generations: the state stays the same size window after window.
             history_limit=self._generations + 1,
         )
-        self._basis: NuisanceBasis | None = None
         self._reuse: BasisReuse | None = None
         self._bounds_arg = None if bounds is None else dict(bounds)
         self._log = bool(log_genes)
@@ -744,6 +746,9 @@ class IdentificationLoop:
         self._imm_step = self._spread * (b[:, 1] - b[:, 0])
         self._low = b[:, 0].copy()
         self._high = b[:, 1].copy()
+        self._fixed_rates = _fast(self._coding)
+        self._ap_ay = (float(self._coding.fixed[4]), float(self._coding.fixed[5]))
+        self._chunk = robust.chunk_size(self._ts)
 
     @classmethod
     def _one_record(
@@ -781,7 +786,6 @@ class IdentificationLoop:
             mutation_rate=mutation_rate,
             initial=initial,
         )
-        self._basis = window.basis
         self._reuse = None
         self._bounds_arg = None
         self._log = bool(np.any(coding.log))
@@ -832,14 +836,13 @@ class IdentificationLoop:
         clock = time.perf_counter()
         beat = new_heartbeat() if heartbeat is None else check_heartbeat(heartbeat)
         window, columns, sums = self._window(u, y)
-        if self._reuse is None or window.basis is not self._reuse.basis:
-            self._reuse = BasisReuse(window.basis)
-        reuse = self._reuse
-        self._basis = window.basis
+        reuse = self._store(window.uf.shape[0])
+        if window.basis is not reuse.basis:  # from prepare_window: the same numbers
+            window = window._replace(basis=reuse.basis)
         errors, excitation_notes = robust.excitation_problems(window, sums)
         fixed = self._coding.fixed
-        ap, ay = float(fixed[4]), float(fixed[5])
-        size = robust.chunk_size(window.ts)
+        ap, ay = self._ap_ay
+        size = self._chunk
         if current is not None:
             current = check_model(current)
         cur = fixed if current is None else np.array(current, dtype=np.float64)
@@ -847,7 +850,7 @@ class IdentificationLoop:
         # residual of every model with the fixed rates (the error is linear in the gains). One
         # compiled call gives them with the running model's residual and its chunk ratios.
         projected = factor = e0 = ratio0 = None
-        if _fast(self._coding):
+        if self._fixed_rates:
             qp, qy = reuse.rates(window, (), ap, ay)
             same_rates = current is not None and cur[4] == fixed[4] and cur[5] == fixed[5]
             # The factor is skipped where the running model's residual has a transient.
@@ -895,7 +898,7 @@ class IdentificationLoop:
         if projected is not None:
             # The evolved model has the fixed rates: residual, chunk ratios and fit, with the
             # segments left out, in one call.
-            seg = np.array(segments, dtype=np.int64).reshape(-1, 2)
+            seg = np.array(segments, dtype=np.int64) if segments else _NO_SEGMENTS
             e, ratio, fit = _kernels._online_check(projected, params, window.yf, size, seg)
         else:
             e = self._residual(reuse, fit_window, columns, segments, params, projected)
@@ -947,17 +950,22 @@ class IdentificationLoop:
             and u.shape[1] == 2
             and u.shape[0] >= self._min_samples
         ):
-            ua = np.ascontiguousarray(u)
-            ya = np.ascontiguousarray(y)
-            finite, columns, uf, yf, sums = _kernels._online_window(ua, ya, self._sos)
+            # Any layout as it is (the learner's are column views of its window rows): the
+            # kernel reads each element once, a contiguous copy first would read it twice.
+            finite, columns, uf, yf, sums = _kernels._online_window(u, y, self._sos)
             if finite:
-                n = ua.shape[0]
-                basis = self._basis
-                if basis is None or basis.h.shape != (n,):
-                    basis = NuisanceBasis(*_kernels._fixed_basis(self._sos, self._ts, n))
-                return Window(uf, yf, self._sos, self._ts, basis), columns, sums
-        window = prepare_window(u, y, self._ts, band=self._band, basis=self._basis)
+                store = self._store(u.shape[0])
+                return Window(uf, yf, self._sos, self._ts, store.basis), columns, sums
+        known = None if self._reuse is None else self._reuse.basis
+        window = prepare_window(u, y, self._ts, band=self._band, basis=known)
         return window, _kernels._columns(window.uf, window.yf), None
+
+    def _store(self, n: int) -> BasisReuse:
+        """Return the process's basis store for windows of ``n`` samples (:mod:`._reuse`)."""
+        reuse = self._reuse
+        if reuse is None or reuse.basis.h.shape[0] != n:
+            reuse = self._reuse = shared_reuse(self._sos, self._ts, n)
+        return reuse
 
     def _residual(
         self,
@@ -1057,7 +1065,6 @@ class IdentificationLoop:
             bit_generator = getattr(np.random, rng_state["bit_generator"])()
             bit_generator.state = rng_state
             self._imm_rng = np.random.Generator(bit_generator)
-            self._basis = None
             self._reuse = None
             self._derive()
         except (KeyError, TypeError, ValueError) as exc:

@@ -69,6 +69,7 @@ from evoctl.ident.criterion import NuisanceBasis, criterion_batch, prepare_windo
 from evoctl.ident.identify import IdentificationLoop, IdentStep
 from evoctl.models.linear import LinearModel, check_model, from_params
 from evoctl.plants.heli2dof import get_params
+from evoctl.runtime._window_kernels import finite_columns
 from evoctl.runtime.supervision.models import ModelChoice
 from evoctl.schema import (
     ANGLES,
@@ -357,7 +358,7 @@ def _check_window(window: npt.ArrayLike, minimum: int = 20) -> FloatArray:
         )
     if w.shape[0] < minimum:
         raise ConfigError(f"window has {w.shape[0]} samples; at least {minimum} are needed")
-    if not np.all(np.isfinite(w[:, : WINDOW_INDEX["pitch_ref"]])):
+    if not finite_columns(w, WINDOW_INDEX["pitch_ref"]):
         raise ConfigError("window holds non-finite times, voltages or angles")
     return w
 

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from evoctl.errors import ConfigError
+from evoctl.runtime._window_kernels import flag_out_of_range
 from evoctl.schema import TIME, WINDOW_COLUMNS, WINDOW_FROM_SAMPLE, WINDOW_WIDTH
 
 __all__ = [
@@ -262,7 +263,7 @@ class OutOfRangeCount:
 
     def __init__(self, window: SharedWindow, column: int, bound: float) -> None:
         self._window = window
-        self._column = column
+        self._column = int(column)
         self._bound = float(bound)
         self._flags = np.zeros(window.capacity, dtype=bool)  # per ring slot: out of range
         self._out = 0  # number of true flags
@@ -276,19 +277,16 @@ class OutOfRangeCount:
         if new == 0:
             return self._out
         cap = window.capacity
-        values = window._ring[:, self._column]
-        flags = self._flags
+        ring = window._ring
+        spans: tuple[tuple[int, int], ...]
         if new >= cap:  # every slot was written since the last look
-            np.greater(np.abs(values), self._bound, out=flags)
-            self._out = int(np.count_nonzero(flags))
+            spans = ((0, cap),)
         else:
             lo = self._seen % cap
             hi = lo + new
             spans = ((lo, hi),) if hi <= cap else ((lo, cap), (0, hi - cap))
-            for a, b in spans:
-                fresh = np.abs(values[a:b]) > self._bound
-                self._out += int(np.count_nonzero(fresh)) - int(np.count_nonzero(flags[a:b]))
-                flags[a:b] = fresh
+        for a, b in spans:
+            self._out += flag_out_of_range(ring, self._column, self._bound, self._flags, a, b)
         self._seen = c
         return self._out
 
