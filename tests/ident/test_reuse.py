@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -303,3 +305,20 @@ def test_loop_takes_any_layout_and_dtype_of_the_data_alike(record):
         current = [s.model for s in steps]
     with pytest.raises(ConfigError, match="finite numbers only"):
         loops[0].step(np.full((N, 2), np.nan), record.y[:N])
+
+
+def test_loop_rating_is_criterion_batch_on_the_prepared_window(record):
+    from evoctl.ident.criterion import criterion_batch
+
+    loop = IdentificationLoop(TS, rng=np.random.default_rng(4))
+    state = loop.get_state()["ga"]
+    model = tuple(TRUE * [1.1, 0.9, 1.0, 1.2, 1.0, 0.8])
+    for k in (0, 420, 900):
+        u, y = record.u[k : k + N], record.y[k : k + N]
+        want = float(criterion_batch(prepare_window(u, y, TS), np.array([model]))[0])
+        rows = np.concatenate([u, y], axis=1)
+        for a, b in ((u, y), (rows[:, :2], rows[:, 2:]), (u.tolist(), y.tolist())):
+            assert loop.rate(a, b, model) == want
+    assert pickle.dumps(loop.get_state()["ga"]) == pickle.dumps(state)  # nothing evolved
+    with pytest.raises(ConfigError, match="finite numbers only"):
+        loop.rate(np.full((N, 2), np.nan), record.y[:N], model)

@@ -353,3 +353,25 @@ def test_the_inbox_never_waits_for_the_rest_of_a_message() -> None:
             inbox.pull()
     finally:
         parent.close()
+
+
+def test_rating_is_the_criterion_of_the_prepared_window(data: np.ndarray) -> None:
+    """The learner's rating: eq. 5 as the public, checked functions give it, to the last bit."""
+    from evoctl.ident.criterion import criterion_batch, prepare_window
+
+    learner = Learner(LearnerConfig(), rng=np.random.default_rng(0))
+    other = from_params(get_params(K_pp=0.15, B_y=0.4))
+    for k, model in ((0, MODEL0), (300, other), (700, MODEL0)):
+        w = data[k : k + 1000]
+        if k == 300:
+            learner.instance(w, model=MODEL0, live_gains=None, tune=False)  # a store in use
+        want = criterion_batch(
+            prepare_window(w[:, 1:3], w[:, 3:5], 0.01), np.array([tuple(model)])
+        )[0]
+        got = learner.rate(w, model)
+        assert got.criterion == float(want)
+        assert got.window == (float(w[0, 0]), float(w[-1, 0]))
+    bad = data[:1000].copy()
+    bad[500, 3] = np.nan
+    with pytest.raises(ConfigError, match="non-finite"):
+        learner.rate(bad, MODEL0)

@@ -930,6 +930,21 @@ class IdentificationLoop:
             history=history,
         )
 
+    def rate(self, u: npt.ArrayLike, y: npt.ArrayLike, model: LinearModel) -> float:
+        """Return eq. 5 of ``model`` on a window of data, without an optimisation instance.
+
+        The number :func:`evoctl.ident.criterion_batch` gives on :func:`prepare_window` of the
+        data with this loop's band (the same kernels on the same values), without validating
+        again the window that this loop prepares itself; the loop's population and streams do
+        not change. ``u``, ``y``: (N, 2) as for :meth:`step` (V, rad); the criterion in log
+        rad^4.
+        """
+        window = self._window(u, y)[0]
+        b = window.basis
+        m = np.array(check_model(model), dtype=np.float64).reshape(1, 6)
+        fun = _kernels._criterion_batch_sim(window.uf, window.yf, window.ts, b.q0, b.h, b.starts, m)
+        return float(fun[0])
+
     def _window(
         self, u: npt.ArrayLike, y: npt.ArrayLike
     ) -> tuple[Window, FloatArray, FloatArray | None]:

@@ -65,7 +65,6 @@ from evoctl.control.tune import FALLBACK_GAINS, TuneResult, TuningLoop
 from evoctl.errors import ConfigError
 from evoctl.ga.heartbeat import check_heartbeat, new_heartbeat
 from evoctl.ga.result import History
-from evoctl.ident.criterion import NuisanceBasis, criterion_batch, prepare_window
 from evoctl.ident.identify import IdentificationLoop, IdentStep
 from evoctl.models.linear import LinearModel, check_model, from_params
 from evoctl.plants.heli2dof import get_params
@@ -419,7 +418,6 @@ class Learner:
             scenario=scenario,
         )
         self._instances = 0
-        self._rating_basis: NuisanceBasis | None = None
 
     @property
     def config(self) -> LearnerConfig:
@@ -548,12 +546,11 @@ class Learner:
     def rate(self, window: npt.ArrayLike, model: LinearModel) -> Rating:
         """Rate ``model`` on ``window`` (N, 7) with eq. 5: the supervisor's monitoring."""
         w = _check_window(window)
-        prepared = prepare_window(voltages(w), angles(w), self._scaled.ts, basis=self._rating_basis)
-        # the nuisance basis depends on the window's length only: kept for the next rating
-        self._rating_basis = prepared.basis
-        value = criterion_batch(prepared, np.array([tuple(check_model(model))]))[0]
+        # eq. 5 as criterion_batch gives it on prepare_window of the data, with the loop's band
+        # (the learner's period) and its basis store: the window is checked once, above
+        value = self._ident.rate(voltages(w), angles(w), check_model(model))
         return Rating(t=float(w[-1, 0]), window=(float(w[0, 0]), float(w[-1, 0])),
-                      criterion=float(value), data=w)  # fmt: skip
+                      criterion=value, data=w)  # fmt: skip
 
     def answer(self, request: InstanceRequest | RatingRequest, window: FloatArray) -> Outcome:
         """Answer one request on ``window`` (both backends go through here)."""
@@ -797,8 +794,7 @@ def warm_up_identification(config: LearnerConfig) -> None:
     for _ in range(2):  # the second instance also injects immigrants around the best
         ident.step(voltages(w), angles(w), current=nominal, t0=float(times(w)[0]),
                    heartbeat=new_heartbeat())  # fmt: skip
-    prepared = prepare_window(voltages(w), angles(w), c.ts)
-    criterion_batch(prepared, np.array([tuple(nominal)]))
+    ident.rate(voltages(w), angles(w), nominal)
 
 
 class _Inbox:
