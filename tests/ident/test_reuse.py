@@ -210,6 +210,10 @@ def test_shared_store_is_the_basis_prepare_window_computes(record):
     for a, b in zip(store.basis, w.basis, strict=True):
         assert a.tobytes() == b.tobytes()
     assert _reuse.shared(loop._sos, TS, N - 1) is not store
+    for n in range(N - 5, N):  # other lengths: the least recently used configurations go
+        _reuse.shared(loop._sos, TS, n)
+    assert len(_reuse._SHARED) == _reuse.MAX_CONFIGURATIONS
+    assert _reuse.shared(loop._sos, TS, N) is not store  # made again
 
 
 def test_loop_steps_match_the_public_functions(record):

@@ -47,7 +47,7 @@ MAX_EXCLUSIONS = 64
 1000; a fast-mode ``paper`` run uses about 33 sets)."""
 MAX_RATES = 128
 """Rate-dependent row pairs kept per configuration (each 2 (n_starts, N) floats)."""
-MAX_CONFIGURATIONS = 4
+MAX_CONFIGURATIONS = 2
 """Configurations (filter, period, length) whose stores :func:`shared` keeps."""
 
 
