@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from evoctl.errors import ConfigError
-from evoctl.metrics import iae, itae, step_metrics
+from evoctl.metrics import Segment, iae, itae, segment_metrics, step_metrics
 
 
 def _second_order(zeta: float, wn: float, t_end: float = 15.0, n: int = 3001):
@@ -136,3 +136,53 @@ def test_bad_options():
         step_metrics(t, y, 1.0, rise_limits=(0.9, 0.1))
     with pytest.raises(ConfigError, match="reference"):
         step_metrics(t, y, math.nan)
+
+
+def _masked_segment_metrics(t, error, parts, voltages):
+    """segment_metrics written with a mask over the whole run per segment (the reference)."""
+    ta = np.asarray(t, dtype=np.float64)
+    ea = np.abs(np.asarray(error, dtype=np.float64))
+    va = np.asarray(voltages, dtype=np.float64)
+    du = np.vstack([np.full((min(1, len(va)), 2), np.nan), np.abs(np.diff(va, axis=0))])
+    out = []
+    for seg in parts:
+        mask = (ta >= seg.t0) & (ta < seg.t1)
+        tk = ta[mask]
+        row = {"name": seg.name, "t0": seg.t0, "t1": seg.t1}
+        for axis, c in (("pitch", 0), ("yaw", 1)):
+            e = ea[mask, c]
+            if e.size >= 2:
+                dt = np.diff(tk, append=2.0 * tk[-1] - tk[-2])
+                row[f"itae_{axis}"] = float(np.sum((tk - seg.t0) * e * dt))
+            else:
+                row[f"itae_{axis}"] = 0.0
+            row[f"max_abs_error_{axis}_deg"] = float(np.degrees(e.max())) if e.size else 0.0
+        for axis, c in (("pitch", 0), ("yaw", 1)):
+            d = du[mask, c]
+            d = d[np.isfinite(d)]
+            row[f"mean_abs_du_{axis}"] = float(d.mean()) if d.size else 0.0
+        out.append(row)
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 300),
+    cuts=st.lists(st.integers(-100, 400).map(lambda c: c / 100), min_size=1, max_size=6),
+    seed=st.integers(0, 2**32 - 1),
+    shuffled=st.booleans(),
+)
+def test_segment_metrics_equal_the_masked_sums_bit_for_bit(n, cuts, seed, shuffled):
+    # Sorted times (with repeats) take slices, unsorted ones a mask: both give exactly the
+    # numbers of a mask per segment.
+    rng = np.random.default_rng(seed)
+    t = np.sort(np.round(rng.uniform(0.0, 3.0, n), 2))
+    if shuffled:
+        rng.shuffle(t)
+    error = rng.normal(size=(n, 2))
+    volts = rng.normal(size=(n, 2))
+    edges = sorted(cuts)
+    ends = [*edges[1:], 5.0]
+    parts = [Segment(f"s{i}", a, b) for i, (a, b) in enumerate(zip(edges, ends, strict=True))]
+    got = segment_metrics(t, error, parts, volts)
+    assert got == _masked_segment_metrics(t, error, parts, volts)

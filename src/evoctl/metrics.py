@@ -253,18 +253,27 @@ def segment_metrics(
     if voltages is not None:
         va = np.asarray(voltages, dtype=np.float64).reshape(-1, 2)
         du = np.vstack([np.full((min(1, va.shape[0]), 2), np.nan), np.abs(np.diff(va, axis=0))])
+    # Sorted times (a run's, a simulation's): a segment's samples are one slice, found by
+    # bisection, not a mask over the whole run per segment (the same samples in the same order,
+    # so the same sums).
+    ordered = bool(np.all(ta[1:] >= ta[:-1]))
     out: list[dict[str, float | str]] = []
     for seg in parts:
-        mask = (ta >= seg.t0) & (ta < seg.t1)
+        sel: slice | NDArray[np.bool_]
+        if ordered:
+            lo, hi = np.searchsorted(ta, (seg.t0, seg.t1), side="left").tolist()
+            sel = slice(lo, max(lo, hi))
+        else:
+            sel = (ta >= seg.t0) & (ta < seg.t1)
         row: dict[str, float | str] = {"name": seg.name, "t0": seg.t0, "t1": seg.t1}
-        tk = ta[mask]
+        tk = ta[sel]
         for axis, column in (("pitch", 0), ("yaw", 1)):
-            e = ea[mask, column]
+            e = ea[sel, column]
             row[f"itae_{axis}"] = _held_sum((tk - seg.t0) * e, tk) if e.size else 0.0
             row[f"max_abs_error_{axis}_deg"] = float(np.degrees(e.max())) if e.size else 0.0
         if du is not None:
             for axis, column in (("pitch", 0), ("yaw", 1)):
-                d = du[mask, column]
+                d = du[sel, column]
                 d = d[np.isfinite(d)]
                 row[f"mean_abs_du_{axis}"] = float(d.mean()) if d.size else 0.0
         out.append(row)

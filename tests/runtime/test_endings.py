@@ -224,7 +224,7 @@ def test_realtime_smoke_records_what_the_os_granted(tmp_path):
 def _slow_supervisor(experiment, slow_from: int, n_slow: int) -> None:
     """Make the supervisor take 1.5 periods of simulated time at some samples (injected).
 
-    The chunked fast path hands the supervisor blocks of rows (``on_rows``): here they go one
+    The chunked fast path hands the supervisor blocks of rows (``on_block``): here they go one
     row at a time through the slow ``on_sample``, with the clock at each row's release, as
     after its step.
     """
@@ -238,7 +238,8 @@ def _slow_supervisor(experiment, slow_from: int, n_slow: int) -> None:
             experiment.clock.advance(1.5 * experiment.o.Ts)
         return orig(*args, **kwargs)
 
-    def on_rows(t, pitch, yaw, pitch_ref, yaw_ref):
+    def on_block(ts, rows, i0, i1):
+        t, pitch, yaw, pitch_ref, yaw_ref = ts[i0:i1], *rows[:, i0:i1]
         schedule = experiment.loop.schedule
         for j in range(t.shape[0]):
             release = schedule.t0 + round(float(t[j]) / experiment.o.Ts) * schedule.period
@@ -246,11 +247,11 @@ def _slow_supervisor(experiment, slow_from: int, n_slow: int) -> None:
             p, y, pr, yr = float(pitch[j]), float(yaw[j]), float(pitch_ref[j]), float(yaw_ref[j])
             d = on_sample(float(t[j]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
             if d or experiment.clock.now() != release:
-                return j + 1, d
-        return t.shape[0], []
+                return i0 + j + 1, d
+        return i1, []
 
     sup.on_sample = on_sample
-    sup.on_rows = on_rows
+    sup.on_block = on_block
 
 
 @pytest.mark.parametrize(("n_slow", "code"), [(12, 4), (5, 0)])

@@ -471,6 +471,7 @@ class _Experiment:
         self.next_status = 0.0
         self._chunks: ChunkRunner | None = None  # fast mode in chunks (_chunk_runner)
         self._gains_seen = 0  # the mailbox's last post a chunked run handed to the loop
+        self._act_k = -1  # the learner's next chance in a chunked run, -1: to find (_learn_next)
         if console is not None:  # console hook: what the operator's commands act on
             from evoctl.runtime.operator import RunHandles
 
@@ -559,6 +560,7 @@ class _Experiment:
     def _decide(self, t: float, decisions: list[Decision]) -> None:
         if decisions and self._chunks is not None:
             self._chunks.sync()  # a decision may act on the loop's objects
+            self._act_k = -1  # a halt or a resume moves the learner's next chance (_learn_next)
         for d in decisions:
             self._event(t, d.kind.value, d.reason, d.details)
             kind = d.kind
@@ -979,6 +981,7 @@ class _Experiment:
         changes = np.flatnonzero(np.any(tau[1:] != tau[:-1], axis=1)) + 1
         self._scenario_ks = sorted({k for k in due if k < self.n_steps} | set(changes.tolist()))
         self._learner_due = math.inf
+        self._act_k = -1
         self._chunks = runner
         self._gains_seen = self.mailbox.posted
         return runner
@@ -1001,6 +1004,19 @@ class _Experiment:
             return self._learner_due
         return self.next_try if self.supervisor.evolving else self.next_monitor
 
+    def _learn_next(self, k: int) -> int:
+        """Return the first sample from ``k`` on where :meth:`_learn_may_act` holds (fast mode).
+
+        Its inputs (the learner's due time, its interval and monitor times, the supervisor's
+        evolving) change only where the learner acts or the supervisor decides: the sample is
+        found once after each of those (``_act_k = -1``) and kept, instead of being looked for
+        at every piece of a chunk. ``n_steps`` if not within the run.
+        """
+        if self._act_k < 0:
+            self._act_k = self._first(k, self.n_steps, self._learn_may_act, self._learn_time())
+        assert self._act_k >= k, "every sample where the learner may act goes through _after_sample"
+        return self._act_k
+
     def _first(self, k: int, last: int, test: Callable[[float], bool], near: float) -> int:
         """Return the first sample in ``[k, last]`` whose time passes ``test``, else ``last``.
 
@@ -1022,6 +1038,7 @@ class _Experiment:
         self._learn(t, t)
         if self.learner.busy and not was_busy:  # submitted: InProcessLearner's due time
             self._learner_due = t + self.compute_latency
+        self._act_k = -1  # (_learn_next)
 
     def _run_chunked(self, chunks: ChunkRunner) -> None:
         """Run the fast-mode main loop: :meth:`run`'s per-sample loop, in compiled chunks.
@@ -1087,7 +1104,7 @@ class _Experiment:
                         t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
                     ),
                 )
-                self._after_sample(t)
+                self._after_sample(k)
                 k += 1
                 continue
             m = rows.shape[0]
@@ -1098,15 +1115,12 @@ class _Experiment:
             while done < m:
                 # The supervisor takes the rows up to the learner's next chance to act, or up
                 # to the first where it decides something.
-                q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
-                a, b = done, q + 1 - k
-                part = rows[a:b]
-                j, decisions = sup.on_rows(
-                    times[a:b], cols[0, a:b], cols[1, a:b], cols[2, a:b], cols[3, a:b]
-                )
-                self.writer.append_rows(part[:j])
-                self.window.push_sample_rows(part[:j])
-                done += j
+                b = min(self._learn_next(k + done), k + m - 1) + 1 - k
+                end, decisions = sup.on_block(times, cols, done, b)
+                part = rows[done:end]
+                self.writer.append_rows(part)
+                self.window.push_sample_rows(part)
+                done = end
                 # Simulated time charged meanwhile (an injected delay) makes the next sample
                 # late: the per-sample path takes it.
                 late = loop.clock.now() > loop.schedule.t0 + (k + done - 1) * Ts
@@ -1118,15 +1132,16 @@ class _Experiment:
                         chunks.sync()  # (a signal or a failed write ends the run here)
                 t = (k + done - 1) * Ts
                 self._decide(t, decisions)
-                self._after_sample(t)
+                self._after_sample(k + done - 1)
                 if not chunks.pending:  # all happened, or cut (the objects are in step)
                     break
             k += done
         chunks.sync()
 
-    def _after_sample(self, t: float) -> None:
-        """Drive the learning layer and the progress report after the sample at ``t`` (fast)."""
-        if self._learn_may_act(t):
+    def _after_sample(self, k: int) -> None:
+        """Drive the learning layer and the progress report after sample ``k`` (fast)."""
+        t = k * self.o.Ts
+        if self._learn_next(k) == k:  # _learn_may_act(t)
             self._learn_tracked(t)
         if self.on_status is not None and t >= self.next_status:
             if self._chunks is not None:

@@ -236,7 +236,8 @@ class Supervisor:
         The same decisions at the same row, and the same state after, as calling
         :meth:`on_sample` on each row in turn (with ``pitch_ref - pitch`` and
         ``yaw_ref - yaw`` as the errors) until one returns decisions; the rows that decide
-        nothing run in one compiled call (:func:`~evoctl.runtime.supervision.rules.scan_rows`).
+        nothing run in one compiled call (:func:`~evoctl.runtime.supervision.rules.scan_rows`;
+        :meth:`on_block` takes the rows as one array).
 
         Parameters
         ----------
@@ -252,16 +253,42 @@ class Supervisor:
         decisions : list of Decision
             What that row decided (empty if none did).
         """
-        m = t.shape[0]
-        if m and not self._schedule.announced:  # the start's retune: on_sample words it
-            p, pr = float(pitch[0]), float(pitch_ref[0])
-            y, yr = float(yaw[0]), float(yaw_ref[0])
-            decided = self.on_sample(float(t[0]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
-            return 1, decided
+        ts = np.ascontiguousarray(t, dtype=np.float64)
+        rows = np.ascontiguousarray(np.stack([pitch, yaw, pitch_ref, yaw_ref]), dtype=np.float64)
+        return self.on_block(ts, rows, 0, ts.shape[0])
+
+    def on_block(
+        self, t: NDArray[np.float64], rows: NDArray[np.float64], i0: int, i1: int
+    ) -> tuple[int, list[Decision]]:
+        """:meth:`on_rows` for the rows ``[i0, i1)`` of a block given once as arrays.
+
+        Parameters
+        ----------
+        t : numpy.ndarray, shape (m,)
+            Sample times (s), non-decreasing; C-contiguous float64.
+        rows : numpy.ndarray, shape (4, m)
+            Pitch, yaw, pitch set point and yaw set point (rad), one row each; C-contiguous
+            float64 (the chunked fast path makes it once per chunk and hands the supervisor
+            its pieces).
+        i0, i1 : int
+            The rows to take, ``i0 <= i1 <= m``.
+
+        Returns
+        -------
+        end : int
+            The row after the last taken: after the first that decided, else ``i1``.
+        decisions : list of Decision
+            What that row decided (empty if none did).
+        """
+        if i1 > i0 and not self._schedule.announced:  # the start's retune: on_sample words it
+            p, pr = float(rows[0, i0]), float(rows[2, i0])
+            y, yr = float(rows[1, i0]), float(rows[3, i0])
+            decided = self.on_sample(float(t[i0]), pr - p, yr - y, p, pitch_ref=pr, yaw_ref=yr)
+            return i0 + 1, decided
         self._inputs()
-        j, outcome = self._rules.scan(0, t, pitch, yaw, pitch_ref, yaw_ref)
-        if j >= m:
-            return m, []
+        j, outcome = self._rules.scan(i0, i1, t, rows)
+        if j >= i1:
+            return i1, []
         return j + 1, self._decided(float(t[j]), outcome)
 
     def _inputs(self) -> None:

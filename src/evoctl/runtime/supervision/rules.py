@@ -358,46 +358,45 @@ def apply_row(
 @njit
 def scan_rows(
     i0: int,
+    i1: int,
     t: FloatArray,
-    pitch: FloatArray,
-    yaw: FloatArray,
-    pitch_ref: FloatArray,
-    yaw_ref: FloatArray,
+    rows: FloatArray,
     st: FloatArray,
     buf: FloatArray,
 ) -> tuple[int, int]:
-    """Apply :func:`apply_row` to rows ``i0, i0 + 1, ...`` up to the first that decides.
+    """Apply :func:`apply_row` to rows ``i0, i0 + 1, ..., i1 - 1`` up to the first that decides.
 
     The errors are ``ref - measurement``.
 
     Parameters
     ----------
-    i0 : int
-        First row.
-    t, pitch, yaw, pitch_ref, yaw_ref : numpy.ndarray, shape (m,)
-        Sample times (s), measurements and set points (rad).
+    i0, i1 : int
+        First row and the row after the last.
+    t : numpy.ndarray, shape (m,)
+        Sample times (s).
+    rows : numpy.ndarray, shape (4, m)
+        Pitch, yaw, pitch set point and yaw set point of each sample (rad), one row each.
     st, buf : numpy.ndarray
         As for :func:`apply_row`.
 
     Returns
     -------
     j : int
-        The first row whose outcome is not 0 (applied, unless ``NEED_ROOM``), or ``m``.
+        The first row whose outcome is not 0 (applied, unless ``NEED_ROOM``), or ``i1``.
     outcome : int
-        Its :class:`Outcome` value (0 for ``m``).
+        Its :class:`Outcome` value (0 for ``i1``).
     """
-    m = t.shape[0]
     # np.bool_, not a literal True: numba would compile apply_row for Literal[bool](True)
     # beside the bool of RowRules.apply (one more signature to compile).
     has_refs = np.bool_(True)
-    for j in range(i0, m):
-        p = pitch[j]
-        pr = pitch_ref[j]
-        yr = yaw_ref[j]
-        code = apply_row(t[j], pr - p, yr - yaw[j], p, has_refs, pr, yr, st, buf)  # type: ignore[arg-type]
+    for j in range(i0, i1):
+        p = rows[0, j]
+        pr = rows[2, j]
+        yr = rows[3, j]
+        code = apply_row(t[j], pr - p, yr - rows[1, j], p, has_refs, pr, yr, st, buf)  # type: ignore[arg-type]
         if code != 0:
             return j, code
-    return m, 0
+    return i1, 0
 
 
 class RowRules:
@@ -476,24 +475,15 @@ class RowRules:
                 return int(code)
             self.grow()
 
-    def scan(
-        self,
-        i0: int,
-        t: FloatArray,
-        pitch: FloatArray,
-        yaw: FloatArray,
-        pitch_ref: FloatArray,
-        yaw_ref: FloatArray,
-    ) -> tuple[int, int]:
-        """:func:`scan_rows` from row ``i0`` (growing the ring when it is full)."""
-        # Contiguous copies: the columns of a block of rows are strided views (a one-row block
-        # is contiguous), and each layout is a signature of its own that numba compiles.
-        t, pitch, yaw = (np.ascontiguousarray(a, dtype=np.float64) for a in (t, pitch, yaw))
-        pitch_ref, yaw_ref = (
-            np.ascontiguousarray(a, dtype=np.float64) for a in (pitch_ref, yaw_ref)
-        )
+    def scan(self, i0: int, i1: int, t: FloatArray, rows: FloatArray) -> tuple[int, int]:
+        """:func:`scan_rows` over rows ``[i0, i1)`` (growing the ring when it is full).
+
+        ``t`` (m,) and ``rows`` (4, m) are C-contiguous float64 arrays, as the caller makes
+        them once per block: each other layout would be a signature of its own that numba
+        compiles, and a conversion per call costs more than the rows of a short block.
+        """
         while True:
-            j, code = scan_rows(i0, t, pitch, yaw, pitch_ref, yaw_ref, self.state, self.buf)
+            j, code = scan_rows(i0, i1, t, rows, self.state, self.buf)
             if code != _NEED_ROOM:
                 return int(j), int(code)
             self.grow()
