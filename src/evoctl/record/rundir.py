@@ -504,8 +504,13 @@ class RunWriter:
         The record batches come out the same as with one row at a time.
         """
         rows = np.asarray(rows, dtype=np.float64)
-        i = 0
         n = rows.shape[0]
+        at = self._n
+        if at + n < self._rows:  # most calls (a piece of a chunk): within the batch
+            self._buf[at : at + n] = rows
+            self._n = at + n
+            return
+        i = 0
         while i < n:
             k = min(n - i, self._rows - self._n)
             self._buf[self._n : self._n + k] = rows[i : i + k]

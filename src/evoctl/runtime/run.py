@@ -986,36 +986,36 @@ class _Experiment:
         self._gains_seen = self.mailbox.posted
         return runner
 
-    def _learn_may_act(self, t: float) -> bool:
-        """Whether :meth:`_learn` at ``t`` can do anything (fast mode, in-process learner).
-
-        The same tests as :meth:`_learn` and :meth:`_may_start`, in their order: an outcome due,
-        the monitor's time while evolution is halted, the instance interval while it runs.
-        """
-        if self.learner.busy:
-            return t + 1e-9 >= self._learner_due
-        if not self.supervisor.evolving:
-            return t >= self.next_monitor
-        return t >= self.next_try - 1e-9
-
-    def _learn_time(self) -> float:
-        """About when :meth:`_learn_may_act` turns true (s); :meth:`_first` finds the sample."""
-        if self.learner.busy:
-            return self._learner_due
-        return self.next_try if self.supervisor.evolving else self.next_monitor
-
     def _learn_next(self, k: int) -> int:
-        """Return the first sample from ``k`` on where :meth:`_learn_may_act` holds (fast mode).
+        """Return the first sample from ``k`` on where :meth:`_learn` can do anything (fast mode).
 
-        Its inputs (the learner's due time, its interval and monitor times, the supervisor's
-        evolving) change only where the learner acts or the supervisor decides: the sample is
-        found once after each of those (``_act_k = -1``) and kept, instead of being looked for
-        at every piece of a chunk. ``n_steps`` if not within the run.
+        The tests of :meth:`_learn` and :meth:`_may_start` at ``t = j Ts``, in their order: an
+        outcome due (the in-process learner's ``t + 1e-9 >= due``), the monitor's time while
+        evolution is halted (``t >= next_monitor``), the instance interval while it runs
+        (``t >= next_try - 1e-9``). Their inputs change only where the learner acts or the
+        supervisor decides: the sample is found once after each of those (``_act_k = -1``) and
+        kept, not looked for at every piece of a chunk. ``n_steps`` if not within the run.
         """
-        if self._act_k < 0:
-            self._act_k = self._first(k, self.n_steps, self._learn_may_act, self._learn_time())
-        assert self._act_k >= k, "every sample where the learner may act goes through _after_sample"
-        return self._act_k
+        if self._act_k >= 0:
+            return self._act_k
+        # each test as j Ts + a >= b: the same comparisons of the same floats (t + 0.0 is t)
+        if self.learner.busy:
+            a, b = 1e-9, self._learner_due
+        elif not self.supervisor.evolving:
+            a, b = 0.0, self.next_monitor
+        else:
+            a, b = 0.0, self.next_try - 1e-9
+        Ts = self.o.Ts
+        last = self.n_steps
+        j = k
+        if math.isfinite(b):  # start near where it turns (as _first)
+            j = min(max(k, math.floor(b / Ts) - 2), last)
+            while j > k and (j - 1) * Ts + a >= b:
+                j -= 1
+        while j < last and not j * Ts + a >= b:
+            j += 1
+        self._act_k = j
+        return j
 
     def _first(self, k: int, last: int, test: Callable[[float], bool], near: float) -> int:
         """Return the first sample in ``[k, last]`` whose time passes ``test``, else ``last``.
@@ -1141,7 +1141,7 @@ class _Experiment:
     def _after_sample(self, k: int) -> None:
         """Drive the learning layer and the progress report after sample ``k`` (fast)."""
         t = k * self.o.Ts
-        if self._learn_next(k) == k:  # _learn_may_act(t)
+        if self._learn_next(k) == k:
             self._learn_tracked(t)
         if self.on_status is not None and t >= self.next_status:
             if self._chunks is not None:
