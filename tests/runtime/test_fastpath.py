@@ -174,8 +174,9 @@ def test_noise_looked_at_ahead_is_the_noise_the_steps_use():
     assert np.array_equal(silent.noise_ahead(3), np.zeros((3, 2)))
 
 
+@pytest.mark.parametrize("ordered", [False, True])  # a mask, or a slice of sorted times
 @pytest.mark.parametrize("name", ["paper", "disturbances", "takeoff", "setpoints"])
-def test_reference_and_disturbance_tables_equal_the_scenario(name):
+def test_reference_and_disturbance_tables_equal_the_scenario(name, ordered):
     scenario = load_scenario(name)
     times = [0.0025 + k * 0.01 - 0.0025 for k in range(round(scenario.duration / 0.01))]
     for e in scenario.events:  # each event time and its neighbours
@@ -183,6 +184,8 @@ def test_reference_and_disturbance_tables_equal_the_scenario(name):
         if hasattr(e, "duration"):
             end = e.t + e.duration
             times += [math.nextafter(end, -1.0), end, math.nextafter(end, 99.0)]
+    if ordered:
+        times.sort()
     t = np.array(times)
     assert np.array_equal(reference_table(scenario, t), [scenario.reference_at(x) for x in times])
     assert np.array_equal(

@@ -297,14 +297,35 @@ def advance_chunk(
     return n
 
 
+def _after(t: FloatArray, ordered: bool, t0: float) -> slice | NDArray[np.bool_]:
+    """Return the samples of ``t`` at or after ``t0``: a slice of sorted times, else a mask."""
+    if ordered:
+        return slice(int(np.searchsorted(t, t0, side="left")), None)
+    return t >= t0
+
+
+def _within(t: FloatArray, ordered: bool, t0: float, t1: float) -> slice | NDArray[np.bool_]:
+    """Return the samples of ``t`` in ``[t0, t1)``: a slice of sorted times, else a mask."""
+    if ordered:
+        lo, hi = np.searchsorted(t, (t0, t1), side="left").tolist()
+        return slice(lo, max(lo, hi))
+    return (t >= t0) & (t < t1)
+
+
+def _is_sorted(t: FloatArray) -> bool:
+    # (a run's sample times are: each event then takes a slice, not a mask over the run)
+    return bool(np.all(t[1:] >= t[:-1]))
+
+
 def reference_table(scenario: Scenario, t: FloatArray) -> FloatArray:
     """:meth:`Scenario.reference_at` at every time of ``t`` (s); shape (len(t), 2) (rad)."""
     from evoctl.runtime.scenario import SetEvent
 
     out = np.zeros((t.shape[0], 2))
+    ordered = _is_sorted(t)
     for e in scenario.events:  # in time order: a later set point overrides an earlier one
         if isinstance(e, SetEvent):
-            on = t >= e.t
+            on = _after(t, ordered, e.t)
             if e.pitch_ref is not None:
                 out[on, 0] = e.pitch_ref
             if e.yaw_ref is not None:
@@ -317,9 +338,10 @@ def disturbance_table(scenario: Scenario, t: FloatArray) -> FloatArray:
     from evoctl.runtime.scenario import DisturbanceEvent
 
     out = np.zeros((t.shape[0], 2))
+    ordered = _is_sorted(t)
     for e in scenario.events:  # summed in event order, as disturbance_at does
         if isinstance(e, DisturbanceEvent):
-            on = (t >= e.t) & (t < e.t + e.duration)
+            on = _within(t, ordered, e.t, e.t + e.duration)
             out[on, 0 if e.axis == "pitch" else 1] += e.torque
     return out
 

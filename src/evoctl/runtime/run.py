@@ -1050,7 +1050,8 @@ class _Experiment:
         first decision (the supervisor's or one from the learner's results) ends the chunk
         there: its rows after that sample are computed again. Samples the chunk cannot run (the
         guard bridges a glitch, a gain change is pending) go through
-        ``loop.step()``.
+        ``loop.step()``. The window takes each piece's rows before the learner acts; the writer
+        takes a chunk's rows at its end, so that a failed write ends the run after that chunk.
         """
         Ts = self.o.Ts
         loop = self.loop
@@ -1098,12 +1099,11 @@ class _Experiment:
                 row = loop.row
                 pitch, yaw = float(row[i_p]), float(row[i_y])
                 refs = float(row[i_pr]), float(row[i_yr])
-                self._decide(
-                    t,
-                    sup.on_sample(
-                        t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
-                    ),
+                decisions = sup.on_sample(
+                    t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
                 )
+                if decisions:
+                    self._decide(t, decisions)
                 self._after_sample(k)
                 k += 1
                 continue
@@ -1117,9 +1117,7 @@ class _Experiment:
                 # to the first where it decides something.
                 b = min(self._learn_next(k + done), k + m - 1) + 1 - k
                 end, decisions = sup.on_block(times, cols, done, b)
-                part = rows[done:end]
-                self.writer.append_rows(part)
-                self.window.push_sample_rows(part)
+                self.window.push_sample_rows(rows[done:end])  # before the learner looks at it
                 done = end
                 # Simulated time charged meanwhile (an injected delay) makes the next sample
                 # late: the per-sample path takes it.
@@ -1128,13 +1126,17 @@ class _Experiment:
                     chunks.accept()
                 else:  # a decision from here on cuts the chunk after this sample
                     chunks.mark(done)
-                    if late or self.stop_signal is not None or self.writer.failure is not None:
-                        chunks.sync()  # (a signal or a failed write ends the run here)
-                t = (k + done - 1) * Ts
-                self._decide(t, decisions)
+                    if late or self.stop_signal is not None:
+                        chunks.sync()  # (a signal ends the run here)
+                if decisions:
+                    self._decide((k + done - 1) * Ts, decisions)
                 self._after_sample(k + done - 1)
                 if not chunks.pending:  # all happened, or cut (the objects are in step)
                     break
+            # The writer takes the rows that happened once per chunk: the same batches (the
+            # rows in order; the events wait for the next batch anyway). A cut computed them
+            # again in the same buffer, the same numbers.
+            self.writer.append_rows(rows[:done])
             k += done
         chunks.sync()
 
