@@ -16,7 +16,9 @@ runs' samples are equal.
 evoctl (its ``src`` folder, e.g. a ``git worktree`` of an older commit): one worker process per
 tree, each warmed up by one run, then the runs alternate between the trees, so that both see the
 same host load. It checks that both trees write the same samples and events (the measured
-compute times aside). ``--profile N`` prints the N largest entries (cumulative time) of a
+compute times aside). ``--no-dir`` runs both without a run directory (``RunOptions(out=None)``,
+as a campaign's cells run) and compares their summaries instead (wall-clock fields aside).
+``--profile N`` prints the N largest entries (cumulative time) of a
 cProfile of one warm chunked run of this tree.
 
 Usage::
@@ -25,6 +27,7 @@ Usage::
     python benchmarks/bench_fastrun.py --scenario disturbances --repeat 9
     python benchmarks/bench_fastrun.py --json
     python benchmarks/bench_fastrun.py --against ../old/src --repeat 9 --profile 30
+    python benchmarks/bench_fastrun.py --against ../old/src --repeat 9 --no-dir
 """
 
 from __future__ import annotations
@@ -68,13 +71,28 @@ def _digest(out: Path) -> str:
     return h.hexdigest()
 
 
+def _summary_digest(summary: dict[str, Any]) -> str:
+    """Hash of a summary, its wall-clock fields (wall time, measured compute times) left out."""
+    kept = {k: v for k, v in summary.items() if k != "wall_time_s"}
+    kept["instances"] = [
+        {k: v for k, v in i.items() if k not in _MEASURED} for i in summary["instances"]
+    ]
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def _run(
-    scenario: str, seed: int, chunked: bool, where: Path, *, digest: list[str] | None = None
+    scenario: str,
+    seed: int,
+    chunked: bool,
+    where: Path | None,
+    *,
+    digest: list[str] | None = None,
 ) -> tuple[float, float, float, Any]:
     """One run; return its compute and CPU time (s), the genetic loops' time (s), its samples.
 
-    ``digest``: append the hash of the run's samples and events, then the CPU time of the
-    genetic loops (s).
+    ``where``: the folder of the run directory; None: no run directory (the samples returned
+    are then None). ``digest``: append the hash of the run's samples and events (of its summary
+    without a directory), then the CPU time of the genetic loops (s).
     """
     spent = [0.0, 0.0]
     answer = learner_module.Learner.answer
@@ -91,7 +109,7 @@ def _run(
     learner_module.Learner.answer = timed  # type: ignore[method-assign]
     # each run simulates its own LQR+I baseline: empty the cache a campaign's cells share
     getattr(baseline_module, "_CACHE", {}).clear()
-    out = where / f"run-{int(chunked)}"
+    out = None if where is None else where / f"run-{int(chunked)}"
     try:
         cpu = time.thread_time()
         summary = run_experiment(
@@ -100,21 +118,23 @@ def _run(
             )
         )
         cpu = time.thread_time() - cpu
-        samples = read_run(out).samples
+        samples = None if out is None else read_run(out).samples
         if digest is not None:
-            digest += [_digest(out), spent[1]]
+            digest += [_summary_digest(summary) if out is None else _digest(out), spent[1]]
     finally:
         learner_module.Learner.answer = answer  # type: ignore[method-assign]
-        shutil.rmtree(out, ignore_errors=True)
+        if out is not None:
+            shutil.rmtree(out, ignore_errors=True)
     return float(summary["wall_time_s"]), cpu, spent[0], samples
 
 
-def _worker(scenario: str, seed: int) -> int:
+def _worker(scenario: str, seed: int, no_dir: bool) -> int:
     """Run the chunked experiment once per line read; answer with one JSON line per run."""
     with tempfile.TemporaryDirectory() as tmp:
         for _ in sys.stdin:
             digest: list[Any] = []
-            wall, cpu, ga, _ = _run(scenario, seed, True, Path(tmp), digest=digest)
+            where = None if no_dir else Path(tmp)
+            wall, cpu, ga, _ = _run(scenario, seed, True, where, digest=digest)
             answer = {"wall": wall, "cpu": cpu, "genetic": ga, "digest": digest[0]}
             print(json.dumps({**answer, "cpu_outside_genetic": cpu - digest[1]}))
             sys.stdout.flush()
@@ -129,6 +149,7 @@ def _against(args: argparse.Namespace) -> int:
     for label, src in trees.items():
         env = {**os.environ, "PYTHONPATH": src}
         cmd = [sys.executable, str(here), "--worker", "--scenario", args.scenario]
+        cmd += ["--no-dir"] if args.no_dir else []
         workers[label] = subprocess.Popen(
             [*cmd, "--seed", str(args.seed)],
             stdin=subprocess.PIPE,
@@ -158,7 +179,7 @@ def _against(args: argparse.Namespace) -> int:
     same = len({r["digest"] for label in trees for r in [warm[label], *runs[label]]}) == 1
     result: dict[str, Any] = {
         "scenario": args.scenario, "seed": args.seed, "repeat": args.repeat,
-        "same_samples_and_events": same, "trees": trees,
+        "same_samples_and_events": same, "trees": trees, "run_directory": not args.no_dir,
     }  # fmt: skip
     rows = []
     for label in trees:
@@ -179,7 +200,8 @@ def _against(args: argparse.Namespace) -> int:
     else:
         print_table(
             f"chunked fast-mode run of {args.scenario!r} (seed {args.seed}), "
-            f"{args.repeat} runs per tree, alternating",
+            f"{args.repeat} runs per tree, alternating"
+            + (", without a run directory" if args.no_dir else ""),
             [
                 "tree",
                 "compute median",
@@ -190,7 +212,8 @@ def _against(args: argparse.Namespace) -> int:
             ],  # fmt: skip
             rows,
         )
-        print(f"same samples and events: {same}; goal: <= 0.2 s per paper run")
+        what = "summaries" if args.no_dir else "samples and events"
+        print(f"same {what}: {same}; goal: <= 0.2 s per paper run")
     return 0
 
 
@@ -216,10 +239,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--against", metavar="SRC", help="another checkout's src folder")
     parser.add_argument("--profile", type=int, metavar="N", default=0)
+    parser.add_argument(
+        "--no-dir", action="store_true", help="--against: runs without a run directory"
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
-        return _worker(args.scenario, args.seed)
+        return _worker(args.scenario, args.seed, args.no_dir)
     if args.against:
         code = _against(args)
         if args.profile:
