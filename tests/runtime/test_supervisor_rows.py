@@ -1,5 +1,5 @@
 """The supervisor's per-sample rules: the compiled rules against their oracle, and
-``Supervisor.on_rows`` deciding exactly as ``on_sample`` called row by row.
+``Supervisor.on_rows`` and ``on_block`` deciding exactly as ``on_sample`` called row by row.
 
 Random row streams (small and large errors, set-point steps, non-finite readings, pitches near
 the stops), random block lengths, random thresholds short enough that every rule fires, and the
@@ -92,8 +92,10 @@ def test_rows_decide_as_samples_one_by_one(seed, scale, data):
     rows = _stream(rng, 1500, scale)
     one = Supervisor(config, model=_MODEL, gains=_GAINS)
     many = Supervisor(config, model=_MODEL, gains=_GAINS)
+    pieces = Supervisor(config, model=_MODEL, gains=_GAINS)  # on_block, as the fast path
     by_row: list[tuple[int, list]] = []
     by_block: list[tuple[int, list]] = []
+    by_piece: list[tuple[int, list]] = []
     i = 0
     while i < rows.shape[0]:
         block = rows[i : i + int(rng.integers(1, 200))]
@@ -110,19 +112,33 @@ def test_rows_decide_as_samples_one_by_one(seed, scale, data):
             if d:
                 by_block.append((i + j + n - 1, _decisions(d)))
             j += n
+        # the block given once, taken in pieces ending at random rows (the learner's chances)
+        times = np.ascontiguousarray(block[:, 0])
+        cols = np.ascontiguousarray(block[:, 1:].T)
+        j = 0
+        while j < block.shape[0]:
+            stop = min(block.shape[0], j + int(rng.integers(1, 40)))
+            end, d = pieces.on_block(times, cols, j, stop)
+            assert j < end <= stop and (end == stop or d)
+            if d:
+                by_piece.append((i + end - 1, _decisions(d)))
+            j = end
         i += block.shape[0]
-        assert _state(one) == _state(many)
+        assert _state(one) == _state(many) == _state(pieces)
         # the learner's side between blocks: instances start, models are rated
         t = float(block[-1, 0])
         if rng.random() < 0.3:
-            assert one.wants_instance(t) == many.wants_instance(t)
+            want = one.wants_instance(t)
+            assert want == many.wants_instance(t) == pieces.wants_instance(t)
         if rng.random() < 0.3:  # the instance's tuning was reviewed
-            assert one._schedule.tuning_done() == many._schedule.tuning_done()
+            done = one._schedule.tuning_done()
+            assert done == many._schedule.tuning_done() == pieces._schedule.tuning_done()
         if rng.random() < 0.2:
             confirmed = bool(rng.random() < 0.8)
             one._models.confirmed = many._models.confirmed = confirmed
-    assert by_row == by_block
-    assert _state(one) == _state(many)
+            pieces._models.confirmed = confirmed
+    assert by_row == by_block == by_piece
+    assert _state(one) == _state(many) == _state(pieces)
 
 
 def test_a_quiet_stream_runs_in_one_call_and_a_breach_stops_at_its_row():
