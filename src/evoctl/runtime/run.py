@@ -471,6 +471,7 @@ class _Experiment:
         self.next_status = 0.0
         self._chunks: ChunkRunner | None = None  # fast mode in chunks (_chunk_runner)
         self._gains_seen = 0  # the mailbox's last post a chunked run handed to the loop
+        self._act_k = -1  # the learner's next chance in a chunked run, -1: to find (_learn_next)
         if console is not None:  # console hook: what the operator's commands act on
             from evoctl.runtime.operator import RunHandles
 
@@ -559,6 +560,7 @@ class _Experiment:
     def _decide(self, t: float, decisions: list[Decision]) -> None:
         if decisions and self._chunks is not None:
             self._chunks.sync()  # a decision may act on the loop's objects
+            self._act_k = -1  # a halt or a resume moves the learner's next chance (_learn_next)
         for d in decisions:
             self._event(t, d.kind.value, d.reason, d.details)
             kind = d.kind
@@ -979,27 +981,41 @@ class _Experiment:
         changes = np.flatnonzero(np.any(tau[1:] != tau[:-1], axis=1)) + 1
         self._scenario_ks = sorted({k for k in due if k < self.n_steps} | set(changes.tolist()))
         self._learner_due = math.inf
+        self._act_k = -1
         self._chunks = runner
         self._gains_seen = self.mailbox.posted
         return runner
 
-    def _learn_may_act(self, t: float) -> bool:
-        """Whether :meth:`_learn` at ``t`` can do anything (fast mode, in-process learner).
+    def _learn_next(self, k: int) -> int:
+        """Return the first sample from ``k`` on where :meth:`_learn` can do anything (fast mode).
 
-        The same tests as :meth:`_learn` and :meth:`_may_start`, in their order: an outcome due,
-        the monitor's time while evolution is halted, the instance interval while it runs.
+        The tests of :meth:`_learn` and :meth:`_may_start` at ``t = j Ts``, in their order: an
+        outcome due (the in-process learner's ``t + 1e-9 >= due``), the monitor's time while
+        evolution is halted (``t >= next_monitor``), the instance interval while it runs
+        (``t >= next_try - 1e-9``). Their inputs change only where the learner acts or the
+        supervisor decides: the sample is found once after each of those (``_act_k = -1``) and
+        kept, not looked for at every piece of a chunk. ``n_steps`` if not within the run.
         """
+        if self._act_k >= 0:
+            return self._act_k
+        # each test as j Ts + a >= b: the same comparisons of the same floats (t + 0.0 is t)
         if self.learner.busy:
-            return t + 1e-9 >= self._learner_due
-        if not self.supervisor.evolving:
-            return t >= self.next_monitor
-        return t >= self.next_try - 1e-9
-
-    def _learn_time(self) -> float:
-        """About when :meth:`_learn_may_act` turns true (s); :meth:`_first` finds the sample."""
-        if self.learner.busy:
-            return self._learner_due
-        return self.next_try if self.supervisor.evolving else self.next_monitor
+            a, b = 1e-9, self._learner_due
+        elif not self.supervisor.evolving:
+            a, b = 0.0, self.next_monitor
+        else:
+            a, b = 0.0, self.next_try - 1e-9
+        Ts = self.o.Ts
+        last = self.n_steps
+        j = k
+        if math.isfinite(b):  # start near where it turns (as _first)
+            j = min(max(k, math.floor(b / Ts) - 2), last)
+            while j > k and (j - 1) * Ts + a >= b:
+                j -= 1
+        while j < last and not j * Ts + a >= b:
+            j += 1
+        self._act_k = j
+        return j
 
     def _first(self, k: int, last: int, test: Callable[[float], bool], near: float) -> int:
         """Return the first sample in ``[k, last]`` whose time passes ``test``, else ``last``.
@@ -1022,6 +1038,7 @@ class _Experiment:
         self._learn(t, t)
         if self.learner.busy and not was_busy:  # submitted: InProcessLearner's due time
             self._learner_due = t + self.compute_latency
+        self._act_k = -1  # (_learn_next)
 
     def _run_chunked(self, chunks: ChunkRunner) -> None:
         """Run the fast-mode main loop: :meth:`run`'s per-sample loop, in compiled chunks.
@@ -1033,7 +1050,8 @@ class _Experiment:
         first decision (the supervisor's or one from the learner's results) ends the chunk
         there: its rows after that sample are computed again. Samples the chunk cannot run (the
         guard bridges a glitch, a gain change is pending) go through
-        ``loop.step()``.
+        ``loop.step()``. The window takes each piece's rows before the learner acts; the writer
+        takes a chunk's rows at its end, so that a failed write ends the run after that chunk.
         """
         Ts = self.o.Ts
         loop = self.loop
@@ -1081,13 +1099,12 @@ class _Experiment:
                 row = loop.row
                 pitch, yaw = float(row[i_p]), float(row[i_y])
                 refs = float(row[i_pr]), float(row[i_yr])
-                self._decide(
-                    t,
-                    sup.on_sample(
-                        t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
-                    ),
+                decisions = sup.on_sample(
+                    t, refs[0] - pitch, refs[1] - yaw, pitch, pitch_ref=refs[0], yaw_ref=refs[1]
                 )
-                self._after_sample(t)
+                if decisions:
+                    self._decide(t, decisions)
+                self._after_sample(k)
                 k += 1
                 continue
             m = rows.shape[0]
@@ -1098,15 +1115,10 @@ class _Experiment:
             while done < m:
                 # The supervisor takes the rows up to the learner's next chance to act, or up
                 # to the first where it decides something.
-                q = self._first(k + done, k + m - 1, self._learn_may_act, self._learn_time())
-                a, b = done, q + 1 - k
-                part = rows[a:b]
-                j, decisions = sup.on_rows(
-                    times[a:b], cols[0, a:b], cols[1, a:b], cols[2, a:b], cols[3, a:b]
-                )
-                self.writer.append_rows(part[:j])
-                self.window.push_sample_rows(part[:j])
-                done += j
+                b = min(self._learn_next(k + done), k + m - 1) + 1 - k
+                end, decisions = sup.on_block(times, cols, done, b)
+                self.window.push_sample_rows(rows[done:end])  # before the learner looks at it
+                done = end
                 # Simulated time charged meanwhile (an injected delay) makes the next sample
                 # late: the per-sample path takes it.
                 late = loop.clock.now() > loop.schedule.t0 + (k + done - 1) * Ts
@@ -1114,19 +1126,24 @@ class _Experiment:
                     chunks.accept()
                 else:  # a decision from here on cuts the chunk after this sample
                     chunks.mark(done)
-                    if late or self.stop_signal is not None or self.writer.failure is not None:
-                        chunks.sync()  # (a signal or a failed write ends the run here)
-                t = (k + done - 1) * Ts
-                self._decide(t, decisions)
-                self._after_sample(t)
+                    if late or self.stop_signal is not None:
+                        chunks.sync()  # (a signal ends the run here)
+                if decisions:
+                    self._decide((k + done - 1) * Ts, decisions)
+                self._after_sample(k + done - 1)
                 if not chunks.pending:  # all happened, or cut (the objects are in step)
                     break
+            # The writer takes the rows that happened once per chunk: the same batches (the
+            # rows in order; the events wait for the next batch anyway). A cut computed them
+            # again in the same buffer, the same numbers.
+            self.writer.append_rows(rows[:done])
             k += done
         chunks.sync()
 
-    def _after_sample(self, t: float) -> None:
-        """Drive the learning layer and the progress report after the sample at ``t`` (fast)."""
-        if self._learn_may_act(t):
+    def _after_sample(self, k: int) -> None:
+        """Drive the learning layer and the progress report after sample ``k`` (fast)."""
+        t = k * self.o.Ts
+        if self._learn_next(k) == k:
             self._learn_tracked(t)
         if self.on_status is not None and t >= self.next_status:
             if self._chunks is not None:
