@@ -260,3 +260,38 @@ def test_a_fast_run_without_a_directory_returns_the_same_summary(plant_change, t
         run_experiment(
             RunOptions(scenario=load_scenario("takeoff"), out=None, mode="realtime", duration=0.1)
         )
+
+
+def test_the_start_gains_are_tuned_once_per_model_seed_and_fallback(monkeypatch):
+    # a process remembers them (a campaign's cells of one seed share the nominal model): the
+    # run that finds them remembered flies what it would have tuned
+    from dataclasses import replace
+
+    import evoctl.runtime.run as run_module
+    from evoctl.control.tune import start_gains
+    from evoctl.runtime.streams import run_streams
+
+    tuned = []
+
+    def counted(*args, **kwargs):
+        tuned.append(start_gains(*args, **kwargs)[0])
+        return tuned[-1], None
+
+    monkeypatch.setattr(run_module, "start_gains", counted)
+    monkeypatch.setattr(run_module, "_START_GAINS", {})
+    options = RunOptions(scenario=load_scenario("takeoff"), out=None, seed=7, duration=1.0)
+    first = run_experiment(options)
+    second = run_experiment(options)
+    assert len(tuned) == 1
+    assert first["final_gains"] == second["final_gains"]
+    assert first["final_model"] == second["final_model"]
+    nominal = from_params(options.scenario.params())
+    fresh, _ = start_gains(nominal, rng=run_streams(7).start_tuning, fallback=options.initial_gains)
+    assert run_module._start_gains(nominal, 7, options.initial_gains) == fresh == tuned[0]
+    run_experiment(replace(options, seed=8))  # another seed: another stream
+    run_module._start_gains(nominal._replace(a_p=-0.0), 7, options.initial_gains)  # another model
+    run_module._start_gains(nominal._replace(a_p=0.0), 7, options.initial_gains)  # and another
+    assert len(tuned) == 4 and len(run_module._START_GAINS) == 4
+    run_experiment(replace(options, seed=None))  # fresh entropy: always tuned, never kept
+    run_experiment(replace(options, seed=None))
+    assert len(tuned) == 6 and len(run_module._START_GAINS) == 4

@@ -336,9 +336,7 @@ class _Experiment:
         params = options.scenario.params()
         self.nominal_model = from_params(params)
         if options.tune_at_start:
-            gains, _ = start_gains(
-                self.nominal_model, rng=streams.start_tuning, fallback=options.initial_gains
-            )
+            gains = _start_gains(self.nominal_model, options.seed, options.initial_gains)
             options = self.o = replace(options, initial_gains=gains)
         self.io: PlantIOBase
         self.plant: Heli2DOF | None = None
@@ -1224,6 +1222,34 @@ class _Experiment:
                 "given_up": self.learner.gave_up,
             },
         }
+
+
+def _start_gains(model: LinearModel, seed: int | None, fallback: DecoupledGains) -> DecoupledGains:
+    """Return the take-off's gains: :func:`start_gains` on the prior model, the run's stream.
+
+    They depend on the model, the seed and the fallback alone (the start-tuning stream serves
+    nothing else), so a process remembers them (:data:`_START_GAINS`): the cells of a campaign
+    start from the nominal model whatever their unit, and those of one seed would tune the same
+    gains again (some 3 ms a ``paper`` run). A run without a seed draws fresh entropy and
+    always tunes.
+    """
+    if seed is None:
+        gains, _ = start_gains(model, rng=run_streams(None).start_tuning, fallback=fallback)
+        return gains
+    # the floats' bytes: equal as numbers is not enough (0.0 and -0.0)
+    key = (np.array(model, np.float64).tobytes(), int(seed), np.array(fallback).tobytes())
+    if key in _START_GAINS:
+        gains = _START_GAINS.pop(key)
+    else:
+        gains, _ = start_gains(model, rng=run_streams(seed).start_tuning, fallback=fallback)
+    _START_GAINS[key] = gains  # the newest last
+    while len(_START_GAINS) > 64:
+        del _START_GAINS[next(iter(_START_GAINS))]
+    return gains
+
+
+_START_GAINS: dict[tuple[bytes, int, bytes], DecoupledGains] = {}
+""":func:`_start_gains` by model, seed and fallback, the most recent last (at most 64)."""
 
 
 def run_experiment(
