@@ -23,8 +23,10 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import statistics
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -313,13 +315,6 @@ def cells_per_task(cell_s: float | None, remaining: int, threads: int) -> int:
     return max(1, int(n))
 
 
-def _median(values: list[float]) -> float | None:
-    if not values:
-        return None
-    ordered = sorted(values)
-    return ordered[len(ordered) // 2]
-
-
 def _crashed_row(cell: Cell, exc: BaseException) -> dict[str, Any]:
     return {
         "cell_id": cell.cell_id,
@@ -397,11 +392,12 @@ def run_campaign(
             n_threads = sum(client.nthreads().values())
             pending = list(reversed(todo))  # popped from the end: spec order
             by_key: dict[str, list[Cell]] = {}
-            cell_times: list[float] = []
+            cell_times: deque[float] = deque(maxlen=_RECENT)
             t0 = time.perf_counter()
 
             def submit() -> Any:
-                n = cells_per_task(_median(cell_times[-_RECENT:]), len(pending), n_threads)
+                typical = statistics.median(cell_times) if cell_times else None
+                n = cells_per_task(typical, len(pending), n_threads)
                 batch = [pending.pop() for _ in range(min(n, len(pending)))]
                 key = f"cells-{batch[0].cell_id}-{len(batch)}"
                 by_key[key] = batch
