@@ -269,12 +269,11 @@ def test_a_busy_learner_is_not_hung_but_a_stopped_one_is(data: np.ndarray) -> No
             while proc._heartbeat[0] == beats and time.monotonic() < deadline:
                 time.sleep(0.01)
             assert proc._heartbeat[0] != beats, "the worker never started the instance"
-            beats = proc._heartbeat[0]
             for _ in range(5):  # each look 10 s later on the injected clock: beats moved
+                beats = proc._heartbeat[0]  # read after the last look: a beat it has not seen
                 deadline = time.monotonic() + 120.0  # bounded wait for the next real beat
                 while proc._heartbeat[0] == beats and time.monotonic() < deadline:
                     time.sleep(0.01)
-                beats = proc._heartbeat[0]
                 now += 10.0
                 assert proc.watch(now) is None
             assert proc.busy and proc.restarts == 0
