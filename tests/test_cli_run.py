@@ -117,7 +117,7 @@ class _Helper:
 
 def test_a_first_run_says_it_compiles_and_compiles_beside_itself(tmp_path, capsys, monkeypatch):
     import evoctl._jit
-    import evoctl.cli.run as cli_run
+    import evoctl.compile_helper as compile_helper
 
     log: list[str] = []
 
@@ -125,15 +125,15 @@ def test_a_first_run_says_it_compiles_and_compiles_beside_itself(tmp_path, capsy
         log.append(f"started {budget}")
         return _Helper(log)
 
-    monkeypatch.setattr(cli_run, "_start_compile_helper", start)
-    monkeypatch.setattr(cli_run, "_idle_cpu", lambda: True)
+    monkeypatch.setattr(compile_helper, "start_compile_helper", start)
+    monkeypatch.setattr(compile_helper, "idle_cpu", lambda: True)
     monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: False)
     args = ["run", "--scenario", "takeoff", "--duration", "1", "--budget", "0.5", "--json"]
     assert main([*args, "--out", str(tmp_path / "first")]) == 0
     assert capsys.readouterr().err.startswith("compiling kernels (first run only")
     assert log == ["started 0.5", "killed", "waited"]  # ended with the run, never left behind
     log.clear()
-    monkeypatch.setattr(cli_run, "_idle_cpu", lambda: False)  # a busy host: no helper
+    monkeypatch.setattr(compile_helper, "idle_cpu", lambda: False)  # a busy host: no helper
     assert main([*args, "--out", str(tmp_path / "busy")]) == 0
     assert log == [] and capsys.readouterr().err.startswith("compiling kernels")
     monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: True)
@@ -147,9 +147,9 @@ def test_the_compile_helper_compiles_the_learners_kernels_and_exits(tmp_path) ->
     # kernels cached it loads them and exits; on a fresh cache it compiles them)
     import subprocess
 
-    from evoctl.cli.run import _start_compile_helper
+    from evoctl.compile_helper import start_compile_helper
 
-    helper = _start_compile_helper(0.5)
+    helper = start_compile_helper(0.5)
     try:
         assert helper.wait(timeout=600) == 0
     except subprocess.TimeoutExpired:

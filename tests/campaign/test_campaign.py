@@ -291,3 +291,37 @@ def test_warm_up_flies_a_short_run_and_a_ready_client_runs_the_campaign(write_sp
     assert (result.cells, result.done, result.failed, result.workers) == (2, 2, 0, 2)
     rows = pq.read_table(tmp_path / "c" / "results.parquet").to_pylist()
     assert [r["status"] for r in rows] == ["ok", "ok"]
+
+
+def test_the_cli_says_when_the_workers_server_compiles(write_spec, tmp_path, capsys, monkeypatch):
+    # the notice comes once the spec is read; the local workers' server starts before that
+    import evoctl._jit
+    import evoctl.campaign.driver as driver
+    import evoctl.campaign.forkserver as forkserver
+    from evoctl.cli import main
+
+    started = []
+    monkeypatch.setattr(forkserver, "start_worker_server", lambda: started.append(1))
+
+    def no_campaign(spec, out, **kwargs):
+        return driver.CampaignResult(0, 0, 0, 0, 0.0, 0, Path(out) / "results.parquet")
+
+    monkeypatch.setattr(driver, "run_campaign", no_campaign)
+    monkeypatch.setattr("evoctl.campaign.run_campaign", no_campaign, raising=False)
+    spec = str(write_spec("seeds = [0]\n"))
+    monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: False)
+    assert main(["sweep", spec, "--out", str(tmp_path / "a"), "--json"]) == 0
+    assert capsys.readouterr().err.startswith("compiling kernels (first run only")
+    assert started == [1]
+    assert main(["sweep", spec, "--out", str(tmp_path / "b"), "--scheduler", "x:1"]) == 0
+    assert "compiling" not in capsys.readouterr().err  # remote workers compile on their hosts
+    monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: True)
+    assert main(["sweep", spec, "--out", str(tmp_path / "c"), "--json"]) == 0
+    assert "compiling" not in capsys.readouterr().err and started == [1, 1]
+    assert main(["sweep", spec, "--out", str(tmp_path / "d"), "--workers", "0"]) == 2
+    assert started == [1, 1]  # a bad option starts nothing
+    monkeypatch.setattr(evoctl._jit, "kernels_cached", lambda: False)
+    bad = str(write_spec("seeds = [0]\n[grid]\nK_pp_scale = [-1.0]\n"))
+    assert main(["sweep", bad, "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err
+    assert "compiling" not in err and err.startswith("error:")  # an invalid spec: the error only

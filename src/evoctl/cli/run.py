@@ -140,15 +140,12 @@ def run_command(
     reachable at start; nothing is written then), 4 overrun limit, 5 recorder failure
     (disk full, file-size limit), 130 SIGINT, 143 SIGTERM.
     """
+    from evoctl import compile_helper
     from evoctl._jit import kernels_cached
 
     first_run = not kernels_cached()
     if first_run:  # said before the imports and the compilation it announces
-        err_console.print(
-            "compiling kernels (first run only, about 30 s; cached afterwards) ...",
-            highlight=False,
-            markup=False,
-        )
+        err_console.print(compile_helper.FIRST_RUN_NOTICE, highlight=False, markup=False)
 
     import shutil
     import warnings
@@ -237,8 +234,8 @@ def run_command(
     if replace_run:  # every option checked: only now does the old run go
         shutil.rmtree(run_dir)
     helper = None
-    if first_run and mode == "fast" and _idle_cpu():
-        helper = _start_compile_helper(budget)
+    if first_run and mode == "fast" and compile_helper.idle_cpu():
+        helper = compile_helper.start_compile_helper(budget)
     try:
         with _console_session(console_on, host, port, view_only, as_json) as link:
             summary = _run(options, as_json, run_experiment, Live, link)
@@ -278,49 +275,6 @@ def run_command(
         console.print(f"next: evoctl report {run_dir}", markup=False, soft_wrap=True)
     if code != 0:
         raise typer.Exit(code)
-
-
-def _idle_cpu() -> bool:
-    """Whether a CPU is free for the first run's compiling helper (1-minute load average).
-
-    On a busy host the helper only takes CPU time from the run: measured on the 2-core host at
-    a load of 5-14, the run's own compilation fell by 8-11 s of CPU time, but its wall time
-    rose (65 s against 51 s; 186 s against 158 s), as the helper's extra work (its own imports
-    and numba's set-up, the kernels both compile) came out of the same CPUs.
-    """
-    import os
-
-    try:
-        cpus = len(os.sched_getaffinity(0))
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # not on this platform: no helper
-        return False
-    return load <= cpus - 1.0
-
-
-def _start_compile_helper(budget: float) -> Any:
-    """Start a process that compiles the learner's identification kernels into the cache.
-
-    The first run compiles its kernels as it first calls them, one after the other: the tuning
-    loop at the start (about half of the compilation), the loop's kernels, then, when the first
-    window is full, those of the identification (about a quarter). This process compiles the
-    latter on the other CPU meanwhile, so that the run finds them in the cache (numba's cache
-    is locked for each save and load, :mod:`evoctl._jit`). It computes nothing the run uses
-    but machine code, the same the run would compile: the run's numbers stay the same.
-    """
-    import subprocess
-    import sys
-
-    code = (
-        "from evoctl.runtime.learner import LearnerConfig, warm_up_identification\n"
-        f"warm_up_identification(LearnerConfig(budget_scale={budget!r}))\n"
-    )
-    return subprocess.Popen(
-        [sys.executable, "-c", code],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
 
 
 def _run(options: Any, as_json: bool, run_experiment: Any, live_cls: Any, link: Any) -> Any:

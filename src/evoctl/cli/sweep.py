@@ -25,9 +25,19 @@ def sweep_command(
     json_out: bool = typer.Option(False, "--json", help="Print the counts as one JSON object."),
 ) -> None:
     """Run every cell of a campaign (one fast-mode run each) and write OUT/results.parquet."""
-    if scheduler is None:  # its imports and warm-up run beside this process's own
+    from evoctl.errors import ConfigError
+
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    compiles = False  # whether the local workers' server compiles the kernels
+    if scheduler is None:
+        # Started before the spec is read, so that the server's imports and warm-up run beside
+        # this process's own (a spec found invalid ends this process, and the server with it
+        # once its warm-up is done).
+        from evoctl._jit import kernels_cached
         from evoctl.campaign.forkserver import start_worker_server
 
+        compiles = not kernels_cached()
         start_worker_server()
     from rich.progress import (
         BarColumn,
@@ -39,11 +49,12 @@ def sweep_command(
     )
 
     from evoctl.campaign import CampaignProgress, load_spec, run_campaign
-    from evoctl.errors import ConfigError
 
     spec = load_spec(spec_file)
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    if compiles:
+        from evoctl.compile_helper import FIRST_RUN_NOTICE
+
+        err_console.print(FIRST_RUN_NOTICE, highlight=False, markup=False)
     progress = Progress(
         TextColumn("cells"),
         BarColumn(),
