@@ -1,4 +1,4 @@
-"""Run a campaign on Dask: one task per cell, results written as they arrive, resumable.
+"""Run a campaign on Dask: cells handed out in tasks, results written as they arrive, resumable.
 
 Without a scheduler address the driver starts a :class:`distributed.LocalCluster` on loopback
 with one single-threaded worker process per core (the runs are Python-bound and hold the GIL;
