@@ -177,6 +177,8 @@ def connect(
         LocalCluster workers as processes (True) or as threads of this process (tests).
     warm_up_s : float
         Simulated seconds of the run each worker flies first (:func:`warm_up`; 0: imports only).
+        Local worker processes forked from the warmed server (:mod:`.forkserver`) fly none:
+        the server flew :data:`WARM_UP_S` for all of them.
 
     Raises
     ------
